@@ -265,10 +265,11 @@ impl fmt::Debug for TaskHandle {
 impl Drop for TaskHandle {
     fn drop(&mut self) {
         self.request_stop();
-        if let Some(t) = self.thread.take() {
-            if t.thread().id() != std::thread::current().id() && t.join().is_err() {
-                log::error!("task {} panicked", self.name);
-            }
+        if let Some(t) = self.thread.take()
+            && t.thread().id() != std::thread::current().id()
+            && t.join().is_err()
+        {
+            log::error!("task {} panicked", self.name);
         }
     }
 }
