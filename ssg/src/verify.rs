@@ -1,0 +1,1027 @@
+//! Plan verification: replay from `c0`, one precondition check per step,
+//! `c_i = Δ(s_i)(c_{i-1})`.
+//!
+//! # What is checked, in order, for step `i`
+//! 1. The skill exists (`unknown-skill`, with the nearest names) and its
+//!    arguments bind exactly its parameters to well-formed names of the
+//!    right kind — names of the scene when the graph has a vocabulary
+//!    (`bad-argument`).
+//! 2. When step `i-1` (or [`VerifyOptions::after`] for step 1) and step `i`
+//!    are both semantic: `s_{i-1} → s_i` is an edge (`not-an-edge`). A step
+//!    next to an action step is judged by its precondition alone — that is
+//!    the edge derivation test on the actual state, so repair plans may
+//!    splice action skills anywhere they fit.
+//! 3. The precondition, together with what the delta implies (MOVE from
+//!    `a` requires the robot in `a`, ADD requires the gripper free, SUB(o)
+//!    requires it to hold `o`, CLEAR requires the gripper to exist): region
+//!    first, then grippers, flags and objects that must rest here.
+//!
+//! Then the delta is applied: gripper changes (in the region where the
+//! skill starts), flags, then the move.
+//!
+//! In [`VerifyMode::CollectAll`] the replay goes on after a conflict: the
+//! delta is applied regardless, and a step whose skill or arguments cannot
+//! be resolved changes nothing (the next step is not edge-checked against
+//! it).
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::compile::{ABSENT, CNode, CState, Compiled, Extra, NONE, Names, Op, Origin, View, term};
+use crate::graph::SkillGraph;
+use crate::id::{FlagId, GripperId, ObjectId, RegionId, SkillId, name_problem};
+use crate::node::{ParameterKind, SkillKind};
+use crate::plan::PlanStep;
+use crate::state::{GripperState, Occupancy, RobotState};
+
+/// The kind of a verification conflict. Serialises in kebab-case
+/// (`gripper-occupied`), the form the WIT `conflict.kind` carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[non_exhaustive]
+pub enum ConflictKind {
+    /// The plan names a skill the graph does not have.
+    UnknownSkill,
+    /// Two consecutive semantic steps are not joined by an edge.
+    NotAnEdge,
+    /// The robot is not in the required region.
+    RegionMismatch,
+    /// The gripper must be free and holds an object.
+    GripperOccupied,
+    /// The gripper must hold an object and holds nothing.
+    GripperEmpty,
+    /// The gripper holds another object than the one required.
+    WrongObject,
+    /// The skill names a gripper the embodiment does not have.
+    UnknownGripper,
+    /// A flag has the wrong value.
+    Flag,
+    /// An object does not rest in the robot's region.
+    ObjectNotHere,
+    /// An argument is missing, repeated, malformed, of the wrong kind or
+    /// names no parameter.
+    BadArgument,
+    /// The initial state is inconsistent (step 0).
+    BadState,
+}
+
+impl ConflictKind {
+    /// The kebab-case name, e.g. `gripper-occupied`.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ConflictKind::UnknownSkill => "unknown-skill",
+            ConflictKind::NotAnEdge => "not-an-edge",
+            ConflictKind::RegionMismatch => "region-mismatch",
+            ConflictKind::GripperOccupied => "gripper-occupied",
+            ConflictKind::GripperEmpty => "gripper-empty",
+            ConflictKind::WrongObject => "wrong-object",
+            ConflictKind::UnknownGripper => "unknown-gripper",
+            ConflictKind::Flag => "flag",
+            ConflictKind::ObjectNotHere => "object-not-here",
+            ConflictKind::BadArgument => "bad-argument",
+            ConflictKind::BadState => "bad-state",
+        }
+    }
+}
+
+impl fmt::Display for ConflictKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// One verification conflict: the WIT `conflict` record plus the nearest
+/// skill names for `unknown-skill`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct Conflict {
+    /// 1-based step index; 0 for the initial state.
+    pub step: u32,
+    /// The step's skill as the plan names it.
+    pub node: String,
+    /// The kind of conflict.
+    pub kind: ConflictKind,
+    /// The offending state variable: `region`, `gripper:left`,
+    /// `flag:fridge-open`, `object:cup`, `edge`, `skill`, `arg:object`,
+    /// `state`.
+    pub variable: String,
+    /// What was required, e.g. `free`.
+    pub required: String,
+    /// What held, e.g. `cup`.
+    pub held: String,
+    /// For `unknown-skill`: the closest existing names, best first.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub nearest: Vec<SkillId>,
+    /// The conflict as a sentence: "step 3 left-arm-pick-blue-plate: left
+    /// gripper holds cup, requires free".
+    pub message: String,
+}
+
+impl fmt::Display for Conflict {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+#[allow(clippy::too_many_arguments, reason = "a record constructor")]
+fn conflict(
+    step: u32,
+    node: &str,
+    kind: ConflictKind,
+    variable: String,
+    required: String,
+    held: String,
+    detail: String,
+    nearest: Vec<SkillId>,
+) -> Conflict {
+    let message = if step == 0 {
+        format!("initial state: {detail}")
+    } else {
+        format!("step {step} {node}: {detail}")
+    };
+    Conflict {
+        step,
+        node: node.to_owned(),
+        kind,
+        variable,
+        required,
+        held,
+        nearest,
+        message,
+    }
+}
+
+/// A rejected plan: the conflicts found, in step order.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct Rejection {
+    /// At least one conflict; exactly one in
+    /// [`VerifyMode::FirstConflict`].
+    pub conflicts: Vec<Conflict>,
+    /// The state just before the first conflicting step (the state to
+    /// repair from).
+    pub state_before: RobotState,
+}
+
+impl Rejection {
+    /// The first conflict.
+    #[must_use]
+    pub fn first(&self) -> Option<&Conflict> {
+        self.conflicts.first()
+    }
+}
+
+impl fmt::Display for Rejection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, c) in self.conflicts.iter().enumerate() {
+            if i > 0 {
+                f.write_str("\n")?;
+            }
+            f.write_str(&c.message)?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for Rejection {}
+
+/// An accepted plan.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct Verified {
+    /// The number of steps replayed.
+    pub steps: usize,
+    /// `c_n`, the state after the last step.
+    pub final_state: RobotState,
+    /// `c_0 … c_n` when [`VerifyOptions::trace`] is set; empty otherwise.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub trace: Vec<RobotState>,
+}
+
+/// Stop at the first conflict or collect them all.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum VerifyMode {
+    /// Reject on the first conflict.
+    #[default]
+    FirstConflict,
+    /// Replay every step and report every conflict.
+    CollectAll,
+}
+
+/// How to verify.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct VerifyOptions {
+    /// First conflict or all.
+    pub mode: VerifyMode,
+    /// Return the full state trace of an accepted plan.
+    pub trace: bool,
+    /// Check edges between consecutive semantic steps.
+    pub check_edges: bool,
+    /// The node that ran just before step 1 (a repair spliced after
+    /// completed steps); step 1 is edge-checked against it.
+    pub after: Option<SkillId>,
+}
+
+impl Default for VerifyOptions {
+    fn default() -> Self {
+        VerifyOptions {
+            mode: VerifyMode::FirstConflict,
+            trace: true,
+            check_edges: true,
+            after: None,
+        }
+    }
+}
+
+impl VerifyOptions {
+    /// Collect every conflict.
+    #[must_use]
+    pub fn collect_all(mut self) -> Self {
+        self.mode = VerifyMode::CollectAll;
+        self
+    }
+
+    /// No state trace (the fast path for long plans).
+    #[must_use]
+    pub fn without_trace(mut self) -> Self {
+        self.trace = false;
+        self
+    }
+
+    /// Edge-check step 1 against `node`.
+    #[must_use]
+    pub fn after(mut self, node: SkillId) -> Self {
+        self.after = Some(node);
+        self
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct RStep {
+    node: u32,
+    args: u32,
+}
+
+/// A plan resolved to graph indices, ready for [`SkillGraph::verify_resolved`].
+/// Resolving once and verifying against several initial states skips the
+/// name lookups.
+#[derive(Debug, Clone)]
+pub struct ResolvedPlan {
+    steps: Vec<RStep>,
+    args: Vec<u32>,
+    /// Resolution conflicts, in step order.
+    errors: Vec<Conflict>,
+    objects: Extra,
+    regions: Extra,
+}
+
+impl ResolvedPlan {
+    /// The number of steps.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// True for the empty plan.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+}
+
+/// Names for the error path and for building states.
+struct Naming<'a> {
+    c: &'a Compiled,
+    objects: &'a Extra,
+    regions: &'a Extra,
+    grippers: &'a Extra,
+}
+
+impl Naming<'_> {
+    fn region(&self, r: u32) -> String {
+        if r == NONE {
+            return "none".into();
+        }
+        self.regions
+            .name(&self.c.regions, r)
+            .unwrap_or("?")
+            .to_owned()
+    }
+    fn object(&self, o: u32) -> String {
+        self.objects
+            .name(&self.c.objects, o)
+            .unwrap_or("?")
+            .to_owned()
+    }
+    fn gripper(&self, g: u32) -> String {
+        self.grippers
+            .name(&self.c.grippers, g)
+            .unwrap_or("?")
+            .to_owned()
+    }
+    fn flag(&self, f: u32) -> String {
+        self.c
+            .flags
+            .list
+            .get(f as usize)
+            .cloned()
+            .unwrap_or_default()
+    }
+}
+
+/// The initial state, compiled, with what is needed to turn compiled states
+/// back into [`RobotState`]s.
+struct StateCtx {
+    grippers: Extra,
+    order: Vec<u32>,
+    other_flags: Vec<(FlagId, bool)>,
+}
+
+impl SkillGraph {
+    /// Verifies `plan` from `initial` with the default options (first
+    /// conflict, full trace, edges checked).
+    ///
+    /// # Errors
+    /// A [`Rejection`] naming the first conflict.
+    pub fn verify(&self, initial: &RobotState, plan: &[PlanStep]) -> Result<Verified, Rejection> {
+        self.verify_with(initial, plan, &VerifyOptions::default())
+    }
+
+    /// Verifies `plan` from `initial`.
+    ///
+    /// # Errors
+    /// A [`Rejection`] with the first conflict, or every conflict in
+    /// [`VerifyMode::CollectAll`].
+    pub fn verify_with(
+        &self,
+        initial: &RobotState,
+        plan: &[PlanStep],
+        options: &VerifyOptions,
+    ) -> Result<Verified, Rejection> {
+        let resolved = self.resolve(plan);
+        self.verify_resolved(initial, &resolved, options)
+    }
+
+    /// Resolves skill names and arguments to indices. Never fails: what
+    /// cannot be resolved becomes a conflict reported when the step is
+    /// replayed.
+    #[must_use]
+    pub fn resolve(&self, plan: &[PlanStep]) -> ResolvedPlan {
+        let c = &self.compiled;
+        let mut r = ResolvedPlan {
+            steps: Vec::with_capacity(plan.len()),
+            args: Vec::new(),
+            errors: Vec::new(),
+            objects: Extra::default(),
+            regions: Extra::default(),
+        };
+        let vocab = self.vocabulary();
+        for (i, step) in plan.iter().enumerate() {
+            let n = step_number(i);
+            let Some(ix) = self.index_of(step.node.as_str()) else {
+                r.errors.push(self.unknown_skill(n, step.node.as_str()));
+                r.steps.push(RStep {
+                    node: NONE,
+                    args: 0,
+                });
+                continue;
+            };
+            let cn = &c.nodes[ix as usize];
+            let args_start = r.args.len() as u32;
+            if cn.params == 0 && step.args.is_empty() {
+                r.steps.push(RStep {
+                    node: ix,
+                    args: args_start,
+                });
+                continue;
+            }
+            let mut ok = true;
+            let names = c.param_names(cn);
+            let kinds = c.param_kinds(cn);
+            let node = step.node.as_str();
+            for (pname, &kind) in names.iter().zip(kinds) {
+                let mut given = step.args.iter().filter(|a| &a.name == pname);
+                let bad = |required: String, held: String, detail: String| {
+                    conflict(
+                        n,
+                        node,
+                        ConflictKind::BadArgument,
+                        format!("arg:{pname}"),
+                        required,
+                        held,
+                        detail,
+                        Vec::new(),
+                    )
+                };
+                let what = kind.as_str();
+                match (given.next(), given.next()) {
+                    (None, _) => {
+                        r.errors.push(bad(
+                            format!("a {what}"),
+                            "missing".into(),
+                            format!("argument {pname} is missing, requires a {what}"),
+                        ));
+                        ok = false;
+                    }
+                    (Some(_), Some(_)) => {
+                        r.errors.push(bad(
+                            "one value".into(),
+                            "several".into(),
+                            format!("argument {pname} is given more than once"),
+                        ));
+                        ok = false;
+                    }
+                    (Some(a), None) => {
+                        let known = match (vocab, kind) {
+                            (None, _) => true,
+                            (Some(v), ParameterKind::Object) => v.has_object(&a.value),
+                            (Some(v), ParameterKind::Region) => v.has_region(&a.value),
+                        };
+                        if let Some(reason) = name_problem(&a.value) {
+                            r.errors.push(bad(
+                                format!("a {what} name"),
+                                cut(&a.value),
+                                format!("argument {pname} = {:?} {reason}", cut(&a.value)),
+                            ));
+                            ok = false;
+                        } else if !known {
+                            r.errors.push(bad(
+                                format!("a {what} of the scene"),
+                                a.value.clone(),
+                                format!(
+                                    "argument {pname} = {} is not a {what} of the scene",
+                                    a.value
+                                ),
+                            ));
+                            ok = false;
+                        } else {
+                            let v = match kind {
+                                ParameterKind::Object => r.objects.intern(&c.objects, &a.value),
+                                ParameterKind::Region => r.regions.intern(&c.regions, &a.value),
+                            };
+                            r.args.push(v);
+                        }
+                    }
+                }
+            }
+            for a in &step.args {
+                if !names.contains(&a.name) {
+                    r.errors.push(conflict(
+                        n,
+                        node,
+                        ConflictKind::BadArgument,
+                        format!("arg:{}", cut(&a.name)),
+                        "no such argument".into(),
+                        cut(&a.value),
+                        format!("argument {} is not a parameter of {node}", cut(&a.name)),
+                        Vec::new(),
+                    ));
+                    ok = false;
+                }
+            }
+            if ok {
+                r.steps.push(RStep {
+                    node: ix,
+                    args: args_start,
+                });
+            } else {
+                r.args.truncate(args_start as usize);
+                r.steps.push(RStep {
+                    node: NONE,
+                    args: 0,
+                });
+            }
+        }
+        r
+    }
+
+    fn unknown_skill(&self, step: u32, name: &str) -> Conflict {
+        let nearest = self.nearest(name, 3);
+        let list: Vec<&str> = nearest.iter().map(SkillId::as_str).collect();
+        let detail = if list.is_empty() {
+            "unknown skill".to_owned()
+        } else {
+            format!("unknown skill; nearest: {}", list.join(", "))
+        };
+        conflict(
+            step,
+            name,
+            ConflictKind::UnknownSkill,
+            "skill".into(),
+            "a skill of the graph".into(),
+            name.to_owned(),
+            detail,
+            nearest,
+        )
+    }
+
+    /// Up to `k` node ids closest to `name` (normalised Levenshtein, ties
+    /// in node order).
+    #[must_use]
+    pub fn nearest(&self, name: &str, k: usize) -> Vec<SkillId> {
+        let mut scored: Vec<(f64, usize)> = self
+            .nodes()
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (strsim::normalized_levenshtein(name, n.id.as_str()), i))
+            .filter(|(s, _)| *s > 0.3)
+            .collect();
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        scored
+            .into_iter()
+            .take(k)
+            .map(|(_, i)| self.nodes()[i].id.clone())
+            .collect()
+    }
+
+    fn compile_state(
+        &self,
+        s: &RobotState,
+        objects: &mut Extra,
+        regions: &mut Extra,
+    ) -> Result<(CState, StateCtx), String> {
+        s.validate().map_err(|e| match e {
+            crate::Error::InvalidState(m) => m,
+            other => other.to_string(),
+        })?;
+        let c = &self.compiled;
+        let mut ctx = StateCtx {
+            grippers: Extra::default(),
+            order: Vec::with_capacity(s.grippers.len()),
+            other_flags: Vec::new(),
+        };
+        for g in &s.grippers {
+            let gi = ctx.grippers.intern(&c.grippers, g.gripper.as_str());
+            ctx.order.push(gi);
+        }
+        let region = s
+            .region
+            .as_ref()
+            .map_or(NONE, |r| regions.intern(&c.regions, r.as_str()));
+        for (o, r) in &s.placements {
+            objects.intern(&c.objects, o.as_str());
+            regions.intern(&c.regions, r.as_str());
+        }
+        for g in &s.grippers {
+            if let Occupancy::Holding(o) = &g.occupancy {
+                objects.intern(&c.objects, o.as_str());
+            }
+        }
+        let mut cs = CState::new(
+            ctx.grippers.len(&c.grippers),
+            objects.len(&c.objects),
+            c.flags.len(),
+        );
+        cs.region = region;
+        for (g, &gi) in s.grippers.iter().zip(&ctx.order) {
+            let v = match &g.occupancy {
+                Occupancy::Free => NONE,
+                Occupancy::Holding(o) => objects.get(&c.objects, o.as_str()).unwrap_or(NONE),
+            };
+            cs.grippers[gi as usize] = v;
+        }
+        for (o, r) in &s.placements {
+            if let (Some(oi), Some(ri)) = (
+                objects.get(&c.objects, o.as_str()),
+                regions.get(&c.regions, r.as_str()),
+            ) {
+                cs.set_placement(oi, ri);
+            }
+        }
+        for (f, &v) in &s.flags {
+            match c.flags.get(f.as_str()) {
+                Some(fi) => cs.set_flag(fi, v),
+                None => ctx.other_flags.push((f.clone(), v)),
+            }
+        }
+        Ok((cs, ctx))
+    }
+
+    fn to_state(&self, cs: &CState, ctx: &StateCtx, naming: &Naming<'_>) -> RobotState {
+        let c = &self.compiled;
+        let mut s = RobotState {
+            region: if cs.region == NONE {
+                None
+            } else {
+                RegionId::new(naming.region(cs.region)).ok()
+            },
+            ..RobotState::default()
+        };
+        for &gi in &ctx.order {
+            let occupancy = match cs.gripper(gi) {
+                NONE | ABSENT => Occupancy::Free,
+                o => match ObjectId::new(naming.object(o)) {
+                    Ok(o) => Occupancy::Holding(o),
+                    Err(_) => Occupancy::Free,
+                },
+            };
+            if let Ok(gripper) = GripperId::new(naming.gripper(gi)) {
+                s.grippers.push(GripperState { gripper, occupancy });
+            }
+        }
+        for f in 0..c.flags.len() {
+            if cs.known(f) {
+                if let Ok(id) = FlagId::new(naming.flag(f)) {
+                    s.flags.insert(id, cs.flag(f));
+                }
+            }
+        }
+        for (f, v) in &ctx.other_flags {
+            s.flags.insert(f.clone(), *v);
+        }
+        for (o, &r) in cs.placements.iter().enumerate() {
+            if r != NONE {
+                if let (Ok(o), Ok(r)) = (
+                    ObjectId::new(naming.object(o as u32)),
+                    RegionId::new(naming.region(r)),
+                ) {
+                    s.placements.insert(o, r);
+                }
+            }
+        }
+        s
+    }
+
+    /// Verifies a plan resolved by [`resolve`](Self::resolve).
+    ///
+    /// # Errors
+    /// A [`Rejection`], as [`verify_with`](Self::verify_with).
+    pub fn verify_resolved(
+        &self,
+        initial: &RobotState,
+        plan: &ResolvedPlan,
+        options: &VerifyOptions,
+    ) -> Result<Verified, Rejection> {
+        let c = &self.compiled;
+        let mut objects = plan.objects.clone();
+        let mut regions = plan.regions.clone();
+        let (mut cs, ctx) = match self.compile_state(initial, &mut objects, &mut regions) {
+            Ok(x) => x,
+            Err(m) => {
+                return Err(Rejection {
+                    conflicts: vec![conflict(
+                        0,
+                        "",
+                        ConflictKind::BadState,
+                        "state".into(),
+                        "a consistent state".into(),
+                        m.clone(),
+                        m,
+                        Vec::new(),
+                    )],
+                    state_before: initial.clone(),
+                });
+            }
+        };
+        let first_only = options.mode == VerifyMode::FirstConflict;
+        let mut prev = match &options.after {
+            Some(a) => match self.index_of(a.as_str()) {
+                Some(i) if c.nodes[i as usize].kind == SkillKind::Semantic => i,
+                _ => NONE,
+            },
+            None => NONE,
+        };
+        let check_edges = options.check_edges;
+        let mut trace: Vec<CState> = Vec::new();
+        if options.trace {
+            trace.reserve(plan.steps.len() + 1);
+            trace.push(cs.clone());
+        }
+        let mut conflicts: Vec<Conflict> = Vec::new();
+        let mut state_before: Option<CState> = None;
+        let mut err_cursor = 0usize;
+        for (i, st) in plan.steps.iter().enumerate() {
+            if st.node == NONE {
+                let n = step_number(i);
+                while err_cursor < plan.errors.len() && plan.errors[err_cursor].step < n {
+                    err_cursor += 1;
+                }
+                if state_before.is_none() {
+                    state_before = Some(cs.clone());
+                }
+                while err_cursor < plan.errors.len() && plan.errors[err_cursor].step == n {
+                    conflicts.push(plan.errors[err_cursor].clone());
+                    err_cursor += 1;
+                    if first_only {
+                        break;
+                    }
+                }
+                if first_only {
+                    break;
+                }
+                prev = NONE;
+                if options.trace {
+                    trace.push(cs.clone());
+                }
+                continue;
+            }
+            let n = &c.nodes[st.node as usize];
+            let args = &plan.args[st.args as usize..(st.args + n.params) as usize];
+            let semantic = n.kind == SkillKind::Semantic;
+            let edge_ok = !check_edges || prev == NONE || !semantic || c.has_edge(prev, st.node);
+            if !edge_ok || !c.all_hold(n, args, &cs) {
+                let naming = Naming {
+                    c,
+                    objects: &objects,
+                    regions: &regions,
+                    grippers: &ctx.grippers,
+                };
+                if state_before.is_none() {
+                    state_before = Some(cs.clone());
+                }
+                let before = conflicts.len();
+                self.explain(
+                    i,
+                    st.node,
+                    n,
+                    args,
+                    prev,
+                    edge_ok,
+                    &cs,
+                    &naming,
+                    first_only,
+                    &mut conflicts,
+                );
+                if first_only && conflicts.len() > before {
+                    break;
+                }
+            }
+            c.apply(n, args, &mut cs);
+            prev = if semantic { st.node } else { NONE };
+            if options.trace {
+                trace.push(cs.clone());
+            }
+        }
+        let naming = Naming {
+            c,
+            objects: &objects,
+            regions: &regions,
+            grippers: &ctx.grippers,
+        };
+        if !conflicts.is_empty() {
+            let before = state_before.unwrap_or(cs);
+            return Err(Rejection {
+                conflicts,
+                state_before: self.to_state(&before, &ctx, &naming),
+            });
+        }
+        Ok(Verified {
+            steps: plan.steps.len(),
+            final_state: self.to_state(&cs, &ctx, &naming),
+            trace: trace
+                .iter()
+                .map(|s| self.to_state(s, &ctx, &naming))
+                .collect(),
+        })
+    }
+
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the error path of the replay loop"
+    )]
+    fn explain(
+        &self,
+        i: usize,
+        ix: u32,
+        n: &CNode,
+        args: &[u32],
+        prev: u32,
+        edge_ok: bool,
+        s: &CState,
+        naming: &Naming<'_>,
+        first_only: bool,
+        out: &mut Vec<Conflict>,
+    ) {
+        let c = &self.compiled;
+        let step = step_number(i);
+        let node = self.nodes()[ix as usize].id.as_str();
+        if !edge_ok {
+            let p = self.nodes()[prev as usize].id.as_str();
+            out.push(conflict(
+                step,
+                node,
+                ConflictKind::NotAnEdge,
+                "edge".into(),
+                format!("an edge from {p}"),
+                "none".into(),
+                format!("no edge from {p} to {node}"),
+                Vec::new(),
+            ));
+            if first_only {
+                return;
+            }
+        }
+        let checks = c.checks(n);
+        let origins = &c.origins[n.ops_start as usize..n.ops_start as usize + checks.len()];
+        for (&op, &origin) in checks.iter().zip(origins) {
+            if c.holds(op, args, s) {
+                continue;
+            }
+            out.push(self.explain_op(step, node, op, origin, args, s, naming));
+            if first_only {
+                return;
+            }
+        }
+    }
+
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the error path of the replay loop"
+    )]
+    fn explain_op(
+        &self,
+        step: u32,
+        node: &str,
+        op: Op,
+        origin: Origin,
+        args: &[u32],
+        s: &CState,
+        naming: &Naming<'_>,
+    ) -> Conflict {
+        let c = &self.compiled;
+        let mk = |kind, variable: String, required: String, held: String, detail: String| {
+            conflict(
+                step,
+                node,
+                kind,
+                variable,
+                required,
+                held,
+                detail,
+                Vec::new(),
+            )
+        };
+        let here = s.region();
+        let robot_in = if here == NONE {
+            "robot is in no known region".to_owned()
+        } else {
+            format!("robot is in {}", naming.region(here))
+        };
+        match op {
+            Op::RegionEq(t) => {
+                let want = naming.region(term(t, args));
+                let why = if origin == Origin::Delta {
+                    " (MOVE origin)"
+                } else {
+                    ""
+                };
+                mk(
+                    ConflictKind::RegionMismatch,
+                    "region".into(),
+                    want.clone(),
+                    naming.region(here),
+                    format!("{robot_in}, requires {want}{why}"),
+                )
+            }
+            Op::RegionIn { start, len } => {
+                let want: Vec<String> = c.terms[start as usize..(start + len) as usize]
+                    .iter()
+                    .map(|&t| naming.region(term(t, args)))
+                    .collect();
+                let want = format!("one of {}", want.join(", "));
+                mk(
+                    ConflictKind::RegionMismatch,
+                    "region".into(),
+                    want.clone(),
+                    naming.region(here),
+                    format!("{robot_in}, requires {want}"),
+                )
+            }
+            Op::Free(g) | Op::Holding(g, _) | Op::HoldingAny(g) | Op::Present(g) => {
+                let gname = naming.gripper(g);
+                let variable = format!("gripper:{gname}");
+                let held = s.gripper(g);
+                if held == ABSENT {
+                    return mk(
+                        ConflictKind::UnknownGripper,
+                        variable,
+                        format!("a gripper {gname}"),
+                        "none".into(),
+                        format!("the robot has no {gname} gripper"),
+                    );
+                }
+                let held_name = if held == NONE {
+                    "nothing".to_owned()
+                } else {
+                    naming.object(held)
+                };
+                let (kind, required) = match op {
+                    Op::Free(_) => (ConflictKind::GripperOccupied, "free".to_owned()),
+                    Op::Holding(_, t) if held == NONE => {
+                        (ConflictKind::GripperEmpty, naming.object(term(t, args)))
+                    }
+                    Op::Holding(_, t) => (ConflictKind::WrongObject, naming.object(term(t, args))),
+                    _ => (ConflictKind::GripperEmpty, "an object".to_owned()),
+                };
+                mk(
+                    kind,
+                    variable,
+                    required.clone(),
+                    if held == NONE {
+                        "nothing".into()
+                    } else {
+                        held_name.clone()
+                    },
+                    format!("{gname} gripper holds {held_name}, requires {required}"),
+                )
+            }
+            Op::Flag(f, v) => {
+                let fname = naming.flag(f);
+                let word = |b: bool| if b { "set" } else { "clear" };
+                mk(
+                    ConflictKind::Flag,
+                    format!("flag:{fname}"),
+                    word(v).into(),
+                    word(!v).into(),
+                    format!("flag {fname} is {}, requires {}", word(!v), word(v)),
+                )
+            }
+            Op::Here(t) => {
+                let o = term(t, args);
+                let oname = naming.object(o);
+                let required = if here == NONE {
+                    "the robot's region (none known)".to_owned()
+                } else {
+                    naming.region(here)
+                };
+                let holder = s
+                    .grippers
+                    .iter()
+                    .position(|&h| h == o)
+                    .map(|g| naming.gripper(g as u32));
+                let p = s.placement(o);
+                let (held, detail) = match (holder, p) {
+                    (Some(g), _) => (
+                        format!("held by {g}"),
+                        format!(
+                            "{oname} is held by the {g} gripper, requires resting in {required}"
+                        ),
+                    ),
+                    (None, NONE) => (
+                        "unknown".to_owned(),
+                        format!("{oname} has no known place, requires {required}"),
+                    ),
+                    (None, r) => {
+                        let r = naming.region(r);
+                        (
+                            r.clone(),
+                            format!("{oname} rests in {r}, requires {required}"),
+                        )
+                    }
+                };
+                mk(
+                    ConflictKind::ObjectNotHere,
+                    format!("object:{oname}"),
+                    required,
+                    held,
+                    detail,
+                )
+            }
+            _ => mk(
+                ConflictKind::BadState,
+                "state".into(),
+                String::new(),
+                String::new(),
+                "internal: an effect was checked".into(),
+            ),
+        }
+    }
+
+    /// Compiles a state for search; shares the verification conversion.
+    pub(crate) fn search_state(
+        &self,
+        s: &RobotState,
+        objects: &mut Extra,
+        regions: &mut Extra,
+    ) -> crate::Result<(CState, SearchCtx)> {
+        let (cs, ctx) = self
+            .compile_state(s, objects, regions)
+            .map_err(crate::Error::InvalidState)?;
+        Ok((cs, SearchCtx(ctx)))
+    }
+
+    pub(crate) fn names(&self) -> (&Names, &Names) {
+        (&self.compiled.objects, &self.compiled.regions)
+    }
+}
+
+/// The compiled initial state's context, for search.
+pub(crate) struct SearchCtx(StateCtx);
+
+impl SearchCtx {
+    pub(crate) fn gripper_extra(&self) -> &Extra {
+        &self.0.grippers
+    }
+}
+
+fn step_number(i: usize) -> u32 {
+    u32::try_from(i).map_or(u32::MAX, |i| i.saturating_add(1))
+}
+
+fn cut(s: &str) -> String {
+    s.chars().take(80).collect()
+}
