@@ -1,1 +1,4 @@
+//! placeholder
+mod client;
 pub mod protocol;
+pub use client::*;

@@ -1,0 +1,141 @@
+//! The arm's live state as assembled from feedback frames.
+
+use std::time::Duration;
+
+use crate::protocol::{
+    ArmStatusFrame, DriverStatusBits, EndVelAccLimits, GripperStatusBits, GripperTeachParams,
+    MotorLimits, SetResponse,
+};
+
+/// Cartesian end pose: position in m, orientation as Euler angles in rad.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EndPose {
+    /// m.
+    pub x: f64,
+    /// m.
+    pub y: f64,
+    /// m.
+    pub z: f64,
+    /// rad.
+    pub rx: f64,
+    /// rad.
+    pub ry: f64,
+    /// rad.
+    pub rz: f64,
+}
+
+/// Gripper reading.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GripperState {
+    /// Opening, m.
+    pub width: f64,
+    /// Effort, N·m (closed on an object reads a clear effort; closed empty reads ~0).
+    pub effort: f64,
+    /// Driver status bits.
+    pub status: GripperStatusBits,
+}
+
+/// One joint motor's driver readings.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MotorState {
+    /// rad/s.
+    pub speed: f64,
+    /// A.
+    pub current: f64,
+    /// Joint torque estimate, N·m: current × 1.18125 (J1-3) or × 0.95844 (J4-6), the SDK's
+    /// coefficients, × 4 for J1-3 when [`crate::ArmConfig::legacy_torque_feedback`] is set.
+    pub effort: f64,
+    /// Motor position, rad (unit uncertain, see `ProtocolOptions`).
+    pub position: f64,
+    /// V.
+    pub voltage: f64,
+    /// °C.
+    pub driver_temperature: f64,
+    /// °C.
+    pub motor_temperature: f64,
+    /// Driver status bits.
+    pub status: DriverStatusBits,
+    /// A.
+    pub bus_current: f64,
+    /// When the low-speed frame (with the enabled bit) last arrived.
+    pub low_speed_at: Option<Duration>,
+}
+
+/// Replies to queries, with the time each arrived.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Replies {
+    /// 0x473 per motor.
+    pub motor_limits: [Option<(Duration, MotorLimits)>; 6],
+    /// 0x47C per motor, rad/s².
+    pub max_accel: [Option<(Duration, f64)>; 6],
+    /// 0x478.
+    pub end_vel_acc: Option<(Duration, EndVelAccLimits)>,
+    /// 0x47B.
+    pub collision_levels: Option<(Duration, [u8; 6])>,
+    /// 0x47E.
+    pub gripper_params: Option<(Duration, GripperTeachParams)>,
+    /// Last 0x476.
+    pub set_response: Option<(Duration, SetResponse)>,
+    /// Firmware string assembled from 0x4AF.
+    pub firmware: Option<(Duration, String)>,
+}
+
+/// Whether the arm is talking.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Health {
+    /// Feedback arrived within the configured timeout.
+    Fresh,
+    /// No feedback for longer than the timeout; `since` is the last frame's time.
+    Silent {
+        /// Clock time of the last feedback frame.
+        since: Duration,
+    },
+    /// Nothing heard since the client started.
+    NeverHeard,
+}
+
+/// A snapshot of everything the arm reports.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ArmState {
+    /// Joint angles, rad (0x2A5-0x2A7).
+    pub joints: [f64; 6],
+    /// End pose (0x2A2-0x2A4).
+    pub end_pose: EndPose,
+    /// Gripper (0x2A8).
+    pub gripper: GripperState,
+    /// Arm status (0x2A1), once received.
+    pub status: Option<ArmStatusFrame>,
+    /// Per-motor readings (0x251-0x256, 0x261-0x266).
+    pub motors: [MotorState; 6],
+    /// Joint targets a leader arm on the bus is sending, rad.
+    pub leader_joints: Option<[f64; 6]>,
+    /// Gripper stroke a leader arm is sending, m.
+    pub leader_gripper: Option<f64>,
+    /// Time of the last decoded feedback frame.
+    pub last_feedback: Option<Duration>,
+    /// Feedback frames decoded.
+    pub frames: u64,
+    /// Frames dropped because they did not decode (counted, never fatal).
+    pub dropped: u64,
+    /// Query replies.
+    pub replies: Replies,
+}
+
+impl ArmState {
+    /// Whether every joint driver's enabled bit is set in a low-speed frame received at or
+    /// after `since`.
+    #[must_use]
+    pub fn all_enabled_since(&self, since: Duration) -> bool {
+        self.disabled_joints_since(since).is_empty()
+    }
+
+    /// Joints (1..=6) not reported enabled since `since`.
+    #[must_use]
+    pub fn disabled_joints_since(&self, since: Duration) -> Vec<u8> {
+        (1u8..=6)
+            .zip(self.motors.iter())
+            .filter(|(_, m)| !(m.status.enabled() && m.low_speed_at.is_some_and(|t| t >= since)))
+            .map(|(j, _)| j)
+            .collect()
+    }
+}

@@ -1,0 +1,656 @@
+//! The base client: CAN command mode, a 50 Hz motion stream with ramping, odometry, and a
+//! stop on every path that ends.
+
+use std::fmt;
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::time::Duration;
+
+use momastage_can::{BusTask, CanTransport, Frame, Runtime, TaskHandle};
+use serde::{Deserialize, Serialize};
+
+use crate::protocol::{
+    Bms, Codec, Command, ControlMode, FaultClearTarget, Feedback, MotorHighSpeed, MotorLowSpeed,
+    ProtocolOptions, SystemState, VehicleState,
+};
+
+/// What to do with a request outside a limit.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LimitPolicy {
+    /// Bring the value inside the limit, log a warning, go on.
+    #[default]
+    Clamp,
+    /// Refuse with [`BaseError::Limit`].
+    Refuse,
+}
+
+/// Base limits. Defaults are conservative indoor values, well inside the Tracer's
+/// documented 2.3 m/s unloaded top speed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct BaseLimits {
+    /// |linear| ≤ this, m/s.
+    pub max_linear: f64,
+    /// |angular| ≤ this, rad/s.
+    pub max_angular: f64,
+    /// Linear acceleration of the commanded ramp, m/s².
+    pub max_linear_accel: f64,
+    /// Angular acceleration of the commanded ramp, rad/s².
+    pub max_angular_accel: f64,
+    /// Clamp or refuse.
+    pub policy: LimitPolicy,
+}
+
+impl Default for BaseLimits {
+    fn default() -> Self {
+        Self {
+            max_linear: 0.8,
+            max_angular: 1.0,
+            max_linear_accel: 0.5,
+            max_angular_accel: 1.5,
+            policy: LimitPolicy::Clamp,
+        }
+    }
+}
+
+/// How odometry is integrated.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OdometrySource {
+    /// From the cumulative wheel distances in 0x311 with this track width, m. The track
+    /// width is not in the protocol reference: measure it on the robot.
+    Wheels {
+        /// Distance between the wheel contact lines, m.
+        track_width: f64,
+    },
+    /// From the body velocities in 0x221 (needs no geometry; drifts with timing jitter).
+    MotionState,
+}
+
+/// Default track width used by the client and the simulated base: an assumption to be
+/// calibrated, not a vendor figure.
+pub const DEFAULT_TRACK_WIDTH: f64 = 0.36;
+
+/// Base client configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct BaseConfig {
+    /// Name in logs and errors.
+    pub name: String,
+    /// Protocol choices.
+    pub protocol: ProtocolOptions,
+    /// Safety limits.
+    pub limits: BaseLimits,
+    /// Motion command period; 20 ms = 50 Hz (ugv_sdk: call at ≥ 50 Hz).
+    pub command_period: Duration,
+    /// If the caller sends no velocity for this long, the base is stopped.
+    pub caller_timeout: Duration,
+    /// Feedback older than this counts as a silent base, which stops it.
+    pub feedback_timeout: Duration,
+    /// Odometry integration.
+    pub odometry: OdometrySource,
+}
+
+impl Default for BaseConfig {
+    fn default() -> Self {
+        Self {
+            name: "base".to_owned(),
+            protocol: ProtocolOptions::default(),
+            limits: BaseLimits::default(),
+            command_period: Duration::from_millis(20),
+            caller_timeout: Duration::from_millis(300),
+            feedback_timeout: Duration::from_millis(200),
+            odometry: OdometrySource::Wheels {
+                track_width: DEFAULT_TRACK_WIDTH,
+            },
+        }
+    }
+}
+
+/// A planar pose: m, m, rad (counter-clockwise from +X).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Pose2 {
+    /// m.
+    pub x: f64,
+    /// m.
+    pub y: f64,
+    /// rad, wrapped to (−π, π].
+    pub theta: f64,
+}
+
+/// Body velocity: m/s forward, rad/s counter-clockwise.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Twist {
+    /// m/s.
+    pub linear: f64,
+    /// rad/s.
+    pub angular: f64,
+}
+
+/// Why the client last forced a stop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum StopReason {
+    /// [`BaseClient::stop`].
+    Requested,
+    /// The caller sent nothing within `caller_timeout`.
+    CallerQuiet,
+    /// No feedback within `feedback_timeout`.
+    BaseSilent,
+    /// The base reported e-stop or a system exception.
+    BaseFault,
+    /// Sending a frame failed.
+    TransportError,
+    /// The client was dropped or shut down.
+    Dropped,
+}
+
+/// Everything the base reports, plus what the client commands.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BaseState {
+    /// Integrated pose since start (or the last reset).
+    pub pose: Pose2,
+    /// Reported body velocity (0x221).
+    pub twist: Twist,
+    /// Cumulative wheel travel, m (0x311).
+    pub wheels: Option<(f64, f64)>,
+    /// Last 0x211.
+    pub system: Option<SystemState>,
+    /// Last 0x251/0x252.
+    pub motors_high: [Option<MotorHighSpeed>; 2],
+    /// Last 0x261/0x262.
+    pub motors_low: [Option<MotorLowSpeed>; 2],
+    /// Last 0x361.
+    pub bms: Option<Bms>,
+    /// Velocity the caller asked for (after limits).
+    pub target: Twist,
+    /// Velocity in the last 0x111 sent (after ramping).
+    pub commanded: Twist,
+    /// The last forced stop, if any.
+    pub last_stop: Option<StopReason>,
+    /// Time of the last decoded feedback frame.
+    pub last_feedback: Option<Duration>,
+    /// Motion frames sent.
+    pub commands_sent: u64,
+    /// Frames dropped because they did not decode.
+    pub dropped: u64,
+}
+
+impl BaseState {
+    /// Whether the base reports CAN command mode and no fault.
+    #[must_use]
+    pub fn in_command_mode(&self) -> bool {
+        self.system.is_some_and(|s| {
+            s.control_mode == ControlMode::CanCommand && s.vehicle_state == VehicleState::Normal
+        })
+    }
+}
+
+/// What can go wrong with the base.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum BaseError {
+    /// The transport failed.
+    #[error("base {base}: transport: {source}")]
+    Transport {
+        /// Base name.
+        base: String,
+        /// Cause.
+        #[source]
+        source: momastage_can::CanError,
+    },
+    /// The request broke a limit and the policy is to refuse.
+    #[error("base {base}: refused {what} = {requested}, allowed ±{max}")]
+    Limit {
+        /// Base name.
+        base: String,
+        /// Which limit.
+        what: &'static str,
+        /// What was asked.
+        requested: f64,
+        /// The limit.
+        max: f64,
+    },
+    /// No answer in time.
+    #[error("base {base}: {what} timed out after {after:?}")]
+    Timeout {
+        /// Base name.
+        base: String,
+        /// What.
+        what: &'static str,
+        /// How long.
+        after: Duration,
+    },
+}
+
+/// Result alias.
+pub type Result<T, E = BaseError> = std::result::Result<T, E>;
+
+struct Shared {
+    state: BaseState,
+    last_call: Duration,
+    hard_stop: bool,
+    stopping: bool,
+    odo_ref: Option<(f64, f64)>,
+    last_motion_at: Option<Duration>,
+    last_tick: Option<Duration>,
+}
+
+fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+fn wrap(a: f64) -> f64 {
+    let mut a = a % std::f64::consts::TAU;
+    if a > std::f64::consts::PI {
+        a -= std::f64::consts::TAU;
+    } else if a <= -std::f64::consts::PI {
+        a += std::f64::consts::TAU;
+    }
+    a
+}
+
+fn step_toward(current: f64, target: f64, max_step: f64) -> f64 {
+    if (target - current).abs() <= max_step {
+        target
+    } else {
+        current + max_step.copysign(target - current)
+    }
+}
+
+struct StreamTask {
+    name: String,
+    codec: Codec,
+    config: BaseConfig,
+    shared: Arc<Mutex<Shared>>,
+}
+
+impl StreamTask {
+    fn force_stop(&self, sh: &mut Shared, reason: StopReason) {
+        if sh.state.target != Twist::default() || sh.state.commanded != Twist::default() {
+            log::warn!("base {}: stopping ({reason:?})", self.name);
+        }
+        sh.state.target = Twist::default();
+        sh.state.last_stop = Some(reason);
+        sh.hard_stop = true;
+    }
+
+    fn send_motion(&self, bus: &dyn CanTransport, t: Twist) -> bool {
+        match self.codec.encode_command(&Command::Motion {
+            linear: t.linear,
+            angular: t.angular,
+        }) {
+            Ok(f) => bus.send(&f).is_ok(),
+            Err(_) => false,
+        }
+    }
+
+    fn integrate(&self, fb: &Feedback, now: Duration, sh: &mut Shared) {
+        match (fb, self.config.odometry) {
+            (Feedback::Odometry { left, right }, OdometrySource::Wheels { track_width }) => {
+                if let Some((l0, r0)) = sh.odo_ref {
+                    let (dl, dr) = (left - l0, right - r0);
+                    let ds = (dl + dr) / 2.0;
+                    let dth = (dr - dl) / track_width;
+                    let p = &mut sh.state.pose;
+                    let mid = p.theta + dth / 2.0;
+                    p.x += ds * mid.cos();
+                    p.y += ds * mid.sin();
+                    p.theta = wrap(p.theta + dth);
+                }
+                sh.odo_ref = Some((*left, *right));
+            }
+            (Feedback::MotionState { linear, angular }, OdometrySource::MotionState) => {
+                if let Some(t0) = sh.last_motion_at {
+                    let dt = now.saturating_sub(t0).as_secs_f64().min(0.1);
+                    let p = &mut sh.state.pose;
+                    let mid = p.theta + angular * dt / 2.0;
+                    p.x += linear * dt * mid.cos();
+                    p.y += linear * dt * mid.sin();
+                    p.theta = wrap(p.theta + angular * dt);
+                }
+                sh.last_motion_at = Some(now);
+            }
+            _ => {}
+        }
+    }
+}
+
+impl BusTask for StreamTask {
+    fn on_frame(&mut self, frame: &Frame, now: Duration, _bus: &dyn CanTransport) {
+        let decoded = self.codec.decode_feedback(frame);
+        let mut sh = lock(&self.shared);
+        let fb = match decoded {
+            Ok(fb) => fb,
+            Err(e) => {
+                sh.state.dropped += 1;
+                log::debug!("base {}: dropped {frame}: {e}", self.name);
+                return;
+            }
+        };
+        sh.state.last_feedback = Some(now);
+        self.integrate(&fb, now, &mut sh);
+        match fb {
+            Feedback::SystemState(s) => {
+                sh.state.system = Some(s);
+                if s.vehicle_state != VehicleState::Normal {
+                    self.force_stop(&mut sh, StopReason::BaseFault);
+                }
+            }
+            Feedback::MotionState { linear, angular } => {
+                sh.state.twist = Twist { linear, angular };
+            }
+            Feedback::Odometry { left, right } => sh.state.wheels = Some((left, right)),
+            Feedback::MotorHighSpeed(m) if m.motor == 1 || m.motor == 2 => {
+                sh.state.motors_high[usize::from(m.motor - 1)] = Some(m);
+            }
+            Feedback::MotorLowSpeed(m) if m.motor == 1 || m.motor == 2 => {
+                sh.state.motors_low[usize::from(m.motor - 1)] = Some(m);
+            }
+            Feedback::Bms(b) => sh.state.bms = Some(b),
+            _ => {}
+        }
+    }
+
+    fn tick(&mut self, now: Duration, bus: &dyn CanTransport) -> Option<Duration> {
+        let mut sh = lock(&self.shared);
+        if sh.stopping {
+            return None;
+        }
+        let moving = sh.state.target != Twist::default();
+        if moving && now.saturating_sub(sh.last_call) > self.config.caller_timeout {
+            self.force_stop(&mut sh, StopReason::CallerQuiet);
+        }
+        let silent = sh
+            .state
+            .last_feedback
+            .is_none_or(|t| now.saturating_sub(t) > self.config.feedback_timeout);
+        if silent && sh.state.target != Twist::default() {
+            self.force_stop(&mut sh, StopReason::BaseSilent);
+        }
+        let dt = sh
+            .last_tick
+            .map_or(self.config.command_period, |t| now.saturating_sub(t))
+            .min(self.config.command_period * 2)
+            .as_secs_f64();
+        sh.last_tick = Some(now);
+        let l = &self.config.limits;
+        let next = if sh.hard_stop {
+            sh.hard_stop = false;
+            Twist::default()
+        } else {
+            Twist {
+                linear: step_toward(
+                    sh.state.commanded.linear,
+                    sh.state.target.linear,
+                    l.max_linear_accel * dt,
+                ),
+                angular: step_toward(
+                    sh.state.commanded.angular,
+                    sh.state.target.angular,
+                    l.max_angular_accel * dt,
+                ),
+            }
+        };
+        sh.state.commanded = next;
+        sh.state.commands_sent += 1;
+        drop(sh);
+        if !self.send_motion(bus, next) {
+            log::error!("base {}: sending the motion command failed", self.name);
+            let mut sh = lock(&self.shared);
+            self.force_stop(&mut sh, StopReason::TransportError);
+        }
+        Some(now + self.config.command_period)
+    }
+
+    fn stop(&mut self, _now: Duration, bus: &dyn CanTransport) {
+        {
+            let mut sh = lock(&self.shared);
+            sh.state.target = Twist::default();
+            sh.state.commanded = Twist::default();
+            sh.state.last_stop.get_or_insert(StopReason::Dropped);
+        }
+        if !self.send_motion(bus, Twist::default()) {
+            log::error!("base {}: could not send the final stop", self.name);
+        }
+    }
+}
+
+/// A connected Tracer base.
+///
+/// [`BaseClient::start`] sends `0x421 01` (CAN command mode) and starts a task that sends
+/// 0x111 every `command_period`, ramping toward the last requested velocity within the
+/// acceleration limits, and integrates odometry from feedback. The base is commanded to
+/// zero at once when: [`BaseClient::stop`] is called; the caller is quiet longer than
+/// `caller_timeout`; feedback stops; the base reports a fault; a send fails; the client is
+/// dropped or shut down. The firmware's own 500 ms command timeout is the last line.
+pub struct BaseClient {
+    name: String,
+    config: BaseConfig,
+    codec: Codec,
+    bus: Arc<dyn CanTransport>,
+    rt: Runtime,
+    shared: Arc<Mutex<Shared>>,
+    task: Option<TaskHandle>,
+}
+
+impl fmt::Debug for BaseClient {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("BaseClient")
+            .field("name", &self.name)
+            .field("bus", &self.bus.name())
+            .finish_non_exhaustive()
+    }
+}
+
+impl BaseClient {
+    /// Enter CAN command mode and start streaming zero velocity.
+    ///
+    /// # Errors
+    /// [`BaseError::Transport`].
+    pub fn start(rt: &Runtime, bus: Arc<dyn CanTransport>, config: BaseConfig) -> Result<Self> {
+        let codec = Codec::new(config.protocol);
+        let shared = Arc::new(Mutex::new(Shared {
+            state: BaseState::default(),
+            last_call: rt.now(),
+            hard_stop: false,
+            stopping: false,
+            odo_ref: None,
+            last_motion_at: None,
+            last_tick: None,
+        }));
+        let mut client = Self {
+            name: config.name.clone(),
+            codec,
+            bus: Arc::clone(&bus),
+            rt: rt.clone(),
+            shared: Arc::clone(&shared),
+            task: None,
+            config,
+        };
+        client.send(&Command::SetControlMode(ControlMode::CanCommand))?;
+        let task = StreamTask {
+            name: client.name.clone(),
+            codec,
+            config: client.config.clone(),
+            shared,
+        };
+        let handle = rt
+            .spawn(&format!("base-{}", client.name), bus, task)
+            .map_err(|source| BaseError::Transport {
+                base: client.name.clone(),
+                source,
+            })?;
+        client.task = Some(handle);
+        Ok(client)
+    }
+
+    fn send(&self, cmd: &Command) -> Result<()> {
+        let frame = self.codec.encode_command(cmd).map_err(|e| BaseError::Limit {
+            base: self.name.clone(),
+            what: "encoding",
+            requested: f64::NAN,
+            max: match e {
+                crate::protocol::ProtocolError::OutOfRange { value, .. } => value,
+                _ => f64::NAN,
+            },
+        })?;
+        self.bus.send(&frame).map_err(|source| BaseError::Transport {
+            base: self.name.clone(),
+            source,
+        })
+    }
+
+    /// The base's name.
+    #[must_use]
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &BaseConfig {
+        &self.config
+    }
+
+    fn limit(&self, what: &'static str, v: f64, max: f64) -> Result<f64> {
+        if v.abs() <= max {
+            return Ok(v);
+        }
+        if v.is_nan() || self.config.limits.policy == LimitPolicy::Refuse {
+            log::warn!("base {}: refused {what} = {v} (limit ±{max})", self.name);
+            return Err(BaseError::Limit {
+                base: self.name.clone(),
+                what,
+                requested: v,
+                max,
+            });
+        }
+        log::warn!("base {}: clamped {what} = {v} to ±{max}", self.name);
+        Ok(v.clamp(-max, max))
+    }
+
+    /// Ask for a body velocity. Must be repeated faster than `caller_timeout` (it is the
+    /// caller's heartbeat); the stream ramps toward it. Returns the target after limits.
+    ///
+    /// # Errors
+    /// [`BaseError::Limit`] under the refuse policy.
+    pub fn set_velocity(&self, linear: f64, angular: f64) -> Result<Twist> {
+        let l = &self.config.limits;
+        let t = Twist {
+            linear: self.limit("linear velocity (m/s)", linear, l.max_linear)?,
+            angular: self.limit("angular velocity (rad/s)", angular, l.max_angular)?,
+        };
+        let mut sh = lock(&self.shared);
+        sh.state.target = t;
+        sh.last_call = self.rt.now();
+        Ok(t)
+    }
+
+    /// Stop now: zero velocity at once, and a zero frame sent immediately as well as by the
+    /// stream.
+    ///
+    /// # Errors
+    /// [`BaseError::Transport`] if the immediate frame could not be sent (the stream still
+    /// sends zero).
+    pub fn stop(&self) -> Result<()> {
+        {
+            let mut sh = lock(&self.shared);
+            sh.state.target = Twist::default();
+            sh.state.commanded = Twist::default();
+            sh.state.last_stop = Some(StopReason::Requested);
+            sh.hard_stop = true;
+        }
+        self.send(&Command::Motion {
+            linear: 0.0,
+            angular: 0.0,
+        })
+    }
+
+    /// Clear latched faults (0x441 00) and re-enter CAN command mode.
+    ///
+    /// # Errors
+    /// [`BaseError::Transport`].
+    pub fn clear_faults(&self) -> Result<()> {
+        self.send(&Command::ClearFaults(FaultClearTarget::All))?;
+        self.send(&Command::SetControlMode(ControlMode::CanCommand))
+    }
+
+    /// Wait until the base reports CAN command mode with no fault.
+    ///
+    /// # Errors
+    /// [`BaseError::Timeout`].
+    pub fn wait_ready(&self, timeout: Duration) -> Result<()> {
+        let deadline = self.rt.now() + timeout;
+        loop {
+            if lock(&self.shared).state.in_command_mode() {
+                return Ok(());
+            }
+            if self.rt.now() >= deadline {
+                return Err(BaseError::Timeout {
+                    base: self.name.clone(),
+                    what: "command mode",
+                    after: timeout,
+                });
+            }
+            self.rt.sleep(self.config.command_period);
+        }
+    }
+
+    /// A snapshot of the state.
+    #[must_use]
+    pub fn state(&self) -> BaseState {
+        lock(&self.shared).state.clone()
+    }
+
+    /// Integrated pose.
+    #[must_use]
+    pub fn pose(&self) -> Pose2 {
+        lock(&self.shared).state.pose
+    }
+
+    /// Reset the integrated pose to `pose`.
+    pub fn reset_odometry(&self, pose: Pose2) {
+        lock(&self.shared).state.pose = pose;
+    }
+
+    /// Whether feedback is fresh (within `feedback_timeout`).
+    #[must_use]
+    pub fn is_fresh(&self) -> bool {
+        lock(&self.shared)
+            .state
+            .last_feedback
+            .is_some_and(|t| self.rt.now().saturating_sub(t) <= self.config.feedback_timeout)
+    }
+
+    /// Stop the base and end the stream; the same as dropping, but explicit.
+    pub fn shutdown(mut self) {
+        self.finish();
+    }
+
+    fn finish(&mut self) {
+        {
+            let mut sh = lock(&self.shared);
+            sh.state.target = Twist::default();
+            sh.state.last_stop = Some(StopReason::Dropped);
+        }
+        if let Err(e) = self.send(&Command::Motion {
+            linear: 0.0,
+            angular: 0.0,
+        }) {
+            log::error!("base {}: final stop failed: {e}", self.name);
+        }
+        if let Some(t) = self.task.take() {
+            // In real time this joins the thread after its `stop` sent zero again; on a
+            // virtual clock `stop` runs at the task's next due time.
+            lock(&self.shared).stopping = true;
+            drop(t);
+        }
+    }
+}
+
+impl Drop for BaseClient {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
