@@ -115,35 +115,37 @@ impl SkillGraph {
         out
     }
 
-    /// The full SSG text: every node with kind, description, P, Δ and
-    /// successors (the full-graph ablation's prompt form). P and Δ use the
-    /// notation of [`crate::text`].
+    /// The full SSG text: every node with kind, description, P, Δ and —
+    /// for semantic nodes — semantic successors (the full-graph ablation's
+    /// prompt form). P and Δ use the notation of [`crate::text`]. Action
+    /// skills list no successors: they may precede or follow any skill
+    /// whose precondition the state satisfies.
     #[must_use]
     pub fn render_full(&self) -> String {
         let s = self.stats();
         let mut out = format!(
-            "skill-state graph: {} semantic and {} action skills, {} edges\n",
-            s.semantic_nodes, s.action_nodes, s.edges
+            "skill-state graph: {} semantic skills, {} semantic edges, {} action skills\n",
+            s.semantic_nodes, s.semantic_edges, s.action_nodes
         );
+        if s.action_nodes > 0 {
+            out.push_str("action skills may run before or after any skill whenever their P holds\n");
+        }
         for n in self.nodes() {
-            let _ = writeln!(
-                out,
-                "{} [{}]: {}",
-                signature(n),
-                n.kind.as_str(),
-                n.description
-            );
+            let _ = writeln!(out, "{} [{}]: {}", signature(n), n.kind.as_str(), n.description);
             let _ = writeln!(out, "  P: {}", n.precondition);
-            let _ = writeln!(out, "  D: {}", n.delta);
-            let next: Vec<&str> = self
-                .successors(n.id.as_str())
-                .into_iter()
-                .map(|s| s.as_str())
-                .collect();
-            if next.is_empty() {
-                out.push_str("  next: none\n");
-            } else {
-                let _ = writeln!(out, "  next: {}", next.join(", "));
+            let _ = writeln!(out, "  \u{394}: {}", n.delta);
+            if n.kind == SkillKind::Semantic {
+                let next: Vec<&str> = self
+                    .successors(n.id.as_str())
+                    .into_iter()
+                    .filter(|s| self.node(s.as_str()).is_some_and(|m| m.kind == SkillKind::Semantic))
+                    .map(|s| s.as_str())
+                    .collect();
+                if next.is_empty() {
+                    out.push_str("  next: none\n");
+                } else {
+                    let _ = writeln!(out, "  next: {}", next.join(", "));
+                }
             }
         }
         out

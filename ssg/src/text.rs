@@ -182,7 +182,7 @@ fn split_top<'a>(what: &'static str, p: Piece<'a>, seps: &[&str]) -> Result<Vec<
                     .ok_or_else(|| err(what, p.at + i, "unbalanced ')'"))?;
             }
             _ if depth == 0 => {
-                if let Some(sep) = seps.iter().find(|s| p.text[i..].starts_with(**s)) {
+                if let Some(sep) = seps.iter().find(|s| bytes[i..].starts_with(s.as_bytes())) {
                     out.push(Piece {
                         text: &p.text[start..i],
                         at: p.at + start,

@@ -380,10 +380,20 @@ impl SkillGraph {
             regions: Extra::default(),
         };
         let vocab = self.vocabulary();
+        // Nearest names are costly; a long plan may repeat one unknown name.
+        let mut unknown: rustc_hash::FxHashMap<&str, Conflict> = rustc_hash::FxHashMap::default();
         for (i, step) in plan.iter().enumerate() {
             let n = step_number(i);
             let Some(ix) = self.index_of(step.node.as_str()) else {
-                r.errors.push(self.unknown_skill(n, step.node.as_str()));
+                let name = step.node.as_str();
+                let template = unknown
+                    .entry(name)
+                    .or_insert_with(|| self.unknown_skill(1, name));
+                let mut c = template.clone();
+                c.step = n;
+                let rest = template.message.strip_prefix("step 1 ").unwrap_or(name);
+                c.message = format!("step {n} {rest}");
+                r.errors.push(c);
                 r.steps.push(RStep {
                     node: NONE,
                     args: 0,
