@@ -764,17 +764,20 @@ impl ArmClient {
         })
     }
 
-    /// Wait until the gripper has stopped moving (two readings `POLL` apart agree within
-    /// 0.1 mm) and return its state.
+    /// Wait until the gripper has stopped moving and return its state: after a first
+    /// 30 ms (so a command just sent has taken effect), three readings `POLL` apart must agree
+    /// within 0.1 mm.
     ///
     /// # Errors
     /// [`ArmError::Timeout`].
     pub fn wait_gripper_settled(&self, timeout: Duration) -> Result<GripperState> {
-        let mut last: Option<f64> = None;
+        self.rt.sleep(Duration::from_millis(30));
+        let mut history: Vec<f64> = Vec::new();
         self.wait_for("gripper settle", timeout, |s| {
-            let w = s.gripper.width;
-            let settled = last.is_some_and(|l| (l - w).abs() < 1e-4);
-            last = Some(w);
+            history.push(s.gripper.width);
+            let n = history.len();
+            let settled =
+                n >= 3 && history[n - 3..].iter().all(|w| (w - s.gripper.width).abs() < 1e-4);
             settled.then_some(s.gripper)
         })
     }
