@@ -181,6 +181,12 @@ impl RxTask {
                 ms.status = m.status;
                 ms.bus_current = m.bus_current;
                 ms.low_speed_at = Some(now);
+                ms.low_speed_frames += 1;
+                ms.enabled_streak = if m.status.enabled() {
+                    ms.enabled_streak + 1
+                } else {
+                    0
+                };
             }
             Feedback::MotorLimits(l) => {
                 st.replies.motor_limits[usize::from(l.motor - 1)] = Some((now, l));
@@ -408,6 +414,7 @@ impl ArmClient {
     /// [`ArmError::NotEnabled`] after `enable_timeout`.
     pub fn enable(&self) -> Result<()> {
         let start = self.rt.now();
+        let before = lock(&self.shared).state.low_speed_counts();
         let deadline = start + self.config.enable_timeout;
         loop {
             self.send_raw(&Command::MotorEnable {
@@ -415,7 +422,7 @@ impl ArmClient {
                 enable: true,
             })?;
             self.rt.sleep(self.config.enable_retry);
-            let missing = lock(&self.shared).state.disabled_joints_since(start);
+            let missing = lock(&self.shared).state.disabled_joints_after(before);
             if missing.is_empty() {
                 log::info!("arm {}: all joints enabled", self.name);
                 return Ok(());

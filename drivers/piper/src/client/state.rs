@@ -59,6 +59,10 @@ pub struct MotorState {
     pub bus_current: f64,
     /// When the low-speed frame (with the enabled bit) last arrived.
     pub low_speed_at: Option<Duration>,
+    /// Low-speed frames received for this motor.
+    pub low_speed_frames: u64,
+    /// Consecutive low-speed frames, up to the latest, with the enabled bit set.
+    pub enabled_streak: u64,
 }
 
 /// Replies to queries, with the time each arrived.
@@ -122,19 +126,20 @@ pub struct ArmState {
 }
 
 impl ArmState {
-    /// Whether every joint driver's enabled bit is set in a low-speed frame received at or
-    /// after `since`.
+    /// Low-speed frame counts per motor, to pass to [`ArmState::disabled_joints_after`].
     #[must_use]
-    pub fn all_enabled_since(&self, since: Duration) -> bool {
-        self.disabled_joints_since(since).is_empty()
+    pub fn low_speed_counts(&self) -> [u64; 6] {
+        std::array::from_fn(|i| self.motors[i].low_speed_frames)
     }
 
-    /// Joints (1..=6) not reported enabled since `since`.
+    /// Joints (1..=6) not yet reported enabled by at least two consecutive low-speed frames
+    /// received after the counts in `before` were taken. Two, because one frame already in
+    /// flight when the enable request went out may show a state from before it.
     #[must_use]
-    pub fn disabled_joints_since(&self, since: Duration) -> Vec<u8> {
+    pub fn disabled_joints_after(&self, before: [u64; 6]) -> Vec<u8> {
         (1u8..=6)
-            .zip(self.motors.iter())
-            .filter(|(_, m)| !(m.status.enabled() && m.low_speed_at.is_some_and(|t| t >= since)))
+            .zip(self.motors.iter().zip(before))
+            .filter(|(_, (m, b))| !(m.enabled_streak >= 2 && m.low_speed_frames >= b + 2))
             .map(|(j, _)| j)
             .collect()
     }

@@ -1,0 +1,234 @@
+use std::time::Duration;
+
+use momastage_can::{CanTransport, Runtime, VirtualClock};
+use momastage_piper::protocol::{ArmStatus, CtrlMode, JointMit, ParamQuery};
+use momastage_piper::{ArmClient, ArmConfig, ArmError, ArmRole, Health, LimitPolicy};
+use momastage_sim::{PiperFault, SimPiper, SimPiperConfig};
+
+fn setup(config: ArmConfig) -> (Runtime, SimPiper, ArmClient) {
+    let rt = Runtime::virtual_time(VirtualClock::new());
+    let sim = SimPiper::start(&rt, SimPiperConfig::default()).unwrap();
+    let arm = ArmClient::start(&rt, sim.transport(), config).unwrap();
+    (rt, sim, arm)
+}
+
+fn up() -> (Runtime, SimPiper, ArmClient) {
+    let (rt, sim, arm) = setup(ArmConfig::default());
+    arm.bring_up().unwrap();
+    rt.sleep(Duration::from_millis(20));
+    (rt, sim, arm)
+}
+
+#[test]
+fn bring_up_enables_every_joint_then_enters_can_mode() {
+    let (_rt, sim, arm) = up();
+    let t = sim.handle().truth();
+    assert_eq!(t.enabled, [true; 6]);
+    assert_eq!(t.ctrl_mode, CtrlMode::CanCommand);
+    let st = arm.state();
+    assert_eq!(st.status.unwrap().ctrl_mode, CtrlMode::CanCommand);
+    assert!(st.motors.iter().all(|m| m.status.enabled()));
+    assert_eq!(arm.health(), Health::Fresh);
+    assert_eq!(st.dropped, 0);
+}
+
+#[test]
+fn bring_up_names_the_joint_that_stays_disabled() {
+    let (_rt, sim, arm) = setup(ArmConfig {
+        enable_timeout: Duration::from_millis(300),
+        ..ArmConfig::default()
+    });
+    sim.handle().inject(PiperFault::MotorNotEnabled { joint: 3 });
+    match arm.bring_up() {
+        Err(ArmError::NotEnabled { missing, .. }) => assert_eq!(missing, vec![3]),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn joint_motion_reaches_target_and_state_follows() {
+    let (_rt, sim, arm) = up();
+    let q = [0.5, 1.0, -1.0, 0.3, -0.2, 0.1];
+    assert_eq!(arm.move_joints(q).unwrap(), q);
+    arm.wait_joints(q, 1e-4, Duration::from_secs(5)).unwrap();
+    _rt.sleep(Duration::from_millis(50));
+    let truth = sim.handle().truth();
+    for (a, b) in truth.joints.iter().zip(q) {
+        assert!((a - b).abs() < 1e-4, "{:?} vs {q:?}", truth.joints);
+    }
+    let st = arm.state();
+    assert!(st.end_pose.x.abs() > 0.0);
+    assert!(st.motors.iter().all(|m| m.voltage > 20.0));
+}
+
+#[test]
+fn joint_limits_clamp_or_refuse() {
+    let (_rt, sim, arm) = up();
+    // J3 must be ≤ 0: clamped to 0 by default.
+    let sent = arm.move_joints([0.0, 0.5, 0.4, 0.0, 0.0, 0.0]).unwrap();
+    assert_eq!(sent[2], 0.0);
+
+    let (rt, sim2, strict) = setup(ArmConfig {
+        limits: momastage_piper::ArmLimits {
+            policy: LimitPolicy::Refuse,
+            ..Default::default()
+        },
+        ..ArmConfig::default()
+    });
+    strict.bring_up().unwrap();
+    rt.sleep(Duration::from_millis(10));
+    let before = sim2.handle().truth().commands;
+    let err = strict
+        .move_joints([0.0, 0.5, 0.4, 0.0, 0.0, 0.0])
+        .unwrap_err();
+    assert!(matches!(err, ArmError::Limit { .. }), "{err}");
+    assert!(strict.move_joints([f64::NAN; 6]).is_err());
+    rt.sleep(Duration::from_millis(10));
+    assert_eq!(sim2.handle().truth().commands, before, "nothing was sent");
+    // Gripper limits.
+    assert!(strict.gripper(0.2, 1.0).is_err());
+    assert!(strict.gripper(0.05, 9.0).is_err());
+    assert_eq!(arm.gripper(0.2, 9.0).unwrap(), (0.07, 5.0));
+    drop(sim);
+}
+
+#[test]
+fn gripper_on_an_object_reads_wider_and_with_effort() {
+    let (_rt, sim, arm) = up();
+    arm.gripper(0.07, 1.0).unwrap();
+    let open = arm.wait_gripper_settled(Duration::from_secs(2)).unwrap();
+    assert!((open.width - 0.07).abs() < 1e-4);
+    arm.gripper(0.0, 2.0).unwrap();
+    let empty = arm.wait_gripper_settled(Duration::from_secs(2)).unwrap();
+    arm.gripper(0.07, 1.0).unwrap();
+    arm.wait_gripper_settled(Duration::from_secs(2)).unwrap();
+    sim.handle().set_object_between_fingers(0.04);
+    arm.gripper(0.0, 2.0).unwrap();
+    let holding = arm.wait_gripper_settled(Duration::from_secs(2)).unwrap();
+    assert!(empty.width < 1e-3, "{empty:?}");
+    assert!((holding.width - 0.04).abs() < 1e-3, "{holding:?}");
+    assert!(holding.effort > empty.effort + 1.0, "{holding:?} vs {empty:?}");
+    assert!(holding.status.enabled());
+    sim.handle().clear_object();
+    let dropped = arm.wait_gripper_settled(Duration::from_secs(2)).unwrap();
+    assert!(dropped.width < 1e-3);
+}
+
+#[test]
+fn emergency_stop_halts_and_resume_brings_the_arm_back() {
+    let (rt, sim, arm) = up();
+    arm.move_joints([1.5, 1.5, -1.5, 0.0, 0.0, 0.0]).unwrap();
+    rt.sleep(Duration::from_millis(100));
+    arm.emergency_stop().unwrap();
+    rt.sleep(Duration::from_millis(20));
+    let frozen = sim.handle().truth().joints;
+    rt.sleep(Duration::from_millis(200));
+    assert_eq!(sim.handle().truth().joints, frozen);
+    assert_eq!(arm.state().status.unwrap().arm_status, ArmStatus::EmergencyStop);
+    if let Err(e) = arm.resume() {
+        panic!("{e}");
+    }
+    rt.sleep(Duration::from_millis(20));
+    assert_eq!(arm.state().status.unwrap().arm_status, ArmStatus::Normal);
+    let q = [0.2, 0.2, -0.2, 0.0, 0.0, 0.0];
+    arm.move_joints(q).unwrap();
+    if let Err(e) = arm.wait_joints(q, 1e-4, Duration::from_secs(5)) {
+        panic!("{e}: {:?}", sim.handle().truth());
+    }
+}
+
+#[test]
+fn queries_return_firmware_and_parameters() {
+    let (_rt, _sim, arm) = up();
+    let t = Duration::from_millis(200);
+    assert_eq!(arm.query_firmware(t).unwrap(), "S-V1.8-1");
+    let l = arm.query_motor_limits(2, t).unwrap();
+    assert!((l.max_angle - 180f64.to_radians()).abs() < 1e-3);
+    assert!(l.min_angle.abs() < 1e-9);
+    assert!((arm.query_max_accel(1, t).unwrap() - 5.0).abs() < 1e-9);
+    let r = arm.query_params(ParamQuery::CollisionLevels, t).unwrap();
+    assert!(r.collision_levels.is_some());
+    let r = arm.query_params(ParamQuery::GripperParams, t).unwrap();
+    assert!((r.gripper_params.unwrap().1.max_stroke - 0.07).abs() < 1e-9);
+    assert!(arm.query_params(ParamQuery::EndVelAcc, t).unwrap().end_vel_acc.is_some());
+}
+
+#[test]
+fn watchdog_reports_a_silent_arm() {
+    let (rt, sim, arm) = up();
+    sim.handle().inject(PiperFault::CommLoss);
+    rt.sleep(Duration::from_millis(150));
+    assert!(matches!(arm.health(), Health::Silent { .. }));
+    assert!(matches!(
+        arm.query_firmware(Duration::from_millis(50)),
+        Err(ArmError::Timeout { .. })
+    ));
+    sim.handle().clear_faults();
+    rt.sleep(Duration::from_millis(20));
+    assert_eq!(arm.health(), Health::Fresh);
+}
+
+#[test]
+fn collision_and_over_limit_faults_show_in_status() {
+    let (rt, sim, arm) = up();
+    sim.handle().inject(PiperFault::Collision { joint: 2 });
+    rt.sleep(Duration::from_millis(30));
+    let st = arm.state();
+    assert_eq!(st.status.unwrap().arm_status, ArmStatus::Collision);
+    assert!(st.motors[1].status.collision_protection());
+    sim.handle().clear_faults();
+    sim.handle().inject(PiperFault::OverLimit { joint: 4 });
+    rt.sleep(Duration::from_millis(30));
+    let s = arm.state().status.unwrap();
+    assert_eq!(s.arm_status, ArmStatus::TargetOverLimit);
+    assert!(s.errors.joint_over_limit(4));
+}
+
+#[test]
+fn mit_commands_move_joints_within_speed_limits() {
+    let (rt, sim, arm) = up();
+    let sent = arm
+        .mit(&[JointMit {
+            joint: 1,
+            position: 0.4,
+            velocity: 50.0,
+            kp: 10.0,
+            kd: 0.8,
+            torque: 0.0,
+        }])
+        .unwrap();
+    assert_eq!(sent[0].velocity, 3.0, "velocity clamped to the joint speed limit");
+    rt.sleep(Duration::from_secs(1));
+    assert!((sim.handle().truth().joints[0] - 0.4).abs() < 1e-3);
+}
+
+#[test]
+fn leader_configuration_streams_leader_frames() {
+    let (rt, sim, arm) = setup(ArmConfig {
+        role: ArmRole::Leader,
+        ..ArmConfig::default()
+    });
+    arm.bring_up().unwrap();
+    sim.handle().set_joints([0.1, 0.2, -0.3, 0.0, 0.0, 0.5]);
+    rt.sleep(Duration::from_millis(30));
+    assert!(sim.handle().truth().leader);
+    let q = arm.state().leader_joints.unwrap();
+    assert!((q[5] - 0.5).abs() < 1e-3);
+    assert!(matches!(arm.move_joints([0.0; 6]), Err(ArmError::NotReady { .. })));
+}
+
+#[test]
+fn corrupted_frames_are_counted_not_fatal() {
+    let (rt, sim, arm) = up();
+    sim.bus().set_faults(momastage_can::FaultConfig {
+        corruption: 0.2,
+        seed: 3,
+        ..momastage_can::FaultConfig::NONE
+    });
+    rt.sleep(Duration::from_millis(500));
+    // A flipped bit often still decodes (it is a different value), but some frames fail
+    // (invalid motor index, bad enum combination) and must be counted, never panic.
+    assert!(arm.state().frames > 1000);
+    assert!(sim.bus().stats().corrupted > 0);
+    let _ = sim.transport().name();
+}

@@ -1,0 +1,158 @@
+use std::time::Duration;
+
+use momastage_can::{CanTransport, Frame, Runtime, VirtualClock};
+use momastage_sim::{SimTracer, SimTracerConfig, TracerFault};
+use momastage_tracer::{BaseClient, BaseConfig, BaseError, BaseLimits, LimitPolicy, StopReason};
+
+fn setup(config: BaseConfig) -> (Runtime, SimTracer, BaseClient) {
+    let rt = Runtime::virtual_time(VirtualClock::new());
+    let sim = SimTracer::start(&rt, SimTracerConfig::default()).unwrap();
+    let base = BaseClient::start(&rt, sim.transport(), config).unwrap();
+    base.wait_ready(Duration::from_millis(200)).unwrap();
+    (rt, sim, base)
+}
+
+fn drive(rt: &Runtime, base: &BaseClient, v: f64, w: f64, d: Duration) {
+    let steps = d.as_millis() / 20;
+    for _ in 0..steps {
+        base.set_velocity(v, w).unwrap();
+        rt.sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn enters_command_mode_and_streams_at_50_hz() {
+    let (rt, sim, base) = setup(BaseConfig::default());
+    assert!(sim.handle().truth().command_mode);
+    let before = base.state().commands_sent;
+    rt.sleep(Duration::from_secs(1));
+    assert_eq!(base.state().commands_sent - before, 50);
+}
+
+#[test]
+fn ramps_within_the_acceleration_limit() {
+    let (rt, _sim, base) = setup(BaseConfig::default());
+    let mut last = 0.0;
+    for _ in 0..40 {
+        base.set_velocity(0.8, 0.0).unwrap();
+        rt.sleep(Duration::from_millis(20));
+        let v = base.state().commanded.linear;
+        assert!(v - last <= 0.5 * 0.02 + 1e-9, "step {} too big", v - last);
+        last = v;
+    }
+    assert!((last - 0.4).abs() < 0.02, "{last}");
+}
+
+#[test]
+fn stops_when_the_caller_goes_quiet() {
+    let (rt, sim, base) = setup(BaseConfig::default());
+    drive(&rt, &base, 0.3, 0.0, Duration::from_secs(1));
+    assert!(sim.handle().truth().linear > 0.25);
+    rt.sleep(Duration::from_millis(400));
+    assert_eq!(base.state().last_stop, Some(StopReason::CallerQuiet));
+    rt.sleep(Duration::from_millis(200));
+    assert_eq!(sim.handle().truth().linear, 0.0);
+}
+
+#[test]
+fn stops_when_dropped() {
+    let (rt, sim, base) = setup(BaseConfig::default());
+    drive(&rt, &base, 0.3, 0.2, Duration::from_secs(1));
+    drop(base);
+    rt.sleep(Duration::from_millis(300));
+    let t = sim.handle().truth();
+    assert_eq!((t.linear, t.angular), (0.0, 0.0));
+    assert_eq!(t.target, (0.0, 0.0));
+    assert_eq!(t.timeouts, 0, "stopped by the driver, not by the firmware timeout");
+}
+
+#[test]
+fn explicit_stop_is_immediate() {
+    let (rt, sim, base) = setup(BaseConfig::default());
+    drive(&rt, &base, 0.3, 0.0, Duration::from_secs(1));
+    base.stop().unwrap();
+    rt.sleep(Duration::from_millis(20));
+    assert_eq!(sim.handle().truth().target, (0.0, 0.0));
+}
+
+#[test]
+fn firmware_timeout_stops_a_base_nobody_commands() {
+    let rt = Runtime::virtual_time(VirtualClock::new());
+    let sim = SimTracer::start(&rt, SimTracerConfig::default()).unwrap();
+    let raw = sim.transport();
+    raw.send(&Frame::standard8(0x421, [1, 0, 0, 0, 0, 0, 0, 0])).unwrap();
+    raw.send(&Frame::standard8(0x111, [0x01, 0xF4, 0, 0, 0, 0, 0, 0])).unwrap();
+    rt.sleep(Duration::from_millis(400));
+    assert!(sim.handle().truth().linear > 0.4);
+    rt.sleep(Duration::from_millis(400));
+    let t = sim.handle().truth();
+    assert_eq!(t.timeouts, 1);
+    assert!(t.linear < 0.4);
+    rt.sleep(Duration::from_millis(500));
+    assert_eq!(sim.handle().truth().linear, 0.0);
+}
+
+#[test]
+fn odometry_follows_the_true_pose() {
+    let (rt, sim, base) = setup(BaseConfig::default());
+    drive(&rt, &base, 0.4, 0.3, Duration::from_secs(4));
+    base.stop().unwrap();
+    rt.sleep(Duration::from_millis(200));
+    let est = base.pose();
+    let truth = sim.handle().true_pose();
+    assert!(truth.x > 0.5);
+    assert!((est.x - truth.x).abs() < 0.01, "{est:?} vs {truth:?}");
+    assert!((est.y - truth.y).abs() < 0.01, "{est:?} vs {truth:?}");
+    assert!((est.theta - truth.theta).abs() < 0.01, "{est:?} vs {truth:?}");
+}
+
+#[test]
+fn latched_fault_blocks_motion_until_cleared() {
+    let (rt, sim, base) = setup(BaseConfig::default());
+    sim.handle().inject(TracerFault::MotorOverTemperature);
+    rt.sleep(Duration::from_millis(40));
+    sim.handle().clear_faults();
+    drive(&rt, &base, 0.3, 0.0, Duration::from_millis(500));
+    assert_eq!(sim.handle().truth().linear, 0.0);
+    assert!(base.state().system.unwrap().errors.any());
+    base.clear_faults().unwrap();
+    drive(&rt, &base, 0.3, 0.0, Duration::from_secs(1));
+    assert!(sim.handle().truth().linear > 0.25);
+}
+
+#[test]
+fn base_emergency_stop_forces_a_stop() {
+    let (rt, sim, base) = setup(BaseConfig::default());
+    drive(&rt, &base, 0.3, 0.0, Duration::from_millis(500));
+    sim.handle().inject(TracerFault::EmergencyStop);
+    rt.sleep(Duration::from_millis(60));
+    assert_eq!(base.state().last_stop, Some(StopReason::BaseFault));
+    assert_eq!(base.state().target.linear, 0.0);
+}
+
+#[test]
+fn a_silent_base_is_stopped() {
+    let (rt, sim, base) = setup(BaseConfig::default());
+    drive(&rt, &base, 0.3, 0.0, Duration::from_millis(500));
+    sim.handle().inject(TracerFault::CommLoss);
+    drive(&rt, &base, 0.3, 0.0, Duration::from_millis(400));
+    assert_eq!(base.state().last_stop, Some(StopReason::BaseSilent));
+    assert!(!base.is_fresh());
+}
+
+#[test]
+fn velocity_limits_clamp_or_refuse() {
+    let (_rt, _sim, base) = setup(BaseConfig::default());
+    let t = base.set_velocity(5.0, -5.0).unwrap();
+    assert_eq!((t.linear, t.angular), (0.8, -1.0));
+    let (_rt2, _sim2, strict) = setup(BaseConfig {
+        limits: BaseLimits {
+            policy: LimitPolicy::Refuse,
+            ..BaseLimits::default()
+        },
+        ..BaseConfig::default()
+    });
+    assert!(matches!(strict.set_velocity(5.0, 0.0), Err(BaseError::Limit { .. })));
+    assert!(matches!(strict.set_velocity(f64::NAN, 0.0), Err(BaseError::Limit { .. })));
+    assert_eq!(strict.state().target.linear, 0.0);
+}
