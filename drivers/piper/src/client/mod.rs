@@ -405,7 +405,7 @@ impl ArmClient {
                 }))?;
             }
         }
-        self.set_mode(MoveMode::J, self.config.default_speed_percent)
+        self.set_mode(MoveMode::J, self.default_speed())
     }
 
     /// Enable all joints and wait until each reports enabled.
@@ -467,6 +467,15 @@ impl ArmClient {
         }))
     }
 
+    /// The configured default speed, capped by the limit (a configuration value, so never
+    /// refused).
+    fn default_speed(&self) -> u8 {
+        self.config
+            .default_speed_percent
+            .min(self.config.limits.max_speed_percent)
+            .min(100)
+    }
+
     fn speed(&self, percent: u8) -> Result<u8> {
         let max = self.config.limits.max_speed_percent.min(100);
         let v = enforce(
@@ -525,7 +534,7 @@ impl ArmClient {
     /// # Errors
     /// [`ArmError::Limit`] under the refuse policy, or transport errors.
     pub fn move_joints(&self, q: [f64; 6]) -> Result<[f64; 6]> {
-        self.move_joints_at(q, self.config.default_speed_percent)
+        self.move_joints_at(q, self.default_speed())
     }
 
     /// As [`ArmClient::move_joints`] with an explicit speed percentage. Sends 0x151 before the
@@ -557,7 +566,7 @@ impl ArmClient {
     pub fn move_pose(&self, pose: EndPose, linear: bool) -> Result<()> {
         self.ready_for_motion()?;
         let mode = if linear { MoveMode::L } else { MoveMode::P };
-        self.set_mode(mode, self.config.default_speed_percent)?;
+        self.set_mode(mode, self.default_speed())?;
         self.send_raw(&Command::EndPoseXY {
             x: pose.x,
             y: pose.y,
@@ -595,7 +604,7 @@ impl ArmClient {
         }
         self.send_raw(&Command::ModeCtrl(ModeCtrl {
             mit_mode: MitMode::Mit,
-            ..ModeCtrl::can_command(MoveMode::M, self.speed(self.config.default_speed_percent)?)
+            ..ModeCtrl::can_command(MoveMode::M, self.speed(self.default_speed())?)
         }))?;
         for m in checked {
             self.send_raw(&Command::JointMit(m))?;

@@ -1,0 +1,488 @@
+//! The handles skills' capability calls land on.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use momastage_can::{CanTransport, Runtime};
+use momastage_piper::{ArmClient, ArmConfig, ArmState, EndPose, Health};
+use momastage_sim::CobotMagic;
+use momastage_tracer::{BaseClient, BaseConfig, BaseState, Pose2, Twist};
+
+use crate::config::{ArmProfile, BaseProfile, RobotConfig, SafetyConfig, SimOptions, Transport};
+use crate::error::{Result, RobotError};
+
+/// How long blocking gripper calls wait for the fingers to settle.
+const GRIPPER_SETTLE: Duration = Duration::from_secs(3);
+
+/// One arm. Cheap to clone; all clones drive the same client.
+#[derive(Clone, Debug)]
+pub struct Arm {
+    client: Arc<ArmClient>,
+}
+
+impl Arm {
+    /// The arm's name (`left`, `right`).
+    #[must_use]
+    pub fn name(&self) -> &str {
+        self.client.name()
+    }
+
+    /// Move to joint angles (rad); returns the targets sent after limits.
+    ///
+    /// # Errors
+    /// Limit refusal or transport failure.
+    pub fn move_joints(&self, q: [f64; 6]) -> Result<[f64; 6]> {
+        Ok(self.client.move_joints(q)?)
+    }
+
+    /// Move the end effector (MOVE P, or MOVE L when `linear`).
+    ///
+    /// # Errors
+    /// Transport failure.
+    pub fn move_pose(&self, pose: EndPose, linear: bool) -> Result<()> {
+        Ok(self.client.move_pose(pose, linear)?)
+    }
+
+    /// Wait until the joints are within `tolerance` of `target`.
+    ///
+    /// # Errors
+    /// Timeout.
+    pub fn wait_joints(&self, target: [f64; 6], tolerance: f64, timeout: Duration) -> Result<()> {
+        Ok(self.client.wait_joints(target, tolerance, timeout)?)
+    }
+
+    /// Hold the current position (re-send the measured joints as the target).
+    ///
+    /// # Errors
+    /// Transport failure.
+    pub fn hold(&self) -> Result<()> {
+        let q = self.client.state().joints;
+        self.client.move_joints(q)?;
+        Ok(())
+    }
+
+    /// Emergency stop.
+    ///
+    /// # Errors
+    /// Transport failure.
+    pub fn emergency_stop(&self) -> Result<()> {
+        Ok(self.client.emergency_stop()?)
+    }
+
+    /// Leave e-stop and bring the arm up again (the vendor reset may drop motor power).
+    ///
+    /// # Errors
+    /// As bring-up.
+    pub fn resume(&self) -> Result<()> {
+        Ok(self.client.resume()?)
+    }
+
+    /// Joint angles, rad.
+    #[must_use]
+    pub fn joints(&self) -> [f64; 6] {
+        self.client.state().joints
+    }
+
+    /// End pose.
+    #[must_use]
+    pub fn end_pose(&self) -> EndPose {
+        self.client.state().end_pose
+    }
+
+    /// Everything the arm reports.
+    #[must_use]
+    pub fn state(&self) -> ArmState {
+        self.client.state()
+    }
+
+    /// Whether feedback is fresh.
+    #[must_use]
+    pub fn is_fresh(&self) -> bool {
+        self.client.health() == Health::Fresh
+    }
+
+    /// The driver underneath, for what this API does not cover (MIT, queries).
+    #[must_use]
+    pub fn client(&self) -> &ArmClient {
+        &self.client
+    }
+}
+
+/// A gripper reading: what ego-state monitoring uses to judge occupancy.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GripperReading {
+    /// Opening, m.
+    pub width: f64,
+    /// Effort, N·m.
+    pub effort: f64,
+}
+
+/// The gripper on one arm.
+#[derive(Clone, Debug)]
+pub struct Gripper {
+    client: Arc<ArmClient>,
+}
+
+impl Gripper {
+    /// Name (same as its arm).
+    #[must_use]
+    pub fn name(&self) -> &str {
+        self.client.name()
+    }
+
+    /// Open fully (the configured maximum stroke) and wait for the fingers to settle.
+    ///
+    /// # Errors
+    /// Transport failure or timeout.
+    pub fn open(&self) -> Result<GripperReading> {
+        let max = self.client.config().limits.gripper_max_stroke;
+        self.client.gripper(max, 1.0)?;
+        self.settle()
+    }
+
+    /// Close with `effort` (N·m, limited) and wait for the fingers to settle.
+    ///
+    /// # Errors
+    /// Limit refusal, transport failure or timeout.
+    pub fn close(&self, effort: f64) -> Result<GripperReading> {
+        self.client.gripper(0.0, effort)?;
+        self.settle()
+    }
+
+    /// Command a width (m) and effort without waiting.
+    ///
+    /// # Errors
+    /// Limit refusal or transport failure.
+    pub fn set(&self, width: f64, effort: f64) -> Result<(f64, f64)> {
+        Ok(self.client.gripper(width, effort)?)
+    }
+
+    /// The latest reading.
+    #[must_use]
+    pub fn reading(&self) -> GripperReading {
+        let g = self.client.state().gripper;
+        GripperReading {
+            width: g.width,
+            effort: g.effort,
+        }
+    }
+
+    fn settle(&self) -> Result<GripperReading> {
+        let g = self.client.wait_gripper_settled(GRIPPER_SETTLE)?;
+        Ok(GripperReading {
+            width: g.width,
+            effort: g.effort,
+        })
+    }
+}
+
+/// The mobile base. Clones share one client; the base stops when the last is dropped.
+#[derive(Clone, Debug)]
+pub struct Base {
+    client: Arc<BaseClient>,
+}
+
+impl Base {
+    /// Ask for a body velocity (m/s, rad/s); repeat faster than the caller timeout.
+    /// Returns the target after limits.
+    ///
+    /// # Errors
+    /// Limit refusal.
+    pub fn set_velocity(&self, linear: f64, angular: f64) -> Result<Twist> {
+        Ok(self.client.set_velocity(linear, angular)?)
+    }
+
+    /// Stop now.
+    ///
+    /// # Errors
+    /// Transport failure of the immediate frame (the stream still sends zero).
+    pub fn stop(&self) -> Result<()> {
+        Ok(self.client.stop()?)
+    }
+
+    /// Odometry pose.
+    #[must_use]
+    pub fn pose(&self) -> Pose2 {
+        self.client.pose()
+    }
+
+    /// Reported velocity.
+    #[must_use]
+    pub fn twist(&self) -> Twist {
+        self.client.state().twist
+    }
+
+    /// Everything the base reports.
+    #[must_use]
+    pub fn state(&self) -> BaseState {
+        self.client.state()
+    }
+
+    /// Reset odometry to `pose` (for example to the scene's start pose).
+    pub fn reset_odometry(&self, pose: Pose2) {
+        self.client.reset_odometry(pose);
+    }
+
+    /// Clear latched base faults.
+    ///
+    /// # Errors
+    /// Transport failure.
+    pub fn clear_faults(&self) -> Result<()> {
+        Ok(self.client.clear_faults()?)
+    }
+
+    /// Whether feedback is fresh.
+    #[must_use]
+    pub fn is_fresh(&self) -> bool {
+        self.client.is_fresh()
+    }
+}
+
+/// A connected robot: named arms with their grippers, and a base.
+#[derive(Debug)]
+pub struct Robot {
+    rt: Runtime,
+    arms: Vec<Arm>,
+    base: Base,
+}
+
+fn arm_config(p: &ArmProfile, safety: &SafetyConfig) -> ArmConfig {
+    ArmConfig {
+        name: p.name.clone(),
+        limits: safety.arm.clone(),
+        ..p.driver.clone()
+    }
+}
+
+fn base_config(p: &BaseProfile, safety: &SafetyConfig) -> BaseConfig {
+    BaseConfig {
+        limits: safety.base.clone(),
+        ..p.driver.clone()
+    }
+}
+
+impl Robot {
+    /// Connect over the given transports (all on `rt`) and bring the arms up unless
+    /// `skip_bring_up`.
+    ///
+    /// # Errors
+    /// Bring-up or start failures.
+    pub fn from_transports(
+        rt: &Runtime,
+        arms: Vec<(ArmProfile, Arc<dyn CanTransport>)>,
+        base: (BaseProfile, Arc<dyn CanTransport>),
+        safety: &SafetyConfig,
+        skip_bring_up: bool,
+    ) -> Result<Self> {
+        let base_client = BaseClient::start(rt, base.1, base_config(&base.0, safety))?;
+        let mut out = Vec::new();
+        for (profile, t) in arms {
+            let client = ArmClient::start(rt, t, arm_config(&profile, safety))?;
+            if !skip_bring_up {
+                client.bring_up()?;
+            }
+            out.push(Arm {
+                client: Arc::new(client),
+            });
+        }
+        Ok(Self {
+            rt: rt.clone(),
+            arms: out,
+            base: Base {
+                client: Arc::new(base_client),
+            },
+        })
+    }
+
+    /// Connect to real hardware in real time. Every transport must be
+    /// [`Transport::Socketcan`].
+    ///
+    /// # Errors
+    /// [`RobotError::Transport`] if an interface cannot be opened (or the build has no
+    /// SocketCAN), then bring-up failures.
+    pub fn connect(config: &RobotConfig) -> Result<Self> {
+        let rt = Runtime::real_time();
+        let open = |t: &Transport| -> Result<Arc<dyn CanTransport>> {
+            match t {
+                Transport::Socketcan(iface) => open_socketcan(iface),
+                Transport::Simulated => Err(RobotError::Transport {
+                    interface: "simulated".into(),
+                    source: momastage_can::CanError::Unsupported(
+                        "a simulated device in Robot::connect (use Robot::simulated)",
+                    ),
+                }),
+            }
+        };
+        let mut arms = Vec::new();
+        for a in &config.arms {
+            arms.push((a.clone(), open(&a.transport)?));
+        }
+        let base = (config.base.clone(), open(&config.base.transport)?);
+        Self::from_transports(&rt, arms, base, &config.safety, false)
+    }
+
+    /// A simulated Cobot Magic with the drivers connected to it. Keep the returned
+    /// [`CobotMagic`] to reach the world hooks (objects between fingers, true base pose,
+    /// fault injection) and the clock.
+    ///
+    /// # Errors
+    /// Start or bring-up failures.
+    pub fn simulated(opts: SimOptions) -> Result<(Self, CobotMagic)> {
+        let sim = CobotMagic::new(opts.sim)?;
+        let rt = sim.runtime().clone();
+        let mut arms = Vec::new();
+        for (i, a) in opts.robot.arms.iter().enumerate() {
+            let t = match i {
+                0 => sim.left_arm_transport(),
+                _ => sim.right_arm_transport(),
+            };
+            arms.push((a.clone(), t));
+        }
+        let base = (opts.robot.base.clone(), sim.base_transport());
+        let robot = Self::from_transports(&rt, arms, base, &opts.robot.safety, opts.skip_bring_up)?;
+        Ok((robot, sim))
+    }
+
+    /// Arm by name.
+    #[must_use]
+    pub fn arm(&self, name: &str) -> Option<Arm> {
+        self.arms.iter().find(|a| a.name() == name).cloned()
+    }
+
+    /// Gripper by name (the arm's name).
+    #[must_use]
+    pub fn gripper(&self, name: &str) -> Option<Gripper> {
+        self.arm(name).map(|a| Gripper { client: a.client })
+    }
+
+    /// The names of the arms (and grippers), in order.
+    #[must_use]
+    pub fn arm_names(&self) -> Vec<String> {
+        self.arms.iter().map(|a| a.name().to_owned()).collect()
+    }
+
+    /// The base.
+    #[must_use]
+    pub fn base(&self) -> Base {
+        self.base.clone()
+    }
+
+    /// The runtime (clock) the drivers run on.
+    #[must_use]
+    pub fn runtime(&self) -> &Runtime {
+        &self.rt
+    }
+
+    /// Let `d` pass on the robot's clock (virtual in simulation: advances it).
+    pub fn sleep(&self, d: Duration) {
+        self.rt.sleep(d);
+    }
+
+    /// Current time on the robot's clock.
+    #[must_use]
+    pub fn now(&self) -> Duration {
+        self.rt.now()
+    }
+
+    /// Leave the robot safe after a skill ends badly: stop the base, hold both arms.
+    /// Errors are logged; every part is tried.
+    pub fn safe_stop(&self) {
+        if let Err(e) = self.base.stop() {
+            log::error!("safe stop: base: {e}");
+        }
+        for a in &self.arms {
+            if let Err(e) = a.hold() {
+                log::error!("safe stop: arm {}: {e}", a.name());
+            }
+        }
+    }
+}
+
+impl Drop for Robot {
+    fn drop(&mut self) {
+        // The base client stops itself when its last handle goes; stopping here as well
+        // covers a skill still holding a Base clone.
+        if let Err(e) = self.base.stop() {
+            log::error!("robot drop: base stop: {e}");
+        }
+    }
+}
+
+#[cfg(all(target_os = "linux", feature = "socketcan"))]
+fn open_socketcan(iface: &str) -> Result<Arc<dyn CanTransport>> {
+    momastage_can::SocketCanTransport::open(iface)
+        .map(|t| Arc::new(t) as Arc<dyn CanTransport>)
+        .map_err(|source| RobotError::Transport {
+            interface: iface.to_owned(),
+            source,
+        })
+}
+
+#[cfg(not(all(target_os = "linux", feature = "socketcan")))]
+fn open_socketcan(iface: &str) -> Result<Arc<dyn CanTransport>> {
+    Err(RobotError::Transport {
+        interface: iface.to_owned(),
+        source: momastage_can::CanError::Unsupported("SocketCAN"),
+    })
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn safety_config_reads_from_toml_and_reaches_the_drivers() {
+        let text = r#"
+            [arm]
+            max_speed_percent = 30
+            policy = "refuse"
+            [base]
+            max_linear = 0.25
+        "#;
+        let safety: SafetyConfig = toml::from_str(text).unwrap();
+        assert_eq!(safety.arm.max_speed_percent, 30);
+        let (robot, _sim) = Robot::simulated(SimOptions {
+            robot: RobotConfig {
+                safety,
+                ..RobotConfig::default()
+            },
+            ..SimOptions::default()
+        })
+        .unwrap();
+        assert!(robot.base().set_velocity(0.2, 0.0).is_ok());
+        assert_eq!(robot.base().set_velocity(0.5, 0.0).unwrap().linear, 0.25);
+        let left = robot.arm("left").unwrap();
+        assert!(left.move_joints([0.0, 0.0, 0.5, 0.0, 0.0, 0.0]).is_err());
+        assert_eq!(robot.arm_names(), vec!["left", "right"]);
+    }
+
+    #[test]
+    fn connect_refuses_simulated_transports_and_missing_interfaces() {
+        assert!(Robot::connect(&RobotConfig::default()).is_err());
+        assert!(Robot::connect(&RobotConfig::cobot_magic_socketcan()).is_err());
+    }
+
+    #[test]
+    fn safe_stop_stops_the_base_and_holds_the_arms() {
+        let (robot, sim) = Robot::simulated(SimOptions::default()).unwrap();
+        let base = robot.base();
+        for _ in 0..25 {
+            base.set_velocity(0.3, 0.0).unwrap();
+            robot.sleep(Duration::from_millis(20));
+        }
+        let arm = robot.arm("right").unwrap();
+        arm.move_joints([1.0, 1.0, -1.0, 0.0, 0.0, 0.0]).unwrap();
+        robot.sleep(Duration::from_millis(100));
+        robot.safe_stop();
+        robot.sleep(Duration::from_millis(300));
+        let held = sim.right_arm().truth();
+        assert_eq!(held.joints, held.targets);
+        assert!(held.joints[0] < 0.9);
+        assert_eq!(sim.base().truth().linear, 0.0);
+        drop(robot);
+        drop(base);
+        sim.advance(Duration::from_millis(100));
+        assert_eq!(sim.base().truth().target, (0.0, 0.0));
+    }
+}
