@@ -1,6 +1,84 @@
-//! placeholder
-pub mod protocol;
+//! # momastage-piper: the AgileX Piper arm over CAN
+//!
+//! Two layers, kept apart as in socketcan-rs and copper-rs drivers:
+//!
+//! * [`protocol`]: pure values and conversions for every frame of AGILEX_CAN.md section A,
+//!   with typed SI fields. No I/O; golden-byte tested; decoders never panic.
+//! * [`ArmClient`]: bring-up, joint / pose / MIT / gripper commands checked against
+//!   [`ArmLimits`], e-stop and resume, firmware and parameter queries, leader/follower
+//!   configuration, and a live [`ArmState`] with a freshness watchdog ([`Health`]).
+//!   The transport is injected ([`momastage_can::CanTransport`]); the client never opens one.
+//!
+//! ## Units and frames
+//!
+//! | quantity | SI in this crate | on the wire |
+//! |---|---|---|
+//! | joint angle (0x155-0x157, 0x2A5-0x2A7) | rad | i32, 0.001° |
+//! | end position X/Y/Z (0x152-0x154, 0x2A2-0x2A4) | m | i32, 0.001 mm |
+//! | end orientation RX/RY/RZ | rad | i32, 0.001° |
+//! | gripper stroke (0x159, 0x2A8) | m | i32, 0.001 mm |
+//! | gripper effort (0x159 u16, 0x2A8 i16) | N·m | 0.001 N·m, command 0..=5 |
+//! | motor speed (0x251-0x256) | rad/s | i16, 0.001 rad/s |
+//! | motor current (0x251-0x256) | A | i16, 0.001 A |
+//! | driver voltage (0x261-0x266) | V | u16, 0.1 V |
+//! | temperatures (0x261-0x266) | °C | i16 / i8, 1 °C |
+//! | angle limits (0x473, 0x474) | rad | i16, 0.1° |
+//! | max joint speed (0x473, 0x474) | rad/s | u16, 0.001 rad/s |
+//! | max joint acceleration (0x475, 0x47C) | rad/s² | u16, 0.01 or 0.001 (uncertain, [`protocol::ProtocolOptions`]) |
+//! | MIT (0x15A-0x15F) | rad, rad/s, N·m | 16/12/12/12/8-bit quantised, check nibble |
+//!
+//! ## Rates
+//!
+//! The arm streams 0x2A1-0x2A8 and 0x251-0x256 at about 200 Hz and 0x261-0x266 at about
+//! 40 Hz (the split is inferred from the documented 3040 frames/s total). The client's
+//! watchdog marks the arm [`Health::Silent`] when no feedback arrived for
+//! [`ArmConfig::feedback_timeout`] (100 ms by default) and logs it once. Commands are sent
+//! when called; a 200 Hz joint stream is the caller's loop.
+//!
+//! ## Stop behaviour
+//!
+//! | event | what the driver does |
+//! |---|---|
+//! | [`ArmClient::emergency_stop`] | `0x150 01`: the arm halts and reports `EmergencyStop` |
+//! | [`ArmClient::resume`] | `0x150 02` then bring-up again; the vendor warns this reset can cut motor power (the arm falls) |
+//! | client dropped | receive task stops; the arm keeps holding its last target (not disabled: that would drop it) |
+//! | limit broken | clamped and logged, or refused with [`ArmError::Limit`] ([`LimitPolicy`]) — nothing is sent when refused |
+//! | arm silent | [`ArmClient::health`] reports it; waits time out with [`ArmError::Timeout`] |
+//!
+//! ## Example: bring-up and a gripper grasp against a simulated arm
+//!
+//! ```
+//! use std::time::Duration;
+//! use momastage_can::{Runtime, VirtualClock};
+//! use momastage_piper::{ArmClient, ArmConfig, Health};
+//! use momastage_sim::{SimPiper, SimPiperConfig};
+//!
+//! let rt = Runtime::virtual_time(VirtualClock::new());   // faster than real time
+//! let sim = SimPiper::start(&rt, SimPiperConfig::default())?;
+//! let arm = ArmClient::start(&rt, sim.transport(), ArmConfig::default())?;
+//! arm.bring_up()?;                                        // enable, then CAN command mode
+//! assert_eq!(arm.health(), Health::Fresh);
+//! assert_eq!(arm.query_firmware(Duration::from_millis(100))?, "S-V1.8-1");
+//!
+//! let q = [0.0, 0.8, -0.8, 0.0, 0.4, 0.0];
+//! arm.move_joints(q)?;
+//! arm.wait_joints(q, 1e-3, Duration::from_secs(3))?;
+//!
+//! arm.gripper(0.06, 1.0)?;                                // open to 6 cm
+//! arm.wait_gripper_settled(Duration::from_secs(2))?;
+//! sim.handle().set_object_between_fingers(0.025);        // a 2.5 cm object
+//! arm.gripper(0.0, 2.0)?;                                 // close with 2 N·m
+//! let g = arm.wait_gripper_settled(Duration::from_secs(2))?;
+//! assert!((g.width - 0.025).abs() < 1e-3 && g.effort > 1.5);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
 mod client;
 mod error;
-pub use client::*;
+pub mod protocol;
+
+pub use client::{
+    enforce, ArmClient, ArmConfig, ArmLimits, ArmRole, ArmState, EndPose, GripperState, Health,
+    LimitPolicy, MotorState, Replies,
+};
 pub use error::{ArmError, LimitViolation, Result};
