@@ -119,8 +119,15 @@ pub(crate) enum Origin {
     Delta,
 }
 
+/// Ops and successors that fit are copied into the node itself, so the
+/// replay loop touches one cache line per step.
+pub(crate) const INLINE_OPS: usize = 4;
+pub(crate) const INLINE_SUCC: usize = 4;
+
 #[derive(Debug, Clone)]
 pub(crate) struct CNode {
+    pub inline_ops: [Op; INLINE_OPS],
+    pub inline_succ: [u32; INLINE_SUCC],
     pub kind: SkillKind,
     pub ops_start: u32,
     pub checks: u32,
@@ -227,11 +234,11 @@ impl Compiled {
                 self.origins.push(Origin::Precondition);
             }
         }
-        if let Some(m) = &n.delta.region {
-            if let Some(from) = &m.from {
-                let t = self.term(n, from, R)?;
-                self.push_check(Op::RegionEq(t), Origin::Delta, ops_start);
-            }
+        if let Some(m) = &n.delta.region
+            && let Some(from) = &m.from
+        {
+            let t = self.term(n, from, R)?;
+            self.push_check(Op::RegionEq(t), Origin::Delta, ops_start);
         }
         for g in &pre.grippers {
             let gi = self.grippers.intern(g.gripper.as_str())?;
@@ -295,7 +302,13 @@ impl Compiled {
             self.params.push(p.kind);
             self.param_names.push(p.name.clone());
         }
+        let mut inline_ops = [Op::Present(NONE); INLINE_OPS];
+        if checks + effects <= INLINE_OPS {
+            inline_ops[..checks + effects].copy_from_slice(&self.ops[ops_start..]);
+        }
         self.nodes.push(CNode {
+            inline_ops,
+            inline_succ: [NONE; INLINE_SUCC],
             kind: n.kind,
             ops_start: u32::try_from(ops_start).map_err(|_| Error::TooLarge("too many ops"))?,
             checks: checks as u32,
@@ -317,6 +330,9 @@ impl Compiled {
             if let Some(n) = self.nodes.get_mut(i) {
                 n.succ_start = self.succ.len() as u32;
                 n.succ_len = s.len() as u32;
+                if s.len() <= INLINE_SUCC {
+                    n.inline_succ[..s.len()].copy_from_slice(&s);
+                }
             }
             self.succ.extend(s);
         }
@@ -325,6 +341,9 @@ impl Compiled {
     #[inline]
     pub fn has_edge(&self, a: u32, b: u32) -> bool {
         let n = &self.nodes[a as usize];
+        if n.succ_len as usize <= INLINE_SUCC {
+            return n.inline_succ[..n.succ_len as usize].contains(&b);
+        }
         let s = &self.succ[n.succ_start as usize..(n.succ_start + n.succ_len) as usize];
         if s.len() <= 8 {
             s.contains(&b)
@@ -334,15 +353,23 @@ impl Compiled {
     }
 
     #[inline]
-    pub fn checks(&self, n: &CNode) -> &[Op] {
+    pub fn checks<'a>(&'a self, n: &'a CNode) -> &'a [Op] {
+        let (c, e) = (n.checks as usize, n.effects as usize);
+        if c + e <= INLINE_OPS {
+            return &n.inline_ops[..c];
+        }
         let s = n.ops_start as usize;
-        &self.ops[s..s + n.checks as usize]
+        &self.ops[s..s + c]
     }
 
     #[inline]
-    pub fn effects(&self, n: &CNode) -> &[Op] {
-        let s = (n.ops_start + n.checks) as usize;
-        &self.ops[s..s + n.effects as usize]
+    pub fn effects<'a>(&'a self, n: &'a CNode) -> &'a [Op] {
+        let (c, e) = (n.checks as usize, n.effects as usize);
+        if c + e <= INLINE_OPS {
+            return &n.inline_ops[c..c + e];
+        }
+        let s = n.ops_start as usize + c;
+        &self.ops[s..s + e]
     }
 
     pub fn param_kinds(&self, n: &CNode) -> &[ParameterKind] {
@@ -400,19 +427,15 @@ impl Compiled {
     pub fn apply<V: View>(&self, n: &CNode, args: &[u32], s: &mut V) {
         for &op in self.effects(n) {
             match op {
-                Op::Add(g, t) => {
-                    if s.gripper(g) != ABSENT {
-                        let o = term(t, args);
-                        s.set_gripper(g, o);
-                        s.set_placement(o, NONE);
-                    }
+                Op::Add(g, t) if s.gripper(g) != ABSENT => {
+                    let o = term(t, args);
+                    s.set_gripper(g, o);
+                    s.set_placement(o, NONE);
                 }
-                Op::Sub(g, t) => {
-                    if s.gripper(g) != ABSENT {
-                        s.set_gripper(g, NONE);
-                        let r = s.region();
-                        s.set_placement(term(t, args), r);
-                    }
+                Op::Sub(g, t) if s.gripper(g) != ABSENT => {
+                    s.set_gripper(g, NONE);
+                    let r = s.region();
+                    s.set_placement(term(t, args), r);
                 }
                 Op::Clear(g) => {
                     let h = s.gripper(g);

@@ -299,10 +299,10 @@ fn try_state(
             .any(|op| matches!(op, Op::SetFlag(g, _) if *g == f))
     };
     for op in checks_b {
-        if let Op::Flag(f, v) = *op {
-            if !sets(f) {
-                s.set_flag(f, v);
-            }
+        if let Op::Flag(f, v) = *op
+            && !sets(f)
+        {
+            s.set_flag(f, v);
         }
     }
     for op in checks_a {

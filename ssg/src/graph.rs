@@ -260,8 +260,8 @@ impl SkillGraph {
                 succ[a].push((b, EdgeOrigin::Declared));
             }
             let a_action = kinds[a] == SkillKind::Action;
-            for b in 0..n {
-                let b_action = kinds[b] == SkillKind::Action;
+            for (b, &kind_b) in kinds.iter().enumerate() {
+                let b_action = kind_b == SkillKind::Action;
                 let derive = a_action || b_action || !declares[a];
                 if !derive || declared[a].binary_search(&(b as u32)).is_ok() {
                     continue;

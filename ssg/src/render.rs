@@ -128,17 +128,28 @@ impl SkillGraph {
             s.semantic_nodes, s.semantic_edges, s.action_nodes
         );
         if s.action_nodes > 0 {
-            out.push_str("action skills may run before or after any skill whenever their P holds\n");
+            out.push_str(
+                "action skills may run before or after any skill whenever their P holds\n",
+            );
         }
         for n in self.nodes() {
-            let _ = writeln!(out, "{} [{}]: {}", signature(n), n.kind.as_str(), n.description);
+            let _ = writeln!(
+                out,
+                "{} [{}]: {}",
+                signature(n),
+                n.kind.as_str(),
+                n.description
+            );
             let _ = writeln!(out, "  P: {}", n.precondition);
             let _ = writeln!(out, "  \u{394}: {}", n.delta);
             if n.kind == SkillKind::Semantic {
                 let next: Vec<&str> = self
                     .successors(n.id.as_str())
                     .into_iter()
-                    .filter(|s| self.node(s.as_str()).is_some_and(|m| m.kind == SkillKind::Semantic))
+                    .filter(|s| {
+                        self.node(s.as_str())
+                            .is_some_and(|m| m.kind == SkillKind::Semantic)
+                    })
                     .map(|s| s.as_str())
                     .collect();
                 if next.is_empty() {

@@ -505,11 +505,11 @@ fn strip_marker(p: Piece<'_>) -> Piece<'_> {
     if digits > 0 && matches!(t.as_bytes().get(digits), Some(b'.' | b')' | b':')) {
         at += digits + 1;
         t = &t[digits + 1..];
-    } else if let Some(rest) = t.strip_prefix(['-', '*']) {
-        if rest.starts_with(' ') {
-            at += 1;
-            t = rest;
-        }
+    } else if let Some(rest) = t.strip_prefix(['-', '*'])
+        && rest.starts_with(' ')
+    {
+        at += 1;
+        t = rest;
     }
     let lead = t.len() - t.trim_start().len();
     at += lead;

@@ -286,14 +286,13 @@ impl SkillGraph {
             }
         }
         for o in &vocabulary.objects {
-            if m_objects.contains(&o.id) {
-                if let Some(r) = o
+            if m_objects.contains(&o.id)
+                && let Some(r) = o
                     .initial_region
                     .as_ref()
                     .and_then(|r| c.regions.get(r.as_str()))
-                {
-                    reg_ix.push(r);
-                }
+            {
+                reg_ix.push(r);
             }
         }
         reg_ix.sort_unstable();

@@ -325,17 +325,15 @@ impl NodeCheck<'_> {
                         ),
                     ));
                 }
-                if a.gripper != b.gripper {
-                    if let (GripperCondition::Holding(x), GripperCondition::Holding(y)) =
+                if a.gripper != b.gripper
+                    && let (GripperCondition::Holding(x), GripperCondition::Holding(y)) =
                         (&a.condition, &b.condition)
-                    {
-                        if matches!((x, y), (Term::Named(p), Term::Named(q)) if p == q) {
-                            found.push((
-                                format!("precondition.grippers[{i}]"),
-                                format!("object {x} cannot be held by two grippers"),
-                            ));
-                        }
-                    }
+                    && matches!((x, y), (Term::Named(p), Term::Named(q)) if p == q)
+                {
+                    found.push((
+                        format!("precondition.grippers[{i}]"),
+                        format!("object {x} cannot be held by two grippers"),
+                    ));
                 }
             }
         }
@@ -388,22 +386,22 @@ impl NodeCheck<'_> {
                 }
             }
         }
-        if let Some(m) = &n.delta.region {
-            if let Some(from) = &m.from {
-                let clash = match &pre.region {
-                    RegionCondition::Any => false,
-                    RegionCondition::Equals(r) => surely_differ(from, r),
-                    RegionCondition::OneOf(rs) => rs.iter().all(|r| surely_differ(from, r)),
-                };
-                if clash {
-                    found.push((
-                        "delta.region.from".into(),
-                        format!(
-                            "MOVE from {from} but the precondition requires {}",
-                            region_words(&pre.region)
-                        ),
-                    ));
-                }
+        if let Some(m) = &n.delta.region
+            && let Some(from) = &m.from
+        {
+            let clash = match &pre.region {
+                RegionCondition::Any => false,
+                RegionCondition::Equals(r) => surely_differ(from, r),
+                RegionCondition::OneOf(rs) => rs.iter().all(|r| surely_differ(from, r)),
+            };
+            if clash {
+                found.push((
+                    "delta.region.from".into(),
+                    format!(
+                        "MOVE from {from} but the precondition requires {}",
+                        region_words(&pre.region)
+                    ),
+                ));
             }
         }
         for (field, message) in found {

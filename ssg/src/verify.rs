@@ -634,23 +634,23 @@ impl SkillGraph {
             }
         }
         for f in 0..c.flags.len() {
-            if cs.known(f) {
-                if let Ok(id) = FlagId::new(naming.flag(f)) {
-                    s.flags.insert(id, cs.flag(f));
-                }
+            if cs.known(f)
+                && let Ok(id) = FlagId::new(naming.flag(f))
+            {
+                s.flags.insert(id, cs.flag(f));
             }
         }
         for (f, v) in &ctx.other_flags {
             s.flags.insert(f.clone(), *v);
         }
         for (o, &r) in cs.placements.iter().enumerate() {
-            if r != NONE {
-                if let (Ok(o), Ok(r)) = (
+            if r != NONE
+                && let (Ok(o), Ok(r)) = (
                     ObjectId::new(naming.object(o as u32)),
                     RegionId::new(naming.region(r)),
-                ) {
-                    s.placements.insert(o, r);
-                }
+                )
+            {
+                s.placements.insert(o, r);
             }
         }
         s
@@ -696,6 +696,28 @@ impl SkillGraph {
             None => NONE,
         };
         let check_edges = options.check_edges;
+        // The fast path: no trace, stop at the first conflict. It replays
+        // up to the first failing step; the general loop below then
+        // explains that step.
+        let mut start_at = 0;
+        if first_only && !options.trace {
+            match replay_fast(c, &plan.steps, &plan.args, &mut cs, &mut prev, check_edges) {
+                None => {
+                    let naming = Naming {
+                        c,
+                        objects: &objects,
+                        regions: &regions,
+                        grippers: &ctx.grippers,
+                    };
+                    return Ok(Verified {
+                        steps: plan.steps.len(),
+                        final_state: self.to_state(&cs, &ctx, &naming),
+                        trace: Vec::new(),
+                    });
+                }
+                Some(k) => start_at = k,
+            }
+        }
         let mut trace: Vec<CState> = Vec::new();
         if options.trace {
             trace.reserve(plan.steps.len() + 1);
@@ -704,7 +726,7 @@ impl SkillGraph {
         let mut conflicts: Vec<Conflict> = Vec::new();
         let mut state_before: Option<CState> = None;
         let mut err_cursor = 0usize;
-        for (i, st) in plan.steps.iter().enumerate() {
+        for (i, st) in plan.steps.iter().enumerate().skip(start_at) {
             if st.node == NONE {
                 let n = step_number(i);
                 while err_cursor < plan.errors.len() && plan.errors[err_cursor].step < n {
@@ -1026,6 +1048,39 @@ impl SearchCtx {
     pub(crate) fn gripper_extra(&self) -> &Extra {
         &self.0.grippers
     }
+}
+
+/// Replays until the first step that fails (returned), leaving `cs` and
+/// `prev` as they were just before it.
+#[inline(never)]
+fn replay_fast(
+    c: &Compiled,
+    steps: &[RStep],
+    args: &[u32],
+    cs: &mut CState,
+    prev: &mut u32,
+    check_edges: bool,
+) -> Option<usize> {
+    let mut p = *prev;
+    for (i, st) in steps.iter().enumerate() {
+        let ix = st.node;
+        let Some(n) = c.nodes.get(ix as usize) else {
+            *prev = p;
+            return Some(i);
+        };
+        let a = args
+            .get(st.args as usize..st.args as usize + n.params as usize)
+            .unwrap_or(&[]);
+        let semantic = n.kind == SkillKind::Semantic;
+        if (check_edges && semantic && p != NONE && !c.has_edge(p, ix)) || !c.all_hold(n, a, cs) {
+            *prev = p;
+            return Some(i);
+        }
+        c.apply(n, a, cs);
+        p = if semantic { ix } else { NONE };
+    }
+    *prev = p;
+    None
 }
 
 fn step_number(i: usize) -> u32 {

@@ -7,7 +7,9 @@ use momastage_ssg::{PlanStep, VerifyOptions, parse_plan};
 use crate::kitchen;
 
 pub fn check(name: &str, actual: &str) {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden").join(name);
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(name);
     if std::env::var_os("UPDATE_GOLDEN").is_some() {
         std::fs::write(&path, actual).expect("write golden");
         return;
@@ -27,7 +29,10 @@ fn plan(text: &str) -> Vec<PlanStep> {
 #[test]
 fn kitchen_stats() {
     let g = kitchen::graph();
-    check("kitchen-stats.json", &(serde_json::to_string_pretty(&g.stats()).expect("json") + "\n"));
+    check(
+        "kitchen-stats.json",
+        &(serde_json::to_string_pretty(&g.stats()).expect("json") + "\n"),
+    );
     let s = g.stats();
     assert_eq!((s.semantic_nodes, s.action_nodes), (16, 6));
     assert_eq!(s.semantic_edges, 63);
@@ -43,7 +48,10 @@ fn topology_text() {
         Some(&kitchen::rid("dining-table")),
     );
     check("topology-cup.txt", &g.render_topology(&topo));
-    check("topology-cup.json", &(serde_json::to_string_pretty(&topo).expect("json") + "\n"));
+    check(
+        "topology-cup.json",
+        &(serde_json::to_string_pretty(&topo).expect("json") + "\n"),
+    );
     let all = g.topology();
     check("topology-full.txt", &g.render_topology(&all));
     let none = g.extract_topology("Tidy up, please", &kitchen::vocabulary(), None);
@@ -58,9 +66,16 @@ fn full_text_json_dot() {
     check("kitchen-flat.txt", &g.render_flat());
     check("kitchen.json", &(g.to_json().expect("json") + "\n"));
     check("kitchen.dot", &g.to_dot(None));
-    let topo = g.extract_topology("bring the plate to the table", &kitchen::vocabulary(), Some(&kitchen::rid("pantry")));
+    let topo = g.extract_topology(
+        "bring the plate to the table",
+        &kitchen::vocabulary(),
+        Some(&kitchen::rid("pantry")),
+    );
     check("topology-plate.dot", &g.to_dot(Some(&topo)));
-    check("agnostic-full.txt", &kitchen::agnostic_graph().render_full());
+    check(
+        "agnostic-full.txt",
+        &kitchen::agnostic_graph().render_full(),
+    );
 }
 
 #[test]
@@ -93,7 +108,10 @@ fn verification_errors() {
     let r = g
         .verify(&c0, &plan("navigate-from-pantry-to-dining-table\nright-arm-pick-cup\nleft-arm-pick-blue-plate"))
         .expect_err("rejected");
-    check("conflict.json", &(serde_json::to_string_pretty(&r).expect("json") + "\n"));
+    check(
+        "conflict.json",
+        &(serde_json::to_string_pretty(&r).expect("json") + "\n"),
+    );
 }
 
 #[test]
@@ -106,7 +124,10 @@ fn accepted_trace() {
             &plan("left-arm-pick-cup\nright-arm-pick-bowl\nnavigate-from-pantry-to-dining-table\nleft-arm-place-cup\nright-arm-place-bowl"),
         )
         .expect("accepted");
-    check("trace.json", &(serde_json::to_string_pretty(&ok).expect("json") + "\n"));
+    check(
+        "trace.json",
+        &(serde_json::to_string_pretty(&ok).expect("json") + "\n"),
+    );
 }
 
 #[test]

@@ -5,8 +5,8 @@
 #![allow(dead_code, reason = "shared by tests and benches; each uses a part")]
 
 use momastage_ssg::{
-    Delta, Edge, FlagId, GripperId, ObjectId, ParameterKind, Precondition, RegionCondition, RegionId, RobotState,
-    SceneVocabulary, SkillGraph, SkillId, SkillKind, SkillNode, Term,
+    Delta, Edge, FlagId, GripperId, ObjectId, ParameterKind, Precondition, RegionCondition,
+    RegionId, RobotState, SceneVocabulary, SkillGraph, SkillId, SkillKind, SkillNode, Term,
 };
 
 pub const OBJECTS: [&str; 3] = ["blue-plate", "cup", "bowl"];
@@ -45,7 +45,11 @@ fn other(arm: &str) -> &'static str {
     if arm == "left" { "right" } else { "left" }
 }
 fn home(object: &str) -> &'static str {
-    if object == "blue-plate" { "cupboard" } else { "pantry" }
+    if object == "blue-plate" {
+        "cupboard"
+    } else {
+        "pantry"
+    }
 }
 
 pub fn vocabulary() -> SceneVocabulary {
@@ -186,8 +190,12 @@ pub fn action_nodes() -> Vec<SkillNode> {
         );
     }
     nodes.push(
-        SkillNode::new(sid("rotate-base-in-place"), SkillKind::Action, "rotate the base in place")
-            .with_time_budget_ms(5_000),
+        SkillNode::new(
+            sid("rotate-base-in-place"),
+            SkillKind::Action,
+            "rotate the base in place",
+        )
+        .with_time_budget_ms(5_000),
     );
     nodes.push(
         SkillNode::new(
@@ -243,40 +251,61 @@ pub fn agnostic_graph() -> SkillGraph {
         SkillNode::new(sid("pick"), SkillKind::Semantic, "pick an object here")
             .with_parameter("object", ParameterKind::Object)
             .with_precondition(Precondition {
-                region: RegionCondition::OneOf(vec![Term::named("kitchen"), Term::named("living-room")]),
-                ..Precondition::default().free(arm.clone()).here(Term::param("object"))
+                region: RegionCondition::OneOf(vec![
+                    Term::named("kitchen"),
+                    Term::named("living-room"),
+                ]),
+                ..Precondition::default()
+                    .free(arm.clone())
+                    .here(Term::param("object"))
             })
             .with_delta(Delta::default().add(arm.clone(), Term::param("object"))),
-        SkillNode::new(sid("place"), SkillKind::Semantic, "place the held object here")
-            .with_parameter("object", ParameterKind::Object)
-            .with_precondition(Precondition::default().holding(arm.clone(), Term::param("object")))
-            .with_delta(Delta::default().sub(arm.clone(), Term::param("object"))),
-        SkillNode::new(sid("pick-from-fridge"), SkillKind::Semantic, "pick an object from the open fridge")
-            .with_parameter("object", ParameterKind::Object)
-            .with_precondition(
-                Precondition::default()
-                    .at(Term::named("fridge"))
-                    .free(arm.clone())
-                    .flag(fid("fridge-open"), true)
-                    .here(Term::param("object")),
-            )
-            .with_delta(Delta::default().add(arm.clone(), Term::param("object"))),
-        SkillNode::new(sid("open-fridge"), SkillKind::Semantic, "open the fridge door")
-            .with_precondition(
-                Precondition::default()
-                    .at(Term::named("fridge"))
-                    .free(arm.clone())
-                    .flag(fid("fridge-open"), false),
-            )
-            .with_delta(Delta::default().flag(fid("fridge-open"), true)),
-        SkillNode::new(sid("close-fridge"), SkillKind::Semantic, "close the fridge door")
-            .with_precondition(
-                Precondition::default()
-                    .at(Term::named("fridge"))
-                    .free(arm.clone())
-                    .flag(fid("fridge-open"), true),
-            )
-            .with_delta(Delta::default().flag(fid("fridge-open"), false)),
+        SkillNode::new(
+            sid("place"),
+            SkillKind::Semantic,
+            "place the held object here",
+        )
+        .with_parameter("object", ParameterKind::Object)
+        .with_precondition(Precondition::default().holding(arm.clone(), Term::param("object")))
+        .with_delta(Delta::default().sub(arm.clone(), Term::param("object"))),
+        SkillNode::new(
+            sid("pick-from-fridge"),
+            SkillKind::Semantic,
+            "pick an object from the open fridge",
+        )
+        .with_parameter("object", ParameterKind::Object)
+        .with_precondition(
+            Precondition::default()
+                .at(Term::named("fridge"))
+                .free(arm.clone())
+                .flag(fid("fridge-open"), true)
+                .here(Term::param("object")),
+        )
+        .with_delta(Delta::default().add(arm.clone(), Term::param("object"))),
+        SkillNode::new(
+            sid("open-fridge"),
+            SkillKind::Semantic,
+            "open the fridge door",
+        )
+        .with_precondition(
+            Precondition::default()
+                .at(Term::named("fridge"))
+                .free(arm.clone())
+                .flag(fid("fridge-open"), false),
+        )
+        .with_delta(Delta::default().flag(fid("fridge-open"), true)),
+        SkillNode::new(
+            sid("close-fridge"),
+            SkillKind::Semantic,
+            "close the fridge door",
+        )
+        .with_precondition(
+            Precondition::default()
+                .at(Term::named("fridge"))
+                .free(arm.clone())
+                .flag(fid("fridge-open"), true),
+        )
+        .with_delta(Delta::default().flag(fid("fridge-open"), false)),
         SkillNode::new(sid("release"), SkillKind::Action, "open the gripper")
             .with_delta(Delta::default().clear(arm)),
     ];

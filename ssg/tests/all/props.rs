@@ -3,9 +3,9 @@
 //! and no panics on hostile text.
 
 use momastage_ssg::{
-    ConflictKind, Delta, GripperChange, GripperCondition, Goal, Occupancy, ParameterKind, Placement,
-    Plan, PlanStep, Precondition, RegionCondition, RobotState, SearchOptions, SkillGraph, SkillKind,
-    SkillNode, Term, parse_plan, validate_nodes,
+    ConflictKind, Delta, Goal, GripperChange, GripperCondition, Occupancy, ParameterKind,
+    Placement, Plan, PlanStep, Precondition, RegionCondition, RobotState, SearchOptions,
+    SkillGraph, SkillKind, SkillNode, Term, parse_plan, validate_nodes,
 };
 use proptest::prelude::*;
 
@@ -24,10 +24,14 @@ fn decode_node(i: usize, bytes: &[u8], n_nodes: usize) -> SkillNode {
         k += 1;
         b as usize
     };
-    let kind = if next() % 4 == 0 { SkillKind::Action } else { SkillKind::Semantic };
+    let kind = if next() % 4 == 0 {
+        SkillKind::Action
+    } else {
+        SkillKind::Semantic
+    };
     let has_param = next() % 3 == 0;
     let obj = |x: usize| {
-        if has_param && x % 4 == 0 {
+        if has_param && x.is_multiple_of(4) {
             Term::param("x")
         } else {
             Term::named(OBJECTS[x % 3])
@@ -42,7 +46,10 @@ fn decode_node(i: usize, bytes: &[u8], n_nodes: usize) -> SkillNode {
     let rsel = next();
     pre.region = match rsel % 4 {
         1 => RegionCondition::Equals(Term::named(REGIONS[next() % 3])),
-        2 => RegionCondition::OneOf(vec![Term::named(REGIONS[next() % 3]), Term::named(REGIONS[next() % 3])]),
+        2 => RegionCondition::OneOf(vec![
+            Term::named(REGIONS[next() % 3]),
+            Term::named(REGIONS[next() % 3]),
+        ]),
         _ => RegionCondition::Any,
     };
     if next() % 3 == 0 {
@@ -76,7 +83,9 @@ fn decode_node(i: usize, bytes: &[u8], n_nodes: usize) -> SkillNode {
             _ => None,
         };
         let req = match req {
-            Some(GripperCondition::Holding(t)) if matches!(t, Term::Named(_)) && held_named.contains(&t) => {
+            Some(GripperCondition::Holding(t))
+                if matches!(t, Term::Named(_)) && held_named.contains(&t) =>
+            {
                 Some(GripperCondition::HoldingAny)
             }
             other => other,
@@ -108,7 +117,12 @@ fn decode_node(i: usize, bytes: &[u8], n_nodes: usize) -> SkillNode {
     }
     if next() % 2 == 1 {
         let mask = next();
-        node = node.with_successors((0..n_nodes).filter(|j| mask & (1 << (j % 8)) != 0).map(|j| sid(&format!("n{j}"))).collect());
+        node = node.with_successors(
+            (0..n_nodes)
+                .filter(|j| mask & (1 << (j % 8)) != 0)
+                .map(|j| sid(&format!("n{j}")))
+                .collect(),
+        );
     }
     node.with_precondition(pre).with_delta(delta)
 }
@@ -116,15 +130,29 @@ fn decode_node(i: usize, bytes: &[u8], n_nodes: usize) -> SkillNode {
 fn arb_nodes(max: usize) -> impl Strategy<Value = Vec<SkillNode>> {
     prop::collection::vec(prop::collection::vec(any::<u8>(), 32), 1..=max).prop_map(|specs| {
         let n = specs.len();
-        specs.iter().enumerate().map(|(i, b)| decode_node(i, b, n)).collect()
+        specs
+            .iter()
+            .enumerate()
+            .map(|(i, b)| decode_node(i, b, n))
+            .collect()
     })
 }
 
 fn arb_state() -> impl Strategy<Value = RobotState> {
-    (0usize..4, 1usize..=2, prop::collection::vec(0usize..5, 2), prop::collection::vec(0usize..5, 3), prop::collection::vec(0usize..3, 2))
+    (
+        0usize..4,
+        1usize..=2,
+        prop::collection::vec(0usize..5, 2),
+        prop::collection::vec(0usize..5, 3),
+        prop::collection::vec(0usize..3, 2),
+    )
         .prop_map(|(region, ngrip, occ, places, flags)| {
             let mut s = RobotState::new(
-                if region == 0 { None } else { Some(rid(REGIONS[region - 1])) },
+                if region == 0 {
+                    None
+                } else {
+                    Some(rid(REGIONS[region - 1]))
+                },
                 GRIPPERS[..ngrip].iter().map(|g| gid(g)),
             );
             let mut held = Vec::new();
@@ -172,12 +200,18 @@ fn to_plan(nodes: &[SkillNode], raw: &[(usize, usize)]) -> Vec<PlanStep> {
 fn resolve(t: &Term, step: &PlanStep) -> String {
     match t {
         Term::Named(n) => n.clone(),
-        Term::Param(p) => step.args.iter().find(|a| &a.name == p).map(|a| a.value.clone()).unwrap_or_default(),
+        Term::Param(p) => step
+            .args
+            .iter()
+            .find(|a| &a.name == p)
+            .map(|a| a.value.clone())
+            .unwrap_or_default(),
     }
 }
 
 fn holding(s: &RobotState, g: &str) -> Option<Option<String>> {
-    s.occupancy(&gid(g)).map(|o| o.held().map(|h| h.to_string()))
+    s.occupancy(&gid(g))
+        .map(|o| o.held().map(|h| h.to_string()))
 }
 
 fn ref_check(node: &SkillNode, step: &PlanStep, s: &RobotState) -> Option<ConflictKind> {
@@ -190,17 +224,19 @@ fn ref_check(node: &SkillNode, step: &PlanStep, s: &RobotState) -> Option<Confli
             }
         }
         RegionCondition::OneOf(ts) => {
-            if !ts.iter().any(|t| region.as_deref() == Some(resolve(t, step).as_str())) {
+            if !ts
+                .iter()
+                .any(|t| region.as_deref() == Some(resolve(t, step).as_str()))
+            {
                 return Some(ConflictKind::RegionMismatch);
             }
         }
     }
-    if let Some(m) = &node.delta.region {
-        if let Some(f) = &m.from {
-            if region.as_deref() != Some(resolve(f, step).as_str()) {
-                return Some(ConflictKind::RegionMismatch);
-            }
-        }
+    if let Some(m) = &node.delta.region
+        && let Some(f) = &m.from
+        && region.as_deref() != Some(resolve(f, step).as_str())
+    {
+        return Some(ConflictKind::RegionMismatch);
     }
     let grip = |g: &str, cond: &GripperCondition| -> Option<ConflictKind> {
         let Some(h) = holding(s, g) else {
@@ -210,9 +246,13 @@ fn ref_check(node: &SkillNode, step: &PlanStep, s: &RobotState) -> Option<Confli
             (GripperCondition::Any, _) => None,
             (GripperCondition::Free, None) => None,
             (GripperCondition::Free, Some(_)) => Some(ConflictKind::GripperOccupied),
-            (GripperCondition::HoldingAny | GripperCondition::Holding(_), None) => Some(ConflictKind::GripperEmpty),
+            (GripperCondition::HoldingAny | GripperCondition::Holding(_), None) => {
+                Some(ConflictKind::GripperEmpty)
+            }
             (GripperCondition::HoldingAny, Some(_)) => None,
-            (GripperCondition::Holding(t), Some(o)) => (o != resolve(t, step)).then_some(ConflictKind::WrongObject),
+            (GripperCondition::Holding(t), Some(o)) => {
+                (o != resolve(t, step)).then_some(ConflictKind::WrongObject)
+            }
         }
     };
     for r in &node.precondition.grippers {
@@ -245,7 +285,11 @@ fn ref_check(node: &SkillNode, step: &PlanStep, s: &RobotState) -> Option<Confli
     }
     for o in &node.precondition.objects_here {
         let o = resolve(o, step);
-        let here = s.placements.iter().find(|(k, _)| k.as_str() == o).map(|(_, r)| r.to_string());
+        let here = s
+            .placements
+            .iter()
+            .find(|(k, _)| k.as_str() == o)
+            .map(|(_, r)| r.to_string());
         if region.is_none() || here != region {
             return Some(ConflictKind::ObjectNotHere);
         }
@@ -293,7 +337,11 @@ fn ref_apply(node: &SkillNode, step: &PlanStep, s: &RobotState) -> RobotState {
     s
 }
 
-fn ref_verify(g: &SkillGraph, c0: &RobotState, plan: &[PlanStep]) -> Result<Vec<RobotState>, (u32, ConflictKind)> {
+fn ref_verify(
+    g: &SkillGraph,
+    c0: &RobotState,
+    plan: &[PlanStep],
+) -> Result<Vec<RobotState>, (u32, ConflictKind)> {
     let mut s = c0.clone();
     let mut trace = vec![s.clone()];
     let mut prev: Option<&SkillNode> = None;
@@ -307,10 +355,12 @@ fn ref_verify(g: &SkillGraph, c0: &RobotState, plan: &[PlanStep]) -> Result<Vec<
                 return Err((n, ConflictKind::BadArgument));
             }
         }
-        if let Some(p) = prev {
-            if p.kind == SkillKind::Semantic && node.kind == SkillKind::Semantic && !g.has_edge(p.id.as_str(), node.id.as_str()) {
-                return Err((n, ConflictKind::NotAnEdge));
-            }
+        if let Some(p) = prev
+            && p.kind == SkillKind::Semantic
+            && node.kind == SkillKind::Semantic
+            && !g.has_edge(p.id.as_str(), node.id.as_str())
+        {
+            return Err((n, ConflictKind::NotAnEdge));
         }
         if let Some(k) = ref_check(node, step, &s) {
             return Err((n, k));

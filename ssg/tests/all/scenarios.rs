@@ -22,8 +22,14 @@ fn the_design_sentence() {
         )
         .expect_err("rejected");
     let c = r.first().expect("one conflict");
-    assert_eq!(c.message, "step 4 left-arm-pick-blue-plate: left gripper holds cup, requires free");
-    assert_eq!((c.step, c.kind, c.variable.as_str()), (4, ConflictKind::GripperOccupied, "gripper:left"));
+    assert_eq!(
+        c.message,
+        "step 4 left-arm-pick-blue-plate: left gripper holds cup, requires free"
+    );
+    assert_eq!(
+        (c.step, c.kind, c.variable.as_str()),
+        (4, ConflictKind::GripperOccupied, "gripper:left")
+    );
     assert_eq!((c.required.as_str(), c.held.as_str()), ("free", "cup"));
     assert_eq!(r.state_before.region, Some(rid("cupboard")));
 }
@@ -31,13 +37,24 @@ fn the_design_sentence() {
 #[test]
 fn accepted_plan_has_a_full_trace() {
     let g = kitchen::graph();
-    let steps = plan("left-arm-pick-cup\nright-arm-pick-bowl\nnavigate-from-pantry-to-dining-table\nleft-arm-place-cup\nright-arm-place-bowl");
-    let ok = g.verify(&kitchen::start("pantry"), &steps).expect("accepted");
+    let steps = plan(
+        "left-arm-pick-cup\nright-arm-pick-bowl\nnavigate-from-pantry-to-dining-table\nleft-arm-place-cup\nright-arm-place-bowl",
+    );
+    let ok = g
+        .verify(&kitchen::start("pantry"), &steps)
+        .expect("accepted");
     assert_eq!(ok.trace.len(), 6);
-    assert_eq!(ok.final_state.placement(&oid("cup")), Some(&rid("dining-table")));
+    assert_eq!(
+        ok.final_state.placement(&oid("cup")),
+        Some(&rid("dining-table"))
+    );
     assert!(ok.final_state.all_grippers_free());
     let fast = g
-        .verify_with(&kitchen::start("pantry"), &steps, &VerifyOptions::default().without_trace())
+        .verify_with(
+            &kitchen::start("pantry"),
+            &steps,
+            &VerifyOptions::default().without_trace(),
+        )
         .expect("accepted");
     assert!(fast.trace.is_empty());
     assert_eq!(fast.final_state, ok.final_state);
@@ -46,11 +63,18 @@ fn accepted_plan_has_a_full_trace() {
 #[test]
 fn unknown_skills_get_nearest_names() {
     let g = kitchen::graph();
-    let r = g.verify(&kitchen::start("pantry"), &plan("left-arm-pick-plate")).expect_err("rejected");
+    let r = g
+        .verify(&kitchen::start("pantry"), &plan("left-arm-pick-plate"))
+        .expect_err("rejected");
     let c = r.first().expect("conflict");
     assert_eq!(c.kind, ConflictKind::UnknownSkill);
-    assert_eq!(c.nearest.first().map(|s| s.as_str()), Some("left-arm-pick-blue-plate"));
-    assert!(c.message.starts_with("step 1 left-arm-pick-plate: unknown skill; nearest: left-arm-pick-blue-plate"));
+    assert_eq!(
+        c.nearest.first().map(|s| s.as_str()),
+        Some("left-arm-pick-blue-plate")
+    );
+    assert!(c.message.starts_with(
+        "step 1 left-arm-pick-plate: unknown skill; nearest: left-arm-pick-blue-plate"
+    ));
 }
 
 #[test]
@@ -58,13 +82,21 @@ fn action_skills_splice_between_semantic_ones() {
     let g = kitchen::graph();
     let c0 = kitchen::start("pantry");
     // pick-cup → pick-bowl with the same arm is no edge ...
-    let r = g.verify(&c0, &plan("left-arm-pick-cup\nleft-arm-pick-bowl")).expect_err("no edge");
+    let r = g
+        .verify(&c0, &plan("left-arm-pick-cup\nleft-arm-pick-bowl"))
+        .expect_err("no edge");
     assert_eq!(r.first().map(|c| c.kind), Some(ConflictKind::NotAnEdge));
     // ... but an action skill that frees the gripper may sit between them.
     let ok = g
-        .verify(&c0, &plan("left-arm-pick-cup\nopen-gripper-left\nretract-arm-left\nleft-arm-pick-bowl"))
+        .verify(
+            &c0,
+            &plan("left-arm-pick-cup\nopen-gripper-left\nretract-arm-left\nleft-arm-pick-bowl"),
+        )
         .expect("accepted");
-    assert_eq!(ok.final_state.occupancy(&gid("left")), Some(&Occupancy::Holding(oid("bowl"))));
+    assert_eq!(
+        ok.final_state.occupancy(&gid("left")),
+        Some(&Occupancy::Holding(oid("bowl")))
+    );
     assert_eq!(ok.final_state.placement(&oid("cup")), Some(&rid("pantry")));
 }
 
@@ -75,10 +107,19 @@ fn after_option_checks_the_first_edge() {
     c0.set_occupancy(&gid("left"), Occupancy::Holding(oid("cup")));
     let steps = plan("left-arm-pick-bowl");
     let r = g
-        .verify_with(&c0, &steps, &VerifyOptions::default().after(sid("left-arm-pick-cup")).collect_all())
+        .verify_with(
+            &c0,
+            &steps,
+            &VerifyOptions::default()
+                .after(sid("left-arm-pick-cup"))
+                .collect_all(),
+        )
         .expect_err("rejected");
     let kinds: Vec<ConflictKind> = r.conflicts.iter().map(|c| c.kind).collect();
-    assert_eq!(kinds, vec![ConflictKind::NotAnEdge, ConflictKind::GripperOccupied]);
+    assert_eq!(
+        kinds,
+        vec![ConflictKind::NotAnEdge, ConflictKind::GripperOccupied]
+    );
 }
 
 #[test]
@@ -87,8 +128,13 @@ fn bad_states_and_arguments() {
     let mut bad = RobotState::new(Some(rid("kitchen")), [gid("arm")]);
     bad.set_occupancy(&gid("arm"), Occupancy::Holding(oid("can")));
     bad.placements.insert(oid("can"), rid("kitchen"));
-    let r = g.verify(&bad, &plan("navigate(region=fridge)")).expect_err("bad state");
-    assert_eq!(r.first().map(|c| (c.step, c.kind)), Some((0, ConflictKind::BadState)));
+    let r = g
+        .verify(&bad, &plan("navigate(region=fridge)"))
+        .expect_err("bad state");
+    assert_eq!(
+        r.first().map(|c| (c.step, c.kind)),
+        Some((0, ConflictKind::BadState))
+    );
 
     let c0 = RobotState::new(Some(rid("kitchen")), [gid("arm")]);
     let r = g
@@ -115,8 +161,13 @@ fn bad_states_and_arguments() {
 fn unknown_gripper() {
     let g = kitchen::graph();
     let c0 = RobotState::new(Some(rid("pantry")), [gid("left")]);
-    let r = g.verify(&c0, &plan("right-arm-pick-cup")).expect_err("no right gripper");
-    assert_eq!(r.first().map(|c| c.message.as_str()), Some("step 1 right-arm-pick-cup: the robot has no right gripper"));
+    let r = g
+        .verify(&c0, &plan("right-arm-pick-cup"))
+        .expect_err("no right gripper");
+    assert_eq!(
+        r.first().map(|c| c.message.as_str()),
+        Some("step 1 right-arm-pick-cup: the robot has no right gripper")
+    );
 }
 
 #[test]
@@ -142,56 +193,115 @@ fn bridge_from_a_deviation() {
     let mut observed = kitchen::start("pantry");
     observed.set_occupancy(&gid("left"), Occupancy::Holding(oid("cup")));
     let target = PlanStep::new(sid("left-arm-pick-blue-plate"));
-    let bridge = g.bridge(&observed, &target, &SearchOptions::default()).expect("bridge");
+    let bridge = g
+        .bridge(&observed, &target, &SearchOptions::default())
+        .expect("bridge");
     assert_eq!(bridge.len(), 3, "{bridge}");
     let mut full = bridge.0.clone();
     full.push(target.clone());
     g.verify(&observed, &full).expect("bridge verifies");
     // Already satisfiable: the empty bridge.
     let c0 = kitchen::start("cupboard");
-    assert!(g.bridge(&c0, &target, &SearchOptions::default()).expect("empty").is_empty());
+    assert!(
+        g.bridge(&c0, &target, &SearchOptions::default())
+            .expect("empty")
+            .is_empty()
+    );
 }
 
 #[test]
 fn full_plan_to_goals() {
     let g = kitchen::graph();
     let goals = [
-        Goal::ObjectAt(Placement { object: oid("cup"), region: rid("dining-table") }),
-        Goal::ObjectAt(Placement { object: oid("bowl"), region: rid("dining-table") }),
+        Goal::ObjectAt(Placement {
+            object: oid("cup"),
+            region: rid("dining-table"),
+        }),
+        Goal::ObjectAt(Placement {
+            object: oid("bowl"),
+            region: rid("dining-table"),
+        }),
         Goal::AllGrippersFree,
     ];
     let c0 = kitchen::start("pantry");
-    let p = g.plan_to_goals(&c0, &goals, &SearchOptions::default().semantic_only()).expect("plan");
+    let p = g
+        .plan_to_goals(&c0, &goals, &SearchOptions::default().semantic_only())
+        .expect("plan");
     assert_eq!(p.len(), 5, "{p}");
     let ok = g.verify(&c0, &p).expect("verifies");
     assert!(goals.iter().all(|goal| goal.holds(&ok.final_state)));
     // Lost (in no known region), only the recovery action can drive back.
-    let lost = RobotState { region: None, ..kitchen::start("pantry") };
+    let lost = RobotState {
+        region: None,
+        ..kitchen::start("pantry")
+    };
     let at_pantry = [Goal::RobotAt(rid("pantry"))];
     let e = g.plan_to_goals(&lost, &at_pantry, &SearchOptions::default().semantic_only());
-    assert!(matches!(e, Err(Error::NoPath { reason: NoPathReason::Exhausted, .. })), "{e:?}");
-    let p = g.plan_to_goals(&lost, &at_pantry, &SearchOptions::default()).expect("with actions");
-    assert_eq!(p.to_string(), "return-to-dining-table\nnavigate-from-dining-table-to-pantry");
+    assert!(
+        matches!(
+            e,
+            Err(Error::NoPath {
+                reason: NoPathReason::Exhausted,
+                ..
+            })
+        ),
+        "{e:?}"
+    );
+    let p = g
+        .plan_to_goals(&lost, &at_pantry, &SearchOptions::default())
+        .expect("with actions");
+    assert_eq!(
+        p.to_string(),
+        "return-to-dining-table\nnavigate-from-dining-table-to-pantry"
+    );
     g.verify(&lost, &p).expect("verifies");
     let e = g.plan_to_goals(&c0, &goals, &SearchOptions::default().max_depth(2));
-    assert!(matches!(e, Err(Error::NoPath { reason: NoPathReason::DepthLimit, .. })), "{e:?}");
+    assert!(
+        matches!(
+            e,
+            Err(Error::NoPath {
+                reason: NoPathReason::DepthLimit,
+                ..
+            })
+        ),
+        "{e:?}"
+    );
 }
 
 #[test]
 fn object_agnostic_search() {
     let g = kitchen::agnostic_graph();
-    let c0 = g.vocabulary().expect("vocab").initial_state(Some(rid("living-room")));
+    let c0 = g
+        .vocabulary()
+        .expect("vocab")
+        .initial_state(Some(rid("living-room")));
     let goals = [
-        Goal::ObjectAt(Placement { object: oid("apple"), region: rid("kitchen") }),
-        Goal::Flag(momastage_ssg::FlagValue { flag: fid("fridge-open"), value: false }),
+        Goal::ObjectAt(Placement {
+            object: oid("apple"),
+            region: rid("kitchen"),
+        }),
+        Goal::Flag(momastage_ssg::FlagValue {
+            flag: fid("fridge-open"),
+            value: false,
+        }),
     ];
-    let p = g.plan_to_goals(&c0, &goals, &SearchOptions::default()).expect("plan");
+    let p = g
+        .plan_to_goals(&c0, &goals, &SearchOptions::default())
+        .expect("plan");
     let text = p.to_string();
     assert!(text.contains("pick-from-fridge(object=apple)"), "{text}");
-    assert!(text.contains("open-fridge") && text.contains("close-fridge"), "{text}");
+    assert!(
+        text.contains("open-fridge") && text.contains("close-fridge"),
+        "{text}"
+    );
     g.verify(&c0, &p).expect("verifies");
-    let held = [Goal::Gripper(GripperState { gripper: gid("arm"), occupancy: Occupancy::Holding(oid("book")) })];
-    let p = g.plan_to_goals(&c0, &held, &SearchOptions::default()).expect("plan");
+    let held = [Goal::Gripper(GripperState {
+        gripper: gid("arm"),
+        occupancy: Occupancy::Holding(oid("book")),
+    })];
+    let p = g
+        .plan_to_goals(&c0, &held, &SearchOptions::default())
+        .expect("plan");
     assert_eq!(p.to_string(), "pick(object=book)");
 }
 
@@ -213,14 +323,31 @@ fn topology_selects_task_relevant_nodes() {
         ]
     );
     assert!(t.fallback.is_none());
-    assert!(t.edges.iter().all(|e| names.contains(&e.from.as_str()) && names.contains(&e.to.as_str())));
+    assert!(
+        t.edges
+            .iter()
+            .all(|e| names.contains(&e.from.as_str()) && names.contains(&e.to.as_str()))
+    );
     // Deterministic.
-    assert_eq!(t, g.extract_topology("Bring the mug to the table", &v, Some(&rid("dining-table"))));
+    assert_eq!(
+        t,
+        g.extract_topology("Bring the mug to the table", &v, Some(&rid("dining-table")))
+    );
     let a = kitchen::agnostic_graph();
     let av = a.vocabulary().expect("vocab").clone();
     let t = a.extract_topology("get me a soda", &av, Some(&rid("living-room")));
     let names: Vec<&str> = t.nodes.iter().map(|n| n.as_str()).collect();
-    assert_eq!(names, vec!["navigate", "pick", "place", "pick-from-fridge", "open-fridge", "close-fridge"]);
+    assert_eq!(
+        names,
+        vec![
+            "navigate",
+            "pick",
+            "place",
+            "pick-from-fridge",
+            "open-fridge",
+            "close-fridge"
+        ]
+    );
 }
 
 #[test]
@@ -229,8 +356,13 @@ fn metadata_errors_name_node_and_field() {
         .with_precondition(Precondition::default().free(gid("left")))
         .with_delta(Delta::default().sub(gid("left"), Term::named("cup")));
     let e = SkillGraph::new(vec![bad.clone(), bad]).expect_err("invalid");
-    let Error::InvalidMetadata(findings) = &e else { panic!("{e}") };
-    let kinds: Vec<(FindingKind, &str)> = findings.iter().map(|f| (f.kind, f.field.as_str())).collect();
+    let Error::InvalidMetadata(findings) = &e else {
+        panic!("{e}")
+    };
+    let kinds: Vec<(FindingKind, &str)> = findings
+        .iter()
+        .map(|f| (f.kind, f.field.as_str()))
+        .collect();
     assert_eq!(
         kinds,
         vec![
@@ -252,12 +384,18 @@ fn lints() {
     let mut nodes = kitchen::semantic_nodes();
     for n in &mut nodes {
         if n.id.as_str() == "left-arm-place-cup" {
-            n.successors.get_or_insert_with(Vec::new).push(sid("left-arm-place-cup"));
+            n.successors
+                .get_or_insert_with(Vec::new)
+                .push(sid("left-arm-place-cup"));
         }
     }
     nodes.push(
         SkillNode::new(sid("wipe-table"), SkillKind::Semantic, "wipe the table")
-            .with_precondition(Precondition::default().at(Term::named("dining-table")).flag(fid("sponge-wet"), true))
+            .with_precondition(
+                Precondition::default()
+                    .at(Term::named("dining-table"))
+                    .flag(fid("sponge-wet"), true),
+            )
             .with_successors(vec![]),
     );
     nodes.push(
@@ -268,7 +406,11 @@ fn lints() {
             })
             .with_successors(vec![]),
     );
-    let g = SkillGraph::builder().nodes(nodes).vocabulary(kitchen::vocabulary()).build().expect("builds");
+    let g = SkillGraph::builder()
+        .nodes(nodes)
+        .vocabulary(kitchen::vocabulary())
+        .build()
+        .expect("builds");
     let lints = g.lint();
     let got: Vec<(LintKind, &str)> = lints.iter().map(|l| (l.kind, l.node.as_str())).collect();
     assert_eq!(
@@ -298,8 +440,14 @@ fn json_round_trip_and_derived_edges() {
     let d = SkillGraph::new(nodes).expect("builds");
     assert!(d.has_edge("left-arm-pick-cup", "left-arm-place-cup"));
     assert!(!d.has_edge("left-arm-pick-cup", "left-arm-pick-bowl"));
-    assert!(!d.has_edge("navigate-from-pantry-to-dining-table", "navigate-from-pantry-to-dining-table"));
-    assert!(d.has_edge("navigate-from-pantry-to-dining-table", "navigate-from-dining-table-to-pantry"));
+    assert!(!d.has_edge(
+        "navigate-from-pantry-to-dining-table",
+        "navigate-from-pantry-to-dining-table"
+    ));
+    assert!(d.has_edge(
+        "navigate-from-pantry-to-dining-table",
+        "navigate-from-dining-table-to-pantry"
+    ));
     assert_eq!(d.stats().derived_edges, d.stats().edges);
 }
 
@@ -308,19 +456,38 @@ fn huge_and_hostile_input() {
     let g = kitchen::graph();
     let c0 = kitchen::start("pantry");
     let junk: Plan = (0..20_000)
-        .map(|i| PlanStep::new(sid(if i % 2 == 0 { "no-such-skill" } else { "left-arm-pick-cup" })))
+        .map(|i| {
+            PlanStep::new(sid(if i % 2 == 0 {
+                "no-such-skill"
+            } else {
+                "left-arm-pick-cup"
+            }))
+        })
         .collect();
-    let r = g.verify_with(&c0, &junk, &VerifyOptions::default().collect_all()).expect_err("rejected");
+    let r = g
+        .verify_with(&c0, &junk, &VerifyOptions::default().collect_all())
+        .expect_err("rejected");
     assert!(r.conflicts.len() >= 10_000);
     assert_eq!(r.conflicts[0].step, 1);
-    for text in ["", "(((", "a(b=c", "a -> -> b", "[{\"node\": 5}]", "\u{0}", "x(y=z)(", "a(=b)"] {
+    for text in [
+        "",
+        "(((",
+        "a(b=c",
+        "a -> -> b",
+        "[{\"node\": 5}]",
+        "\u{0}",
+        "x(y=z)(",
+        "a(=b)",
+    ] {
         let _ = parse_plan(text);
         let _ = text.parse::<Precondition>();
         let _ = text.parse::<Delta>();
     }
     let empty = SkillGraph::new(Vec::new()).expect("empty graph");
     assert!(empty.verify(&RobotState::default(), &[]).is_ok());
-    let r = empty.verify(&RobotState::default(), &plan("a")).expect_err("unknown");
+    let r = empty
+        .verify(&RobotState::default(), &plan("a"))
+        .expect_err("unknown");
     assert!(r.first().is_some_and(|c| c.nearest.is_empty()));
     assert!(empty.lint().is_empty());
 }
