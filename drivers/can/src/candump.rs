@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::{Duration, Instant};
 
 use crate::error::{CanError, Result};
-use crate::frame::{passes, CanId, Frame, IdFilter};
+use crate::frame::{CanId, Frame, IdFilter, passes};
 use crate::transport::CanTransport;
 
 /// One logged frame.
@@ -422,7 +422,12 @@ mod tests {
                 Ok(())
             }
         }
-        let rec = Recorder::new(bus.node("b"), Box::new(Sink(Arc::clone(&buf))), "vcan0", false);
+        let rec = Recorder::new(
+            bus.node("b"),
+            Box::new(Sink(Arc::clone(&buf))),
+            "vcan0",
+            false,
+        );
         a.send(&Frame::standard8(0x111, [0, 0x64, 0, 0, 0, 0, 0, 0]))
             .unwrap();
         rec.try_recv().unwrap().unwrap();

@@ -52,7 +52,10 @@ impl CanId {
         if id > MAX_EXTENDED_ID {
             return Err(CanError::IdOutOfRange { id, bits: 29 });
         }
-        Ok(Self { raw: id, extended: true })
+        Ok(Self {
+            raw: id,
+            extended: true,
+        })
     }
 
     /// The numeric identifier without flags.
@@ -292,7 +295,10 @@ mod tests {
         assert!(f.matches(CanId::standard_masked(0x256)));
         assert!(!f.matches(CanId::standard_masked(0x261)));
         assert!(passes(&[], CanId::standard_masked(0x1)));
-        assert!(!passes(&[IdFilter::exact(0x2)], CanId::standard_masked(0x1)));
+        assert!(!passes(
+            &[IdFilter::exact(0x2)],
+            CanId::standard_masked(0x1)
+        ));
     }
 
     #[test]

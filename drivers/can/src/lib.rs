@@ -69,14 +69,13 @@ mod task;
 mod transport;
 mod virtual_bus;
 
-pub use clock::{Clock, Job, SystemClock, VirtualClock, MIN_JOB_STEP};
+pub use clock::{Clock, Job, MIN_JOB_STEP, SystemClock, VirtualClock};
 pub use error::{CanError, Result};
-pub use frame::{passes, CanId, Frame, IdFilter, MAX_EXTENDED_ID, MAX_STANDARD_ID};
+pub use frame::{CanId, Frame, IdFilter, MAX_EXTENDED_ID, MAX_STANDARD_ID, passes};
 #[cfg(all(target_os = "linux", feature = "socketcan"))]
 pub use socketcan::SocketCanTransport;
 pub use task::{BusTask, Runtime, TaskHandle};
 pub use transport::CanTransport;
 pub use virtual_bus::{
-    BusStats, FaultConfig, NodeStats, SplitMix64, VirtualBus, VirtualNode,
-    DEFAULT_QUEUE_CAPACITY,
+    BusStats, DEFAULT_QUEUE_CAPACITY, FaultConfig, NodeStats, SplitMix64, VirtualBus, VirtualNode,
 };

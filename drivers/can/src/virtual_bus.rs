@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use crate::clock::{Clock, SystemClock};
 use crate::error::Result;
-use crate::frame::{passes, Frame, IdFilter};
+use crate::frame::{Frame, IdFilter, passes};
 use crate::transport::CanTransport;
 
 /// Receive-queue length per node, about 1.3 s of one Piper arm's traffic. A full queue drops

@@ -5,7 +5,7 @@
 
 use std::hint::black_box;
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use momastage_can::Frame;
 use momastage_piper::protocol::{Codec, Command, Feedback, JointPair, ModeCtrl, MoveMode};
 
@@ -25,9 +25,21 @@ fn traffic(c: &Codec) -> (Vec<Frame>, Vec<Command>) {
     }
     let cmds = vec![
         Command::ModeCtrl(ModeCtrl::can_command(MoveMode::J, 50)),
-        Command::JointCtrl { pair: JointPair::J12, first: 0.5, second: -0.25 },
-        Command::JointCtrl { pair: JointPair::J34, first: -1.0, second: 0.75 },
-        Command::JointCtrl { pair: JointPair::J56, first: 0.1, second: 0.2 },
+        Command::JointCtrl {
+            pair: JointPair::J12,
+            first: 0.5,
+            second: -0.25,
+        },
+        Command::JointCtrl {
+            pair: JointPair::J34,
+            first: -1.0,
+            second: 0.75,
+        },
+        Command::JointCtrl {
+            pair: JointPair::J56,
+            first: 0.1,
+            second: 0.2,
+        },
     ];
     // Sanity: everything decodes and encodes.
     for f in &frames {
@@ -39,7 +51,10 @@ fn traffic(c: &Codec) -> (Vec<Frame>, Vec<Command>) {
 fn bench(crit: &mut Criterion) {
     let codec = Codec::default();
     let (frames, cmds) = traffic(&codec);
-    let fbs: Vec<Feedback> = frames.iter().map(|f| codec.decode_feedback(f).unwrap()).collect();
+    let fbs: Vec<Feedback> = frames
+        .iter()
+        .map(|f| codec.decode_feedback(f).unwrap())
+        .collect();
 
     let mut g = crit.benchmark_group("piper_codec");
     g.throughput(Throughput::Elements(frames.len() as u64));

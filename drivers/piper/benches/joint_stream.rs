@@ -6,8 +6,8 @@
 
 #![allow(clippy::unwrap_used, reason = "benchmark set-up")]
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use momastage_can::{CanTransport, IdFilter, Runtime};

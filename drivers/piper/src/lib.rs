@@ -78,7 +78,7 @@ mod error;
 pub mod protocol;
 
 pub use client::{
-    enforce, ArmClient, ArmConfig, ArmLimits, ArmRole, ArmState, EndPose, GripperState, Health,
-    LimitPolicy, MotorState, Replies,
+    ArmClient, ArmConfig, ArmLimits, ArmRole, ArmState, EndPose, GripperState, Health, LimitPolicy,
+    MotorState, Replies, enforce,
 };
 pub use error::{ArmError, LimitViolation, Result};

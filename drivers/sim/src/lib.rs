@@ -72,11 +72,11 @@ use momastage_can::{
 };
 
 pub use piper::{
-    PiperFault, PiperTruth, SimPiperConfig, SimPiperHandle, FAST_PERIOD, LOW_SPEED_DIVIDER,
+    FAST_PERIOD, LOW_SPEED_DIVIDER, PiperFault, PiperTruth, SimPiperConfig, SimPiperHandle,
 };
 pub use tracer::{
-    SimTracerConfig, SimTracerHandle, TracerFault, TracerTruth, COMMAND_TIMEOUT,
-    LOW_SPEED_DIVIDER as TRACER_LOW_SPEED_DIVIDER, PERIOD as TRACER_PERIOD,
+    COMMAND_TIMEOUT, LOW_SPEED_DIVIDER as TRACER_LOW_SPEED_DIVIDER, PERIOD as TRACER_PERIOD,
+    SimTracerConfig, SimTracerHandle, TracerFault, TracerTruth,
 };
 
 /// How simulated time passes.
@@ -255,6 +255,51 @@ impl CobotMagic {
     pub fn base(&self) -> &SimTracerHandle {
         &self.base
     }
+}
+
+/// Run a simulated arm on any transport (for example a SocketCAN `vcan0` socket, to test
+/// the drivers through the kernel's CAN stack). Dropping the task handle stops it.
+///
+/// # Errors
+/// [`SimError::Start`].
+pub fn run_piper_on(
+    rt: &Runtime,
+    transport: Arc<dyn CanTransport>,
+    config: SimPiperConfig,
+) -> Result<(SimPiperHandle, TaskHandle), SimError> {
+    let handle = SimPiperHandle {
+        inner: Arc::new(Mutex::new(piper::PiperSim::new(config))),
+    };
+    let task = rt.spawn(
+        "sim-arm",
+        transport,
+        piper::PiperTask {
+            inner: Arc::clone(&handle.inner),
+        },
+    )?;
+    Ok((handle, task))
+}
+
+/// Run a simulated base on any transport. Dropping the task handle stops it.
+///
+/// # Errors
+/// [`SimError::Start`].
+pub fn run_tracer_on(
+    rt: &Runtime,
+    transport: Arc<dyn CanTransport>,
+    config: SimTracerConfig,
+) -> Result<(SimTracerHandle, TaskHandle), SimError> {
+    let handle = SimTracerHandle {
+        inner: Arc::new(Mutex::new(tracer::TracerSim::new(config))),
+    };
+    let task = rt.spawn(
+        "sim-base",
+        transport,
+        tracer::TracerTask {
+            inner: Arc::clone(&handle.inner),
+        },
+    )?;
+    Ok((handle, task))
 }
 
 /// A single simulated Piper on its own bus, for tests that need only one arm.

@@ -5,14 +5,14 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
 use momastage_can::{BusTask, CanTransport, Frame};
+use momastage_piper::ArmLimits;
 use momastage_piper::protocol::{
     ArmErrorBits, ArmStatus, ArmStatusFrame, Codec, Command, CtrlMode, DriverStatusBits,
     EmergencyStop, EndVelAccLimits, Feedback, GripperCode, GripperFeedback, GripperStatusBits,
     GripperTeachParams, IdOffset, JointPair, LimitQuery, Linkage, ModeCtrl, MotionStatus,
-    MotorHighSpeed, MotorLimits, MotorLowSpeed, MotorSelect, MoveMode, ParamQuery,
-    ProtocolOptions, SetResponse, TeachStatus,
+    MotorHighSpeed, MotorLimits, MotorLowSpeed, MotorSelect, MoveMode, ParamQuery, ProtocolOptions,
+    SetResponse, TeachStatus,
 };
-use momastage_piper::ArmLimits;
 
 /// Period of the fast feedback (0x2A1-0x2A8, 0x251-0x256): 200 Hz.
 pub const FAST_PERIOD: Duration = Duration::from_millis(5);
@@ -205,9 +205,9 @@ impl PiperSim {
     }
 
     fn refuses_enable(&self, j: usize) -> bool {
-        self.faults.iter().any(|f| {
-            matches!(f, PiperFault::MotorNotEnabled { joint } if usize::from(*joint) == j + 1)
-        })
+        self.faults.iter().any(
+            |f| matches!(f, PiperFault::MotorNotEnabled { joint } if usize::from(*joint) == j + 1),
+        )
     }
 
     fn accepts_motion(&self) -> bool {
@@ -261,8 +261,12 @@ impl PiperSim {
                     for b in &mut self.driver_bits {
                         *b = b.with(4, false).with(7, false);
                     }
-                    self.faults
-                        .retain(|f| !matches!(f, PiperFault::Collision { .. } | PiperFault::OverLimit { .. }));
+                    self.faults.retain(|f| {
+                        !matches!(
+                            f,
+                            PiperFault::Collision { .. } | PiperFault::OverLimit { .. }
+                        )
+                    });
                 }
                 _ => {}
             },
@@ -271,12 +275,10 @@ impl PiperSim {
                 move_mode,
                 speed_percent,
                 ..
-            }) => {
-                if !self.leader {
-                    self.ctrl_mode = ctrl_mode;
-                    self.move_mode = move_mode;
-                    self.speed_percent = speed_percent;
-                }
+            }) if !self.leader => {
+                self.ctrl_mode = ctrl_mode;
+                self.move_mode = move_mode;
+                self.speed_percent = speed_percent;
             }
             Command::JointCtrl {
                 pair,
@@ -308,7 +310,11 @@ impl PiperSim {
             Command::MasterSlaveConfig(c) => {
                 self.leader = c.linkage == Linkage::Leader;
                 let mut p = self.cfg.protocol;
-                p.feedback_id_offset = if self.leader { c.feedback_offset } else { IdOffset::None };
+                p.feedback_id_offset = if self.leader {
+                    c.feedback_offset
+                } else {
+                    IdOffset::None
+                };
                 p.control_id_offset = c.control_offset;
                 self.codec = Codec::new(p);
                 self.ctrl_mode = if self.leader {
@@ -324,7 +330,10 @@ impl PiperSim {
                 };
                 for i in which {
                     if enable {
-                        if !self.enabled[i] && self.enable_at[i].is_none() && !self.refuses_enable(i) {
+                        if !self.enabled[i]
+                            && self.enable_at[i].is_none()
+                            && !self.refuses_enable(i)
+                        {
                             self.enable_at[i] = Some(now + self.cfg.enable_delay);
                         }
                     } else {
@@ -548,6 +557,7 @@ impl PiperSim {
                 .with(6, self.gripper.enabled)
                 .with(7, self.gripper.homed),
         }));
+        #[allow(clippy::needless_range_loop, reason = "three arrays indexed together")]
         for i in 0..6 {
             // 0..6.
             #[allow(clippy::cast_possible_truncation, reason = "0..6")]
@@ -555,7 +565,11 @@ impl PiperSim {
             fbs.push(Feedback::MotorHighSpeed(MotorHighSpeed {
                 joint,
                 speed: self.velocity[i],
-                current: if self.enabled[i] { 0.3 + 0.1 * self.velocity[i].abs() } else { 0.0 },
+                current: if self.enabled[i] {
+                    0.3 + 0.1 * self.velocity[i].abs()
+                } else {
+                    0.0
+                },
                 position: q[i],
             }));
         }
@@ -689,7 +703,11 @@ impl BusTask for PiperTask {
             let q = s.joints;
             let speed = s.speed_percent;
             let width = s.gripper.width;
-            s.outbox.push(Feedback::Leader(Command::ModeCtrl(ModeCtrl::can_command(MoveMode::J, speed.min(100)))));
+            s.outbox
+                .push(Feedback::Leader(Command::ModeCtrl(ModeCtrl::can_command(
+                    MoveMode::J,
+                    speed.min(100),
+                ))));
             for pair in JointPair::ALL {
                 let i = pair.index() * 2;
                 s.outbox.push(Feedback::Leader(Command::JointCtrl {

@@ -9,7 +9,7 @@ use momastage_tracer::protocol::{
     BaseErrorBits, Bms, Codec, Command, ControlMode, Feedback, Light, LightMode, MotorHighSpeed,
     MotorLowSpeed, ProtocolOptions, SystemState, VehicleState,
 };
-use momastage_tracer::{Pose2, DEFAULT_TRACK_WIDTH};
+use momastage_tracer::{DEFAULT_TRACK_WIDTH, Pose2};
 
 /// Feedback period: 20 ms.
 pub const PERIOD: Duration = Duration::from_millis(20);
@@ -141,19 +141,18 @@ impl TracerSim {
         match cmd {
             Command::SetControlMode(m) => self.mode = m,
             Command::ClearFaults(_) => self.latched = false,
-            Command::Motion { linear, angular } => {
+            Command::Motion { linear, angular }
                 if self.mode == ControlMode::CanCommand
                     && !self.latched
-                    && !self.has(TracerFault::EmergencyStop)
-                {
-                    self.target = (
-                        linear.clamp(-self.cfg.top_speed.0, self.cfg.top_speed.0),
-                        angular.clamp(-self.cfg.top_speed.1, self.cfg.top_speed.1),
-                    );
-                    self.last_cmd = Some(now);
-                    self.timed_out = false;
-                    self.commands += 1;
-                }
+                    && !self.has(TracerFault::EmergencyStop) =>
+            {
+                self.target = (
+                    linear.clamp(-self.cfg.top_speed.0, self.cfg.top_speed.0),
+                    angular.clamp(-self.cfg.top_speed.1, self.cfg.top_speed.1),
+                );
+                self.last_cmd = Some(now);
+                self.timed_out = false;
+                self.commands += 1;
             }
             _ => {}
         }
@@ -184,7 +183,11 @@ impl TracerSim {
         }
         let approach = |cur: f64, tgt: f64, a: f64| {
             let step = a * dt;
-            if (tgt - cur).abs() <= step { tgt } else { cur + step.copysign(tgt - cur) }
+            if (tgt - cur).abs() <= step {
+                tgt
+            } else {
+                cur + step.copysign(tgt - cur)
+            }
         };
         self.v = approach(self.v, self.target.0, self.cfg.accel.0);
         self.w = approach(self.w, self.target.1, self.cfg.accel.1);
@@ -225,7 +228,11 @@ impl TracerSim {
             Feedback::SystemState(SystemState {
                 vehicle_state,
                 control_mode: self.mode,
-                battery_voltage: if self.has(TracerFault::BatteryLow) { 22.4 } else { 25.2 },
+                battery_voltage: if self.has(TracerFault::BatteryLow) {
+                    22.4
+                } else {
+                    25.2
+                },
                 errors,
                 count,
             }),
@@ -293,7 +300,11 @@ impl TracerSim {
 
 fn wrap(a: f64) -> f64 {
     let a = a.rem_euclid(std::f64::consts::TAU);
-    if a > std::f64::consts::PI { a - std::f64::consts::TAU } else { a }
+    if a > std::f64::consts::PI {
+        a - std::f64::consts::TAU
+    } else {
+        a
+    }
 }
 
 /// Shared handle to the simulated base for world models and tests.

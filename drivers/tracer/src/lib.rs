@@ -68,6 +68,6 @@ mod client;
 pub mod protocol;
 
 pub use client::{
-    BaseClient, BaseConfig, BaseError, BaseLimits, BaseState, LimitPolicy, OdometrySource, Pose2,
-    Result, StopReason, Twist, DEFAULT_TRACK_WIDTH,
+    BaseClient, BaseConfig, BaseError, BaseLimits, BaseState, DEFAULT_TRACK_WIDTH, LimitPolicy,
+    OdometrySource, Pose2, Result, StopReason, Twist,
 };

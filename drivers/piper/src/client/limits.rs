@@ -51,8 +51,22 @@ pub struct ArmLimits {
 impl Default for ArmLimits {
     fn default() -> Self {
         Self {
-            joint_min: [deg(-150.0), 0.0, deg(-170.0), deg(-100.0), deg(-70.0), deg(-120.0)],
-            joint_max: [deg(150.0), deg(180.0), 0.0, deg(100.0), deg(70.0), deg(120.0)],
+            joint_min: [
+                deg(-150.0),
+                0.0,
+                deg(-170.0),
+                deg(-100.0),
+                deg(-70.0),
+                deg(-120.0),
+            ],
+            joint_max: [
+                deg(150.0),
+                deg(180.0),
+                0.0,
+                deg(100.0),
+                deg(70.0),
+                deg(120.0),
+            ],
             joint_max_speed: [3.0; 6],
             max_speed_percent: 100,
             gripper_max_stroke: 0.07,

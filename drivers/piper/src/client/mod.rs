@@ -10,15 +10,15 @@ use std::time::Duration;
 use momastage_can::{BusTask, CanTransport, Frame, Runtime, TaskHandle};
 use serde::{Deserialize, Serialize};
 
-pub use limits::{enforce, ArmLimits, LimitPolicy};
+pub use limits::{ArmLimits, LimitPolicy, enforce};
 pub use state::{ArmState, EndPose, GripperState, Health, MotorState, Replies};
 
 use crate::error::{ArmError, Result};
 use crate::protocol::{
-    Codec, Command, EmergencyStop, Feedback, FirmwareAssembler, GripperCode, GripperCtrl,
-    IdOffset, JointConfig, JointMit, JointPair, LimitQuery, Linkage, MasterSlaveConfig,
-    ModeCtrl, MitMode, MotionCtrl1, MotorLimits, MotorSelect, MoveMode, ParamQuery,
-    ParamQueryCmd, ProtocolOptions, SetMotorLimits,
+    Codec, Command, EmergencyStop, Feedback, FirmwareAssembler, GripperCode, GripperCtrl, IdOffset,
+    JointConfig, JointMit, JointPair, LimitQuery, Linkage, MasterSlaveConfig, MitMode, ModeCtrl,
+    MotionCtrl1, MotorLimits, MotorSelect, MoveMode, ParamQuery, ParamQueryCmd, ProtocolOptions,
+    SetMotorLimits,
 };
 
 /// Which role the arm plays (0x470).
@@ -401,7 +401,9 @@ impl ArmClient {
                     motor: j,
                     max_angle: None,
                     min_angle: None,
-                    max_speed: Some(self.config.limits.joint_max_speed[usize::from(j - 1)].min(3.0)),
+                    max_speed: Some(
+                        self.config.limits.joint_max_speed[usize::from(j - 1)].min(3.0),
+                    ),
                 }))?;
             }
         }
@@ -488,7 +490,11 @@ impl ArmClient {
         )
         .map_err(|v| self.limit_err(v))?;
         // Clamped to 0..=100 above.
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss, reason = "0..=100")]
+        #[allow(
+            clippy::cast_possible_truncation,
+            clippy::cast_sign_loss,
+            reason = "0..=100"
+        )]
         Ok(v as u8)
     }
 
@@ -594,12 +600,54 @@ impl ArmClient {
         for c in commands {
             let j = usize::from(c.joint.clamp(1, 6) - 1);
             let mut m = *c;
-            m.position = enforce(&self.name, || format!("joint {} MIT position (rad)", j + 1), c.position, l.joint_min[j], l.joint_max[j], l.policy).map_err(|v| self.limit_err(v))?;
-            m.velocity = enforce(&self.name, || format!("joint {} MIT velocity (rad/s)", j + 1), c.velocity, -l.joint_max_speed[j], l.joint_max_speed[j], l.policy).map_err(|v| self.limit_err(v))?;
-            m.kp = enforce(&self.name, || "MIT kp".to_owned(), c.kp, 0.0, l.mit_max_kp.min(500.0), l.policy).map_err(|v| self.limit_err(v))?;
-            m.kd = enforce(&self.name, || "MIT kd".to_owned(), c.kd, -5.0, 5.0, l.policy).map_err(|v| self.limit_err(v))?;
-            let tmax = l.mit_max_torque.min(self.config.protocol.mit_torque_limit_nm);
-            m.torque = enforce(&self.name, || "MIT torque (N·m)".to_owned(), c.torque, -tmax, tmax, l.policy).map_err(|v| self.limit_err(v))?;
+            m.position = enforce(
+                &self.name,
+                || format!("joint {} MIT position (rad)", j + 1),
+                c.position,
+                l.joint_min[j],
+                l.joint_max[j],
+                l.policy,
+            )
+            .map_err(|v| self.limit_err(v))?;
+            m.velocity = enforce(
+                &self.name,
+                || format!("joint {} MIT velocity (rad/s)", j + 1),
+                c.velocity,
+                -l.joint_max_speed[j],
+                l.joint_max_speed[j],
+                l.policy,
+            )
+            .map_err(|v| self.limit_err(v))?;
+            m.kp = enforce(
+                &self.name,
+                || "MIT kp".to_owned(),
+                c.kp,
+                0.0,
+                l.mit_max_kp.min(500.0),
+                l.policy,
+            )
+            .map_err(|v| self.limit_err(v))?;
+            m.kd = enforce(
+                &self.name,
+                || "MIT kd".to_owned(),
+                c.kd,
+                -5.0,
+                5.0,
+                l.policy,
+            )
+            .map_err(|v| self.limit_err(v))?;
+            let tmax = l
+                .mit_max_torque
+                .min(self.config.protocol.mit_torque_limit_nm);
+            m.torque = enforce(
+                &self.name,
+                || "MIT torque (N·m)".to_owned(),
+                c.torque,
+                -tmax,
+                tmax,
+                l.policy,
+            )
+            .map_err(|v| self.limit_err(v))?;
             checked.push(m);
         }
         self.send_raw(&Command::ModeCtrl(ModeCtrl {
@@ -620,9 +668,27 @@ impl ArmClient {
     pub fn gripper(&self, width: f64, effort: f64) -> Result<(f64, f64)> {
         self.ready_for_motion()?;
         let l = &self.config.limits;
-        let width = enforce(&self.name, || "gripper width (m)".to_owned(), width, 0.0, l.gripper_max_stroke, l.policy).map_err(|v| self.limit_err(v))?;
-        let max_effort = l.gripper_max_effort.min(crate::protocol::GRIPPER_EFFORT_MAX_NM);
-        let effort = enforce(&self.name, || "gripper effort (N·m)".to_owned(), effort, 0.0, max_effort, l.policy).map_err(|v| self.limit_err(v))?;
+        let width = enforce(
+            &self.name,
+            || "gripper width (m)".to_owned(),
+            width,
+            0.0,
+            l.gripper_max_stroke,
+            l.policy,
+        )
+        .map_err(|v| self.limit_err(v))?;
+        let max_effort = l
+            .gripper_max_effort
+            .min(crate::protocol::GRIPPER_EFFORT_MAX_NM);
+        let effort = enforce(
+            &self.name,
+            || "gripper effort (N·m)".to_owned(),
+            effort,
+            0.0,
+            max_effort,
+            l.policy,
+        )
+        .map_err(|v| self.limit_err(v))?;
         self.send_raw(&Command::GripperCtrl(GripperCtrl {
             stroke: width,
             effort,
@@ -651,7 +717,9 @@ impl ArmClient {
     /// Transport errors.
     pub fn emergency_stop(&self) -> Result<()> {
         log::warn!("arm {}: emergency stop", self.name);
-        self.send_raw(&Command::MotionCtrl1(MotionCtrl1::estop(EmergencyStop::Stop)))
+        self.send_raw(&Command::MotionCtrl1(MotionCtrl1::estop(
+            EmergencyStop::Stop,
+        )))
     }
 
     /// Leave e-stop (`0x150 02`) and bring the arm up again. The vendor documents that this
@@ -662,7 +730,9 @@ impl ArmClient {
     /// As [`ArmClient::bring_up`].
     pub fn resume(&self) -> Result<()> {
         log::warn!("arm {}: resume/reset (motors may lose power)", self.name);
-        self.send_raw(&Command::MotionCtrl1(MotionCtrl1::estop(EmergencyStop::Resume)))?;
+        self.send_raw(&Command::MotionCtrl1(MotionCtrl1::estop(
+            EmergencyStop::Resume,
+        )))?;
         self.rt.sleep(self.config.enable_retry);
         self.bring_up()
     }
@@ -792,8 +862,10 @@ impl ArmClient {
         self.wait_for("gripper settle", timeout, |s| {
             history.push(s.gripper.width);
             let n = history.len();
-            let settled =
-                n >= 3 && history[n - 3..].iter().all(|w| (w - s.gripper.width).abs() < 1e-4);
+            let settled = n >= 3
+                && history[n - 3..]
+                    .iter()
+                    .all(|w| (w - s.gripper.width).abs() < 1e-4);
             settled.then_some(s.gripper)
         })
     }

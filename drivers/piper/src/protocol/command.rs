@@ -9,10 +9,10 @@ use super::enums::{
 use super::ids;
 use super::mit::{self, JointMit};
 use super::wire::{
-    be_i16, be_i32, be_u16, from_steps, put_i16, put_i32, put_u16, to_steps, DDEG_PER_RAD,
-    MDEG_PER_RAD, MILLI, UM_PER_M,
+    DDEG_PER_RAD, MDEG_PER_RAD, MILLI, UM_PER_M, be_i16, be_i32, be_u16, from_steps, put_i16,
+    put_i32, put_u16, to_steps,
 };
-use super::{need, Codec, FeedbackSwitchEncoding, JointPair, ProtocolError, ProtocolResult};
+use super::{Codec, FeedbackSwitchEncoding, JointPair, ProtocolError, ProtocolResult, need};
 
 /// The "set" marker byte used by several configuration frames.
 const SET_MARK: u8 = 0xAE;
@@ -544,10 +544,26 @@ impl Codec {
                 }
             }
             Command::SetEndVelAcc(s) => {
-                put_u16(&mut d, 0, opt_u16(s.max_linear_vel, MILLI, "max_linear_vel")?);
-                put_u16(&mut d, 2, opt_u16(s.max_angular_vel, MILLI, "max_angular_vel")?);
-                put_u16(&mut d, 4, opt_u16(s.max_linear_acc, MILLI, "max_linear_acc")?);
-                put_u16(&mut d, 6, opt_u16(s.max_angular_acc, MILLI, "max_angular_acc")?);
+                put_u16(
+                    &mut d,
+                    0,
+                    opt_u16(s.max_linear_vel, MILLI, "max_linear_vel")?,
+                );
+                put_u16(
+                    &mut d,
+                    2,
+                    opt_u16(s.max_angular_vel, MILLI, "max_angular_vel")?,
+                );
+                put_u16(
+                    &mut d,
+                    4,
+                    opt_u16(s.max_linear_acc, MILLI, "max_linear_acc")?,
+                );
+                put_u16(
+                    &mut d,
+                    6,
+                    opt_u16(s.max_angular_acc, MILLI, "max_angular_acc")?,
+                );
             }
             Command::CrashProtection(levels) => {
                 for (i, l) in levels.iter().enumerate() {
@@ -637,7 +653,8 @@ impl Codec {
             }
             0x155..=0x157 => {
                 let d = need(frame, id, 8)?;
-                let pair = JointPair::from_index(base - 0x155).ok_or(ProtocolError::UnknownId(id.into()))?;
+                let pair = JointPair::from_index(base - 0x155)
+                    .ok_or(ProtocolError::UnknownId(id.into()))?;
                 Command::JointCtrl {
                     pair,
                     first: from_steps(be_i32(d, 0), MDEG_PER_RAD),

@@ -6,10 +6,10 @@ use super::command::Command;
 use super::enums::{ArmStatus, CtrlMode, MotionStatus, MoveMode, TeachStatus};
 use super::ids;
 use super::wire::{
-    be_i16, be_i32, be_u16, from_steps, put_i16, put_i32, put_u16, to_steps, DDEG_PER_RAD, DECI,
-    MDEG_PER_RAD, MILLI, UM_PER_M,
+    DDEG_PER_RAD, DECI, MDEG_PER_RAD, MILLI, UM_PER_M, be_i16, be_i32, be_u16, from_steps, put_i16,
+    put_i32, put_u16, to_steps,
 };
-use super::{need, Codec, JointPair, ProtocolError, ProtocolResult};
+use super::{Codec, JointPair, ProtocolError, ProtocolResult, need};
 
 /// 0x2A1 B6-7: per-joint error bits.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -358,8 +358,12 @@ impl Codec {
                 ids::FB_JOINTS_12 + i + fo
             }
             Feedback::Gripper(_) => ids::FB_GRIPPER + fo,
-            Feedback::MotorHighSpeed(m) => ids::MOTOR_HIGH_SPEED_1 + u16::from(m.joint.saturating_sub(1)),
-            Feedback::MotorLowSpeed(m) => ids::MOTOR_LOW_SPEED_1 + u16::from(m.joint.saturating_sub(1)),
+            Feedback::MotorHighSpeed(m) => {
+                ids::MOTOR_HIGH_SPEED_1 + u16::from(m.joint.saturating_sub(1))
+            }
+            Feedback::MotorLowSpeed(m) => {
+                ids::MOTOR_LOW_SPEED_1 + u16::from(m.joint.saturating_sub(1))
+            }
             Feedback::MotorLimits(_) => ids::MOTOR_LIMITS_REPLY,
             Feedback::SetResponse(_) => ids::SET_RESPONSE,
             Feedback::EndVelAcc(_) => ids::END_VEL_ACC_REPLY,
@@ -421,8 +425,13 @@ impl Codec {
             Feedback::MotorLowSpeed(m) => {
                 joint_1_6(m.joint)?;
                 put_u16(&mut d, 0, to_steps(m.voltage, DECI, "motor.voltage")?);
-                put_i16(&mut d, 2, to_steps(m.driver_temperature, 1.0, "driver_temperature")?);
-                d[4] = to_steps::<i8>(m.motor_temperature, 1.0, "motor_temperature")?.to_be_bytes()[0];
+                put_i16(
+                    &mut d,
+                    2,
+                    to_steps(m.driver_temperature, 1.0, "driver_temperature")?,
+                );
+                d[4] =
+                    to_steps::<i8>(m.motor_temperature, 1.0, "motor_temperature")?.to_be_bytes()[0];
                 d[5] = m.status.0;
                 put_u16(&mut d, 6, to_steps(m.bus_current, MILLI, "bus_current")?);
             }
@@ -441,10 +450,26 @@ impl Codec {
                 if let Feedback::JointEndVelAcc { joint, .. } = fb {
                     joint_1_6(*joint)?;
                 }
-                put_u16(&mut d, 0, to_steps(l.max_linear_vel, MILLI, "max_linear_vel")?);
-                put_u16(&mut d, 2, to_steps(l.max_angular_vel, MILLI, "max_angular_vel")?);
-                put_u16(&mut d, 4, to_steps(l.max_linear_acc, MILLI, "max_linear_acc")?);
-                put_u16(&mut d, 6, to_steps(l.max_angular_acc, MILLI, "max_angular_acc")?);
+                put_u16(
+                    &mut d,
+                    0,
+                    to_steps(l.max_linear_vel, MILLI, "max_linear_vel")?,
+                );
+                put_u16(
+                    &mut d,
+                    2,
+                    to_steps(l.max_angular_vel, MILLI, "max_angular_vel")?,
+                );
+                put_u16(
+                    &mut d,
+                    4,
+                    to_steps(l.max_linear_acc, MILLI, "max_linear_acc")?,
+                );
+                put_u16(
+                    &mut d,
+                    6,
+                    to_steps(l.max_angular_acc, MILLI, "max_angular_acc")?,
+                );
             }
             Feedback::CollisionLevels(l) => d[..6].copy_from_slice(l),
             Feedback::MotorMaxAccel { motor, max_accel } => {
@@ -514,7 +539,8 @@ impl Codec {
             }
             0x2A5..=0x2A7 => {
                 let d = need(frame, id, 8)?;
-                let pair = JointPair::from_index(base - 0x2A5).ok_or(ProtocolError::UnknownId(id.into()))?;
+                let pair = JointPair::from_index(base - 0x2A5)
+                    .ok_or(ProtocolError::UnknownId(id.into()))?;
                 Feedback::Joints {
                     pair,
                     first: from_steps(be_i32(d, 0), MDEG_PER_RAD),

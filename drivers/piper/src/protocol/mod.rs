@@ -11,17 +11,17 @@ mod command;
 mod enums;
 mod feedback;
 pub mod ids;
+mod mit;
 #[cfg(test)]
 mod tests;
-mod mit;
 mod wire;
 
 use momastage_can::Frame;
 
 pub use command::{
-    Command, GripperCtrl, HomeMode, JointConfig, MasterSlaveConfig, ModeCtrl, MotionCtrl1,
-    MotorSelect, ParamQueryCmd, SetEndVelAcc, SetMotorLimits, COLLISION_LEVEL_UNCHANGED,
-    GRIPPER_EFFORT_MAX_NM,
+    COLLISION_LEVEL_UNCHANGED, Command, GRIPPER_EFFORT_MAX_NM, GripperCtrl, HomeMode, JointConfig,
+    MasterSlaveConfig, ModeCtrl, MotionCtrl1, MotorSelect, ParamQueryCmd, SetEndVelAcc,
+    SetMotorLimits,
 };
 pub use enums::{
     ArmStatus, CirclePoint, CtrlMode, DragTeach, EmergencyStop, GripperCode, IdOffset,

@@ -516,7 +516,10 @@ fn x2a1_arm_status() {
 #[test]
 fn x2a2_to_x2a4_end_pose() {
     golden_fb(
-        Feedback::EndPoseXY { x: 0.056_127, y: 0.0 },
+        Feedback::EndPoseXY {
+            x: 0.056_127,
+            y: 0.0,
+        },
         0x2A2,
         [0x00, 0x00, 0xDB, 0x3F, 0, 0, 0, 0],
     );
@@ -749,12 +752,18 @@ fn x481_to_x486_joint_end_vel_acc() {
         max_angular_acc: 1.0,
     };
     golden_fb(
-        Feedback::JointEndVelAcc { joint: 1, limits: l },
+        Feedback::JointEndVelAcc {
+            joint: 1,
+            limits: l,
+        },
         0x481,
         [0x03, 0xE8, 0x03, 0xE8, 0x03, 0xE8, 0x03, 0xE8],
     );
     golden_fb(
-        Feedback::JointEndVelAcc { joint: 6, limits: l },
+        Feedback::JointEndVelAcc {
+            joint: 6,
+            limits: l,
+        },
         0x486,
         [0x03, 0xE8, 0x03, 0xE8, 0x03, 0xE8, 0x03, 0xE8],
     );
@@ -806,9 +815,7 @@ fn feedback_offset_moves_0x2ax() {
         [0x00, 0x00, 0x27, 0x10, 0x00, 0x00, 0x4E, 0x20],
     );
     // With the offset, the unshifted identifier is not feedback any more.
-    assert!(c
-        .decode_feedback(&Frame::standard8(0x2A5, [0; 8]))
-        .is_err());
+    assert!(c.decode_feedback(&Frame::standard8(0x2A5, [0; 8])).is_err());
 }
 
 // ---- errors --------------------------------------------------------------------------
@@ -829,7 +836,10 @@ fn malformed_frames_give_typed_errors() {
         })
     );
     let ext = Frame::new(CanId::extended(0x2A5).unwrap(), &[0; 8]).unwrap();
-    assert!(matches!(c.decode_feedback(&ext), Err(ProtocolError::UnknownId(_))));
+    assert!(matches!(
+        c.decode_feedback(&ext),
+        Err(ProtocolError::UnknownId(_))
+    ));
     let mut bad_mit = [0x7F, 0xFF, 0x7F, 0xF0, 0x51, 0x94, 0x77, 0xFD];
     bad_mit[7] ^= 0x01;
     assert!(matches!(
@@ -883,7 +893,10 @@ fn unrepresentable_values_are_refused() {
     ];
     for cmd in bad {
         assert!(
-            matches!(c.encode_command(&cmd), Err(ProtocolError::OutOfRange { .. })),
+            matches!(
+                c.encode_command(&cmd),
+                Err(ProtocolError::OutOfRange { .. })
+            ),
             "{cmd:?}"
         );
     }

@@ -38,7 +38,8 @@ fn bring_up_names_the_joint_that_stays_disabled() {
         enable_timeout: Duration::from_millis(300),
         ..ArmConfig::default()
     });
-    sim.handle().inject(PiperFault::MotorNotEnabled { joint: 3 });
+    sim.handle()
+        .inject(PiperFault::MotorNotEnabled { joint: 3 });
     match arm.bring_up() {
         Err(ArmError::NotEnabled { missing, .. }) => assert_eq!(missing, vec![3]),
         other => panic!("{other:?}"),
@@ -107,7 +108,10 @@ fn gripper_on_an_object_reads_wider_and_with_effort() {
     let holding = arm.wait_gripper_settled(Duration::from_secs(2)).unwrap();
     assert!(empty.width < 1e-3, "{empty:?}");
     assert!((holding.width - 0.04).abs() < 1e-3, "{holding:?}");
-    assert!(holding.effort > empty.effort + 1.0, "{holding:?} vs {empty:?}");
+    assert!(
+        holding.effort > empty.effort + 1.0,
+        "{holding:?} vs {empty:?}"
+    );
     assert!(holding.status.enabled());
     sim.handle().clear_object();
     let dropped = arm.wait_gripper_settled(Duration::from_secs(2)).unwrap();
@@ -124,7 +128,10 @@ fn emergency_stop_halts_and_resume_brings_the_arm_back() {
     let frozen = sim.handle().truth().joints;
     rt.sleep(Duration::from_millis(200));
     assert_eq!(sim.handle().truth().joints, frozen);
-    assert_eq!(arm.state().status.unwrap().arm_status, ArmStatus::EmergencyStop);
+    assert_eq!(
+        arm.state().status.unwrap().arm_status,
+        ArmStatus::EmergencyStop
+    );
     if let Err(e) = arm.resume() {
         panic!("{e}");
     }
@@ -150,7 +157,12 @@ fn queries_return_firmware_and_parameters() {
     assert!(r.collision_levels.is_some());
     let r = arm.query_params(ParamQuery::GripperParams, t).unwrap();
     assert!((r.gripper_params.unwrap().1.max_stroke - 0.07).abs() < 1e-9);
-    assert!(arm.query_params(ParamQuery::EndVelAcc, t).unwrap().end_vel_acc.is_some());
+    assert!(
+        arm.query_params(ParamQuery::EndVelAcc, t)
+            .unwrap()
+            .end_vel_acc
+            .is_some()
+    );
 }
 
 #[test]
@@ -197,7 +209,10 @@ fn mit_commands_move_joints_within_speed_limits() {
             torque: 0.0,
         }])
         .unwrap();
-    assert_eq!(sent[0].velocity, 3.0, "velocity clamped to the joint speed limit");
+    assert_eq!(
+        sent[0].velocity, 3.0,
+        "velocity clamped to the joint speed limit"
+    );
     rt.sleep(Duration::from_secs(1));
     assert!((sim.handle().truth().joints[0] - 0.4).abs() < 1e-3);
 }
@@ -214,7 +229,10 @@ fn leader_configuration_streams_leader_frames() {
     assert!(sim.handle().truth().leader);
     let q = arm.state().leader_joints.unwrap();
     assert!((q[5] - 0.5).abs() < 1e-3);
-    assert!(matches!(arm.move_joints([0.0; 6]), Err(ArmError::NotReady { .. })));
+    assert!(matches!(
+        arm.move_joints([0.0; 6]),
+        Err(ArmError::NotReady { .. })
+    ));
 }
 
 #[test]

@@ -63,7 +63,10 @@ fn stops_when_dropped() {
     let t = sim.handle().truth();
     assert_eq!((t.linear, t.angular), (0.0, 0.0));
     assert_eq!(t.target, (0.0, 0.0));
-    assert_eq!(t.timeouts, 0, "stopped by the driver, not by the firmware timeout");
+    assert_eq!(
+        t.timeouts, 0,
+        "stopped by the driver, not by the firmware timeout"
+    );
 }
 
 #[test]
@@ -80,8 +83,10 @@ fn firmware_timeout_stops_a_base_nobody_commands() {
     let rt = Runtime::virtual_time(VirtualClock::new());
     let sim = SimTracer::start(&rt, SimTracerConfig::default()).unwrap();
     let raw = sim.transport();
-    raw.send(&Frame::standard8(0x421, [1, 0, 0, 0, 0, 0, 0, 0])).unwrap();
-    raw.send(&Frame::standard8(0x111, [0x01, 0xF4, 0, 0, 0, 0, 0, 0])).unwrap();
+    raw.send(&Frame::standard8(0x421, [1, 0, 0, 0, 0, 0, 0, 0]))
+        .unwrap();
+    raw.send(&Frame::standard8(0x111, [0x01, 0xF4, 0, 0, 0, 0, 0, 0]))
+        .unwrap();
     rt.sleep(Duration::from_millis(400));
     assert!(sim.handle().truth().linear > 0.4);
     rt.sleep(Duration::from_millis(400));
@@ -103,7 +108,10 @@ fn odometry_follows_the_true_pose() {
     assert!(truth.x > 0.5);
     assert!((est.x - truth.x).abs() < 0.01, "{est:?} vs {truth:?}");
     assert!((est.y - truth.y).abs() < 0.01, "{est:?} vs {truth:?}");
-    assert!((est.theta - truth.theta).abs() < 0.01, "{est:?} vs {truth:?}");
+    assert!(
+        (est.theta - truth.theta).abs() < 0.01,
+        "{est:?} vs {truth:?}"
+    );
 }
 
 #[test]
@@ -152,7 +160,13 @@ fn velocity_limits_clamp_or_refuse() {
         },
         ..BaseConfig::default()
     });
-    assert!(matches!(strict.set_velocity(5.0, 0.0), Err(BaseError::Limit { .. })));
-    assert!(matches!(strict.set_velocity(f64::NAN, 0.0), Err(BaseError::Limit { .. })));
+    assert!(matches!(
+        strict.set_velocity(5.0, 0.0),
+        Err(BaseError::Limit { .. })
+    ));
+    assert!(matches!(
+        strict.set_velocity(f64::NAN, 0.0),
+        Err(BaseError::Limit { .. })
+    ));
     assert_eq!(strict.state().target.linear, 0.0);
 }

@@ -2,7 +2,7 @@ use std::io::Write;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use momastage_can::candump::{read_log, Pacing, Recorder, Replay};
+use momastage_can::candump::{Pacing, Recorder, Replay, read_log};
 use momastage_can::{Runtime, VirtualClock};
 use momastage_piper::{ArmClient, ArmConfig};
 use momastage_sim::{SimPiper, SimPiperConfig};

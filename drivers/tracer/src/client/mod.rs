@@ -486,19 +486,24 @@ impl BaseClient {
     }
 
     fn send(&self, cmd: &Command) -> Result<()> {
-        let frame = self.codec.encode_command(cmd).map_err(|e| BaseError::Limit {
-            base: self.name.clone(),
-            what: "encoding",
-            requested: f64::NAN,
-            max: match e {
-                crate::protocol::ProtocolError::OutOfRange { value, .. } => value,
-                _ => f64::NAN,
-            },
-        })?;
-        self.bus.send(&frame).map_err(|source| BaseError::Transport {
-            base: self.name.clone(),
-            source,
-        })
+        let frame = self
+            .codec
+            .encode_command(cmd)
+            .map_err(|e| BaseError::Limit {
+                base: self.name.clone(),
+                what: "encoding",
+                requested: f64::NAN,
+                max: match e {
+                    crate::protocol::ProtocolError::OutOfRange { value, .. } => value,
+                    _ => f64::NAN,
+                },
+            })?;
+        self.bus
+            .send(&frame)
+            .map_err(|source| BaseError::Transport {
+                base: self.name.clone(),
+                source,
+            })
     }
 
     /// The base's name.

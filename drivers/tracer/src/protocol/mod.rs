@@ -129,7 +129,11 @@ impl ControlMode {
     /// Decode.
     #[must_use]
     pub const fn from_byte(b: u8) -> Self {
-        if b == 0x01 { Self::CanCommand } else { Self::Other(b) }
+        if b == 0x01 {
+            Self::CanCommand
+        } else {
+            Self::Other(b)
+        }
     }
     /// Encode.
     #[must_use]
@@ -188,7 +192,9 @@ pub enum ErrorBitMap {
 
 /// 0x211 B4-5 as a 16-bit value (B4 = high byte). Sources disagree on the meaning of the
 /// bits, so the raw value is kept and [`BaseErrorBits::describe`] names them per source.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
 pub struct BaseErrorBits(pub u16);
 
 impl BaseErrorBits {
@@ -227,10 +233,10 @@ impl BaseErrorBits {
             .map(|b| 1u16 << b)
             .filter(|m| self.0 & m != 0)
             .map(|m| {
-                names
-                    .iter()
-                    .find(|(k, _)| *k == m)
-                    .map_or_else(|| format!("bit {}", m.trailing_zeros()), |(_, n)| (*n).to_owned())
+                names.iter().find(|(k, _)| *k == m).map_or_else(
+                    || format!("bit {}", m.trailing_zeros()),
+                    |(_, n)| (*n).to_owned(),
+                )
             })
             .collect()
     }
@@ -511,8 +517,16 @@ impl Codec {
         };
         Ok(match cmd {
             Command::Motion { linear, angular } => {
-                put16(&mut d, 0, steps::<i16>(*linear, 1000.0, "linear")?.to_be_bytes());
-                put16(&mut d, 2, steps::<i16>(*angular, 1000.0, "angular")?.to_be_bytes());
+                put16(
+                    &mut d,
+                    0,
+                    steps::<i16>(*linear, 1000.0, "linear")?.to_be_bytes(),
+                );
+                put16(
+                    &mut d,
+                    2,
+                    steps::<i16>(*angular, 1000.0, "angular")?.to_be_bytes(),
+                );
                 Frame::standard8(ids::MOTION_CMD, d)
             }
             Command::Light(l) => {
@@ -589,14 +603,26 @@ impl Codec {
             Feedback::SystemState(s) => {
                 d[0] = s.vehicle_state.to_byte();
                 d[1] = s.control_mode.to_byte();
-                put16(&mut d, 2, steps::<u16>(s.battery_voltage, 10.0, "battery_voltage")?.to_be_bytes());
+                put16(
+                    &mut d,
+                    2,
+                    steps::<u16>(s.battery_voltage, 10.0, "battery_voltage")?.to_be_bytes(),
+                );
                 put16(&mut d, 4, s.errors.0.to_be_bytes());
                 d[7] = s.count;
                 ids::SYSTEM_STATE
             }
             Feedback::MotionState { linear, angular } => {
-                put16(&mut d, 0, steps::<i16>(*linear, 1000.0, "linear")?.to_be_bytes());
-                put16(&mut d, 2, steps::<i16>(*angular, 1000.0, "angular")?.to_be_bytes());
+                put16(
+                    &mut d,
+                    0,
+                    steps::<i16>(*linear, 1000.0, "linear")?.to_be_bytes(),
+                );
+                put16(
+                    &mut d,
+                    2,
+                    steps::<i16>(*angular, 1000.0, "angular")?.to_be_bytes(),
+                );
                 ids::MOTION_STATE
             }
             Feedback::LightState(l) => {
@@ -616,29 +642,60 @@ impl Codec {
                 ids::RC_STATE
             }
             Feedback::MotorHighSpeed(m) => {
-                put16(&mut d, 0, steps::<i16>(m.speed, RPM_PER_RAD_S, "rpm")?.to_be_bytes());
-                put16(&mut d, 2, steps::<i16>(m.current, 10.0, "current")?.to_be_bytes());
+                put16(
+                    &mut d,
+                    0,
+                    steps::<i16>(m.speed, RPM_PER_RAD_S, "rpm")?.to_be_bytes(),
+                );
+                put16(
+                    &mut d,
+                    2,
+                    steps::<i16>(m.current, 10.0, "current")?.to_be_bytes(),
+                );
                 d[4..8].copy_from_slice(&m.pulses.to_be_bytes());
                 ids::MOTOR_HIGH_SPEED_1 + u16::from(motor_1_2(m.motor)? - 1)
             }
             Feedback::MotorLowSpeed(m) => {
-                put16(&mut d, 0, steps::<u16>(m.driver_voltage, 10.0, "driver_voltage")?.to_be_bytes());
-                put16(&mut d, 2, steps::<i16>(m.driver_temperature, 1.0, "driver_temperature")?.to_be_bytes());
+                put16(
+                    &mut d,
+                    0,
+                    steps::<u16>(m.driver_voltage, 10.0, "driver_voltage")?.to_be_bytes(),
+                );
+                put16(
+                    &mut d,
+                    2,
+                    steps::<i16>(m.driver_temperature, 1.0, "driver_temperature")?.to_be_bytes(),
+                );
                 d[4] = steps::<i8>(m.motor_temperature, 1.0, "motor_temperature")?.to_be_bytes()[0];
                 d[5] = m.status;
                 ids::MOTOR_LOW_SPEED_1 + u16::from(motor_1_2(m.motor)? - 1)
             }
             Feedback::Odometry { left, right } => {
-                d[0..4].copy_from_slice(&steps::<i32>(*left, 1000.0, "odometry.left")?.to_be_bytes());
-                d[4..8].copy_from_slice(&steps::<i32>(*right, 1000.0, "odometry.right")?.to_be_bytes());
+                d[0..4]
+                    .copy_from_slice(&steps::<i32>(*left, 1000.0, "odometry.left")?.to_be_bytes());
+                d[4..8].copy_from_slice(
+                    &steps::<i32>(*right, 1000.0, "odometry.right")?.to_be_bytes(),
+                );
                 ids::ODOMETRY
             }
             Feedback::Bms(b) => {
                 d[0] = b.soc_percent;
                 d[1] = b.soh_percent;
-                put16(&mut d, 2, steps::<i16>(b.voltage, 10.0, "bms.voltage")?.to_be_bytes());
-                put16(&mut d, 4, steps::<i16>(b.current, 10.0, "bms.current")?.to_be_bytes());
-                put16(&mut d, 6, steps::<i16>(b.temperature, 10.0, "bms.temperature")?.to_be_bytes());
+                put16(
+                    &mut d,
+                    2,
+                    steps::<i16>(b.voltage, 10.0, "bms.voltage")?.to_be_bytes(),
+                );
+                put16(
+                    &mut d,
+                    4,
+                    steps::<i16>(b.current, 10.0, "bms.current")?.to_be_bytes(),
+                );
+                put16(
+                    &mut d,
+                    6,
+                    steps::<i16>(b.temperature, 10.0, "bms.temperature")?.to_be_bytes(),
+                );
                 ids::BMS
             }
             Feedback::BmsStatus(s) => {
