@@ -10,25 +10,36 @@ use serde::{Deserialize, Serialize};
 use crate::graph::SkillGraph;
 use crate::topology::Topology;
 
-/// A rough token count: one token per word piece of up to four characters
-/// and one per punctuation mark. Within about 20 % of BPE counts on
-/// prompt-like English and kebab-case identifiers.
+/// A rough token count: one token per word piece of up to five
+/// characters, none for a `-` or `_` joining two word pieces (BPE merges
+/// it with the next piece), one per other punctuation mark. Calibrated on
+/// this crate's prompt forms against o200k_base and cl100k_base.
 #[must_use]
 pub fn approx_tokens(text: &str) -> usize {
     let mut n = 0usize;
     let mut run = 0usize;
+    let mut pending_joiner = false;
     for ch in text.chars() {
         if ch.is_alphanumeric() {
             run += 1;
+            pending_joiner = false;
         } else {
-            n += run.div_ceil(4);
-            run = 0;
-            if !ch.is_whitespace() {
+            if run > 0 {
+                n += run.div_ceil(5);
+            }
+            if pending_joiner {
                 n += 1;
             }
+            pending_joiner = false;
+            if (ch == '-' || ch == '_') && run > 0 {
+                pending_joiner = true;
+            } else if !ch.is_whitespace() {
+                n += 1;
+            }
+            run = 0;
         }
     }
-    n + run.div_ceil(4)
+    n + run.div_ceil(5) + usize::from(pending_joiner)
 }
 
 /// A BPE encoding.
