@@ -65,10 +65,12 @@ fn main() {
 
     let start = Instant::now() + Duration::from_millis(20);
     let mut sent_at = Vec::with_capacity(PERIODS);
+    let mut batch_start = Vec::with_capacity(PERIODS);
     for k in 0..PERIODS {
         sleep_until(start + PERIOD * u32::try_from(k).unwrap());
         let phase = k as f64 * 0.005;
         let q = [0.3 * phase.sin(), 0.5, -0.5, 0.0, 0.2, 0.0];
+        batch_start.push(Instant::now());
         arm.move_joints(q).unwrap();
         sent_at.push(Instant::now());
     }
@@ -96,6 +98,19 @@ fn main() {
         percentile(&jitter, 0.5),
         percentile(&jitter, 0.99),
         jitter.last().copied().unwrap_or(0.0)
+    );
+    // Time from the start of a batch (0x151 + 0x155..0x157) to the listener holding 0x155:
+    // what the bus and the driver add, independent of when the sender woke.
+    let mut latency: Vec<f64> = batch_start
+        .iter()
+        .zip(&at)
+        .map(|(s, a)| a.saturating_duration_since(*s).as_secs_f64() * 1e3)
+        .collect();
+    latency.sort_by(f64::total_cmp);
+    println!(
+        "send-to-receive latency: p50 {:.3} ms, p99 {:.3} ms",
+        percentile(&latency, 0.5),
+        percentile(&latency, 0.99)
     );
     println!(
         "sender-side jitter: p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",

@@ -70,3 +70,7 @@ pub const FB_GRIPPER: u16 = 0x2A8;
 pub const MOTOR_HIGH_SPEED_1: u16 = 0x251;
 /// 0x261 driver low-speed info, joint 1 (… 0x266).
 pub const MOTOR_LOW_SPEED_1: u16 = 0x261;
+
+// Not encoded: 0x121 (light control) and 0x422 (CAN-upgrade silent mode) appear only in the
+// SDK's identifier table, with no encoder or layout anywhere (AGILEX_CAN.md tags both `?`),
+// so this crate does not guess one.

@@ -211,6 +211,15 @@ pub enum BaseError {
         /// The limit.
         max: f64,
     },
+    /// A value could not be encoded (for example a NaN).
+    #[error("base {base}: {source}")]
+    Protocol {
+        /// Base name.
+        base: String,
+        /// Cause.
+        #[source]
+        source: crate::protocol::ProtocolError,
+    },
     /// No answer in time.
     #[error("base {base}: {what} timed out after {after:?}")]
     Timeout {
@@ -489,14 +498,9 @@ impl BaseClient {
         let frame = self
             .codec
             .encode_command(cmd)
-            .map_err(|e| BaseError::Limit {
+            .map_err(|source| BaseError::Protocol {
                 base: self.name.clone(),
-                what: "encoding",
-                requested: f64::NAN,
-                max: match e {
-                    crate::protocol::ProtocolError::OutOfRange { value, .. } => value,
-                    _ => f64::NAN,
-                },
+                source,
             })?;
         self.bus
             .send(&frame)
