@@ -107,6 +107,12 @@ fn big_plan() -> Vec<PlanStep> {
     plan
 }
 
+/// Nanoseconds this thread has run on a CPU (Linux schedstat).
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
 fn verification(c: &mut Criterion) {
     let g = big_graph();
     let c0 = big_start();
@@ -114,6 +120,22 @@ fn verification(c: &mut Criterion) {
     let opts = VerifyOptions::default().without_trace();
     g.verify_with(&c0, &plan, &opts).unwrap();
     let resolved = g.resolve(&plan);
+    // Wall time suffers on a shared machine; on Linux also report the
+    // throughput per second of this thread's CPU time.
+    if let Some(t0) = thread_cpu_ns() {
+        let rounds = 20;
+        for _ in 0..rounds {
+            black_box(g.verify_resolved(&c0, &resolved, &opts).unwrap());
+        }
+        if let Some(t1) = thread_cpu_ns() {
+            let per = (t1 - t0) as f64 / rounds as f64;
+            println!(
+                "verify/replay-resolved: {:.1} ms CPU per 1M steps = {:.1} M steps per CPU second",
+                per / 1e6,
+                1e3 * plan.len() as f64 / per
+            );
+        }
+    }
     let mut group = c.benchmark_group("verify");
     group.sample_size(10);
     group.throughput(Throughput::Elements(plan.len() as u64));

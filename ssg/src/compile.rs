@@ -352,6 +352,27 @@ impl Compiled {
         }
     }
 
+    /// Checks and effects of `n`, split.
+    #[inline(always)]
+    pub fn ops_of<'a>(&'a self, n: &'a CNode) -> (&'a [Op], &'a [Op]) {
+        let (c, e) = (n.checks as usize, n.effects as usize);
+        let ops = if c + e <= INLINE_OPS {
+            &n.inline_ops[..c + e]
+        } else {
+            let s = n.ops_start as usize;
+            self.ops.get(s..s + c + e).unwrap_or(&[])
+        };
+        ops.split_at(c.min(ops.len()))
+    }
+
+    /// Applies `effects` (from [`ops_of`](Self::ops_of)).
+    #[inline(always)]
+    pub fn apply_ops<V: View>(&self, effects: &[Op], args: &[u32], s: &mut V) {
+        for &op in effects {
+            self.apply_op(op, args, s);
+        }
+    }
+
     #[inline]
     pub fn checks<'a>(&'a self, n: &'a CNode) -> &'a [Op] {
         let (c, e) = (n.checks as usize, n.effects as usize);
@@ -383,7 +404,7 @@ impl Compiled {
     }
 
     /// Does `op` hold in `s` with `args` bound?
-    #[inline]
+    #[inline(always)]
     pub fn holds<V: View>(&self, op: Op, args: &[u32], s: &V) -> bool {
         match op {
             Op::RegionEq(t) => {
@@ -426,6 +447,13 @@ impl Compiled {
     #[inline]
     pub fn apply<V: View>(&self, n: &CNode, args: &[u32], s: &mut V) {
         for &op in self.effects(n) {
+            self.apply_op(op, args, s);
+        }
+    }
+
+    #[inline(always)]
+    fn apply_op<V: View>(&self, op: Op, args: &[u32], s: &mut V) {
+        {
             match op {
                 Op::Add(g, t) if s.gripper(g) != ABSENT => {
                     let o = term(t, args);

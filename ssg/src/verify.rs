@@ -1072,11 +1072,14 @@ fn replay_fast(
             .get(st.args as usize..st.args as usize + n.params as usize)
             .unwrap_or(&[]);
         let semantic = n.kind == SkillKind::Semantic;
-        if (check_edges && semantic && p != NONE && !c.has_edge(p, ix)) || !c.all_hold(n, a, cs) {
+        let (checks, effects) = c.ops_of(n);
+        if (check_edges && semantic && p != NONE && !c.has_edge(p, ix))
+            || !checks.iter().all(|&op| c.holds(op, a, cs))
+        {
             *prev = p;
             return Some(i);
         }
-        c.apply(n, a, cs);
+        c.apply_ops(effects, a, cs);
         p = if semantic { ix } else { NONE };
     }
     *prev = p;

@@ -394,6 +394,13 @@ proptest! {
         let plan = to_plan(&nodes, &raw);
         let got = g.verify(&c0, &plan);
         let want = ref_verify(&g, &c0, &plan);
+        // The no-trace fast path must agree with the traced replay.
+        let fast = g.verify_with(&c0, &plan, &momastage_ssg::VerifyOptions::default().without_trace());
+        match (&got, &fast) {
+            (Ok(a), Ok(b)) => prop_assert_eq!(&a.final_state, &b.final_state),
+            (Err(a), Err(b)) => prop_assert_eq!(a, b),
+            (a, b) => prop_assert!(false, "traced {:?} vs fast {:?}", a, b),
+        }
         match (got, want) {
             (Ok(v), Ok(trace)) => {
                 prop_assert_eq!(&v.trace, &trace);

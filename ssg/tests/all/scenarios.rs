@@ -495,11 +495,18 @@ fn huge_and_hostile_input() {
 #[test]
 fn prompt_sizes_shrink_with_topology() {
     let g = kitchen::graph();
-    let t = g.extract_topology("Put the cup on the dining table", &kitchen::vocabulary(), Some(&rid("pantry")));
+    let t = g.extract_topology(
+        "Put the cup on the dining table",
+        &kitchen::vocabulary(),
+        Some(&rid("pantry")),
+    );
     let approx = g.approx_prompt_sizes(&t);
     assert!(approx.topology * 3 < approx.full, "{approx:?}");
     #[cfg(feature = "tokenizer")]
-    for enc in [momastage_ssg::Encoding::O200kBase, momastage_ssg::Encoding::Cl100kBase] {
+    for enc in [
+        momastage_ssg::Encoding::O200kBase,
+        momastage_ssg::Encoding::Cl100kBase,
+    ] {
         let exact = g.prompt_sizes(&t, enc).expect("tokenizer loads");
         assert!(exact.topology * 3 < exact.full, "{exact:?}");
         println!("{enc:?}: {exact:?} (approx {approx:?})");
