@@ -54,6 +54,17 @@
 //! # Ok::<(), momastage_can::CanError>(())
 //! ```
 //!
+//! ## Real buses
+//!
+//! [`SocketCanTransport::open`] takes an interface that is already up at the right bit rate
+//! (1 Mbit/s for a Piper, 500 kbit/s for a Tracer; on the Cobot Magic the buses come up
+//! through slcan). The real-bus test suites are behind the `hardware` feature:
+//!
+//! ```text
+//! sudo drivers/can/scripts/vcan-up.sh vcan0
+//! MOMASTAGE_CAN_IFACE=vcan0 cargo test -p momastage-can -p momastage-sim --features hardware
+//! ```
+//!
 //! ## Stop behaviour
 //!
 //! Dropping a [`TaskHandle`] stops its task and calls [`BusTask::stop`], which drivers use to

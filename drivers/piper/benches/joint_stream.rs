@@ -2,7 +2,11 @@
 //! simulated arm streaming its 3040 frames/s of feedback on the same bus. Measures the period
 //! of the 0x155 frames as a listener receives them and prints p50 / p99 / max jitter.
 //!
-//! `cargo bench -p momastage-piper --bench joint_stream` (about 5 s).
+//! `cargo bench -p momastage-piper --bench joint_stream` (about 5 s). A control loop on the
+//! robot runs with real-time priority; measure the same way with
+//! `chrt -f 50 target/release/deps/joint_stream-*`. Without it, on a loaded machine the
+//! sender's own wake-up dominates (compare "sender-side jitter" with "period jitter"; the
+//! "send-to-receive latency" line is what the bus and driver add).
 
 #![allow(clippy::unwrap_used, reason = "benchmark set-up")]
 
