@@ -458,6 +458,15 @@ mod tests {
     }
 
     #[test]
+    fn handles_can_be_shared_across_threads() {
+        fn send_sync<T: Send + Sync>() {}
+        send_sync::<Robot>();
+        send_sync::<Arm>();
+        send_sync::<Gripper>();
+        send_sync::<Base>();
+    }
+
+    #[test]
     fn connect_refuses_simulated_transports_and_missing_interfaces() {
         assert!(Robot::connect(&RobotConfig::default()).is_err());
         assert!(Robot::connect(&RobotConfig::cobot_magic_socketcan()).is_err());
