@@ -1,0 +1,97 @@
+//! No robot: what plugins see while they are loaded and described.
+
+use std::time::{Duration, Instant};
+
+use super::{CallControl, CapabilityError, Robot};
+use crate::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
+
+/// A robot backend with no devices. Every device call fails with
+/// `unavailable`; the clock and sleep run on wall time. The host uses it
+/// while loading plugins, where `describe` must not touch hardware.
+#[derive(Debug)]
+pub struct Detached {
+    started: Instant,
+}
+
+impl Default for Detached {
+    fn default() -> Self {
+        Detached {
+            started: Instant::now(),
+        }
+    }
+}
+
+fn none<T>() -> Result<T, CapabilityError> {
+    Err(CapabilityError::Unavailable(
+        "no robot is attached (plugins are being loaded or described)".to_owned(),
+    ))
+}
+
+impl Robot for Detached {
+    fn arms(&self) -> Vec<String> {
+        Vec::new()
+    }
+    fn move_joints(&self, _: &str, _: &[f64], _: f64) -> Result<(), CapabilityError> {
+        none()
+    }
+    fn move_pose(&self, _: &str, _: arm::Pose, _: f64) -> Result<(), CapabilityError> {
+        none()
+    }
+    fn move_home(&self, _: &str, _: f64) -> Result<(), CapabilityError> {
+        none()
+    }
+    fn arm_wait(&self, _: &str, _: Duration, _: &CallControl) -> Result<arm::ArmState, CapabilityError> {
+        none()
+    }
+    fn arm_halt(&self, _: &str) -> Result<(), CapabilityError> {
+        none()
+    }
+    fn arm_state(&self, _: &str) -> Result<arm::ArmState, CapabilityError> {
+        none()
+    }
+    fn grippers(&self) -> Vec<String> {
+        Vec::new()
+    }
+    fn gripper_command(&self, _: &str, _: f64, _: f64) -> Result<(), CapabilityError> {
+        none()
+    }
+    fn gripper_wait(
+        &self,
+        _: &str,
+        _: Duration,
+        _: &CallControl,
+    ) -> Result<gripper::GripperReading, CapabilityError> {
+        none()
+    }
+    fn gripper_state(&self, _: &str) -> Result<gripper::GripperReading, CapabilityError> {
+        none()
+    }
+    fn base_set_velocity(&self, _: f64, _: f64) -> Result<(), CapabilityError> {
+        none()
+    }
+    fn base_stop(&self) -> Result<(), CapabilityError> {
+        Ok(())
+    }
+    fn base_odometry(&self) -> Result<base::OdometryReading, CapabilityError> {
+        none()
+    }
+    fn region_goal(&self, _: &str) -> Result<base::Pose2d, CapabilityError> {
+        none()
+    }
+    fn cameras(&self) -> Vec<String> {
+        Vec::new()
+    }
+    fn capture(&self, _: &str) -> Result<types::Image, CapabilityError> {
+        none()
+    }
+    fn run_policy(&self, _: &str, _: policy::Observation) -> Result<policy::ActionChunk, CapabilityError> {
+        none()
+    }
+    fn now(&self) -> Duration {
+        self.started.elapsed()
+    }
+    fn sleep(&self, d: Duration, control: &CallControl) -> Result<(), CapabilityError> {
+        control.sleep_wall(d)
+    }
+    fn make_safe(&self) {}
+}

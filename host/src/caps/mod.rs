@@ -1,0 +1,77 @@
+//! The capability interfaces the host provides to skills, over a [`Robot`].
+//!
+//! Each plugin instance's store holds a [`PluginState`]; the generated
+//! `Host` traits are implemented on it and forward to the robot backend the
+//! host was started with. Blocking calls (`wait`, `sleep`) observe the
+//! current call's deadline and the run's cancel flag, so a skill can never
+//! wait past its time budget inside the host.
+
+mod detached;
+mod state;
+
+pub use detached::Detached;
+pub use state::{CallControl, LogLine, PluginState};
+
+use std::time::Duration;
+
+use crate::bindings::skill::momastage::platform::{arm, base, errors, gripper, policy, types};
+
+pub use errors::CapabilityError;
+
+/// The robot as the capability interfaces see it: simulated devices on a
+/// virtual bus, real CAN hardware, or nothing at all ([`Detached`]).
+///
+/// Every method returns at once except the `*_wait` methods and
+/// [`Robot::sleep`], which block at most until `deadline` runs out or the
+/// run is cancelled (checked through `control`).
+pub trait Robot: Send + Sync {
+    /// Arm names.
+    fn arms(&self) -> Vec<String>;
+    fn move_joints(&self, arm: &str, positions: &[f64], speed: f64) -> Result<(), CapabilityError>;
+    fn move_pose(&self, arm: &str, target: arm::Pose, speed: f64) -> Result<(), CapabilityError>;
+    fn move_home(&self, arm: &str, speed: f64) -> Result<(), CapabilityError>;
+    fn arm_wait(
+        &self,
+        arm: &str,
+        timeout: Duration,
+        control: &CallControl,
+    ) -> Result<arm::ArmState, CapabilityError>;
+    fn arm_halt(&self, arm: &str) -> Result<(), CapabilityError>;
+    fn arm_state(&self, arm: &str) -> Result<arm::ArmState, CapabilityError>;
+
+    /// Gripper names.
+    fn grippers(&self) -> Vec<String>;
+    fn gripper_command(&self, gripper: &str, width: f64, effort: f64) -> Result<(), CapabilityError>;
+    fn gripper_wait(
+        &self,
+        gripper: &str,
+        timeout: Duration,
+        control: &CallControl,
+    ) -> Result<gripper::GripperReading, CapabilityError>;
+    fn gripper_state(&self, gripper: &str) -> Result<gripper::GripperReading, CapabilityError>;
+
+    fn base_set_velocity(&self, linear: f64, angular: f64) -> Result<(), CapabilityError>;
+    fn base_stop(&self) -> Result<(), CapabilityError>;
+    fn base_odometry(&self) -> Result<base::OdometryReading, CapabilityError>;
+    fn region_goal(&self, region: &str) -> Result<base::Pose2d, CapabilityError>;
+
+    fn cameras(&self) -> Vec<String>;
+    fn capture(&self, camera: &str) -> Result<types::Image, CapabilityError>;
+
+    fn run_policy(
+        &self,
+        name: &str,
+        obs: policy::Observation,
+    ) -> Result<policy::ActionChunk, CapabilityError>;
+
+    /// Time since the robot backend started (the simulator's clock in
+    /// simulation).
+    fn now(&self) -> Duration;
+    /// Sleep `d` of robot time, returning early with `timeout` or
+    /// `cancelled` as `control` says.
+    fn sleep(&self, d: Duration, control: &CallControl) -> Result<(), CapabilityError>;
+
+    /// Make everything safe: stop the base, hold the arms. Called by the
+    /// host after every skill call, trap and cancel. Must not fail.
+    fn make_safe(&self);
+}

@@ -1,0 +1,5 @@
+//! One module per subcommand.
+
+pub mod load;
+pub mod run_skill;
+pub mod test;

@@ -1,0 +1,121 @@
+//! `momastage-host run-skill <node>`: execute one node on the simulated
+//! robot and print the capability calls, the observed state and the outcome.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+
+use anyhow::{Result, bail};
+use clap::Args;
+use momastage_host::caps::Robot;
+use momastage_host::monitor::{self, state_text};
+use momastage_host::runtime::{CompileCache, Runtime};
+use momastage_host::scene::{DEFAULT_SCENE, Scene};
+use momastage_host::session::{self, SimSetup};
+use momastage_host::skills::SkillRunner;
+use momastage_ssg as ssg;
+
+#[derive(Debug, Args)]
+pub struct RunSkillArgs {
+    /// The node to execute, e.g. `navigate-from-dining-table-to-pantry`.
+    pub node: String,
+    /// A built-in scene name or a scene file.
+    #[arg(long, default_value = DEFAULT_SCENE)]
+    pub scene: String,
+    /// The plugin folder.
+    #[arg(long, default_value = "plugins")]
+    pub plugins: PathBuf,
+    /// A node argument, `name=value` (repeatable).
+    #[arg(long = "arg", value_name = "NAME=VALUE")]
+    pub args: Vec<String>,
+    /// The simulation's seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+/// Collapse runs of identical calls: `base.odometry() ×40`.
+fn collapse(calls: &[String]) -> Vec<String> {
+    let mut out: Vec<(String, usize)> = Vec::new();
+    for c in calls {
+        match out.last_mut() {
+            Some((last, n)) if last == c => *n += 1,
+            _ => out.push((c.clone(), 1)),
+        }
+    }
+    out.into_iter()
+        .map(|(c, n)| if n > 1 { format!("{c} ×{n}") } else { c })
+        .collect()
+}
+
+pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
+    let scene = Scene::load(&a.scene)?;
+    let runtime = Runtime::new(Some(CompileCache::default_dir()))?;
+    let report = session::load_plugins(&runtime, &a.plugins, &scene)?;
+    let graph = session::graph(&report, &scene)?;
+    let Some(node) = graph.node(&a.node).cloned() else {
+        let near: Vec<String> = graph.nearest(&a.node, 3).iter().map(ToString::to_string).collect();
+        bail!("no node named {:?}; nearest: {}", a.node, near.join(", "));
+    };
+    let mut step = ssg::PlanStep::new(node.id.clone());
+    for kv in &a.args {
+        let Some((k, v)) = kv.split_once('=') else {
+            bail!("--arg {kv:?}: expected name=value");
+        };
+        step = step.with_arg(k, v);
+    }
+    let sim = session::simulated(&scene, &SimSetup { seed: a.seed, ..SimSetup::default() })?;
+    let robot: Arc<dyn Robot> = sim.robot.clone();
+    let before = session::initial_state(robot.as_ref(), &scene);
+    println!("state before: {}", state_text(&before));
+    let expected = match graph.verify(&before, std::slice::from_ref(&step)) {
+        Ok(v) => v.final_state,
+        Err(rej) => {
+            println!("refused before anything moved: {rej}");
+            return Ok(ExitCode::FAILURE);
+        }
+    };
+    println!("expected:     {}", state_text(&expected));
+    let mut runner = SkillRunner::new(&runtime, &report.plugins, robot.clone(), Some(&scene))?;
+    runner.set_trace(true);
+    sim.world.begin_step(&node, &step.args);
+    let outcome = runner.execute(&node, &step.args);
+    sim.world.end_step();
+    println!("capability calls:");
+    for c in collapse(&outcome.calls) {
+        println!("  {c}");
+    }
+    for l in &outcome.logs {
+        println!("log: {l}");
+    }
+    let obs = monitor::observe(robot.as_ref(), &scene, &before, &expected);
+    println!("observed:     {}", state_text(&obs.state));
+    for g in &obs.grippers {
+        println!(
+            "  {} gripper: width {:.4} m, effort {:.2}, {}",
+            g.gripper,
+            g.width,
+            g.effort,
+            if g.loaded { "loaded" } else { "empty" }
+        );
+    }
+    if let Some((x, y, th)) = obs.base {
+        println!("  base: ({x:.3}, {y:.3}) m, {th:.3} rad");
+    }
+    match &outcome.failure {
+        None => println!("outcome: success in {} ms: {}", outcome.duration_ms, outcome.message),
+        Some(k) => println!(
+            "outcome: {} after {} ms: {}",
+            k.as_str(),
+            outcome.duration_ms,
+            outcome.message
+        ),
+    }
+    for m in &obs.mismatches {
+        println!("deviation: {m}");
+    }
+    Ok(if outcome.ok() && obs.matches() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}

@@ -1,0 +1,183 @@
+//! Ego-state monitoring: the observed symbolic state `c_obs` built from
+//! proprioception alone — each gripper's width and effort for occupancy,
+//! base odometry against the scene's region geometry for the region.
+//!
+//! What proprioception cannot tell (which object a loaded gripper holds,
+//! where a released object came to rest, scene flags) is taken from the
+//! expected state when proprioception agrees with it, and otherwise left
+//! for a semantic check.
+
+use momastage_ssg as ssg;
+use serde::Serialize;
+
+use crate::caps::Robot;
+use crate::scene::Scene;
+
+/// A closed gripper wider than this holds something, metres.
+pub const OCCUPIED_WIDTH: f64 = 0.004;
+/// …and pushes back at least this hard (driver effort units).
+pub const OCCUPIED_EFFORT: f64 = 0.3;
+/// The name given to an object a gripper holds when the state cannot say
+/// which one it is.
+pub const UNKNOWN_OBJECT: &str = "unknown-object";
+
+/// One gripper as proprioception sees it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GripperSense {
+    pub gripper: String,
+    pub width: f64,
+    pub effort: f64,
+    pub loaded: bool,
+}
+
+/// What the monitor read and concluded after a step.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Observation {
+    /// `c_obs`.
+    pub state: ssg::RobotState,
+    pub grippers: Vec<GripperSense>,
+    /// Base pose, metres and radians.
+    pub base: Option<(f64, f64, f64)>,
+    /// Differences between `c_obs` and the expected state, in words.
+    pub mismatches: Vec<String>,
+    /// Parts of the expected outcome proprioception cannot confirm.
+    pub unconfirmed: Vec<String>,
+}
+
+impl Observation {
+    /// The observed state matches the expected transition.
+    #[must_use]
+    pub fn matches(&self) -> bool {
+        self.mismatches.is_empty()
+    }
+}
+
+/// Read proprioception and build `c_obs`, given the state before the step
+/// and the state the step's delta predicts.
+#[must_use]
+pub fn observe(
+    robot: &dyn Robot,
+    scene: &Scene,
+    before: &ssg::RobotState,
+    expected: &ssg::RobotState,
+) -> Observation {
+    let mut state = expected.clone();
+    let mut mismatches = Vec::new();
+    let mut unconfirmed = Vec::new();
+    let mut senses = Vec::new();
+
+    // Region from odometry.
+    let base = robot.base_odometry().ok().map(|o| (o.pose.x, o.pose.y, o.pose.theta));
+    let region = base.and_then(|(x, y, _)| scene.region_at(x, y).map(|r| r.name.clone()));
+    let region_id = region.clone().and_then(|r| ssg::RegionId::new(r).ok());
+    if region_id != expected.region {
+        mismatches.push(format!(
+            "robot is in {}, expected {}",
+            region.as_deref().unwrap_or("no known region"),
+            expected
+                .region
+                .as_ref()
+                .map_or("no known region", ssg::RegionId::as_str)
+        ));
+    }
+    state.region = region_id;
+
+    // Occupancy from width and effort.
+    for g in &expected.grippers {
+        let name = g.gripper.as_str();
+        let Ok(r) = robot.gripper_state(name) else {
+            unconfirmed.push(format!("{name} gripper: no reading"));
+            continue;
+        };
+        let loaded = r.width > OCCUPIED_WIDTH && r.effort > OCCUPIED_EFFORT;
+        senses.push(GripperSense {
+            gripper: name.to_owned(),
+            width: r.width,
+            effort: r.effort,
+            loaded,
+        });
+        let had = before.occupancy(&g.gripper).and_then(ssg::Occupancy::held).cloned();
+        let want = g.occupancy.held().cloned();
+        let observed = match (loaded, &want, &had) {
+            (false, _, _) => ssg::Occupancy::Free,
+            // Loaded as expected: the object is the one the delta names.
+            (true, Some(o), _) => ssg::Occupancy::Holding(o.clone()),
+            // Loaded though expected free: still the object it held before
+            // (a release that failed), or something unknown.
+            (true, None, Some(o)) => ssg::Occupancy::Holding(o.clone()),
+            (true, None, None) => ssg::Occupancy::Holding(unknown_object()),
+        };
+        if observed != g.occupancy {
+            mismatches.push(format!(
+                "{name} gripper {} (width {:.3} m, effort {:.2}), expected {}",
+                describe(&observed),
+                r.width,
+                r.effort,
+                describe(&g.occupancy)
+            ));
+        }
+        // An object the gripper no longer holds: it rests where the robot
+        // is, if it left the gripper by this step; otherwise the expected
+        // placement stands.
+        if let (Some(o), ssg::Occupancy::Free) = (&had, &observed)
+            && want.is_none()
+            && let Some(r) = state.region.clone()
+        {
+            set_placement(&mut state, o, &r);
+        }
+        if let (Some(o), ssg::Occupancy::Free) = (&want, &observed) {
+            // Expected to hold it but does not: it is where it was.
+            if let Some(p) = before.placement(o) {
+                let p = p.clone();
+                set_placement(&mut state, o, &p);
+            }
+        }
+        state.set_occupancy(&g.gripper, observed);
+    }
+    Observation {
+        state,
+        grippers: senses,
+        base,
+        mismatches,
+        unconfirmed,
+    }
+}
+
+/// The placeholder for an object proprioception cannot name.
+#[must_use]
+pub fn unknown_object() -> ssg::ObjectId {
+    ssg::ObjectId::new(UNKNOWN_OBJECT).expect("UNKNOWN_OBJECT is a valid kebab-case name")
+}
+
+fn set_placement(state: &mut ssg::RobotState, object: &ssg::ObjectId, region: &ssg::RegionId) {
+    state.placements.insert(object.clone(), region.clone());
+}
+
+fn describe(o: &ssg::Occupancy) -> String {
+    match o {
+        ssg::Occupancy::Free => "free".to_owned(),
+        ssg::Occupancy::Holding(x) => format!("holding {x}"),
+    }
+}
+
+/// A state in one line: `L = pantry; left: free; right: cup; set: fridge-open`.
+#[must_use]
+pub fn state_text(state: &ssg::RobotState) -> String {
+    let mut parts = vec![format!(
+        "L = {}",
+        state.region.as_ref().map_or("?", ssg::RegionId::as_str)
+    )];
+    for g in &state.grippers {
+        parts.push(format!("{}: {}", g.gripper, describe(&g.occupancy)));
+    }
+    let set: Vec<&str> = state
+        .flags
+        .iter()
+        .filter(|(_, v)| **v)
+        .map(|(f, _)| f.as_str())
+        .collect();
+    if !set.is_empty() {
+        parts.push(format!("set: {}", set.join(", ")));
+    }
+    parts.join("; ")
+}

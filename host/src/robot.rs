@@ -1,0 +1,458 @@
+//! The capability backend over the native drivers: what a skill's
+//! capability call becomes on the CAN bus, through `momastage-robot`.
+//!
+//! The same code drives the real Cobot Magic and the simulated one; in
+//! simulation an optional [`WorldHooks`] sees gripper commands so the
+//! simulated world can put objects between the fingers.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
+
+use momastage_robot as drv;
+
+use crate::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
+use crate::caps::{CallControl, CapabilityError, Robot};
+use crate::scene::Scene;
+
+/// How often blocking waits look at the feedback.
+const POLL: Duration = Duration::from_millis(10);
+/// Joint tolerance for "reached the target", rad.
+const JOINT_TOL: f64 = 2e-3;
+/// Below this speed a joint is still, rad/s.
+const STILL_SPEED: f64 = 1e-3;
+/// Below this change per poll the jaws are still, m.
+const JAW_STILL: f64 = 2e-5;
+/// The home (retracted) joint configuration of a Piper, rad.
+pub const HOME: [f64; 6] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+/// Lets the simulated world react to what the robot is told to do.
+pub trait WorldHooks: Send + Sync {
+    /// A gripper was commanded to `width`; called before the command goes
+    /// out, so the world can place or remove an object between the fingers.
+    fn gripper_commanded(&self, gripper: &str, width: f64);
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+struct ArmTarget {
+    joints: Option<[f64; 6]>,
+}
+
+/// A [`Robot`] over the drivers.
+pub struct DriverRobot {
+    robot: drv::Robot,
+    goals: HashMap<String, base::Pose2d>,
+    targets: Mutex<HashMap<String, ArmTarget>>,
+    last_jaw: Mutex<HashMap<String, f64>>,
+    max_stroke: f64,
+    hooks: Option<Arc<dyn WorldHooks>>,
+}
+
+impl std::fmt::Debug for DriverRobot {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DriverRobot")
+            .field("arms", &self.robot.arm_names())
+            .finish_non_exhaustive()
+    }
+}
+
+impl DriverRobot {
+    /// Wrap a connected robot; region goals come from the scene.
+    #[must_use]
+    pub fn new(robot: drv::Robot, scene: &Scene, hooks: Option<Arc<dyn WorldHooks>>) -> Self {
+        let goals = scene
+            .regions
+            .iter()
+            .map(|r| {
+                (
+                    r.name.clone(),
+                    base::Pose2d {
+                        x: r.goal.x,
+                        y: r.goal.y,
+                        theta: r.goal.theta,
+                    },
+                )
+            })
+            .collect();
+        let max_stroke = robot
+            .arm_names()
+            .first()
+            .and_then(|n| robot.arm(n))
+            .map_or(0.07, |a| a.client().config().limits.gripper_max_stroke);
+        DriverRobot {
+            robot,
+            goals,
+            targets: Mutex::new(HashMap::new()),
+            last_jaw: Mutex::new(HashMap::new()),
+            max_stroke,
+            hooks,
+        }
+    }
+
+    /// The drivers underneath.
+    #[must_use]
+    pub fn drivers(&self) -> &drv::Robot {
+        &self.robot
+    }
+
+    fn arm(&self, name: &str) -> Result<drv::Arm, CapabilityError> {
+        self.robot.arm(name).ok_or_else(|| {
+            CapabilityError::InvalidArgument(format!(
+                "no arm named {name:?}; this robot has {}",
+                self.robot.arm_names().join(", ")
+            ))
+        })
+    }
+
+    fn gripper(&self, name: &str) -> Result<drv::Gripper, CapabilityError> {
+        self.robot.gripper(name).ok_or_else(|| {
+            CapabilityError::InvalidArgument(format!(
+                "no gripper named {name:?}; this robot has {}",
+                self.robot.arm_names().join(", ")
+            ))
+        })
+    }
+
+    fn set_target(&self, arm: &str, joints: Option<[f64; 6]>) {
+        self.targets
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .insert(arm.to_owned(), ArmTarget { joints });
+    }
+
+    fn target(&self, arm: &str) -> ArmTarget {
+        self.targets
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .get(arm)
+            .copied()
+            .unwrap_or_default()
+    }
+
+    fn arm_state_of(&self, a: &drv::Arm) -> arm::ArmState {
+        let s = a.state();
+        let target = self.target(a.name());
+        let velocities: Vec<f64> = s.motors.iter().map(|m| m.speed).collect();
+        let efforts: Vec<f64> = s.motors.iter().map(|m| m.effort).collect();
+        let moving = velocities.iter().any(|v| v.abs() > STILL_SPEED)
+            || target.joints.is_some_and(|t| {
+                t.iter()
+                    .zip(s.joints.iter())
+                    .any(|(t, q)| (t - q).abs() > JOINT_TOL)
+            });
+        let mut alarms = Vec::new();
+        if let Some(st) = &s.status {
+            if st.arm_status == momastage_piper::protocol::ArmStatus::Collision {
+                alarms.push("arm-collision".to_owned());
+            } else if st.arm_status != momastage_piper::protocol::ArmStatus::Normal {
+                alarms.push(format!("status-{:?}", st.arm_status).to_lowercase());
+            }
+            for j in 0..6u8 {
+                if st.errors.joint_over_limit(j) {
+                    alarms.push(format!("joint-{}-over-limit", j + 1));
+                }
+            }
+        }
+        for (i, m) in s.motors.iter().enumerate() {
+            if m.status.collision_protection() {
+                alarms.push(format!("joint-{}-collision", i + 1));
+            }
+        }
+        arm::ArmState {
+            positions: s.joints.to_vec(),
+            velocities,
+            efforts,
+            end_pose: arm::Pose {
+                x: s.end_pose.x,
+                y: s.end_pose.y,
+                z: s.end_pose.z,
+                roll: s.end_pose.rx,
+                pitch: s.end_pose.ry,
+                yaw: s.end_pose.rz,
+            },
+            enabled: a.is_fresh() && s.motors.iter().all(|m| m.status.enabled()),
+            moving,
+            alarms,
+        }
+    }
+
+    fn reading(&self, name: &str) -> Result<gripper::GripperReading, CapabilityError> {
+        let g = self.gripper(name)?;
+        let r = g.reading();
+        let mut last = self.last_jaw.lock().unwrap_or_else(PoisonError::into_inner);
+        let prev = last.insert(name.to_owned(), r.width);
+        Ok(gripper::GripperReading {
+            width: r.width,
+            effort: r.effort,
+            moving: prev.is_some_and(|p| (p - r.width).abs() > JAW_STILL),
+            max_width: self.max_stroke,
+        })
+    }
+
+    fn sleep_slice(&self, control: &CallControl) -> Result<(), CapabilityError> {
+        if control.cancelled() {
+            return Err(CapabilityError::Cancelled);
+        }
+        self.robot.sleep(POLL);
+        Ok(())
+    }
+}
+
+fn arm_err(e: drv::RobotError) -> CapabilityError {
+    use momastage_piper::ArmError;
+    match &e {
+        drv::RobotError::Arm(ArmError::Limit { .. }) | drv::RobotError::Base(momastage_tracer::BaseError::Limit { .. }) => {
+            CapabilityError::Refused(e.to_string())
+        }
+        drv::RobotError::Arm(ArmError::Timeout { .. })
+        | drv::RobotError::Base(momastage_tracer::BaseError::Timeout { .. }) => {
+            CapabilityError::Unavailable(e.to_string())
+        }
+        drv::RobotError::Arm(ArmError::Transport { .. })
+        | drv::RobotError::Base(momastage_tracer::BaseError::Transport { .. }) => {
+            CapabilityError::Unavailable(e.to_string())
+        }
+        _ => CapabilityError::Fault(e.to_string()),
+    }
+}
+
+fn joints6(positions: &[f64]) -> Result<[f64; 6], CapabilityError> {
+    let q: [f64; 6] = positions.try_into().map_err(|_| {
+        CapabilityError::InvalidArgument(format!(
+            "expected 6 joint positions, got {}",
+            positions.len()
+        ))
+    })?;
+    if q.iter().any(|v| !v.is_finite()) {
+        return Err(CapabilityError::InvalidArgument(
+            "joint positions must be finite".to_owned(),
+        ));
+    }
+    Ok(q)
+}
+
+fn speed_percent(speed: f64) -> Result<u8, CapabilityError> {
+    if !(speed.is_finite() && speed > 0.0 && speed <= 1.0) {
+        return Err(CapabilityError::InvalidArgument(format!(
+            "speed {speed} is not a fraction in (0, 1]"
+        )));
+    }
+    Ok((speed * 100.0).round().clamp(1.0, 100.0) as u8)
+}
+
+impl Robot for DriverRobot {
+    fn arms(&self) -> Vec<String> {
+        self.robot.arm_names()
+    }
+
+    fn move_joints(&self, arm: &str, positions: &[f64], speed: f64) -> Result<(), CapabilityError> {
+        let q = joints6(positions)?;
+        let pct = speed_percent(speed)?;
+        let a = self.arm(arm)?;
+        let sent = a
+            .client()
+            .move_joints_at(q, pct)
+            .map_err(|e| arm_err(drv::RobotError::Arm(e)))?;
+        self.set_target(arm, Some(sent));
+        Ok(())
+    }
+
+    fn move_pose(&self, arm: &str, target: arm::Pose, speed: f64) -> Result<(), CapabilityError> {
+        speed_percent(speed)?;
+        let v = [target.x, target.y, target.z, target.roll, target.pitch, target.yaw];
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(CapabilityError::InvalidArgument("pose must be finite".to_owned()));
+        }
+        let a = self.arm(arm)?;
+        a.move_pose(
+            drv::EndPose {
+                x: target.x,
+                y: target.y,
+                z: target.z,
+                rx: target.roll,
+                ry: target.pitch,
+                rz: target.yaw,
+            },
+            false,
+        )
+        .map_err(arm_err)?;
+        self.set_target(arm, None);
+        Ok(())
+    }
+
+    fn move_home(&self, arm: &str, speed: f64) -> Result<(), CapabilityError> {
+        self.move_joints(arm, &HOME, speed)
+    }
+
+    fn arm_wait(
+        &self,
+        arm: &str,
+        timeout: Duration,
+        control: &CallControl,
+    ) -> Result<arm::ArmState, CapabilityError> {
+        let a = self.arm(arm)?;
+        let start = self.robot.now();
+        let mut still = 0;
+        loop {
+            let s = self.arm_state_of(&a);
+            if s.alarms.iter().any(|x| x.contains("collision")) {
+                let _ = a.hold();
+                return Err(CapabilityError::ForceLimit(format!(
+                    "arm {arm}: collision protection tripped ({})",
+                    s.alarms.join(", ")
+                )));
+            }
+            if !a.is_fresh() {
+                return Err(CapabilityError::Unavailable(format!("arm {arm} is silent")));
+            }
+            still = if s.moving { 0 } else { still + 1 };
+            if still >= 3 {
+                return Ok(s);
+            }
+            if self.robot.now().saturating_sub(start) >= timeout {
+                return Err(CapabilityError::Timeout);
+            }
+            self.sleep_slice(control)?;
+        }
+    }
+
+    fn arm_halt(&self, arm: &str) -> Result<(), CapabilityError> {
+        self.arm(arm)?.hold().map_err(arm_err)?;
+        self.set_target(arm, None);
+        Ok(())
+    }
+
+    fn arm_state(&self, arm: &str) -> Result<arm::ArmState, CapabilityError> {
+        let a = self.arm(arm)?;
+        Ok(self.arm_state_of(&a))
+    }
+
+    fn grippers(&self) -> Vec<String> {
+        self.robot.arm_names()
+    }
+
+    fn gripper_command(&self, gripper: &str, width: f64, effort: f64) -> Result<(), CapabilityError> {
+        if !(width.is_finite() && effort.is_finite()) {
+            return Err(CapabilityError::InvalidArgument(
+                "width and effort must be finite".to_owned(),
+            ));
+        }
+        let g = self.gripper(gripper)?;
+        if let Some(h) = &self.hooks {
+            h.gripper_commanded(gripper, width);
+        }
+        g.set(width, effort).map_err(arm_err)?;
+        Ok(())
+    }
+
+    fn gripper_wait(
+        &self,
+        gripper: &str,
+        timeout: Duration,
+        control: &CallControl,
+    ) -> Result<gripper::GripperReading, CapabilityError> {
+        let start = self.robot.now();
+        // Give the command one feedback period to start the motion.
+        self.sleep_slice(control)?;
+        let mut still = 0;
+        loop {
+            let r = self.reading(gripper)?;
+            still = if r.moving { 0 } else { still + 1 };
+            if still >= 5 {
+                return Ok(r);
+            }
+            if self.robot.now().saturating_sub(start) >= timeout {
+                return Err(CapabilityError::Timeout);
+            }
+            self.sleep_slice(control)?;
+        }
+    }
+
+    fn gripper_state(&self, gripper: &str) -> Result<gripper::GripperReading, CapabilityError> {
+        self.reading(gripper)
+    }
+
+    fn base_set_velocity(&self, linear: f64, angular: f64) -> Result<(), CapabilityError> {
+        if !(linear.is_finite() && angular.is_finite()) {
+            return Err(CapabilityError::InvalidArgument(
+                "velocities must be finite".to_owned(),
+            ));
+        }
+        self.robot
+            .base()
+            .set_velocity(linear, angular)
+            .map_err(arm_err)?;
+        Ok(())
+    }
+
+    fn base_stop(&self) -> Result<(), CapabilityError> {
+        self.robot.base().stop().map_err(arm_err)
+    }
+
+    fn base_odometry(&self) -> Result<base::OdometryReading, CapabilityError> {
+        let b = self.robot.base();
+        if !b.is_fresh() {
+            return Err(CapabilityError::Unavailable("the base is silent".to_owned()));
+        }
+        let p = b.pose();
+        let t = b.twist();
+        Ok(base::OdometryReading {
+            pose: base::Pose2d {
+                x: p.x,
+                y: p.y,
+                theta: p.theta,
+            },
+            linear: t.linear,
+            angular: t.angular,
+        })
+    }
+
+    fn region_goal(&self, region: &str) -> Result<base::Pose2d, CapabilityError> {
+        self.goals.get(region).copied().ok_or_else(|| {
+            CapabilityError::InvalidArgument(format!("the map has no region named {region:?}"))
+        })
+    }
+
+    fn cameras(&self) -> Vec<String> {
+        Vec::new()
+    }
+
+    fn capture(&self, camera: &str) -> Result<types::Image, CapabilityError> {
+        Err(CapabilityError::InvalidArgument(format!(
+            "no camera named {camera:?} is configured"
+        )))
+    }
+
+    fn run_policy(
+        &self,
+        name: &str,
+        _obs: policy::Observation,
+    ) -> Result<policy::ActionChunk, CapabilityError> {
+        Err(CapabilityError::InvalidArgument(format!(
+            "no policy named {name:?} is configured"
+        )))
+    }
+
+    fn now(&self) -> Duration {
+        self.robot.now()
+    }
+
+    fn sleep(&self, d: Duration, control: &CallControl) -> Result<(), CapabilityError> {
+        let end = self.robot.now() + d;
+        while self.robot.now() < end {
+            if control.cancelled() {
+                return Err(CapabilityError::Cancelled);
+            }
+            let left = end.saturating_sub(self.robot.now());
+            self.robot.sleep(left.min(POLL));
+        }
+        Ok(())
+    }
+
+    fn make_safe(&self) {
+        self.robot.safe_stop();
+        for n in self.robot.arm_names() {
+            self.set_target(&n, None);
+        }
+    }
+}

@@ -1,0 +1,364 @@
+//! The simulated world beside the simulated devices: where each object is,
+//! what each simulated gripper physically holds, and seeded outcome noise.
+//!
+//! The world never reports to the monitor. It acts only through the
+//! simulated devices: it puts an object of the right width between a
+//! gripper's fingers when the gripper closes on it (so the driver reads a
+//! wider, loaded gripper), removes it when the gripper opens, and injects
+//! device faults. What the host observes therefore comes through the same
+//! channels as on the real robot.
+//!
+//! Before each step the executor tells the world which node runs and what
+//! the node intends ([`SimWorld::begin_step`]); the world uses the intent
+//! only to decide what a closing gripper meets, as physics would.
+
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex, PoisonError};
+
+use momastage_sim::{CobotMagic, PiperFault, TracerFault};
+use momastage_ssg as ssg;
+use serde::{Deserialize, Serialize};
+
+use crate::robot::WorldHooks;
+use crate::scene::Scene;
+
+/// Where an object physically is.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObjectLocation {
+    /// Resting in a region.
+    Resting(String),
+    /// Between the fingers of a gripper.
+    Held(String),
+    /// Fell out of the workspace: nothing can reach it.
+    Lost,
+}
+
+/// Probabilities of each kind of trouble, per step of that skill type.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", default, deny_unknown_fields)]
+pub struct Noise {
+    /// A pick closes on nothing.
+    pub grasp_miss: f64,
+    /// A placed object slips off and falls out of reach.
+    pub place_slip: f64,
+    /// The base is blocked on a navigation.
+    pub nav_blocked: f64,
+    /// A manipulation trips the arm's collision protection (FLE).
+    pub force_limit: f64,
+}
+
+impl Noise {
+    /// No noise.
+    pub const OFF: Noise = Noise {
+        grasp_miss: 0.0,
+        place_slip: 0.0,
+        nav_blocked: 0.0,
+        force_limit: 0.0,
+    };
+}
+
+/// What kind of skill a step is, for the noise model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StepKind {
+    Pick,
+    Place,
+    Navigate,
+    Other,
+}
+
+#[derive(Debug, Default)]
+struct Step {
+    /// gripper -> object the node intends to add.
+    adds: BTreeMap<String, String>,
+    miss: bool,
+    slip: bool,
+}
+
+#[derive(Debug)]
+struct State {
+    objects: BTreeMap<String, ObjectLocation>,
+    step: Step,
+    rng: SplitMix64,
+    forced: Vec<Forced>,
+    step_index: usize,
+}
+
+/// An outcome forced onto a given step, for tests and demos.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind")]
+pub enum Forced {
+    /// The pick at this step (0-based) closes on nothing.
+    GraspMiss { step: usize },
+    /// The arm's collision protection trips at this step.
+    ForceLimit { step: usize },
+    /// The base is blocked at this step.
+    NavBlocked { step: usize },
+}
+
+/// The simulated world.
+pub struct SimWorld {
+    scene: Scene,
+    sim: Arc<CobotMagic>,
+    noise: Noise,
+    state: Mutex<State>,
+}
+
+impl std::fmt::Debug for SimWorld {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SimWorld")
+            .field("scene", &self.scene.name)
+            .field("noise", &self.noise)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SimWorld {
+    /// A world for `scene` over the simulated devices, with objects where
+    /// the scene puts them.
+    #[must_use]
+    pub fn new(scene: &Scene, sim: Arc<CobotMagic>, noise: Noise, seed: u64) -> SimWorld {
+        let objects = scene
+            .objects
+            .iter()
+            .filter_map(|o| {
+                o.region
+                    .clone()
+                    .map(|r| (o.name.clone(), ObjectLocation::Resting(r)))
+            })
+            .collect();
+        SimWorld {
+            scene: scene.clone(),
+            sim,
+            noise,
+            state: Mutex::new(State {
+                objects,
+                step: Step::default(),
+                rng: SplitMix64(seed),
+                forced: Vec::new(),
+                step_index: 0,
+            }),
+        }
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Force outcomes at given steps (on top of the noise).
+    pub fn force(&self, forced: Vec<Forced>) {
+        self.lock().forced = forced;
+    }
+
+    /// Where every object is.
+    #[must_use]
+    pub fn objects(&self) -> BTreeMap<String, ObjectLocation> {
+        self.lock().objects.clone()
+    }
+
+    /// The region the base truly stands in.
+    #[must_use]
+    pub fn true_region(&self) -> Option<String> {
+        let p = self.sim.base().true_pose();
+        self.scene.region_at(p.x, p.y).map(|r| r.name.clone())
+    }
+
+    /// The world's ground truth as an observation, JSON: what a scene
+    /// camera with perfect recognition would report. Used only for
+    /// semantic scene checks, never by the ego-state monitor.
+    #[must_use]
+    pub fn observation_json(&self) -> String {
+        let objects = self.objects();
+        serde_json::json!({
+            "robot-region": self.true_region(),
+            "objects": objects,
+        })
+        .to_string()
+    }
+
+    /// The next step is `node` with `args`: roll its noise, remember what it
+    /// intends to grasp, inject faults it will meet.
+    pub fn begin_step(&self, node: &ssg::SkillNode, args: &[ssg::Argument]) {
+        let kind = classify(node);
+        let mut st = self.lock();
+        let index = st.step_index;
+        st.step_index += 1;
+        let forced = |f: &Forced| match f {
+            Forced::GraspMiss { step } | Forced::ForceLimit { step } | Forced::NavBlocked { step } => {
+                *step == index
+            }
+        };
+        let forced_now: Vec<Forced> = st.forced.iter().filter(|f| forced(f)).cloned().collect();
+        let mut step = Step::default();
+        for g in &node.delta.grippers {
+            if let ssg::GripperChange::Add(t) = &g.change
+                && let Some(o) = resolve(t, args)
+            {
+                step.adds.insert(g.gripper.to_string(), o);
+            }
+        }
+        let roll = |st: &mut State, p: f64| p > 0.0 && st.rng.next_f64() < p;
+        step.miss = kind == StepKind::Pick
+            && (roll(&mut st, self.noise.grasp_miss)
+                || forced_now.iter().any(|f| matches!(f, Forced::GraspMiss { .. })));
+        step.slip = kind == StepKind::Place && roll(&mut st, self.noise.place_slip);
+        let force = matches!(kind, StepKind::Pick | StepKind::Place)
+            && (roll(&mut st, self.noise.force_limit)
+                || forced_now.iter().any(|f| matches!(f, Forced::ForceLimit { .. })));
+        let blocked = kind == StepKind::Navigate
+            && (roll(&mut st, self.noise.nav_blocked)
+                || forced_now.iter().any(|f| matches!(f, Forced::NavBlocked { .. })));
+        st.step = step;
+        drop(st);
+        if force {
+            let arm = node
+                .delta
+                .grippers
+                .first()
+                .map(|g| g.gripper.to_string())
+                .unwrap_or_default();
+            self.arm_handle(&arm).inject(PiperFault::Collision { joint: 2 });
+        }
+        if blocked {
+            self.sim.base().inject(TracerFault::EmergencyStop);
+        }
+    }
+
+    /// The step ended: clear the faults it injected.
+    pub fn end_step(&self) {
+        self.sim.left_arm().clear_faults();
+        self.sim.right_arm().clear_faults();
+        self.sim.base().clear_faults();
+        self.lock().step = Step::default();
+    }
+
+    fn arm_handle(&self, gripper: &str) -> &momastage_sim::SimPiperHandle {
+        if gripper == "right" {
+            self.sim.right_arm()
+        } else {
+            self.sim.left_arm()
+        }
+    }
+
+    fn width_of(&self, object: &str) -> f64 {
+        self.scene
+            .objects
+            .iter()
+            .find(|o| o.name == object)
+            .and_then(|o| o.width)
+            .unwrap_or(0.04)
+    }
+}
+
+impl WorldHooks for SimWorld {
+    fn gripper_commanded(&self, gripper: &str, width: f64) {
+        let region = self.true_region();
+        let mut st = self.lock();
+        let held = st.objects.iter().find_map(|(o, l)| {
+            (*l == ObjectLocation::Held(gripper.to_owned())).then(|| o.clone())
+        });
+        match held {
+            Some(o) => {
+                // Opening wider than the object releases it.
+                if width > self.width_of(&o) + 1e-3 {
+                    let location = match (&region, st.step.slip) {
+                        (Some(r), false) => ObjectLocation::Resting(r.clone()),
+                        _ => ObjectLocation::Lost,
+                    };
+                    st.objects.insert(o, location);
+                    drop(st);
+                    self.arm_handle(gripper).clear_object();
+                }
+            }
+            None => {
+                // Closing: the intended object is there only if it rests in
+                // the region the robot truly stands in and the grasp does
+                // not miss.
+                let Some(target) = st.step.adds.get(gripper).cloned() else {
+                    return;
+                };
+                let w = self.width_of(&target);
+                let here = matches!(
+                    (&st.objects.get(&target), &region),
+                    (Some(ObjectLocation::Resting(r)), Some(now)) if r == now
+                );
+                if width < w && here && !st.step.miss {
+                    st.objects
+                        .insert(target, ObjectLocation::Held(gripper.to_owned()));
+                    drop(st);
+                    self.arm_handle(gripper).set_object_between_fingers(w);
+                }
+            }
+        }
+    }
+}
+
+fn resolve(t: &ssg::Term, args: &[ssg::Argument]) -> Option<String> {
+    match t {
+        ssg::Term::Named(n) => Some(n.clone()),
+        ssg::Term::Param(p) => args
+            .iter()
+            .find(|a| a.name == *p)
+            .map(|a| a.value.clone()),
+    }
+}
+
+fn classify(node: &ssg::SkillNode) -> StepKind {
+    let adds = node
+        .delta
+        .grippers
+        .iter()
+        .any(|g| matches!(g.change, ssg::GripperChange::Add(_)));
+    let subs = node
+        .delta
+        .grippers
+        .iter()
+        .any(|g| matches!(g.change, ssg::GripperChange::Sub(_)));
+    if node.kind != ssg::SkillKind::Semantic {
+        return StepKind::Other;
+    }
+    if adds {
+        StepKind::Pick
+    } else if subs {
+        StepKind::Place
+    } else if node.delta.region.is_some() {
+        StepKind::Navigate
+    } else {
+        StepKind::Other
+    }
+}
+
+/// A small, fast, seedable generator: the same seed gives the same run.
+#[derive(Debug, Clone)]
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn next_f64(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splitmix_is_deterministic_and_uniformish() {
+        let mut a = SplitMix64(7);
+        let mut b = SplitMix64(7);
+        let xs: Vec<f64> = (0..1000).map(|_| a.next_f64()).collect();
+        let ys: Vec<f64> = (0..1000).map(|_| b.next_f64()).collect();
+        assert_eq!(xs, ys);
+        let mean = xs.iter().sum::<f64>() / 1000.0;
+        assert!((mean - 0.5).abs() < 0.05, "{mean}");
+        assert!(xs.iter().all(|x| (0.0..1.0).contains(x)));
+    }
+}

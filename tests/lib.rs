@@ -1,0 +1,62 @@
+//! Shared helpers for the integration tests in `all/`: where the built
+//! components and the host binary are.
+//!
+//! The components are built by `cargo xtask build` (which `cargo xtask
+//! test` runs first): bundled plugins into `plugins/`, test programs into
+//! `target/test-programs/`.
+
+use std::path::{Path, PathBuf};
+
+/// The repository root.
+#[must_use]
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(".."))
+}
+
+fn must_exist(path: PathBuf) -> PathBuf {
+    assert!(
+        path.exists(),
+        "{} is missing: build the components with `cargo xtask build` first",
+        path.display()
+    );
+    path
+}
+
+/// The folder of bundled plugin components.
+#[must_use]
+pub fn plugins_dir() -> PathBuf {
+    root().join("plugins")
+}
+
+/// A bundled plugin component by short name, e.g. `navigate`.
+#[must_use]
+pub fn plugin(name: &str) -> PathBuf {
+    must_exist(plugins_dir().join(format!("{name}.wasm")))
+}
+
+/// A test program component by short name, e.g. `wrong-world`.
+#[must_use]
+pub fn program(name: &str) -> PathBuf {
+    must_exist(
+        root()
+            .join("target")
+            .join("test-programs")
+            .join(format!("{name}.wasm")),
+    )
+}
+
+/// The `momastage-host` binary next to the running test binary.
+#[must_use]
+pub fn host_binary() -> PathBuf {
+    let exe = std::env::current_exe().unwrap_or_default();
+    // target/<profile>/deps/all-<hash> -> target/<profile>/momastage-host
+    let dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .map(Path::to_path_buf)
+        .unwrap_or_default();
+    must_exist(dir.join("momastage-host"))
+}

@@ -1,0 +1,232 @@
+//! `cargo xtask`: the one entry point for building, testing and the demo.
+//! CI runs `cargo xtask test`, exactly what a developer runs.
+//!
+//! | command | what it does |
+//! | --- | --- |
+//! | `build` | adds the `wasm32-wasip2` target if missing, builds every guest component into `plugins/` (bundled skills and adapters) and `target/test-programs/` (host test fixtures), builds the host |
+//! | `test` | `cargo fmt --check`, clippy (`-D warnings`) on native and guest crates, `build`, then every test |
+//! | `demo` | `build`, then the main job on the embedded default |
+//! | `vendor-wit` | copies the WASI WIT packages the contract depends on into `wit/deps/` from the pinned wasmtime-wasi-http crate |
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+
+const TARGET: &str = "wasm32-wasip2";
+/// The wasmtime-wasi-http release whose WASI WIT files `wit/deps` holds.
+const WASI_HTTP_CRATE: &str = "wasmtime-wasi-http-48.0.8";
+
+type Result<T> = std::result::Result<T, String>;
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let result = match args.first().map(String::as_str) {
+        Some("build") => build(),
+        Some("test") => test(),
+        Some("demo") => demo(&args[1..]),
+        Some("vendor-wit") => vendor_wit(),
+        _ => {
+            eprintln!("usage: cargo xtask <build|test|demo|vendor-wit>");
+            return ExitCode::from(2);
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("xtask: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
+fn cargo() -> Command {
+    let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    c.current_dir(root());
+    c
+}
+
+fn run(cmd: &mut Command) -> Result<()> {
+    let shown = format!("{cmd:?}");
+    eprintln!("xtask: {shown}");
+    let status = cmd.status().map_err(|e| format!("cannot run {shown}: {e}"))?;
+    if status.success() {
+        Ok(())
+    } else {
+        Err(format!("{shown} failed ({status})"))
+    }
+}
+
+/// A guest crate: its package name and folder.
+#[derive(Debug, Clone)]
+struct Guest {
+    package: String,
+    dir: PathBuf,
+    /// Whether it builds a binary (`src/main.rs`) rather than a library.
+    bin: bool,
+}
+
+impl Guest {
+    fn short_name(&self) -> String {
+        self.dir
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+
+    fn artifact(&self) -> PathBuf {
+        root()
+            .join("target")
+            .join(TARGET)
+            .join("release")
+            .join(if self.bin {
+                // Binaries keep their name; libraries use the crate name.
+                format!("{}.wasm", self.package)
+            } else {
+                format!("{}.wasm", self.package.replace('-', "_"))
+            })
+    }
+}
+
+/// The guest crates in one folder of the workspace (`plugins/skills`, …).
+fn guests(folder: &str) -> Result<Vec<Guest>> {
+    let dir = root().join(folder);
+    let Ok(entries) = std::fs::read_dir(&dir) else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for e in entries.flatten() {
+        let manifest = e.path().join("Cargo.toml");
+        let Ok(text) = std::fs::read_to_string(&manifest) else {
+            continue;
+        };
+        let package = text
+            .lines()
+            .find_map(|l| {
+                let l = l.trim();
+                l.strip_prefix("name = \"")
+                    .and_then(|r| r.strip_suffix('"'))
+                    .map(str::to_owned)
+            })
+            .ok_or_else(|| format!("{}: no package name", manifest.display()))?;
+        out.push(Guest {
+            package,
+            bin: e.path().join("src/main.rs").exists(),
+            dir: e.path(),
+        });
+    }
+    out.sort_by(|a, b| a.package.cmp(&b.package));
+    Ok(out)
+}
+
+/// Guest groups, each built in its own cargo invocation so that the SDK's
+/// `skill` and `adapter` features are never unified into one build.
+fn groups() -> Result<Vec<(Vec<Guest>, PathBuf)>> {
+    let plugins = root().join("plugins");
+    let programs = root().join("target").join("test-programs");
+    Ok(vec![
+        (guests("plugins/skills")?, plugins.clone()),
+        (guests("plugins/vlm-adapters")?, plugins),
+        (guests("tests/programs")?, programs),
+    ])
+}
+
+fn ensure_target() -> Result<()> {
+    let out = Command::new("rustup")
+        .args(["target", "list", "--installed"])
+        .output()
+        .map_err(|e| format!("cannot run rustup: {e}"))?;
+    if String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .any(|l| l.trim() == TARGET)
+    {
+        return Ok(());
+    }
+    run(Command::new("rustup").args(["target", "add", TARGET]))
+}
+
+fn package_args(group: &[Guest]) -> Vec<String> {
+    group
+        .iter()
+        .flat_map(|g| ["-p".to_owned(), g.package.clone()])
+        .collect()
+}
+
+fn build_guests() -> Result<()> {
+    ensure_target()?;
+    for (group, out_dir) in groups()? {
+        if group.is_empty() {
+            continue;
+        }
+        run(cargo()
+            .args(["build", "--release", "--target", TARGET])
+            .args(package_args(&group)))?;
+        std::fs::create_dir_all(&out_dir)
+            .map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+        for g in &group {
+            let from = g.artifact();
+            let to = out_dir.join(format!("{}.wasm", g.short_name()));
+            std::fs::copy(&from, &to).map_err(|e| {
+                format!("cannot copy {} to {}: {e}", from.display(), to.display())
+            })?;
+        }
+    }
+    Ok(())
+}
+
+fn build() -> Result<()> {
+    build_guests()?;
+    run(cargo().args(["build", "-p", "momastage-host"]))
+}
+
+fn test() -> Result<()> {
+    run(cargo().args(["fmt", "--all", "--check"]))?;
+    run(cargo().args(["clippy", "--all-targets", "--", "-D", "warnings"]))?;
+    ensure_target()?;
+    for (group, _) in groups()? {
+        if group.is_empty() {
+            continue;
+        }
+        run(cargo()
+            .args(["clippy", "--release", "--target", TARGET])
+            .args(package_args(&group))
+            .args(["--", "-D", "warnings"]))?;
+    }
+    build()?;
+    run(cargo().args(["test"]))
+}
+
+fn demo(extra: &[String]) -> Result<()> {
+    build()?;
+    run(cargo()
+        .args(["run", "--quiet", "-p", "momastage-host", "--", "load", "plugins"])
+        .args(extra))
+}
+
+fn vendor_wit() -> Result<()> {
+    let home = std::env::var("CARGO_HOME")
+        .map(PathBuf::from)
+        .or_else(|_| std::env::var("HOME").map(|h| Path::new(&h).join(".cargo")))
+        .map_err(|_| "neither CARGO_HOME nor HOME is set".to_owned())?;
+    run(cargo().args(["fetch"]))?;
+    let registry = home.join("registry").join("src");
+    let source = std::fs::read_dir(&registry)
+        .map_err(|e| format!("cannot read {}: {e}", registry.display()))?
+        .flatten()
+        .map(|e| e.path().join(WASI_HTTP_CRATE).join("wit").join("deps"))
+        .find(|p| p.is_dir())
+        .ok_or_else(|| format!("{WASI_HTTP_CRATE} is not in {}", registry.display()))?;
+    let dest = root().join("wit").join("deps");
+    std::fs::create_dir_all(&dest).map_err(|e| e.to_string())?;
+    for e in std::fs::read_dir(&source).map_err(|e| e.to_string())?.flatten() {
+        let to = dest.join(e.file_name());
+        std::fs::copy(e.path(), &to).map_err(|err| format!("copy to {}: {err}", to.display()))?;
+        eprintln!("xtask: vendored {}", to.display());
+    }
+    Ok(())
+}
