@@ -988,16 +988,17 @@ goal = { x = 0.5, y = 0.5 }
 name = "cup"
 region = "nowhere"
 "#;
-        let e = format!("{:#}", Scene::parse(text, "t.toml").unwrap_err());
+        let e = format!("{:#}", Scene::parse(text, "t.toml").expect_err("invalid"));
         assert!(e.contains("objects[0] (cup): region nowhere"), "{e}");
 
         let e = format!(
             "{:#}",
-            Scene::parse("name = \"s\"\n[embodiment]\ngrippers = []\n", "t.toml").unwrap_err()
+            Scene::parse("name = \"s\"\n[embodiment]\ngrippers = []\n", "t.toml")
+                .expect_err("no grippers")
         );
         assert!(e.contains("at least one gripper"), "{e}");
 
-        let e = format!("{:#}", Scene::load("no-such-scene").unwrap_err());
+        let e = format!("{:#}", Scene::load("no-such-scene").expect_err("unknown"));
         assert!(e.contains("cobot-magic-kitchen"), "{e}");
     }
 

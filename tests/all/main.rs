@@ -1,5 +1,6 @@
 //! The integration tests: one binary, a module per area.
 
 mod adapters;
+mod harness;
 mod load;
 mod scenes;

@@ -1,0 +1,366 @@
+//! The bundled scenes with the real built skill components: node lists,
+//! graph sizes, and every task's ground truth verified from the scene's
+//! initial state.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use momastage_host::plugin::{LoadReport, Loader};
+use momastage_host::runtime::Runtime;
+use momastage_host::scene::{BUILTIN, Scene, Tier};
+use momastage_ssg::{GraphStats, LintKind, SkillGraph, SkillKind, SkillNode};
+use momastage_tests::plugins_dir;
+
+fn cache() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| tempfile::tempdir().expect("tempdir"))
+        .path()
+}
+
+fn load(scene: &Scene) -> LoadReport {
+    let runtime = Runtime::new(Some(cache().to_owned())).expect("runtime");
+    let loader = Loader::new(&runtime).expect("loader");
+    let report = loader
+        .load_dir(&plugins_dir(), Some(scene))
+        .expect("plugin folder readable");
+    assert!(
+        report.failures.is_empty(),
+        "{}: {:?}",
+        scene.name,
+        report.failures
+    );
+    report
+}
+
+/// The scene's graph over the nodes the real components declare.
+fn graph(scene: &Scene) -> SkillGraph {
+    scene
+        .graph_builder(load(scene).nodes())
+        .expect("builder")
+        .build()
+        .unwrap_or_else(|e| panic!("{}: graph does not build: {e}", scene.name))
+}
+
+fn ids(graph: &SkillGraph, kind: SkillKind) -> Vec<String> {
+    graph
+        .nodes()
+        .iter()
+        .filter(|n| n.kind == kind)
+        .map(|n| n.id.to_string())
+        .collect()
+}
+
+fn node<'a>(graph: &'a SkillGraph, id: &str) -> &'a SkillNode {
+    graph.node(id).unwrap_or_else(|| panic!("no node {id}"))
+}
+
+fn builtin(name: &str) -> Scene {
+    Scene::load(name).expect("built-in scene")
+}
+
+/// Every ground truth verifies from the initial state, reaches its goals,
+/// and its semantic transitions are edges of the graph.
+fn check_tasks(scene: &Scene, graph: &SkillGraph) {
+    let c0 = scene.initial_state().expect("initial state");
+    for task in scene.tasks() {
+        let plan = task.ground_truth().expect("ground truth");
+        let verified = graph
+            .verify(&c0, &plan)
+            .unwrap_or_else(|r| panic!("{} {}: {r:?}", scene.name, task.id));
+        assert!(
+            task.reached(&verified.final_state).expect("goals"),
+            "{} {}: the ground truth ends in {:?}, short of the goals",
+            scene.name,
+            task.id,
+            verified.final_state
+        );
+        assert!(
+            !task.reached(&c0).expect("goals"),
+            "{} {}: the goals hold before anything runs",
+            scene.name,
+            task.id
+        );
+        for pair in plan.windows(2) {
+            assert!(
+                graph.has_edge(pair[0].node.as_str(), pair[1].node.as_str()),
+                "{} {}: {} -> {} is no edge",
+                scene.name,
+                task.id,
+                pair[0].node,
+                pair[1].node
+            );
+        }
+    }
+}
+
+/// Declared edges are all derivable and every semantic node can run.
+fn check_lint(scene: &Scene, graph: &SkillGraph) {
+    let c0 = scene.initial_state().expect("initial state");
+    let findings: Vec<String> = graph
+        .lint_from(&[c0], 200_000)
+        .into_iter()
+        .filter(|l| {
+            matches!(
+                l.kind,
+                LintKind::EdgeNeverTaken | LintKind::UnsatisfiablePrecondition
+            ) || (l.kind == LintKind::Unreachable
+                && graph.node(l.node.as_str()).map(|n| n.kind) == Some(SkillKind::Semantic))
+        })
+        .map(|l| l.message)
+        .collect();
+    assert!(findings.is_empty(), "{}: {findings:#?}", scene.name);
+}
+
+#[test]
+fn kitchen_has_the_published_graph() {
+    let scene = builtin("cobot-magic-kitchen");
+    let g = graph(&scene);
+    let semantic = ids(&g, SkillKind::Semantic);
+    let picks = semantic.iter().filter(|i| i.contains("-arm-pick-")).count();
+    let places = semantic
+        .iter()
+        .filter(|i| i.contains("-arm-place-"))
+        .count();
+    let navs = semantic
+        .iter()
+        .filter(|i| i.starts_with("navigate-from-"))
+        .count();
+    assert_eq!((picks, places, navs), (6, 6, 4), "{semantic:?}");
+    let actions = ids(&g, SkillKind::Action);
+    assert_eq!(actions.len(), 22, "{actions:?}");
+    let stats: GraphStats = g.stats();
+    assert_eq!(stats.nodes, 38);
+    assert_eq!(stats.semantic_edges, 63);
+    assert_eq!(stats.declared_edges, 63);
+
+    // Derivation alone, over the same nodes, admits every feasible
+    // transition; the published graph is a subset of it.
+    let derived = SkillGraph::builder()
+        .nodes(g.nodes().to_vec())
+        .vocabulary(scene.vocabulary().expect("vocabulary"))
+        .build()
+        .expect("derived graph");
+    assert_eq!(derived.stats().semantic_edges, 186);
+    for (from, to, _) in g.edges() {
+        assert!(
+            derived.has_edge(from.as_str(), to.as_str()),
+            "{from} -> {to}"
+        );
+    }
+
+    let pick = node(&g, "left-arm-pick-blue-plate");
+    assert_eq!(
+        pick.precondition.to_string(),
+        "free(left), here(blue-plate)"
+    );
+    assert_eq!(pick.delta.to_string(), "ADD(left, blue-plate)");
+    assert_eq!(
+        node(&g, "right-arm-place-cup").precondition.to_string(),
+        "holding(right, cup)"
+    );
+    assert!(
+        g.node("right-arm-pick-blue-plate").is_none(),
+        "the plate is a left-arm object"
+    );
+    assert_eq!(
+        node(&g, "left-arm-release-held-object")
+            .precondition
+            .to_string(),
+        "holding(left, *)"
+    );
+    assert_eq!(
+        node(&g, "return-to-pantry").delta.to_string(),
+        "MOVE(* -> pantry)"
+    );
+
+    let tiers = |t: Tier| scene.tasks().iter().filter(|x| x.tier == t).count();
+    assert!(tiers(Tier::Easy) >= 3 && tiers(Tier::Medium) >= 3 && tiers(Tier::Hard) >= 3);
+    for task in scene.tasks() {
+        let n = task.ground_truth.len();
+        let range = match task.tier {
+            Tier::Easy => 3..=6,
+            Tier::Medium => 8..=13,
+            Tier::Hard => 14..=20,
+        };
+        assert!(range.contains(&n), "{} has {n} steps", task.id);
+    }
+    check_tasks(&scene, &g);
+    check_lint(&scene, &g);
+}
+
+#[test]
+fn hard_kitchen_tasks_use_both_arms_and_cross_regions() {
+    let scene = builtin("cobot-magic-kitchen");
+    for task in scene.tasks().iter().filter(|t| t.tier == Tier::Hard) {
+        let steps = &task.ground_truth;
+        assert!(
+            steps.iter().any(|s| s.starts_with("left-arm-")),
+            "{}",
+            task.id
+        );
+        assert!(
+            steps.iter().any(|s| s.starts_with("right-arm-")),
+            "{}",
+            task.id
+        );
+        // Both stores are visited, and something crosses between regions.
+        for store in ["cupboard", "pantry"] {
+            assert!(
+                steps.iter().any(|s| s.ends_with(&format!("-to-{store}"))),
+                "{} never goes to the {store}",
+                task.id
+            );
+        }
+        assert!(steps.len() >= 14, "{}", task.id);
+    }
+}
+
+/// A simulation setup: scene, semantic-node range, semantic-edge range,
+/// the full task and its number of subtasks.
+type Setup = (
+    &'static str,
+    (usize, usize),
+    (usize, usize),
+    &'static str,
+    usize,
+);
+
+const SIMULATION: &[Setup] = &[
+    ("tidy-house-per-object", (1, 19), (1, 36), "tidy-house", 20),
+    ("tidy-house-agnostic", (3, 7), (4, 12), "tidy-house", 20),
+    (
+        "prepare-groceries-per-object",
+        (1, 19),
+        (1, 36),
+        "prepare-groceries",
+        12,
+    ),
+    (
+        "prepare-groceries-agnostic",
+        (3, 7),
+        (4, 12),
+        "prepare-groceries",
+        12,
+    ),
+    ("set-table-per-object", (1, 19), (1, 36), "set-table", 16),
+    ("set-table-agnostic", (3, 7), (4, 12), "set-table", 16),
+];
+
+#[test]
+fn simulation_graphs_are_within_the_stated_sizes() {
+    for &(name, nodes, edges, full, subtasks) in SIMULATION {
+        let scene = builtin(name);
+        let g = graph(&scene);
+        let s = g.stats();
+        assert!(
+            (nodes.0..=nodes.1).contains(&s.semantic_nodes),
+            "{name}: {} semantic nodes {:?}",
+            s.semantic_nodes,
+            ids(&g, SkillKind::Semantic)
+        );
+        assert!(
+            (edges.0..=edges.1).contains(&s.semantic_edges),
+            "{name}: {} semantic edges",
+            s.semantic_edges
+        );
+        assert_eq!(
+            scene.task(full).map(|t| t.ground_truth.len()),
+            Some(subtasks),
+            "{name}"
+        );
+        check_tasks(&scene, &g);
+        check_lint(&scene, &g);
+    }
+}
+
+#[test]
+fn simulation_structures_follow_the_reference_tasks() {
+    let kind = |step: &str| {
+        let node = step.split('(').next().unwrap_or(step);
+        ["navigate", "pick", "place", "open", "close"]
+            .into_iter()
+            .find(|k| node.starts_with(k))
+            .unwrap_or("other")
+    };
+    for (name, pattern, times) in [
+        (
+            "tidy-house-per-object",
+            &["navigate", "pick", "navigate", "place"][..],
+            5,
+        ),
+        (
+            "tidy-house-agnostic",
+            &["navigate", "pick", "navigate", "place"][..],
+            5,
+        ),
+        (
+            "prepare-groceries-agnostic",
+            &["navigate", "pick", "navigate", "place"][..],
+            3,
+        ),
+        (
+            "set-table-per-object",
+            &[
+                "navigate", "open", "navigate", "pick", "navigate", "place", "navigate", "close",
+            ][..],
+            2,
+        ),
+        (
+            "set-table-agnostic",
+            &[
+                "navigate", "open", "navigate", "pick", "navigate", "place", "navigate", "close",
+            ][..],
+            2,
+        ),
+    ] {
+        let scene = builtin(name);
+        let full = &scene.tasks()[0];
+        let kinds: Vec<&str> = full.ground_truth.iter().map(|s| kind(s)).collect();
+        assert_eq!(kinds, pattern.repeat(times), "{name}");
+    }
+}
+
+#[test]
+fn set_table_picks_need_the_receptacle_open() {
+    let g = graph(&builtin("set-table-per-object"));
+    let pre = node(&g, "pick-yogurt").precondition.to_string();
+    for part in ["free(right)", "set(fridge-open)", "here(yogurt)"] {
+        assert!(pre.contains(part), "{pre}");
+    }
+    assert_eq!(
+        node(&g, "open-fridge").precondition.to_string(),
+        "at(fridge-front), free(right), unset(fridge-open)"
+    );
+    assert_eq!(
+        node(&g, "close-kitchen-drawer").delta.to_string(),
+        "UNSET(kitchen-drawer-open)"
+    );
+
+    // Skipping the open is caught at the pick.
+    let scene = builtin("set-table-per-object");
+    let c0 = scene.initial_state().expect("c0");
+    let plan = momastage_ssg::parse_plan(
+        "navigate-from-dining-table-to-fridge-front\nnavigate-from-fridge-front-to-fridge\npick-yogurt",
+    )
+    .expect("plan");
+    let unchecked = SkillGraph::builder()
+        .nodes(g.nodes().to_vec())
+        .vocabulary(scene.vocabulary().expect("vocabulary"))
+        .build()
+        .expect("derived graph");
+    let rejection = unchecked.verify(&c0, &plan).expect_err("fridge closed");
+    assert!(
+        rejection.conflicts[0].message.contains("fridge-open"),
+        "{}",
+        rejection.conflicts[0].message
+    );
+}
+
+#[test]
+fn every_builtin_scene_loads_every_plugin() {
+    for (name, _) in BUILTIN {
+        let scene = builtin(name);
+        let g = graph(&scene);
+        assert!(g.stats().action_nodes >= 10, "{name}: {:?}", g.stats());
+    }
+}
