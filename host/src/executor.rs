@@ -56,7 +56,10 @@ pub trait EventSink {
 #[serde(rename_all = "kebab-case", tag = "event")]
 pub enum Event {
     StepStarted {
+        /// Steps executed so far, this one included (unique in a run).
         index: usize,
+        /// This step's place in the current plan, 1-based.
+        position: usize,
         total: usize,
         node: String,
         args: Vec<(String, String)>,
@@ -160,14 +163,16 @@ fn step_text(s: &ssg::PlanStep) -> String {
 }
 
 /// Whether a node changes the scene beyond what proprioception sees:
-/// putting an object down or setting a flag.
-fn changes_scene(node: &ssg::SkillNode) -> bool {
+/// putting an object down or moving a receptacle's door.
+fn changes_scene(node: &ssg::SkillNode, before: &ssg::RobotState) -> bool {
     !node.delta.flags.is_empty()
-        || node
-            .delta
-            .grippers
-            .iter()
-            .any(|g| matches!(g.change, ssg::GripperChange::Sub(_) | ssg::GripperChange::Clear))
+        || node.delta.grippers.iter().any(|g| match g.change {
+            ssg::GripperChange::Sub(_) => true,
+            ssg::GripperChange::Clear => before
+                .occupancy(&g.gripper)
+                .is_some_and(|o| o.held().is_some()),
+            ssg::GripperChange::Add(_) => false,
+        })
 }
 
 impl Executor<'_, '_> {
@@ -285,6 +290,7 @@ impl Executor<'_, '_> {
             index += 1;
             sink.event(&Event::StepStarted {
                 index,
+                position: completed.len() + 1,
                 total: completed.len() + remaining.len() + 1,
                 node: step.node.to_string(),
                 args: step
@@ -299,7 +305,7 @@ impl Executor<'_, '_> {
             }
             let outcome = self.runner.execute(&node, &step.args);
             if let Some(w) = self.world {
-                w.end_step();
+                w.end_step(outcome.ok());
             }
             executed.push(step_text(&step));
             let mut obs = monitor::observe(self.robot, self.scene, &state, &expected);
@@ -323,7 +329,7 @@ impl Executor<'_, '_> {
             // Semantic check only where proprioception cannot confirm the
             // outcome or the step changed the scene, and only when the
             // step itself reports success.
-            if outcome.ok() && obs.matches() && (changes_scene(&node) || !obs.unconfirmed.is_empty()) {
+            if outcome.ok() && obs.matches() && (changes_scene(&node, &state) || !obs.unconfirmed.is_empty()) {
                 checks += 1;
                 match planner.check(&node, &expected) {
                     Ok((holds, explanation)) => {
@@ -334,16 +340,23 @@ impl Executor<'_, '_> {
                             explanation: explanation.clone(),
                         });
                         if !holds {
-                            obs.mismatches.push(format!("semantic check: {explanation}"));
-                            if explanation.contains("out of reach") || explanation.contains("lost") {
-                                break finish(
-                                    RunEnd::Unrecoverable(format!(
-                                        "step {index} {}: {explanation}",
-                                        step.node
-                                    )),
-                                    sink,
-                                );
-                            }
+                            // What proprioception confirmed agrees with the
+                            // delta, yet the scene does not show it (an
+                            // object fell out of reach): the symbolic state
+                            // cannot represent this.
+                            sink.event(&Event::Deviation {
+                                index,
+                                node: step.node.to_string(),
+                                failure: None,
+                                mismatches: vec![format!("semantic check: {explanation}")],
+                            });
+                            break finish(
+                                RunEnd::Unrecoverable(format!(
+                                    "step {index} {}: the scene does not show the expected outcome: {explanation}",
+                                    step.node
+                                )),
+                                sink,
+                            );
                         }
                     }
                     Err(e) => obs.unconfirmed.push(format!("semantic check failed: {e}")),

@@ -23,6 +23,14 @@ enum Command {
     RunSkill(cli::run_skill::RunSkillArgs),
     /// Run a case file against one component on a mock robot.
     Test(cli::test::TestArgs),
+    /// Plan a task: propose, verify, repair; print the plan and its cost.
+    Plan(cli::run::TaskArgs),
+    /// Plan and execute a task in the closed loop on the simulated robot.
+    Run(cli::run::RunArgs),
+    /// List the recorded runs.
+    Runs(cli::run::RunsArgs),
+    /// Print one recorded run.
+    Show(cli::run::ShowArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +38,10 @@ fn main() -> ExitCode {
     let result = match args.command {
         Command::Load(a) => cli::load::run(&a),
         Command::RunSkill(a) => cli::run_skill::run(&a),
+        Command::Plan(a) => cli::run::plan(&a),
+        Command::Run(a) => cli::run::run(&a),
+        Command::Runs(a) => cli::run::runs(&a),
+        Command::Show(a) => cli::run::show(&a),
         Command::Test(a) => cli::test::run(&a),
     };
     match result {

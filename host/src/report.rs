@@ -31,11 +31,11 @@ pub struct PluginRow<'a> {
 #[must_use]
 pub fn summarise<'a>(report: &'a LoadReport, scene: Option<&'a crate::scene::Scene>) -> LoadSummary<'a> {
     let nodes = report.nodes();
-    let mut builder = ssg::SkillGraph::builder().nodes(nodes);
-    if let Some(v) = scene.and_then(|s| s.vocabulary().ok()) {
-        builder = builder.vocabulary(v);
-    }
-    let (graph, graph_error) = match builder.build() {
+    let built = match scene {
+        Some(s) => s.graph_builder(nodes).and_then(|b| Ok(b.build()?)),
+        None => ssg::SkillGraph::builder().nodes(nodes).build().map_err(Into::into),
+    };
+    let (graph, graph_error) = match built {
         Ok(g) => (Some(g.stats()), None),
         Err(e) => (None, Some(e.to_string())),
     };
@@ -127,12 +127,13 @@ pub fn table(summary: &LoadSummary<'_>) -> String {
         .unwrap_or_default();
     match (&summary.graph, &summary.graph_error) {
         (Some(g), _) => out.push_str(&format!(
-            "{} plugins loaded, {} failed{scene}: {nodes} nodes ({} semantic, {} action), {} edges\n",
+            "{} plugins loaded, {} failed{scene}: {nodes} nodes ({} semantic, {} action), {} edges ({} between semantic nodes)\n",
             summary.plugins.len(),
             summary.failures.len(),
             g.semantic_nodes,
             g.action_nodes,
-            g.edges
+            g.edges,
+            g.semantic_edges
         )),
         (None, err) => out.push_str(&format!(
             "{} plugins loaded, {} failed{scene}: {nodes} nodes; graph not built: {}\n",

@@ -133,9 +133,8 @@ pub fn load_plugins(runtime: &Runtime, dir: &Path, scene: &Scene) -> Result<Load
 /// # Errors
 /// When the graph cannot be built.
 pub fn graph(report: &LoadReport, scene: &Scene) -> Result<ssg::SkillGraph> {
-    ssg::SkillGraph::builder()
-        .nodes(report.nodes())
-        .vocabulary(scene.vocabulary()?)
+    scene
+        .graph_builder(report.nodes())?
         .build()
         .context("building the skill-state graph")
 }

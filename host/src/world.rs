@@ -71,6 +71,8 @@ enum StepKind {
 struct Step {
     /// gripper -> object the node intends to add.
     adds: BTreeMap<String, String>,
+    /// Flags a receptacle skill moves when it succeeds.
+    flags: Vec<(String, bool)>,
     miss: bool,
     slip: bool,
 }
@@ -78,6 +80,8 @@ struct Step {
 #[derive(Debug)]
 struct State {
     objects: BTreeMap<String, ObjectLocation>,
+    /// Receptacle flags (a fridge door is open or not).
+    flags: BTreeMap<String, bool>,
     step: Step,
     rng: SplitMix64,
     forced: Vec<Forced>,
@@ -133,6 +137,11 @@ impl SimWorld {
             noise,
             state: Mutex::new(State {
                 objects,
+                flags: scene
+                    .receptacles
+                    .iter()
+                    .map(|r| (r.flag.clone(), r.open))
+                    .collect(),
                 step: Step::default(),
                 rng: SplitMix64(seed),
                 forced: Vec::new(),
@@ -166,12 +175,41 @@ impl SimWorld {
     /// The world's ground truth as an observation, JSON: what a scene
     /// camera with perfect recognition would report. Used only for
     /// semantic scene checks, never by the ego-state monitor.
+    ///
+    /// The shape is the one scene-check adapters read:
+    /// `{"robot": {"region": …}, "grippers": {"left": "cup" | null},
+    /// "objects": {"bowl": "pantry"}, "flags": {"fridge-open": true},
+    /// "lost": ["plate"]}` — `lost` lists objects out of reach.
     #[must_use]
     pub fn observation_json(&self) -> String {
-        let objects = self.objects();
+        let st = self.lock();
+        let mut grippers = serde_json::Map::new();
+        for g in &self.scene.embodiment.grippers {
+            let held = st.objects.iter().find_map(|(o, l)| {
+                (*l == ObjectLocation::Held(g.clone())).then(|| o.clone())
+            });
+            grippers.insert(g.clone(), held.map_or(serde_json::Value::Null, Into::into));
+        }
+        let mut objects = serde_json::Map::new();
+        let mut lost = Vec::new();
+        for (o, l) in &st.objects {
+            match l {
+                ObjectLocation::Resting(r) => {
+                    objects.insert(o.clone(), r.clone().into());
+                }
+                ObjectLocation::Lost => lost.push(o.clone()),
+                ObjectLocation::Held(_) => {}
+            }
+        }
+        let flags: serde_json::Map<String, serde_json::Value> =
+            st.flags.iter().map(|(f, v)| (f.clone(), (*v).into())).collect();
+        drop(st);
         serde_json::json!({
-            "robot-region": self.true_region(),
+            "robot": { "region": self.true_region() },
+            "grippers": grippers,
             "objects": objects,
+            "flags": flags,
+            "lost": lost,
         })
         .to_string()
     }
@@ -197,6 +235,12 @@ impl SimWorld {
                 step.adds.insert(g.gripper.to_string(), o);
             }
         }
+        step.flags = node
+            .delta
+            .flags
+            .iter()
+            .map(|f| (f.flag.to_string(), f.value))
+            .collect();
         let roll = |st: &mut State, p: f64| p > 0.0 && st.rng.next_f64() < p;
         step.miss = kind == StepKind::Pick
             && (roll(&mut st, self.noise.grasp_miss)
@@ -224,12 +268,19 @@ impl SimWorld {
         }
     }
 
-    /// The step ended: clear the faults it injected.
-    pub fn end_step(&self) {
+    /// The step ended: clear the faults it injected; a receptacle door the
+    /// step opened or closed successfully has moved.
+    pub fn end_step(&self, succeeded: bool) {
         self.sim.left_arm().clear_faults();
         self.sim.right_arm().clear_faults();
         self.sim.base().clear_faults();
-        self.lock().step = Step::default();
+        let mut st = self.lock();
+        let step = std::mem::take(&mut st.step);
+        if succeeded {
+            for (f, v) in step.flags {
+                st.flags.insert(f, v);
+            }
+        }
     }
 
     fn arm_handle(&self, gripper: &str) -> &momastage_sim::SimPiperHandle {

@@ -3,13 +3,17 @@
 //!
 //! | command | what it does |
 //! | --- | --- |
-//! | `build` | adds the `wasm32-wasip2` target if missing, builds every guest component into `plugins/` (bundled skills and adapters) and `target/test-programs/` (host test fixtures), builds the host |
-//! | `test` | `cargo fmt --check`, clippy (`-D warnings`) on native and guest crates, `build`, then every test |
-//! | `demo` | `build`, then the main job on the embedded default |
+//! | `build` | adds the `wasm32-wasip2` target if missing, builds every guest component into `plugins/` (bundled skills and adapters) and `target/test-programs/` (host test fixtures), builds the Python and JavaScript skill examples into `plugins/` (installing componentize-py and jco under `target/tools/` when missing), builds the host |
+//! | `test` | `cargo fmt --check`, clippy (`-D warnings`) on native and guest crates, `build`, then every test, the tests of skill crates that have their own, and every skill's `cases.toml` through `momastage-host test` |
+//! | `new-skill <name>` | scaffolds a Rust skill crate in `plugins/skills/<name>` with a test through `momastage-harness` |
+//! | `demo` | `build`, then the main job on the embedded default: load the bundled plugins, then run a medium kitchen task on the simulated Cobot Magic with the offline planner and outcome noise on |
 //! | `vendor-wit` | copies the WASI WIT packages the contract depends on into `wit/deps/` from the pinned wasmtime-wasi-http crate |
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
+
+mod foreign;
+mod scaffold;
 
 const TARGET: &str = "wasm32-wasip2";
 /// The wasmtime-wasi-http release whose WASI WIT files `wit/deps` holds.
@@ -24,8 +28,9 @@ fn main() -> ExitCode {
         Some("test") => test(),
         Some("demo") => demo(&args[1..]),
         Some("vendor-wit") => vendor_wit(),
+        Some("new-skill") => scaffold::new_skill(&args[1..]),
         _ => {
-            eprintln!("usage: cargo xtask <build|test|demo|vendor-wit>");
+            eprintln!("usage: cargo xtask <build|test|demo|vendor-wit|new-skill <name>>");
             return ExitCode::from(2);
         }
     };
@@ -181,6 +186,7 @@ fn build_guests() -> Result<()> {
 
 fn build() -> Result<()> {
     build_guests()?;
+    foreign::build()?;
     run(cargo().args(["build", "-p", "momastage-host"]))
 }
 
@@ -198,13 +204,27 @@ fn test() -> Result<()> {
             .args(["--", "-D", "warnings"]))?;
     }
     build()?;
-    run(cargo().args(["test"]))
+    run(cargo().args(["test"]))?;
+    let own = scaffold::skill_crates_with_tests();
+    if !own.is_empty() {
+        run(cargo()
+            .arg("test")
+            .args(own.iter().flat_map(|p| ["-p", p.as_str()])))?;
+    }
+    foreign::run_cases()
 }
 
+/// The main job on the embedded default: a medium kitchen task on the
+/// simulated Cobot Magic, planned by the offline adapter, with outcome
+/// noise on. Seed 3 meets two missed grasps, both noticed from the gripper
+/// readings and recovered.
 fn demo(extra: &[String]) -> Result<()> {
     build()?;
     run(cargo()
-        .args(["run", "--quiet", "-p", "momastage-host", "--", "load", "plugins"])
+        .args(["run", "--quiet", "-p", "momastage-host", "--", "load", "plugins"]))?;
+    run(cargo()
+        .args(["run", "--quiet", "-p", "momastage-host", "--", "run"])
+        .args(["--task", "medium-breakfast", "--noise", "on", "--seed", "3"])
         .args(extra))
 }
 

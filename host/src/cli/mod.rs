@@ -3,3 +3,4 @@
 pub mod load;
 pub mod run_skill;
 pub mod test;
+pub mod run;

@@ -79,7 +79,7 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
     runner.set_trace(true);
     sim.world.begin_step(&node, &step.args);
     let outcome = runner.execute(&node, &step.args);
-    sim.world.end_step();
+    sim.world.end_step(outcome.ok());
     println!("capability calls:");
     for c in collapse(&outcome.calls) {
         println!("  {c}");
