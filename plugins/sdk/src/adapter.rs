@@ -44,7 +44,9 @@ pub trait VlmAdapter: Default + 'static {
     /// Any [`AdapterError`]; the planner records it and may retry.
     fn plan(&mut self, request: &PlanRequest) -> Result<Proposal, AdapterError> {
         let _ = request;
-        Err(AdapterError::Refused("this adapter does not plan".to_owned()))
+        Err(AdapterError::Refused(
+            "this adapter does not plan".to_owned(),
+        ))
     }
 
     /// Answer a semantic scene check. Default: refuse.
@@ -115,13 +117,15 @@ macro_rules! export_adapter {
 
                 fn plan(
                     request: $crate::types::PlanRequest,
-                ) -> ::core::result::Result<$crate::types::Proposal, $crate::types::AdapterError> {
+                ) -> ::core::result::Result<$crate::types::Proposal, $crate::types::AdapterError>
+                {
                     with_instance(|a| $crate::VlmAdapter::plan(a, &request))
                 }
 
                 fn check(
                     request: $crate::types::CheckRequest,
-                ) -> ::core::result::Result<$crate::types::Verdict, $crate::types::AdapterError> {
+                ) -> ::core::result::Result<$crate::types::Verdict, $crate::types::AdapterError>
+                {
                     with_instance(|a| $crate::VlmAdapter::check(a, &request))
                 }
             }

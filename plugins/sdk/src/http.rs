@@ -213,10 +213,17 @@ impl Request {
             Method::Get => WasiMethod::Get,
             Method::Post => WasiMethod::Post,
         };
-        let invalid = |what: &str| AdapterError::NotConfigured(format!("invalid {what} in {}", self.url));
-        request.set_method(&method).map_err(|()| invalid("method"))?;
+        let invalid =
+            |what: &str| AdapterError::NotConfigured(format!("invalid {what} in {}", self.url));
         request
-            .set_scheme(Some(if url.https { &Scheme::Https } else { &Scheme::Http }))
+            .set_method(&method)
+            .map_err(|()| invalid("method"))?;
+        request
+            .set_scheme(Some(if url.https {
+                &Scheme::Https
+            } else {
+                &Scheme::Http
+            }))
             .map_err(|()| invalid("scheme"))?;
         request
             .set_authority(Some(url.authority.as_str()))
@@ -256,7 +263,11 @@ impl Request {
         let response = match outcome {
             Some(Ok(Ok(r))) => r,
             Some(Ok(Err(code))) => {
-                return Err(map_error_code(&code, &url.authority, self.max_response_bytes));
+                return Err(map_error_code(
+                    &code,
+                    &url.authority,
+                    self.max_response_bytes,
+                ));
             }
             Some(Err(())) | None => {
                 return Err(AdapterError::Network(format!(
@@ -270,7 +281,12 @@ impl Request {
             .headers()
             .entries()
             .into_iter()
-            .map(|(k, v)| (k.to_ascii_lowercase(), String::from_utf8_lossy(&v).into_owned()))
+            .map(|(k, v)| {
+                (
+                    k.to_ascii_lowercase(),
+                    String::from_utf8_lossy(&v).into_owned(),
+                )
+            })
             .collect();
         let body = response
             .consume()
@@ -344,7 +360,9 @@ fn stream_error_code(e: &StreamError) -> ErrorCode {
 }
 
 fn too_large(max: usize) -> AdapterError {
-    AdapterError::Network(format!("the response body exceeds the limit of {max} bytes"))
+    AdapterError::Network(format!(
+        "the response body exceeds the limit of {max} bytes"
+    ))
 }
 
 /// The [`AdapterError`] for a `wasi:http` error code on a request to
@@ -441,6 +459,7 @@ pub fn prefix(s: &str, max: usize) -> String {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
 mod tests {
     use super::*;
 

@@ -125,6 +125,7 @@ pub fn png_from_rgb8(width: u32, height: u32, data: &[u8]) -> Result<Vec<u8>, St
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
 mod tests {
     use super::*;
 

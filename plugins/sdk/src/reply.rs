@@ -159,9 +159,7 @@ fn plan_from_value(v: &Value) -> Result<Vec<PlanStep>, String> {
                         // Strict schemas make unused parameters nullable.
                         Value::Null => {}
                         _ => {
-                            return Err(format!(
-                                "argument {name:?} of step {n} is not a string"
-                            ));
+                            return Err(format!("argument {name:?} of step {n} is not a string"));
                         }
                     }
                 }
@@ -276,7 +274,10 @@ pub fn plan_openapi_schema(vocabulary: &[VocabularyEntry]) -> Value {
         for p in &params {
             props.insert(p.clone(), json!({ "type": "STRING", "nullable": true }));
         }
-        step_props.insert("args".into(), json!({ "type": "OBJECT", "properties": props }));
+        step_props.insert(
+            "args".into(),
+            json!({ "type": "OBJECT", "properties": props }),
+        );
     }
     json!({
         "type": "OBJECT",
@@ -308,6 +309,7 @@ pub fn verdict_openapi_schema() -> Value {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
 mod tests {
     use super::*;
 
@@ -323,7 +325,13 @@ mod tests {
         let steps = parse_plan(r#"{"steps":[{"node":"a","args":{"object":"cup","region":null}}]}"#)
             .unwrap();
         assert_eq!(steps.len(), 1);
-        assert_eq!(steps[0].args, vec![Argument { name: "object".into(), value: "cup".into() }]);
+        assert_eq!(
+            steps[0].args,
+            vec![Argument {
+                name: "object".into(),
+                value: "cup".into()
+            }]
+        );
         let fenced = "Here is the plan:\n```json\n{\"steps\":[{\"node\":\"b\"}]}\n```\nDone.";
         assert_eq!(parse_plan(fenced).unwrap()[0].node, "b");
         let prose = "I would do {\"steps\":[{\"node\":\"c\",\"args\":{}}]} and stop.";

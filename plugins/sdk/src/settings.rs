@@ -99,7 +99,11 @@ impl ModelSettings {
         let s = Settings::new(settings);
         let endpoint = match s.get("endpoint").or(default_endpoint) {
             Some(e) => e.trim_end_matches('/').to_owned(),
-            None => return Err(AdapterError::NotConfigured("the setting endpoint is required".into())),
+            None => {
+                return Err(AdapterError::NotConfigured(
+                    "the setting endpoint is required".into(),
+                ));
+            }
         };
         crate::http::Url::parse(&endpoint)?;
         let structured_output = match s.get("structured-output") {

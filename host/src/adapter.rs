@@ -1,0 +1,647 @@
+//! Running vision-language-model adapter components: configuration, one
+//! sandboxed instance per adapter, `plan` and `check` under a deadline with
+//! latency and token accounting.
+//!
+//! # Configuration
+//!
+//! The adapter part of the host configuration file, one table per
+//! configured adapter:
+//!
+//! ```toml
+//! [adapters.local]                      # the name the planner refers to
+//! plugin = "openai-compatible"          # the component (default: the table's name)
+//! endpoint = "http://127.0.0.1:8080/v1"
+//! model = "qwen2.5-vl-7b-instruct"
+//! api-key-env = "LOCAL_LLM_KEY"         # optional: the variable holding the key
+//! auth = "bearer"                       # or "x-goog-api-key"; default by plugin
+//! allow = ["127.0.0.1:8080"]            # default: the endpoint's host[:port]
+//! temperature = 0.0
+//! max-tokens = 1024
+//! seed = 7
+//! timeout-ms = 60000                    # per call, HTTP included
+//! connect-timeout-ms = 10000
+//! max-response-bytes = 8388608
+//! structured-output = true              # ask for the JSON schema
+//! [adapters.local.settings]             # passed to `configure` as they are
+//! some-key = "value"
+//! ```
+//!
+//! The key is read from the environment when the adapter starts and is
+//! only ever held by the host's [`HttpPolicy`], which adds it to requests
+//! bound for the endpoint; the component is configured with everything
+//! above except the key (see [`AdapterConfig::settings`]).
+//!
+//! # Use
+//!
+//! ```no_run
+//! use momastage_host::adapter::{Adapter, AdapterConfig};
+//! use momastage_host::{plugin::Loader, runtime::Runtime};
+//! # fn main() -> anyhow::Result<()> {
+//! # let request: momastage_host::adapter::contract::PlanRequest = unimplemented!();
+//! let runtime = Runtime::new(None)?;
+//! let report = Loader::new(&runtime)?.load_dir("plugins".as_ref(), None)?;
+//! let plugin = momastage_host::adapter::find(&report, "offline").expect("built");
+//! let mut adapter = Adapter::start(&runtime, plugin, "offline", &AdapterConfig::default())?;
+//! let call = adapter.plan(&request)?;
+//! println!("{:?} in {:?}, {:?} tokens", call.result.is_ok(), call.latency, call.usage);
+//! # Ok(()) }
+//! ```
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow, bail};
+use serde::{Deserialize, Serialize};
+use wasmtime::component::{HasSelf, Linker};
+use wasmtime::{Engine, Store, StoreLimitsBuilder};
+
+use crate::bindings::adapter::{VlmAdapter, VlmAdapterPre};
+use crate::caps::{Detached, LogLine, PluginState};
+use crate::http::{
+    AuthScheme, Credential, DEFAULT_CONNECT_TIMEOUT, DEFAULT_MAX_RESPONSE_BYTES, HttpEvent,
+    HttpPolicy,
+};
+use crate::plugin::{LoadReport, LoadedPlugin, MEMORY_LIMIT, PluginKind};
+use crate::runtime::Runtime;
+
+/// The adapter interface's types, as the host sees them.
+pub use crate::bindings::adapter::exports::momastage::platform::adapter as contract;
+
+use contract::{AdapterError, CheckRequest, PlanRequest, Proposal, Setting, Usage, Verdict};
+
+/// The default `timeout-ms` of one call.
+pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(120);
+/// Extra time the guest gets past the HTTP timeout before the host
+/// interrupts it, so a slow reply ends as `timeout`, not as a trap.
+pub const DEADLINE_GRACE: Duration = Duration::from_secs(2);
+/// Google's Gemini endpoint, the `gemini` plugin's default.
+pub const GEMINI_ENDPOINT: &str = "https://generativelanguage.googleapis.com/v1beta";
+
+/// One `[adapters.<name>]` table of the host configuration.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct AdapterConfig {
+    /// The component: its adapter name or file stem. Default: the table's
+    /// name.
+    pub plugin: Option<String>,
+    /// Base URL of the model API.
+    pub endpoint: Option<String>,
+    pub model: Option<String>,
+    /// The environment variable that holds the API key.
+    pub api_key_env: Option<String>,
+    /// How the key is sent. Default: `x-goog-api-key` for the `gemini`
+    /// plugin, `bearer` otherwise.
+    pub auth: Option<AuthScheme>,
+    /// Hosts (or `host:port`) the adapter may reach. Default: the
+    /// endpoint's; none without an endpoint.
+    pub allow: Option<Vec<String>>,
+    pub temperature: Option<f64>,
+    pub max_tokens: Option<u32>,
+    pub seed: Option<i64>,
+    /// The time one call may take, HTTP included.
+    pub timeout_ms: Option<u64>,
+    pub connect_timeout_ms: Option<u64>,
+    pub max_response_bytes: Option<u64>,
+    /// Ask the back end for the JSON schema (default true).
+    pub structured_output: Option<bool>,
+    /// Further settings passed to `configure` as they are.
+    #[serde(default)]
+    pub settings: BTreeMap<String, String>,
+}
+
+/// The `[adapters]` table: configured adapters by name.
+pub type AdaptersConfig = BTreeMap<String, AdapterConfig>;
+
+impl AdapterConfig {
+    /// The component this table configures, for table `name`.
+    #[must_use]
+    pub fn plugin_name<'a>(&'a self, name: &'a str) -> &'a str {
+        self.plugin.as_deref().unwrap_or(name)
+    }
+
+    fn endpoint_for(&self, plugin: &str) -> Option<String> {
+        self.endpoint
+            .clone()
+            .or_else(|| (plugin == "gemini").then(|| GEMINI_ENDPOINT.to_owned()))
+    }
+
+    /// The call timeout.
+    #[must_use]
+    pub fn timeout(&self) -> Duration {
+        self.timeout_ms
+            .map_or(DEFAULT_TIMEOUT, Duration::from_millis)
+    }
+
+    /// The settings `configure` receives for `plugin`: every key above but
+    /// `plugin`, `api-key-env`, `auth` and `allow`, then `settings`. The
+    /// key itself is never among them.
+    #[must_use]
+    pub fn settings(&self, plugin: &str) -> Vec<(String, String)> {
+        let mut out = Vec::new();
+        let mut put = |k: &str, v: Option<String>| {
+            if let Some(v) = v {
+                out.push((k.to_owned(), v));
+            }
+        };
+        put("endpoint", self.endpoint_for(plugin));
+        put("model", self.model.clone());
+        put("temperature", self.temperature.map(|v| v.to_string()));
+        put("max-tokens", self.max_tokens.map(|v| v.to_string()));
+        put("seed", self.seed.map(|v| v.to_string()));
+        put("timeout-ms", Some(self.timeout().as_millis().to_string()));
+        put(
+            "max-response-bytes",
+            self.max_response_bytes.map(|v| v.to_string()),
+        );
+        put(
+            "structured-output",
+            self.structured_output.map(|v| v.to_string()),
+        );
+        for (k, v) in &self.settings {
+            out.push((k.clone(), v.clone()));
+        }
+        out
+    }
+
+    /// The HTTP policy for `plugin` under table `name`, taking the key from
+    /// `env`.
+    ///
+    /// # Errors
+    /// An endpoint that is not a URL, `api-key-env` without an endpoint, or
+    /// a variable that is not set.
+    pub fn policy(
+        &self,
+        name: &str,
+        plugin: &str,
+        env: &dyn Fn(&str) -> Option<String>,
+    ) -> Result<HttpPolicy> {
+        let endpoint = match self.endpoint_for(plugin) {
+            Some(e) => Some(
+                e.parse::<http::Uri>()
+                    .ok()
+                    .filter(|u| u.host().is_some())
+                    .ok_or_else(|| {
+                        anyhow!("adapters.{name}.endpoint {e:?} is not an http(s) URL")
+                    })?,
+            ),
+            None => None,
+        };
+        let allow = match (&self.allow, &endpoint) {
+            (Some(a), _) => a.clone(),
+            (None, Some(u)) => vec![match u.port_u16() {
+                Some(p) => format!("{}:{p}", u.host().unwrap_or_default()),
+                None => u.host().unwrap_or_default().to_owned(),
+            }],
+            (None, None) => Vec::new(),
+        };
+        let mut policy = HttpPolicy::allowing(allow)
+            .with_total_timeout(self.timeout())
+            .with_connect_timeout(
+                self.connect_timeout_ms
+                    .map_or(DEFAULT_CONNECT_TIMEOUT, Duration::from_millis),
+            )
+            .with_max_response_bytes(
+                self.max_response_bytes
+                    .unwrap_or(DEFAULT_MAX_RESPONSE_BYTES),
+            );
+        if let Some(var) = &self.api_key_env {
+            let Some(uri) = &endpoint else {
+                bail!(
+                    "adapters.{name}.api-key-env is set but there is no endpoint to send the key to"
+                );
+            };
+            let secret = env(var).filter(|s| !s.is_empty()).ok_or_else(|| {
+                anyhow!("the environment variable {var} (adapters.{name}.api-key-env) is not set")
+            })?;
+            let scheme = self.auth.unwrap_or(if plugin == "gemini" {
+                AuthScheme::GoogApiKey
+            } else {
+                AuthScheme::Bearer
+            });
+            policy = policy.with_credential(
+                Credential::for_endpoint(uri, scheme, secret)
+                    .with_context(|| format!("adapters.{name}.api-key-env"))?,
+            );
+        }
+        Ok(policy)
+    }
+}
+
+/// The loaded adapter component called `plugin`: by adapter name, else by
+/// file stem.
+#[must_use]
+pub fn find<'a>(report: &'a LoadReport, plugin: &str) -> Option<&'a LoadedPlugin> {
+    let adapters = || {
+        report
+            .plugins
+            .iter()
+            .filter(|p| p.kind == PluginKind::Adapter)
+    };
+    adapters()
+        .find(|p| p.info.name == plugin)
+        .or_else(|| adapters().find(|p| p.file.file_stem().is_some_and(|s| s == plugin)))
+}
+
+/// What an adapter says about itself.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub struct AdapterInfo {
+    pub name: String,
+    pub version: String,
+    pub description: String,
+    pub accepts_images: bool,
+    pub wants_full_graph: bool,
+}
+
+/// The outcome of one `plan` or `check` call.
+#[derive(Debug, Clone)]
+pub struct Call<T> {
+    /// The adapter's answer or its error.
+    pub result: Result<T, AdapterError>,
+    /// Wall time of the call, HTTP included.
+    pub latency: Duration,
+    /// Tokens the back end reported (none when the call failed).
+    pub usage: Option<Usage>,
+    /// What the adapter logged during the call.
+    pub logs: Vec<LogLine>,
+    /// Every HTTP request it made, denied ones included.
+    pub http: Vec<HttpEvent>,
+}
+
+struct Live {
+    store: Store<PluginState>,
+    instance: VlmAdapter,
+}
+
+/// A configured adapter instance. Calls run one at a time; after a trap or
+/// an overrun the instance is dropped and the next call starts (and
+/// configures) a fresh one.
+pub struct Adapter {
+    name: String,
+    info: AdapterInfo,
+    engine: Engine,
+    pre: VlmAdapterPre<PluginState>,
+    settings: Vec<(String, String)>,
+    policy: HttpPolicy,
+    timeout: Duration,
+    live: Option<Live>,
+}
+
+impl std::fmt::Debug for Adapter {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Adapter")
+            .field("name", &self.name)
+            .field("info", &self.info)
+            .field("settings", &self.settings)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The linker of the `vlm-adapter` world: WASI with nothing granted,
+/// `wasi:http` through the store's [`HttpPolicy`], log and clock.
+///
+/// # Errors
+/// When the linker cannot be built (a host bug).
+pub fn linker(engine: &Engine) -> Result<Linker<PluginState>> {
+    use crate::bindings::skill::momastage::platform::{clock, errors, log, types};
+    let mut l = Linker::new(engine);
+    wasmtime_wasi::p2::add_to_linker_sync(&mut l)?;
+    wasmtime_wasi_http::p2::add_only_http_to_linker_sync(&mut l)?;
+    types::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut l, |s| s)?;
+    errors::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut l, |s| s)?;
+    log::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut l, |s| s)?;
+    clock::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut l, |s| s)?;
+    Ok(l)
+}
+
+impl Adapter {
+    /// Start the adapter `name` from `plugin` with `config`, reading the
+    /// key (if any) from the process environment.
+    ///
+    /// # Errors
+    /// As [`Adapter::start_with_env`].
+    pub fn start(
+        runtime: &Runtime,
+        plugin: &LoadedPlugin,
+        name: &str,
+        config: &AdapterConfig,
+    ) -> Result<Adapter> {
+        Self::start_with_env(runtime, plugin, name, config, &|var| {
+            std::env::var(var).ok()
+        })
+    }
+
+    /// Start the adapter, taking environment variables from `env`:
+    /// instantiate, `describe`, `configure`.
+    ///
+    /// # Errors
+    /// A component that is not an adapter or does not link, a bad
+    /// configuration (naming the field), a missing key variable, and a
+    /// `configure` that fails or traps — each naming the adapter.
+    pub fn start_with_env(
+        runtime: &Runtime,
+        plugin: &LoadedPlugin,
+        name: &str,
+        config: &AdapterConfig,
+        env: &dyn Fn(&str) -> Option<String>,
+    ) -> Result<Adapter> {
+        if plugin.kind != PluginKind::Adapter {
+            bail!(
+                "adapter {name}: {} is a {} component, not an adapter",
+                plugin.file.display(),
+                plugin.kind.world()
+            );
+        }
+        let plugin_name = plugin.info.name.clone();
+        let policy = config
+            .policy(name, &plugin_name, env)
+            .with_context(|| format!("adapter {name}"))?;
+        let engine = runtime.engine().clone();
+        let pre = VlmAdapterPre::new(
+            linker(&engine)?
+                .instantiate_pre(&plugin.component)
+                .map_err(anyhow::Error::from)
+                .with_context(|| {
+                    format!("adapter {name}: cannot link {}", plugin.file.display())
+                })?,
+        )?;
+        let mut adapter = Adapter {
+            name: name.to_owned(),
+            info: AdapterInfo {
+                name: plugin_name.clone(),
+                version: plugin.info.version.clone(),
+                description: plugin.info.description.clone(),
+                accepts_images: false,
+                wants_full_graph: false,
+            },
+            engine,
+            pre,
+            settings: config.settings(&plugin_name),
+            policy,
+            timeout: config.timeout(),
+            live: None,
+        };
+        adapter.ensure_live()?;
+        Ok(adapter)
+    }
+
+    /// The configured name.
+    #[must_use]
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// What the component said in `describe`.
+    #[must_use]
+    pub fn info(&self) -> &AdapterInfo {
+        &self.info
+    }
+
+    /// The settings the component was configured with.
+    #[must_use]
+    pub fn settings(&self) -> &[(String, String)] {
+        &self.settings
+    }
+
+    /// The HTTP policy its stores get.
+    #[must_use]
+    pub fn policy(&self) -> &HttpPolicy {
+        &self.policy
+    }
+
+    fn new_store(&self) -> Store<PluginState> {
+        let limits = StoreLimitsBuilder::new()
+            .memory_size(MEMORY_LIMIT)
+            .instances(64)
+            .tables(64)
+            .table_elements(1 << 20)
+            .trap_on_grow_failure(true)
+            .build();
+        let state = PluginState::new(
+            self.info.name.clone(),
+            Arc::new(Detached::default()),
+            limits,
+            self.policy.clone(),
+        );
+        let mut store = Store::new(&self.engine, state);
+        store.limiter(|s| &mut s.limits);
+        store
+    }
+
+    fn ensure_live(&mut self) -> Result<&mut Live> {
+        if self.live.is_none() {
+            let name = &self.name;
+            let mut store = self.new_store();
+            store.set_epoch_deadline(Runtime::ticks(crate::plugin::DESCRIBE_DEADLINE));
+            let instance = self
+                .pre
+                .instantiate(&mut store)
+                .map_err(anyhow::Error::from)
+                .with_context(|| format!("adapter {name}: cannot instantiate"))?;
+            let iface = instance.momastage_platform_adapter();
+            let info = iface
+                .call_describe(&mut store)
+                .map_err(anyhow::Error::from)
+                .with_context(|| format!("adapter {name}: describe trapped"))?;
+            self.info.accepts_images = info.accepts_images;
+            self.info.wants_full_graph = info.wants_full_graph;
+            let settings: Vec<Setting> = self
+                .settings
+                .iter()
+                .map(|(key, value)| Setting {
+                    key: key.clone(),
+                    value: value.clone(),
+                })
+                .collect();
+            iface
+                .call_configure(&mut store, &settings)
+                .map_err(anyhow::Error::from)
+                .with_context(|| format!("adapter {name}: configure trapped"))?
+                .map_err(|e| anyhow!("adapter {name}: configure failed: {}", describe_error(&e)))?;
+            let _ = self.policy.log.take();
+            store.data_mut().logs.clear();
+            self.live = Some(Live { store, instance });
+        }
+        self.live
+            .as_mut()
+            .ok_or_else(|| anyhow!("adapter {}: no instance", self.name))
+    }
+
+    fn run<T>(
+        &mut self,
+        what: &str,
+        usage_of: impl Fn(&T) -> Usage,
+        call: impl FnOnce(
+            &VlmAdapter,
+            &mut Store<PluginState>,
+        ) -> wasmtime::Result<Result<T, AdapterError>>,
+    ) -> Result<Call<T>> {
+        let ticks = Runtime::ticks(self.timeout + DEADLINE_GRACE);
+        let timeout = self.timeout;
+        let name = self.name.clone();
+        let log = self.policy.log.clone();
+        let live = self.ensure_live()?;
+        live.store.set_epoch_deadline(ticks);
+        let start = Instant::now();
+        let outcome = call(&live.instance, &mut live.store);
+        let latency = start.elapsed();
+        let logs = std::mem::take(&mut live.store.data_mut().logs);
+        let http = log.take();
+        match outcome {
+            Ok(result) => Ok(Call {
+                usage: result.as_ref().ok().map(&usage_of),
+                result,
+                latency,
+                logs,
+                http,
+            }),
+            Err(e) => {
+                // The instance is in an unknown state: drop it.
+                self.live = None;
+                if e.downcast_ref::<wasmtime::Trap>() == Some(&wasmtime::Trap::Interrupt) {
+                    bail!(
+                        "adapter {name}: {what} did not return within {} ms",
+                        (timeout + DEADLINE_GRACE).as_millis()
+                    );
+                }
+                Err(anyhow::Error::from(e).context(format!("adapter {name}: {what} trapped")))
+            }
+        }
+    }
+
+    /// Ask for a plan. Images are dropped when the adapter does not take
+    /// them.
+    ///
+    /// # Errors
+    /// Only a trap or an overrun of the deadline (the instance is then
+    /// replaced on the next call); an adapter's own error is in
+    /// [`Call::result`].
+    pub fn plan(&mut self, request: &PlanRequest) -> Result<Call<Proposal>> {
+        let stripped;
+        let request = if !self.info.accepts_images && !request.images.is_empty() {
+            stripped = PlanRequest {
+                images: Vec::new(),
+                ..request.clone()
+            };
+            &stripped
+        } else {
+            request
+        };
+        self.run(
+            "plan",
+            |p: &Proposal| p.usage,
+            |i, store| i.momastage_platform_adapter().call_plan(store, request),
+        )
+    }
+
+    /// Ask for a scene check.
+    ///
+    /// # Errors
+    /// As [`Adapter::plan`].
+    pub fn check(&mut self, request: &CheckRequest) -> Result<Call<Verdict>> {
+        let stripped;
+        let request = if !self.info.accepts_images && !request.images.is_empty() {
+            stripped = CheckRequest {
+                images: Vec::new(),
+                ..request.clone()
+            };
+            &stripped
+        } else {
+            request
+        };
+        self.run(
+            "check",
+            |v: &Verdict| v.usage,
+            |i, store| i.momastage_platform_adapter().call_check(store, request),
+        )
+    }
+}
+
+/// An adapter error in one line, for logs and reports.
+#[must_use]
+pub fn describe_error(e: &AdapterError) -> String {
+    match e {
+        AdapterError::NotConfigured(m) => format!("not configured: {m}"),
+        AdapterError::NeedsLanguageModel(m) => format!("needs a language model: {m}"),
+        AdapterError::Network(m) => format!("network: {m}"),
+        AdapterError::HttpStatus(f) => format!("HTTP {}: {}", f.status, f.body.trim()),
+        AdapterError::RateLimited(Some(s)) => format!("rate-limited: retry after {s} s"),
+        AdapterError::RateLimited(None) => "rate-limited".to_owned(),
+        AdapterError::Timeout => "timeout".to_owned(),
+        AdapterError::MalformedReply(m) => format!("malformed reply: {}", m.reason),
+        AdapterError::EmptyPlan => "empty plan".to_owned(),
+        AdapterError::Refused(m) => format!("refused: {m}"),
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_parses_from_toml() {
+        let text = r#"
+            [local]
+            plugin = "openai-compatible"
+            endpoint = "http://127.0.0.1:8080/v1"
+            model = "m"
+            api-key-env = "KEY"
+            temperature = 0.2
+            max-tokens = 512
+            seed = 7
+            timeout-ms = 5000
+            [local.settings]
+            extra = "x"
+        "#;
+        let all: AdaptersConfig = toml::from_str(text).unwrap();
+        let c = &all["local"];
+        assert_eq!(c.plugin_name("local"), "openai-compatible");
+        let s = c.settings("openai-compatible");
+        assert!(s.contains(&("model".into(), "m".into())));
+        assert!(s.contains(&("timeout-ms".into(), "5000".into())));
+        assert!(s.contains(&("extra".into(), "x".into())));
+        assert!(s.iter().all(|(k, _)| k != "api-key-env"));
+        assert!(toml::from_str::<AdaptersConfig>("[x]\napi-key = \"k\"").is_err());
+    }
+
+    #[test]
+    fn policy_defaults_to_the_endpoint_and_reads_the_key() {
+        let c = AdapterConfig {
+            endpoint: Some("http://127.0.0.1:8080/v1".into()),
+            api_key_env: Some("KEY".into()),
+            ..AdapterConfig::default()
+        };
+        let p = c
+            .policy("local", "openai-compatible", &|v| {
+                (v == "KEY").then(|| "sk".to_owned())
+            })
+            .unwrap();
+        assert_eq!(p.allow, vec!["127.0.0.1:8080".to_owned()]);
+        assert_eq!(p.credentials.len(), 1);
+        let missing = c
+            .policy("local", "openai-compatible", &|_| None)
+            .unwrap_err();
+        assert_eq!(
+            missing.to_string(),
+            "the environment variable KEY (adapters.local.api-key-env) is not set"
+        );
+        let g = AdapterConfig {
+            api_key_env: Some("KEY".into()),
+            ..AdapterConfig::default()
+        };
+        let p = g.policy("g", "gemini", &|_| Some("k".into())).unwrap();
+        assert_eq!(
+            p.allow,
+            vec!["generativelanguage.googleapis.com".to_owned()]
+        );
+        assert!(
+            AdapterConfig::default()
+                .policy("o", "offline", &|_| None)
+                .unwrap()
+                .allow
+                .is_empty()
+        );
+    }
+}

@@ -1,0 +1,569 @@
+//! The request content every adapter gets, built from the SSG: the
+//! instruction, the graph as text (task-relevant topology, the full SSG for
+//! the ablation, or a flat skill list), the vocabulary, the current state
+//! in words, earlier verification errors when repairing, and the images.
+//!
+//! The text is the same for every adapter; the structured fields
+//! (vocabulary, edges, nodes, state, goals) carry the same facts for
+//! adapters that plan symbolically.
+
+use std::fmt::Write as _;
+
+use momastage_ssg as ssg;
+
+use crate::adapter::contract::{
+    CheckRequest, Conflict, Edge, GraphForm, PlanRequest, PlanStep, Prompt, Rejected,
+    VocabularyEntry,
+};
+use crate::bindings::adapter::exports::momastage::platform::adapter::Goal;
+use crate::bindings::wit;
+
+/// The system prompt of a planning request.
+pub const PLAN_SYSTEM: &str = "You are the task planner of a mobile manipulator. \
+Propose the sequence of skills that carries out the instruction from the current state. \
+Use only the skills listed, with the arguments their parameters name; consecutive skills \
+must be connected by an edge of the graph. Reply with JSON only, of the form \
+{\"steps\":[{\"node\":\"<skill id>\",\"args\":{\"<parameter>\":\"<value>\"}}]}.";
+
+/// The system prompt of a scene check.
+pub const CHECK_SYSTEM: &str = "You check whether a robot skill achieved its expected outcome, \
+judging from the observation. Reply with JSON only, of the form \
+{\"holds\":true|false,\"explanation\":\"<one sentence>\"}.";
+
+/// A proposal verification rejected, with its conflicts.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RejectedProposal {
+    pub steps: Vec<ssg::PlanStep>,
+    pub conflicts: Vec<ssg::Conflict>,
+}
+
+/// Everything a planning request is built from.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanContext<'a> {
+    pub graph: &'a ssg::SkillGraph,
+    /// For the task-relevant topology; without it the whole semantic
+    /// topology is given.
+    pub vocabulary: Option<&'a ssg::SceneVocabulary>,
+    pub form: GraphForm,
+    pub instruction: &'a str,
+    pub goals: &'a [ssg::Goal],
+    pub state: &'a ssg::RobotState,
+    /// Earlier rejected proposals of this round, oldest first.
+    pub rejected: &'a [RejectedProposal],
+    /// Add the action skills to the vocabulary (repair and recovery).
+    pub repair: bool,
+    pub images: &'a [wit::Image],
+}
+
+fn form_name(form: GraphForm) -> &'static str {
+    match form {
+        GraphForm::Topology => "topology",
+        GraphForm::Full => "full",
+        GraphForm::Flat => "flat",
+    }
+}
+
+/// Build the planning request.
+#[must_use]
+pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
+    let g = ctx.graph;
+    let semantic = |n: &ssg::SkillNode| n.kind == ssg::SkillKind::Semantic;
+    // The nodes the model may use.
+    let (mut ids, graph_text): (Vec<&ssg::SkillId>, String) = match ctx.form {
+        GraphForm::Topology => {
+            let t = match ctx.vocabulary {
+                Some(v) => g.extract_topology(ctx.instruction, v, ctx.state.region.as_ref()),
+                None => g.topology(),
+            };
+            let ids = t
+                .nodes
+                .iter()
+                .filter_map(|id| g.node(id.as_str()).map(|n| &n.id))
+                .collect();
+            (ids, g.render_topology(&t))
+        }
+        GraphForm::Full => (
+            g.nodes()
+                .iter()
+                .filter(|n| semantic(n))
+                .map(|n| &n.id)
+                .collect(),
+            g.render_full(),
+        ),
+        GraphForm::Flat => (
+            g.nodes()
+                .iter()
+                .filter(|n| semantic(n))
+                .map(|n| &n.id)
+                .collect(),
+            g.render_flat(),
+        ),
+    };
+    let mut text = graph_text;
+    if ctx.repair {
+        let actions: Vec<&ssg::SkillNode> = g.nodes().iter().filter(|n| !semantic(n)).collect();
+        if !actions.is_empty() && ctx.form != GraphForm::Full {
+            text.push_str("action skills (may run between any skills whose state they bridge):\n");
+            for n in &actions {
+                let _ = writeln!(text, "{}: {}", signature(n), n.description);
+            }
+        }
+        ids.extend(actions.iter().map(|n| &n.id));
+    }
+    let in_vocab = |id: &str| ids.iter().any(|i| i.as_str() == id);
+    let vocabulary: Vec<VocabularyEntry> = ids
+        .iter()
+        .filter_map(|id| g.node(id.as_str()))
+        .map(|n| VocabularyEntry {
+            id: n.id.to_string(),
+            kind: kind(n.kind),
+            description: n.description.clone(),
+            parameters: parameters(n),
+        })
+        .collect();
+    let edges: Vec<Edge> = if ctx.form == GraphForm::Flat {
+        Vec::new()
+    } else {
+        g.edges()
+            .filter(|(a, b, _)| {
+                in_vocab(a.as_str())
+                    && in_vocab(b.as_str())
+                    && g.node(a.as_str()).is_some_and(semantic)
+                    && g.node(b.as_str()).is_some_and(semantic)
+            })
+            .map(|(a, b, _)| Edge {
+                from: a.to_string(),
+                to: b.to_string(),
+            })
+            .collect()
+    };
+    let nodes = if ctx.form == GraphForm::Full {
+        g.nodes()
+            .iter()
+            .filter(|n| in_vocab(n.id.as_str()))
+            .map(node_to_wit)
+            .collect()
+    } else {
+        Vec::new()
+    };
+
+    let mut user = String::new();
+    let _ = writeln!(user, "Instruction: {}\n", ctx.instruction.trim());
+    let _ = writeln!(user, "Current state: {}\n", describe_state(ctx.state));
+    if !ctx.goals.is_empty() {
+        let goals: Vec<String> = ctx.goals.iter().map(describe_goal).collect();
+        let _ = writeln!(user, "Goals: {}\n", goals.join("; "));
+    }
+    let _ = writeln!(
+        user,
+        "Skill graph ({}):\n{}",
+        form_name(ctx.form),
+        text.trim_end()
+    );
+    if !ctx.rejected.is_empty() {
+        user.push_str("\nEarlier proposals were rejected by verification; repair them:\n");
+        for (i, r) in ctx.rejected.iter().enumerate() {
+            let steps: Vec<String> = r.steps.iter().map(ToString::to_string).collect();
+            let _ = writeln!(user, "attempt {}: {}", i + 1, steps.join(", "));
+            for c in &r.conflicts {
+                let _ = writeln!(user, "  - {}", c.message);
+            }
+        }
+    }
+    user.push_str("\nReply with the JSON plan only.");
+
+    PlanRequest {
+        instruction: ctx.instruction.to_owned(),
+        prompt: Prompt {
+            system: PLAN_SYSTEM.to_owned(),
+            user,
+        },
+        graph_form: ctx.form,
+        vocabulary,
+        edges,
+        nodes,
+        state: state_to_wit(ctx.state),
+        goals: ctx.goals.iter().map(goal_to_wit).collect(),
+        rejected: ctx.rejected.iter().map(rejected_to_wit).collect(),
+        images: ctx.images.to_vec(),
+    }
+}
+
+/// Build a scene-check request: did `node` produce `expected`?
+#[must_use]
+pub fn check_request(
+    node: &ssg::SkillId,
+    question: &str,
+    expected: &ssg::RobotState,
+    observation: Option<&str>,
+    images: &[wit::Image],
+) -> CheckRequest {
+    let mut user = String::new();
+    let _ = writeln!(user, "Skill just run: {node}");
+    let _ = writeln!(user, "Question: {}", question.trim());
+    let _ = writeln!(user, "Expected state: {}", describe_state(expected));
+    if let Some(o) = observation {
+        let _ = writeln!(user, "Observation: {o}");
+    }
+    user.push_str("Reply with the JSON verdict only.");
+    CheckRequest {
+        node: node.to_string(),
+        question: question.to_owned(),
+        prompt: Prompt {
+            system: CHECK_SYSTEM.to_owned(),
+            user,
+        },
+        expected: state_to_wit(expected),
+        observation: observation.map(str::to_owned),
+        images: images.to_vec(),
+    }
+}
+
+fn signature(n: &ssg::SkillNode) -> String {
+    if n.parameters.is_empty() {
+        n.id.to_string()
+    } else {
+        let ps: Vec<&str> = n.parameters.iter().map(|p| p.name.as_str()).collect();
+        format!("{}({})", n.id, ps.join(", "))
+    }
+}
+
+/// The state in words, e.g. "robot at dining-table; left gripper free;
+/// right gripper holds cup; blue-plate at pantry; fridge-open set".
+#[must_use]
+pub fn describe_state(s: &ssg::RobotState) -> String {
+    let mut parts = vec![match &s.region {
+        Some(r) => format!("robot at {r}"),
+        None => "robot in no known region".to_owned(),
+    }];
+    for g in &s.grippers {
+        parts.push(match &g.occupancy {
+            ssg::Occupancy::Free => format!("{} gripper free", g.gripper),
+            ssg::Occupancy::Holding(o) => format!("{} gripper holds {o}", g.gripper),
+        });
+    }
+    for (o, r) in &s.placements {
+        parts.push(format!("{o} at {r}"));
+    }
+    for (f, v) in &s.flags {
+        parts.push(format!("{f} {}", if *v { "set" } else { "clear" }));
+    }
+    parts.join("; ")
+}
+
+fn describe_goal(g: &ssg::Goal) -> String {
+    match g {
+        ssg::Goal::ObjectAt(p) => format!("{} at {}", p.object, p.region),
+        ssg::Goal::Gripper(gs) => match &gs.occupancy {
+            ssg::Occupancy::Free => format!("{} gripper free", gs.gripper),
+            ssg::Occupancy::Holding(o) => format!("{} gripper holds {o}", gs.gripper),
+        },
+        ssg::Goal::AllGrippersFree => "every gripper free".to_owned(),
+        ssg::Goal::RobotAt(r) => format!("robot at {r}"),
+        ssg::Goal::Flag(f) => format!("{} {}", f.flag, if f.value { "set" } else { "clear" }),
+    }
+}
+
+fn kind(k: ssg::SkillKind) -> wit::SkillKind {
+    match k {
+        ssg::SkillKind::Semantic => wit::SkillKind::Semantic,
+        ssg::SkillKind::Action => wit::SkillKind::Action,
+    }
+}
+
+fn parameters(n: &ssg::SkillNode) -> Vec<wit::Parameter> {
+    n.parameters
+        .iter()
+        .map(|p| wit::Parameter {
+            name: p.name.clone(),
+            kind: match p.kind {
+                ssg::ParameterKind::Object => wit::ParameterKind::Object,
+                ssg::ParameterKind::Region => wit::ParameterKind::Region,
+            },
+        })
+        .collect()
+}
+
+fn term(t: &ssg::Term) -> wit::Term {
+    match t {
+        ssg::Term::Named(n) => wit::Term::Named(n.clone()),
+        ssg::Term::Param(p) => wit::Term::Param(p.clone()),
+    }
+}
+
+fn occupancy(o: &ssg::Occupancy) -> wit::Occupancy {
+    match o {
+        ssg::Occupancy::Free => wit::Occupancy::Free,
+        ssg::Occupancy::Holding(x) => wit::Occupancy::Holding(x.to_string()),
+    }
+}
+
+/// An SSG node in the contract's form (the inverse of
+/// [`crate::convert::node_from_wit`]).
+#[must_use]
+pub fn node_to_wit(n: &ssg::SkillNode) -> wit::SkillNode {
+    let p = &n.precondition;
+    let d = &n.delta;
+    wit::SkillNode {
+        id: n.id.to_string(),
+        kind: kind(n.kind),
+        description: n.description.clone(),
+        parameters: parameters(n),
+        precondition: wit::Precondition {
+            region: match &p.region {
+                ssg::RegionCondition::Any => wit::RegionCondition::Any,
+                ssg::RegionCondition::Equals(t) => wit::RegionCondition::Equals(term(t)),
+                ssg::RegionCondition::OneOf(ts) => {
+                    wit::RegionCondition::OneOf(ts.iter().map(term).collect())
+                }
+            },
+            grippers: p
+                .grippers
+                .iter()
+                .map(|g| wit::GripperRequirement {
+                    gripper: g.gripper.to_string(),
+                    condition: match &g.condition {
+                        ssg::GripperCondition::Any => wit::GripperCondition::Any,
+                        ssg::GripperCondition::Free => wit::GripperCondition::Free,
+                        ssg::GripperCondition::Holding(t) => {
+                            wit::GripperCondition::Holding(term(t))
+                        }
+                        ssg::GripperCondition::HoldingAny => wit::GripperCondition::HoldingAny,
+                    },
+                })
+                .collect(),
+            flags: p
+                .flags
+                .iter()
+                .map(|f| wit::FlagRequirement {
+                    flag: f.flag.to_string(),
+                    value: f.value,
+                })
+                .collect(),
+            objects_here: p.objects_here.iter().map(term).collect(),
+        },
+        delta: wit::Delta {
+            region: d.region.as_ref().map(|m| wit::RegionMove {
+                from: m.from.as_ref().map(term),
+                to: term(&m.to),
+            }),
+            grippers: d
+                .grippers
+                .iter()
+                .map(|g| wit::GripperDelta {
+                    gripper: g.gripper.to_string(),
+                    change: match &g.change {
+                        ssg::GripperChange::Add(t) => wit::GripperChange::Add(term(t)),
+                        ssg::GripperChange::Sub(t) => wit::GripperChange::Sub(term(t)),
+                        ssg::GripperChange::Clear => wit::GripperChange::Clear,
+                    },
+                })
+                .collect(),
+            flags: d
+                .flags
+                .iter()
+                .map(|f| wit::FlagValue {
+                    flag: f.flag.to_string(),
+                    value: f.value,
+                })
+                .collect(),
+        },
+        time_budget_ms: n.time_budget_ms,
+        successors: n
+            .successors
+            .as_ref()
+            .map(|s| s.iter().map(ToString::to_string).collect()),
+    }
+}
+
+/// A robot state in the contract's form.
+#[must_use]
+pub fn state_to_wit(s: &ssg::RobotState) -> wit::RobotState {
+    wit::RobotState {
+        region: s.region.as_ref().map(ToString::to_string),
+        grippers: s
+            .grippers
+            .iter()
+            .map(|g| wit::GripperState {
+                gripper: g.gripper.to_string(),
+                occupancy: occupancy(&g.occupancy),
+            })
+            .collect(),
+        flags: s
+            .flags
+            .iter()
+            .map(|(f, v)| wit::FlagValue {
+                flag: f.to_string(),
+                value: *v,
+            })
+            .collect(),
+        placements: s
+            .placements
+            .iter()
+            .map(|(o, r)| wit::Placement {
+                object: o.to_string(),
+                region: r.to_string(),
+            })
+            .collect(),
+    }
+}
+
+fn goal_to_wit(g: &ssg::Goal) -> Goal {
+    match g {
+        ssg::Goal::ObjectAt(p) => Goal::ObjectAt(wit::Placement {
+            object: p.object.to_string(),
+            region: p.region.to_string(),
+        }),
+        ssg::Goal::Gripper(gs) => Goal::Gripper(wit::GripperState {
+            gripper: gs.gripper.to_string(),
+            occupancy: occupancy(&gs.occupancy),
+        }),
+        ssg::Goal::AllGrippersFree => Goal::AllGrippersFree,
+        ssg::Goal::RobotAt(r) => Goal::RobotAt(r.to_string()),
+        ssg::Goal::Flag(f) => Goal::Flag(wit::FlagValue {
+            flag: f.flag.to_string(),
+            value: f.value,
+        }),
+    }
+}
+
+fn step_to_wit(s: &ssg::PlanStep) -> PlanStep {
+    PlanStep {
+        node: s.node.to_string(),
+        args: s
+            .args
+            .iter()
+            .map(|a| wit::Argument {
+                name: a.name.clone(),
+                value: a.value.clone(),
+            })
+            .collect(),
+    }
+}
+
+fn rejected_to_wit(r: &RejectedProposal) -> Rejected {
+    Rejected {
+        steps: r.steps.iter().map(step_to_wit).collect(),
+        conflicts: r
+            .conflicts
+            .iter()
+            .map(|c| Conflict {
+                step: c.step,
+                node: c.node.clone(),
+                kind: c.kind.as_str().to_owned(),
+                variable: c.variable.clone(),
+                required: c.required.clone(),
+                held: c.held.clone(),
+                message: c.message.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// A proposal's steps as SSG plan steps, for verification.
+///
+/// # Errors
+/// A step whose node id is not a well-formed name, naming the step.
+pub fn steps_from_wit(steps: &[PlanStep]) -> anyhow::Result<Vec<ssg::PlanStep>> {
+    steps
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let id = ssg::SkillId::new(s.node.clone())
+                .map_err(|e| anyhow::anyhow!("step {} node {:?}: {e}", i + 1, s.node))?;
+            Ok(s.args.iter().fold(ssg::PlanStep::new(id), |st, a| {
+                st.with_arg(a.name.clone(), a.value.clone())
+            }))
+        })
+        .collect()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
+mod tests {
+    use super::*;
+
+    fn graph() -> ssg::SkillGraph {
+        let left = ssg::GripperId::new("left").unwrap();
+        let nav = ssg::SkillNode::new(
+            ssg::SkillId::new("navigate-to-pantry").unwrap(),
+            ssg::SkillKind::Semantic,
+            "drive to the pantry",
+        )
+        .with_delta(ssg::Delta::default().moving(None, ssg::Term::named("pantry")));
+        let pick = ssg::SkillNode::new(
+            ssg::SkillId::new("left-arm-pick-cup").unwrap(),
+            ssg::SkillKind::Semantic,
+            "pick the cup with the left arm",
+        )
+        .with_precondition(
+            ssg::Precondition::default()
+                .at(ssg::Term::named("pantry"))
+                .free(left.clone()),
+        )
+        .with_delta(ssg::Delta::default().add(left.clone(), ssg::Term::named("cup")));
+        let open = ssg::SkillNode::new(
+            ssg::SkillId::new("open-left-gripper").unwrap(),
+            ssg::SkillKind::Action,
+            "open the left gripper",
+        )
+        .with_delta(ssg::Delta::default().clear(left));
+        ssg::SkillGraph::new(vec![nav, pick, open]).unwrap()
+    }
+
+    #[test]
+    fn plan_request_carries_text_and_structure() {
+        let g = graph();
+        let state = ssg::RobotState::new(
+            Some(ssg::RegionId::new("kitchen").unwrap()),
+            [ssg::GripperId::new("left").unwrap()],
+        );
+        let rejected = [RejectedProposal {
+            steps: vec![ssg::PlanStep::new(
+                ssg::SkillId::new("left-arm-pick-cup").unwrap(),
+            )],
+            conflicts: Vec::new(),
+        }];
+        let ctx = PlanContext {
+            graph: &g,
+            vocabulary: None,
+            form: GraphForm::Topology,
+            instruction: "pick the cup",
+            goals: &[],
+            state: &state,
+            rejected: &rejected,
+            repair: false,
+            images: &[],
+        };
+        let r = plan_request(&ctx);
+        assert!(r.prompt.user.contains("Instruction: pick the cup"));
+        assert!(
+            r.prompt
+                .user
+                .contains("robot at kitchen; left gripper free")
+        );
+        assert!(r.prompt.user.contains("attempt 1: left-arm-pick-cup"));
+        assert_eq!(r.vocabulary.len(), 2);
+        assert!(r.nodes.is_empty());
+        assert!(
+            r.edges
+                .iter()
+                .any(|e| e.from == "navigate-to-pantry" && e.to == "left-arm-pick-cup")
+        );
+
+        let full = plan_request(&PlanContext {
+            form: GraphForm::Full,
+            repair: true,
+            ..ctx
+        });
+        assert_eq!(full.nodes.len(), 3);
+        assert_eq!(full.vocabulary.len(), 3);
+        assert!(full.prompt.user.contains("\u{394}"));
+        let back: Vec<ssg::SkillNode> = full
+            .nodes
+            .iter()
+            .map(|n| crate::convert::node_from_wit(n).unwrap())
+            .collect();
+        assert_eq!(back, g.nodes());
+    }
+}

@@ -1,0 +1,248 @@
+//! # The `gemini` adapter
+//!
+//! Carries the host's prompt to Google's Gemini API (`generateContent`):
+//!
+//! ```toml
+//! [adapters.gemini]
+//! endpoint = "https://generativelanguage.googleapis.com/v1beta"   # the default
+//! model = "gemini-2.5-flash"
+//! api-key-env = "GEMINI_API_KEY"   # the host adds `x-goog-api-key`
+//! ```
+//!
+//! ## Request
+//! `POST {endpoint}/models/{model}:generateContent` with
+//! `{"systemInstruction": {"parts": [{"text"}]}, "contents": [{"role":
+//! "user", "parts": [{"text"}, {"inline_data": {"mime_type", "data"}}…]}],
+//! "generationConfig": {"temperature", "maxOutputTokens", "seed",
+//! "responseMimeType": "application/json", "responseSchema"}}`. Images go
+//! inline as base64; the schema (with `structured-output = true`, the
+//! default) is the plan or verdict in Gemini's OpenAPI subset.
+//!
+//! ## Reply
+//! The text parts of `candidates[0].content` (thought parts skipped) are
+//! parsed as the plan or verdict; `usageMetadata` gives
+//! `promptTokenCount`, `candidatesTokenCount`, `thoughtsTokenCount` and
+//! `totalTokenCount`. A blocked prompt or candidate is `refused`.
+
+use momastage_sdk::caps::log::{Level, log};
+use momastage_sdk::http::Request;
+use momastage_sdk::prelude::*;
+use momastage_sdk::reply;
+use momastage_sdk::settings::ModelSettings;
+use momastage_sdk::types::{Image, Malformed, Prompt, Setting, VocabularyEntry};
+use serde_json::{Value, json};
+
+/// Google's endpoint, used when `endpoint` is not set.
+const DEFAULT_ENDPOINT: &str = "https://generativelanguage.googleapis.com/v1beta";
+
+#[derive(Default)]
+struct Gemini {
+    settings: Option<ModelSettings>,
+}
+
+enum Wanted<'a> {
+    Plan(&'a [VocabularyEntry]),
+    Verdict,
+}
+
+fn malformed(reason: impl Into<String>, reply: &str) -> AdapterError {
+    AdapterError::MalformedReply(Malformed {
+        reason: reason.into(),
+        reply: momastage_sdk::http::prefix(reply, reply::MAX_REPLY_IN_ERROR),
+    })
+}
+
+fn count(v: &Value) -> u32 {
+    v.as_u64().and_then(|n| u32::try_from(n).ok()).unwrap_or(0)
+}
+
+/// Token usage from `usageMetadata`.
+fn usage(envelope: &Value) -> Usage {
+    let u = &envelope["usageMetadata"];
+    let prompt_tokens = count(&u["promptTokenCount"]);
+    let completion_tokens = count(&u["candidatesTokenCount"]);
+    let reasoning_tokens = u["thoughtsTokenCount"]
+        .as_u64()
+        .and_then(|n| u32::try_from(n).ok());
+    let total = count(&u["totalTokenCount"]);
+    Usage {
+        prompt_tokens,
+        completion_tokens,
+        reasoning_tokens,
+        total_tokens: if total == 0 {
+            prompt_tokens
+                .saturating_add(completion_tokens)
+                .saturating_add(reasoning_tokens.unwrap_or(0))
+        } else {
+            total
+        },
+    }
+}
+
+impl Gemini {
+    fn settings(&self) -> Result<&ModelSettings, AdapterError> {
+        self.settings.as_ref().ok_or_else(|| {
+            AdapterError::NotConfigured("configure was not called with a model".into())
+        })
+    }
+
+    fn body(
+        s: &ModelSettings,
+        prompt: &Prompt,
+        images: &[Image],
+        wanted: &Wanted<'_>,
+    ) -> Result<Value, AdapterError> {
+        let mut parts = vec![json!({ "text": prompt.user })];
+        for image in images {
+            let (mime, bytes) = momastage_sdk::media::encoded(image).map_err(|why| {
+                AdapterError::Refused(format!("image from {}: {why}", image.camera))
+            })?;
+            parts.push(json!({
+                "inline_data": { "mime_type": mime, "data": momastage_sdk::media::base64(&bytes) }
+            }));
+        }
+        let mut config = json!({});
+        if let Some(t) = s.temperature {
+            config["temperature"] = json!(t);
+        }
+        if let Some(m) = s.max_tokens {
+            config["maxOutputTokens"] = json!(m);
+        }
+        if let Some(seed) = s.seed {
+            config["seed"] = json!(seed);
+        }
+        if s.structured_output {
+            config["responseMimeType"] = json!("application/json");
+            config["responseSchema"] = match wanted {
+                Wanted::Plan(vocabulary) => reply::plan_openapi_schema(vocabulary),
+                Wanted::Verdict => reply::verdict_openapi_schema(),
+            };
+        }
+        let mut body = json!({
+            "contents": [{ "role": "user", "parts": parts }],
+            "generationConfig": config,
+        });
+        if !prompt.system.is_empty() {
+            body["systemInstruction"] = json!({ "parts": [{ "text": prompt.system }] });
+        }
+        Ok(body)
+    }
+
+    fn call(&self, body: &Value) -> Result<(String, Usage, String), AdapterError> {
+        let s = self.settings()?;
+        let url = format!("{}/models/{}:generateContent", s.endpoint, s.model);
+        let request = Request::post(url)
+            .header("accept", "application/json")
+            .json(body)
+            .timeout_ms(s.timeout_ms)
+            .max_response_bytes(s.max_response_bytes);
+        let headers: Vec<String> = request
+            .headers()
+            .iter()
+            .map(|(k, v)| format!("{k}: {v}"))
+            .collect();
+        log(
+            Level::Debug,
+            &format!("POST {} headers [{}]", request.url(), headers.join(", ")),
+        );
+        let response = request.send()?.error_for_status()?;
+        let text = response.text();
+        let envelope: Value = serde_json::from_str(&text).map_err(|e| {
+            malformed(
+                if e.is_eof() {
+                    format!("the response is truncated JSON at byte {}", text.len())
+                } else {
+                    format!("the response is not JSON: {e}")
+                },
+                &text,
+            )
+        })?;
+        if let Some(reason) = envelope["promptFeedback"]["blockReason"].as_str() {
+            return Err(AdapterError::Refused(format!(
+                "the prompt was blocked: {reason}"
+            )));
+        }
+        let usage = usage(&envelope);
+        let model = envelope["modelVersion"]
+            .as_str()
+            .unwrap_or(&s.model)
+            .to_owned();
+        let candidate = &envelope["candidates"][0];
+        if candidate.is_null() {
+            return Err(malformed("the response has no candidates", &text));
+        }
+        let finish = candidate["finishReason"].as_str().unwrap_or("");
+        if matches!(
+            finish,
+            "SAFETY" | "RECITATION" | "BLOCKLIST" | "PROHIBITED_CONTENT"
+        ) {
+            return Err(AdapterError::Refused(format!(
+                "the reply was blocked: {finish}"
+            )));
+        }
+        let Some(parts) = candidate["content"]["parts"].as_array() else {
+            return Err(malformed("the candidate has no content parts", &text));
+        };
+        let content: String = parts
+            .iter()
+            .filter(|p| p["thought"].as_bool() != Some(true))
+            .filter_map(|p| p["text"].as_str())
+            .collect();
+        if finish == "MAX_TOKENS" {
+            log(
+                Level::Warn,
+                "the reply stopped at max-tokens; it may be truncated",
+            );
+        }
+        Ok((content, usage, model))
+    }
+}
+
+impl VlmAdapter for Gemini {
+    fn accepts_images(&self) -> bool {
+        true
+    }
+
+    fn configure(&mut self, settings: &[Setting]) -> Result<(), AdapterError> {
+        self.settings = Some(ModelSettings::from_settings(
+            settings,
+            Some(DEFAULT_ENDPOINT),
+        )?);
+        Ok(())
+    }
+
+    fn plan(&mut self, request: &PlanRequest) -> Result<Proposal, AdapterError> {
+        let body = Self::body(
+            self.settings()?,
+            &request.prompt,
+            &request.images,
+            &Wanted::Plan(&request.vocabulary),
+        )?;
+        let (reply_text, usage, model) = self.call(&body)?;
+        let steps = reply::parse_plan(&reply_text)?;
+        Ok(Proposal {
+            steps,
+            usage,
+            reply: reply_text,
+            model,
+        })
+    }
+
+    fn check(&mut self, request: &CheckRequest) -> Result<Verdict, AdapterError> {
+        let body = Self::body(
+            self.settings()?,
+            &request.prompt,
+            &request.images,
+            &Wanted::Verdict,
+        )?;
+        let (reply_text, usage, _model) = self.call(&body)?;
+        let (holds, explanation) = reply::parse_verdict(&reply_text)?;
+        Ok(Verdict {
+            holds,
+            explanation,
+            usage,
+        })
+    }
+}
+
+momastage_sdk::export_adapter!(Gemini);
