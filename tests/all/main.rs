@@ -3,4 +3,5 @@
 mod adapters;
 mod harness;
 mod load;
+mod run;
 mod scenes;
