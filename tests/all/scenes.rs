@@ -364,3 +364,200 @@ fn every_builtin_scene_loads_every_plugin() {
         assert!(g.stats().action_nodes >= 10, "{name}: {:?}", g.stats());
     }
 }
+
+mod execution {
+    //! Ground truths executed open loop on the simulated robot with the
+    //! real skill components: the simulated world, not the symbolic
+    //! replay, says where the objects end up.
+
+    use std::sync::Arc;
+
+    use momastage_host::caps::Robot;
+    use momastage_host::runtime::Runtime;
+    use momastage_host::session::{self, SimSetup};
+    use momastage_host::skills::{FailureKind, SkillRunner, StepOutcome};
+    use momastage_host::world::{Forced, ObjectLocation};
+    use momastage_ssg::Goal;
+
+    use super::{builtin, cache, plugins_dir};
+
+    struct Episode {
+        outcomes: Vec<(String, StepOutcome)>,
+        objects: std::collections::BTreeMap<String, ObjectLocation>,
+        region: Option<String>,
+    }
+
+    /// With `drive_with_base_motion`, each `navigate-from-<a>-to-<b>` step
+    /// runs as base-motion's `return-to-<b>` (same end region).
+    fn execute(
+        scene_name: &str,
+        task: &str,
+        forced: Vec<Forced>,
+        drive_with_base_motion: bool,
+        limit: usize,
+    ) -> Episode {
+        let scene = builtin(scene_name);
+        // The runner instantiates the components loading compiled: one engine.
+        let runtime = Runtime::new(Some(cache().to_owned())).expect("runtime");
+        let report = session::load_plugins(&runtime, &plugins_dir(), &scene).expect("plugins");
+        let graph = session::graph(&report, &scene).expect("graph");
+        let sim = session::simulated(&scene, &SimSetup::default()).expect("simulated robot");
+        sim.world.force(forced);
+        let robot: Arc<dyn Robot> = sim.robot.clone();
+        let mut runner =
+            SkillRunner::new(&runtime, &report.plugins, robot, Some(&scene)).expect("runner");
+        let plan = scene
+            .task(task)
+            .expect("task")
+            .ground_truth()
+            .expect("ground truth");
+        let mut outcomes = Vec::new();
+        for step in plan.iter().take(limit) {
+            let id = match (
+                drive_with_base_motion,
+                step.node.as_str().split_once("-to-"),
+            ) {
+                (true, Some((_, to))) if step.node.as_str().starts_with("navigate-from-") => {
+                    format!("return-to-{to}")
+                }
+                _ => step.node.to_string(),
+            };
+            let node = graph.node(&id).expect("node").clone();
+            sim.world.begin_step(&node, &step.args);
+            let outcome = runner.execute(&node, &step.args);
+            let ok = outcome.ok();
+            sim.world.end_step(ok);
+            outcomes.push((id, outcome));
+            if !ok {
+                break;
+            }
+        }
+        Episode {
+            outcomes,
+            objects: sim.world.objects(),
+            region: sim.world.true_region(),
+        }
+    }
+
+    /// Every step succeeds and the world meets the task's goals.
+    fn reaches_goals(scene_name: &str, task: &str, drive_with_base_motion: bool) {
+        let ep = execute(
+            scene_name,
+            task,
+            Vec::new(),
+            drive_with_base_motion,
+            usize::MAX,
+        );
+        for (node, o) in &ep.outcomes {
+            assert!(o.ok(), "{scene_name} {task}: {node} failed: {o:?}");
+        }
+        let scene = builtin(scene_name);
+        let t = scene.task(task).expect("task");
+        assert_eq!(ep.outcomes.len(), t.ground_truth.len());
+        for goal in t.goals().expect("goals") {
+            match goal {
+                Goal::ObjectAt(p) => assert_eq!(
+                    ep.objects.get(p.object.as_str()),
+                    Some(&ObjectLocation::Resting(p.region.to_string())),
+                    "{scene_name} {task}: {}",
+                    p.object
+                ),
+                Goal::RobotAt(r) => assert_eq!(ep.region.as_deref(), Some(r.as_str())),
+                Goal::AllGrippersFree => assert!(
+                    !ep.objects
+                        .values()
+                        .any(|l| matches!(l, ObjectLocation::Held(_))),
+                    "{scene_name} {task}: {:?}",
+                    ep.objects
+                ),
+                other => {
+                    let _ = other;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn kitchen_easy_task_reaches_its_goals() {
+        reaches_goals("cobot-magic-kitchen", "easy-clear-table-to-cupboard", false);
+    }
+
+    #[test]
+    fn kitchen_hard_task_reaches_its_goals() {
+        reaches_goals("cobot-magic-kitchen", "hard-hand-over-bread", false);
+    }
+
+    /// Open the fridge, reach in and take the yogurt: receptacle and pick
+    /// skills on the single arm.
+    #[test]
+    fn single_arm_opens_the_fridge_and_picks() {
+        let ep = execute("set-table-per-object", "fetch-yogurt", Vec::new(), true, 4);
+        for (node, o) in &ep.outcomes {
+            assert!(o.ok(), "{node} failed: {o:?}");
+        }
+        assert_eq!(ep.outcomes.len(), 4);
+        assert_eq!(
+            ep.objects.get("yogurt"),
+            Some(&ObjectLocation::Held("right".to_owned()))
+        );
+    }
+
+    /// The long drives of the house scenes go by base-motion's controller:
+    /// the route controller of `navigate` can stall at the edge of its
+    /// position tolerance there. Ignored: at the end of the long drive back
+    /// to the table the simulated base does not turn in place to the goal
+    /// heading (odometry heading stays put while turning is commanded).
+    #[test]
+    #[ignore = "the simulated base stalls turning in place after long drives"]
+    fn single_arm_tasks_reach_their_goals() {
+        reaches_goals("set-table-per-object", "fetch-yogurt", true);
+        reaches_goals("prepare-groceries-per-object", "put-milk-away", true);
+        reaches_goals("tidy-house-per-object", "tidy-mug", true);
+    }
+
+    #[test]
+    fn a_missed_grasp_is_reported_and_loses_nothing() {
+        let ep = execute(
+            "cobot-magic-kitchen",
+            "easy-plate-to-cupboard",
+            vec![Forced::GraspMiss { step: 0 }],
+            false,
+            usize::MAX,
+        );
+        let (node, outcome) = ep.outcomes.last().expect("a step ran");
+        assert_eq!(node, "left-arm-pick-blue-plate");
+        assert_eq!(
+            outcome.failure,
+            Some(FailureKind::GraspMissed),
+            "{outcome:?}"
+        );
+        assert!(
+            outcome.message.contains("closed on nothing"),
+            "{}",
+            outcome.message
+        );
+        assert_eq!(
+            ep.objects.get("blue-plate"),
+            Some(&ObjectLocation::Resting("dining-table".to_owned()))
+        );
+        assert_eq!(ep.objects.len(), 4, "nothing duplicated or lost");
+    }
+
+    #[test]
+    fn a_force_limit_ends_the_pick_as_fle() {
+        let ep = execute(
+            "cobot-magic-kitchen",
+            "easy-bread-to-table",
+            vec![Forced::ForceLimit { step: 1 }],
+            false,
+            usize::MAX,
+        );
+        let (node, outcome) = ep.outcomes.last().expect("a step ran");
+        assert_eq!(node, "left-arm-pick-bread");
+        assert_eq!(
+            outcome.failure,
+            Some(FailureKind::ForceLimit),
+            "{outcome:?}"
+        );
+    }
+}

@@ -28,7 +28,7 @@
 //!
 //! The velocity is re-sent every 50 ms and the base is stopped on every way
 //! out. Driving to a goal turns toward it, drives with a proportional
-//! controller and turns to the goal heading. No progress for 3 s is
+//! controller and, once in position, turns to the goal heading. No progress for 3 s is
 //! `blocked`; the time budget running out is `timeout`; a tripped bumper or
 //! e-stop reported by the base keeps its capability kind.
 
@@ -44,6 +44,8 @@ const YAW_TOL: f64 = 0.05;
 /// Speed limits the skill asks for (the driver enforces its own).
 const MAX_LINEAR: f64 = 0.5;
 const MAX_ANGULAR: f64 = 1.0;
+/// Slowest forward speed while driving to a goal, m/s.
+const MIN_LINEAR: f64 = 0.08;
 /// No progress for this long means blocked.
 const STALL_MS: u64 = 3_000;
 /// Progress smaller than this does not count, metres or radians.
@@ -126,30 +128,41 @@ impl Progress {
 fn drive_to(goal: &base::Pose2d) -> Result<base::OdometryReading, Failure> {
     let _stop = StopOnDrop;
     let mut progress = Progress::new();
+    // Once in position only the heading is corrected: turning on the spot
+    // moves the odometry centre a little, and chasing that would oscillate
+    // at the tolerance's edge.
+    let mut in_position = false;
     loop {
         let odom = base::odometry()?;
         let p = &odom.pose;
         let (dx, dy) = (goal.x - p.x, goal.y - p.y);
         let dist = dx.hypot(dy);
-        let (linear, angular, remaining) = if dist > POS_TOL {
-            let bearing = wrap(dy.atan2(dx) - p.theta);
-            let linear = if bearing.abs() > 0.5 {
-                0.0
-            } else {
-                (0.8 * dist).min(MAX_LINEAR) * bearing.cos()
-            };
-            (
-                linear,
-                (2.0 * bearing).clamp(-MAX_ANGULAR, MAX_ANGULAR),
-                dist + bearing.abs(),
-            )
-        } else {
+        if dist <= POS_TOL {
+            in_position = true;
+        } else if dist > 3.0 * POS_TOL {
+            in_position = false;
+        }
+        let (linear, angular, remaining) = if in_position {
             let yaw = wrap(goal.theta - p.theta);
             if yaw.abs() <= YAW_TOL {
                 base::stop()?;
                 return Ok(odom);
             }
             (0.0, (2.0 * yaw).clamp(-MAX_ANGULAR, MAX_ANGULAR), yaw.abs())
+        } else {
+            let bearing = wrap(dy.atan2(dx) - p.theta);
+            // Turn in place when off the bearing, then drive: driving while
+            // turning hard orbits a goal that lies inside the turn.
+            let linear = if bearing.abs() > 0.3 {
+                0.0
+            } else {
+                (0.8 * dist).clamp(MIN_LINEAR, MAX_LINEAR) * bearing.cos()
+            };
+            (
+                linear,
+                (2.0 * bearing).clamp(-MAX_ANGULAR, MAX_ANGULAR),
+                dist + bearing.abs(),
+            )
         };
         progress.update(remaining)?;
         base::set_velocity(linear, angular)?;
