@@ -197,6 +197,13 @@ pub fn new_skill(args: &[String]) -> Result<()> {
         std::fs::write(&file, fill(text)).map_err(|e| format!("{}: {e}", file.display()))?;
         eprintln!("xtask: wrote {}", file.display());
     }
+    // Names of any length still leave the crate formatted.
+    crate::run(
+        std::process::Command::new("rustfmt")
+            .args(["--edition", "2024"])
+            .arg(dir.join("src/lib.rs"))
+            .arg(dir.join("tests/skill.rs")),
+    )?;
     eprintln!(
         "xtask: next: `cargo xtask build` (builds plugins/{name}.wasm), then `cargo test -p momastage-skill-{name}`"
     );
