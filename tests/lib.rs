@@ -40,12 +40,21 @@ pub fn plugin(name: &str) -> PathBuf {
 /// A test program component by short name, e.g. `wrong-world`.
 #[must_use]
 pub fn program(name: &str) -> PathBuf {
-    must_exist(
-        root()
-            .join("target")
-            .join("test-programs")
-            .join(format!("{name}.wasm")),
-    )
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target"));
+    must_exist(target.join("test-programs").join(format!("{name}.wasm")))
+}
+
+/// A compile cache shared by the whole suite, so each component is
+/// compiled once per machine rather than once per test (the Python and
+/// JavaScript components take seconds each).
+#[must_use]
+pub fn shared_cache() -> PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target"));
+    target.join("test-compile-cache")
 }
 
 /// The `momastage-host` binary next to the running test binary.

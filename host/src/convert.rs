@@ -101,7 +101,12 @@ pub fn node_from_wit(n: &wit::SkillNode) -> Result<ssg::SkillNode> {
         delta = delta.change(gripper, change);
     }
     for (i, f) in d.flags.iter().enumerate() {
-        let flag = name(label, &format!("delta.flags[{i}].flag"), &f.flag, ssg::FlagId::new)?;
+        let flag = name(
+            label,
+            &format!("delta.flags[{i}].flag"),
+            &f.flag,
+            ssg::FlagId::new,
+        )?;
         delta = delta.flag(flag, f.value);
     }
     node = node

@@ -80,6 +80,9 @@ pub struct Attempt {
     pub verdict: String,
 }
 
+/// One run with its events (kind, JSON body) and attempts, in order.
+pub type RunRecord = (RunRow, Vec<(String, String)>, Vec<Attempt>);
+
 /// The run database.
 #[derive(Debug)]
 pub struct RunDb {
@@ -129,8 +132,7 @@ impl RunDb {
         if let Some(dir) = path.parent()
             && !dir.as_os_str().is_empty()
         {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("creating {}", dir.display()))?;
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         }
         let conn = Connection::open(path)
             .with_context(|| format!("opening run database {}", path.display()))?;
@@ -313,11 +315,8 @@ impl RunDb {
     ///
     /// # Errors
     /// On a database error.
-    pub fn show(&self, run: i64) -> Result<Option<(RunRow, Vec<(String, String)>, Vec<Attempt>)>> {
-        let row = self
-            .runs()?
-            .into_iter()
-            .find(|r| r.id == run);
+    pub fn show(&self, run: i64) -> Result<Option<RunRecord>> {
+        let row = self.runs()?.into_iter().find(|r| r.id == run);
         let Some(row) = row else {
             return Ok(None);
         };
@@ -355,7 +354,9 @@ impl RunDb {
     pub fn status(&self, run: i64) -> Result<Option<String>> {
         Ok(self
             .conn
-            .query_row("SELECT status FROM runs WHERE id = ?1", params![run], |r| r.get(0))
+            .query_row("SELECT status FROM runs WHERE id = ?1", params![run], |r| {
+                r.get(0)
+            })
             .optional()?)
     }
 }
@@ -400,8 +401,17 @@ mod tests {
         let dir = tempfile::tempdir().expect("tempdir");
         let path = dir.path().join("runs.sqlite");
         let db = RunDb::open(&path).expect("open");
-        let run = db.start_run("s", Some("t"), "do it", "momastage").expect("run");
-        db.record(run, &Event::Retry { index: 1, reason: "x".into() }).expect("event");
+        let run = db
+            .start_run("s", Some("t"), "do it", "momastage")
+            .expect("run");
+        db.record(
+            run,
+            &Event::Retry {
+                index: 1,
+                reason: "x".into(),
+            },
+        )
+        .expect("event");
         db.attempt(
             run,
             &Attempt {
@@ -413,11 +423,17 @@ mod tests {
         .expect("attempt");
         // Pretend the run belonged to a process that died.
         db.conn
-            .execute("UPDATE runs SET pid = 999999999 WHERE id = ?1", params![run])
+            .execute(
+                "UPDATE runs SET pid = 999999999 WHERE id = ?1",
+                params![run],
+            )
             .expect("update");
         drop(db);
         let db = RunDb::open(&path).expect("reopen");
-        assert_eq!(db.status(run).expect("status").as_deref(), Some("interrupted"));
+        assert_eq!(
+            db.status(run).expect("status").as_deref(),
+            Some("interrupted")
+        );
         let (row, events, attempts) = db.show(run).expect("show").expect("run exists");
         assert_eq!(row.instruction, "do it");
         assert_eq!(events.len(), 1);

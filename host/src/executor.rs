@@ -52,6 +52,10 @@ pub trait EventSink {
 }
 
 /// Something that happened during a run.
+#[allow(
+    clippy::large_enum_variant,
+    reason = "events are built once and written at once; boxing buys nothing"
+)]
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(rename_all = "kebab-case", tag = "event")]
 pub enum Event {
@@ -329,7 +333,10 @@ impl Executor<'_, '_> {
             // Semantic check only where proprioception cannot confirm the
             // outcome or the step changed the scene, and only when the
             // step itself reports success.
-            if outcome.ok() && obs.matches() && (changes_scene(&node, &state) || !obs.unconfirmed.is_empty()) {
+            if outcome.ok()
+                && obs.matches()
+                && (changes_scene(&node, &state) || !obs.unconfirmed.is_empty())
+            {
                 checks += 1;
                 match planner.check(&node, &expected) {
                     Ok((holds, explanation)) => {
@@ -440,7 +447,9 @@ impl Executor<'_, '_> {
                     corrective.extend(p);
                     if let Err(rej) = self.graph.verify_with(&observed, &corrective, &opts) {
                         break finish(
-                            RunEnd::Unrecoverable(format!("the corrective plan does not verify: {rej}")),
+                            RunEnd::Unrecoverable(format!(
+                                "the corrective plan does not verify: {rej}"
+                            )),
                             sink,
                         );
                     }

@@ -22,6 +22,7 @@
 pub mod adapter;
 pub mod bindings;
 pub mod caps;
+pub mod config;
 pub mod convert;
 pub mod db;
 pub mod executor;

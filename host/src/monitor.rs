@@ -67,7 +67,10 @@ pub fn observe(
     let mut senses = Vec::new();
 
     // Region from odometry.
-    let base = robot.base_odometry().ok().map(|o| (o.pose.x, o.pose.y, o.pose.theta));
+    let base = robot
+        .base_odometry()
+        .ok()
+        .map(|o| (o.pose.x, o.pose.y, o.pose.theta));
     let region = base.and_then(|(x, y, _)| scene.region_at(x, y).map(|r| r.name.clone()));
     let region_id = region.clone().and_then(|r| ssg::RegionId::new(r).ok());
     if region_id != expected.region {
@@ -96,7 +99,10 @@ pub fn observe(
             effort: r.effort,
             loaded,
         });
-        let had = before.occupancy(&g.gripper).and_then(ssg::Occupancy::held).cloned();
+        let had = before
+            .occupancy(&g.gripper)
+            .and_then(ssg::Occupancy::held)
+            .cloned();
         let want = g.occupancy.held().cloned();
         let observed = match (loaded, &want, &had) {
             (false, _, _) => ssg::Occupancy::Free,

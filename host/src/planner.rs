@@ -8,8 +8,8 @@
 use momastage_ssg as ssg;
 use serde::Serialize;
 
-use crate::adapter::{Adapter, describe_error};
 use crate::adapter::contract::GraphForm;
+use crate::adapter::{Adapter, describe_error};
 use crate::db::Attempt;
 use crate::prompt::{self, PlanContext, RejectedProposal};
 use crate::world::SimWorld;
@@ -75,7 +75,11 @@ impl std::fmt::Debug for Planner<'_> {
 }
 
 fn steps_text(steps: &[ssg::PlanStep]) -> String {
-    steps.iter().map(ToString::to_string).collect::<Vec<_>>().join(" ; ")
+    steps
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join(" ; ")
 }
 
 impl Planner<'_> {
@@ -213,7 +217,8 @@ impl crate::executor::Replanner for Planner<'_> {
             node.id, node.delta
         );
         let observation = self.world.map(SimWorld::observation_json);
-        let request = prompt::check_request(&node.id, &question, expected, observation.as_deref(), &[]);
+        let request =
+            prompt::check_request(&node.id, &question, expected, observation.as_deref(), &[]);
         let mut attempt = Attempt {
             purpose: "check".to_owned(),
             prompt: format!("{}\n\n{}", request.prompt.system, request.prompt.user),

@@ -252,9 +252,7 @@ impl<'r> Loader<'r> {
                 };
                 let mut nodes = Vec::with_capacity(described.nodes.len());
                 for n in &described.nodes {
-                    nodes.push(
-                        node_from_wit(n).map_err(|e| anyhow!("invalid metadata: {e}"))?,
-                    );
+                    nodes.push(node_from_wit(n).map_err(|e| anyhow!("invalid metadata: {e}"))?);
                 }
                 let findings = ssg::validate_nodes(&nodes, vocabulary);
                 if let Some(first) = findings.first() {
@@ -337,7 +335,8 @@ fn classify(exports: &[String]) -> Result<PluginKind> {
         return Ok(PluginKind::Adapter);
     }
     let other_version = exports.iter().find(|e| {
-        e.starts_with("momastage:platform/skill-plugin@") || e.starts_with("momastage:platform/adapter@")
+        e.starts_with("momastage:platform/skill-plugin@")
+            || e.starts_with("momastage:platform/adapter@")
     });
     if let Some(e) = other_version {
         bail!(
@@ -479,12 +478,30 @@ mod tests {
 
     #[test]
     fn imports_are_checked_per_world() {
-        assert!(import_allowed(PluginKind::Skill, "momastage:platform/arm@0.1.0"));
-        assert!(import_allowed(PluginKind::Skill, "wasi:cli/environment@0.2.6"));
-        assert!(!import_allowed(PluginKind::Skill, "wasi:http/outgoing-handler@0.2.12"));
-        assert!(import_allowed(PluginKind::Adapter, "wasi:http/outgoing-handler@0.2.12"));
-        assert!(!import_allowed(PluginKind::Adapter, "momastage:platform/arm@0.1.0"));
-        assert!(!import_allowed(PluginKind::Skill, "momastage:platform/arm@0.2.0"));
+        assert!(import_allowed(
+            PluginKind::Skill,
+            "momastage:platform/arm@0.1.0"
+        ));
+        assert!(import_allowed(
+            PluginKind::Skill,
+            "wasi:cli/environment@0.2.6"
+        ));
+        assert!(!import_allowed(
+            PluginKind::Skill,
+            "wasi:http/outgoing-handler@0.2.12"
+        ));
+        assert!(import_allowed(
+            PluginKind::Adapter,
+            "wasi:http/outgoing-handler@0.2.12"
+        ));
+        assert!(!import_allowed(
+            PluginKind::Adapter,
+            "momastage:platform/arm@0.1.0"
+        ));
+        assert!(!import_allowed(
+            PluginKind::Skill,
+            "momastage:platform/arm@0.2.0"
+        ));
         assert!(!import_allowed(PluginKind::Skill, "acme:robot/laser"));
     }
 

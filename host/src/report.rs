@@ -29,11 +29,17 @@ pub struct PluginRow<'a> {
 
 /// Summarise a report, building the graph of every loaded node.
 #[must_use]
-pub fn summarise<'a>(report: &'a LoadReport, scene: Option<&'a crate::scene::Scene>) -> LoadSummary<'a> {
+pub fn summarise<'a>(
+    report: &'a LoadReport,
+    scene: Option<&'a crate::scene::Scene>,
+) -> LoadSummary<'a> {
     let nodes = report.nodes();
     let built = match scene {
         Some(s) => s.graph_builder(nodes).and_then(|b| Ok(b.build()?)),
-        None => ssg::SkillGraph::builder().nodes(nodes).build().map_err(Into::into),
+        None => ssg::SkillGraph::builder()
+            .nodes(nodes)
+            .build()
+            .map_err(Into::into),
     };
     let (graph, graph_error) = match built {
         Ok(g) => (Some(g.stats()), None),

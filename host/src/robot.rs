@@ -201,7 +201,8 @@ impl DriverRobot {
 fn arm_err(e: drv::RobotError) -> CapabilityError {
     use momastage_piper::ArmError;
     match &e {
-        drv::RobotError::Arm(ArmError::Limit { .. }) | drv::RobotError::Base(momastage_tracer::BaseError::Limit { .. }) => {
+        drv::RobotError::Arm(ArmError::Limit { .. })
+        | drv::RobotError::Base(momastage_tracer::BaseError::Limit { .. }) => {
             CapabilityError::Refused(e.to_string())
         }
         drv::RobotError::Arm(ArmError::Timeout { .. })
@@ -259,9 +260,18 @@ impl Robot for DriverRobot {
 
     fn move_pose(&self, arm: &str, target: arm::Pose, speed: f64) -> Result<(), CapabilityError> {
         speed_percent(speed)?;
-        let v = [target.x, target.y, target.z, target.roll, target.pitch, target.yaw];
+        let v = [
+            target.x,
+            target.y,
+            target.z,
+            target.roll,
+            target.pitch,
+            target.yaw,
+        ];
         if v.iter().any(|x| !x.is_finite()) {
-            return Err(CapabilityError::InvalidArgument("pose must be finite".to_owned()));
+            return Err(CapabilityError::InvalidArgument(
+                "pose must be finite".to_owned(),
+            ));
         }
         let a = self.arm(arm)?;
         a.move_pose(
@@ -331,7 +341,12 @@ impl Robot for DriverRobot {
         self.robot.arm_names()
     }
 
-    fn gripper_command(&self, gripper: &str, width: f64, effort: f64) -> Result<(), CapabilityError> {
+    fn gripper_command(
+        &self,
+        gripper: &str,
+        width: f64,
+        effort: f64,
+    ) -> Result<(), CapabilityError> {
         if !(width.is_finite() && effort.is_finite()) {
             return Err(CapabilityError::InvalidArgument(
                 "width and effort must be finite".to_owned(),
@@ -392,7 +407,9 @@ impl Robot for DriverRobot {
     fn base_odometry(&self) -> Result<base::OdometryReading, CapabilityError> {
         let b = self.robot.base();
         if !b.is_fresh() {
-            return Err(CapabilityError::Unavailable("the base is silent".to_owned()));
+            return Err(CapabilityError::Unavailable(
+                "the base is silent".to_owned(),
+            ));
         }
         let p = b.pose();
         let t = b.twist();

@@ -34,7 +34,9 @@ impl Runtime {
         config.wasm_component_model(true);
         config.epoch_interruption(true);
         config.cranelift_opt_level(wasmtime::OptLevel::Speed);
-        let engine = Engine::new(&config).map_err(anyhow::Error::from).context("configuring the wasmtime engine")?;
+        let engine = Engine::new(&config)
+            .map_err(anyhow::Error::from)
+            .context("configuring the wasmtime engine")?;
         let ticker = Ticker::start(engine.clone()).context("starting the epoch thread")?;
         let cache = cache_dir.map(|dir| CompileCache::new(dir, &engine));
         Ok(Runtime {
@@ -138,15 +140,21 @@ impl CompileCache {
             return Path::new(&d).join("momastage").join("components");
         }
         if let Some(d) = std::env::var_os("HOME") {
-            return Path::new(&d).join(".cache").join("momastage").join("components");
+            return Path::new(&d)
+                .join(".cache")
+                .join("momastage")
+                .join("components");
         }
         PathBuf::from(".momastage").join("cache")
     }
 
     fn path_for(&self, bytes: &[u8]) -> PathBuf {
         let digest = Sha256::digest(bytes);
-        self.dir
-            .join(format!("{}-{}.cwasm", hex::encode(&digest[..16]), self.engine_key))
+        self.dir.join(format!(
+            "{}-{}.cwasm",
+            hex::encode(&digest[..16]),
+            self.engine_key
+        ))
     }
 
     fn get_or_compile(&self, engine: &Engine, bytes: &[u8]) -> Result<(Component, bool)> {
@@ -176,7 +184,9 @@ impl CompileCache {
     fn store(&self, path: &Path, component: &Component) -> Result<()> {
         std::fs::create_dir_all(&self.dir)?;
         let bytes = component.serialize()?;
-        let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+        static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let seq = SEQ.fetch_add(1, Ordering::Relaxed);
+        let tmp = path.with_extension(format!("tmp{}-{seq}", std::process::id()));
         std::fs::write(&tmp, bytes)?;
         std::fs::rename(&tmp, path)?;
         Ok(())

@@ -816,10 +816,20 @@ impl Scene {
         &self,
         nodes: impl IntoIterator<Item = ssg::SkillNode>,
     ) -> Result<ssg::GraphBuilder> {
+        let nodes: Vec<ssg::SkillNode> = nodes.into_iter().collect();
+        let known: std::collections::HashSet<&str> = nodes.iter().map(|n| n.id.as_str()).collect();
+        // Edges between nodes no loaded plugin serves are left out: a
+        // subset of the plugins still gets the scene's edges among them.
+        let edges = self.scene_edges()?.map(|edges| {
+            edges
+                .into_iter()
+                .filter(|e| known.contains(e.from.as_str()) && known.contains(e.to.as_str()))
+                .collect::<Vec<_>>()
+        });
         let mut b = ssg::SkillGraph::builder()
             .nodes(nodes)
             .vocabulary(self.vocabulary()?);
-        if let Some(edges) = self.scene_edges()? {
+        if let Some(edges) = edges {
             b = b.scene_edges(edges);
         }
         Ok(b)

@@ -104,7 +104,10 @@ pub fn initial_state(robot: &dyn Robot, scene: &Scene) -> ssg::RobotState {
             && r.width > crate::monitor::OCCUPIED_WIDTH
             && r.effort > crate::monitor::OCCUPIED_EFFORT
         {
-            state.set_occupancy(&id, ssg::Occupancy::Holding(crate::monitor::unknown_object()));
+            state.set_occupancy(
+                &id,
+                ssg::Occupancy::Holding(crate::monitor::unknown_object()),
+            );
         }
     }
     state

@@ -99,6 +99,9 @@ struct Instance {
 
 struct PluginSlot {
     name: String,
+    /// The component's file name without `.wasm`: the key of its scene
+    /// settings, as when it was loaded.
+    stem: String,
     pre: skill::SkillPre<PluginState>,
     instance: Option<Instance>,
 }
@@ -147,6 +150,11 @@ impl<'r> SkillRunner<'r> {
             }
             slots.push(PluginSlot {
                 name: p.info.name.clone(),
+                stem: p
+                    .file
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
                 pre,
                 instance: None,
             });
@@ -199,7 +207,7 @@ impl<'r> SkillRunner<'r> {
             store.set_epoch_deadline(Runtime::ticks(Duration::from_secs(5)));
             let bindings = self.slots[slot].pre.instantiate(&mut store)?;
             // A fresh instance learns its nodes again before it executes.
-            let ctx = crate::plugin::scene_context(self.scene.as_ref(), &self.slots[slot].name);
+            let ctx = crate::plugin::scene_context(self.scene.as_ref(), &self.slots[slot].stem);
             bindings
                 .momastage_platform_skill_plugin()
                 .call_describe(&mut store, &ctx)?

@@ -185,9 +185,10 @@ impl SimWorld {
         let st = self.lock();
         let mut grippers = serde_json::Map::new();
         for g in &self.scene.embodiment.grippers {
-            let held = st.objects.iter().find_map(|(o, l)| {
-                (*l == ObjectLocation::Held(g.clone())).then(|| o.clone())
-            });
+            let held = st
+                .objects
+                .iter()
+                .find_map(|(o, l)| (*l == ObjectLocation::Held(g.clone())).then(|| o.clone()));
             grippers.insert(g.clone(), held.map_or(serde_json::Value::Null, Into::into));
         }
         let mut objects = serde_json::Map::new();
@@ -201,8 +202,11 @@ impl SimWorld {
                 ObjectLocation::Held(_) => {}
             }
         }
-        let flags: serde_json::Map<String, serde_json::Value> =
-            st.flags.iter().map(|(f, v)| (f.clone(), (*v).into())).collect();
+        let flags: serde_json::Map<String, serde_json::Value> = st
+            .flags
+            .iter()
+            .map(|(f, v)| (f.clone(), (*v).into()))
+            .collect();
         drop(st);
         serde_json::json!({
             "robot": { "region": self.true_region() },
@@ -222,9 +226,9 @@ impl SimWorld {
         let index = st.step_index;
         st.step_index += 1;
         let forced = |f: &Forced| match f {
-            Forced::GraspMiss { step } | Forced::ForceLimit { step } | Forced::NavBlocked { step } => {
-                *step == index
-            }
+            Forced::GraspMiss { step }
+            | Forced::ForceLimit { step }
+            | Forced::NavBlocked { step } => *step == index,
         };
         let forced_now: Vec<Forced> = st.forced.iter().filter(|f| forced(f)).cloned().collect();
         let mut step = Step::default();
@@ -244,14 +248,20 @@ impl SimWorld {
         let roll = |st: &mut State, p: f64| p > 0.0 && st.rng.next_f64() < p;
         step.miss = kind == StepKind::Pick
             && (roll(&mut st, self.noise.grasp_miss)
-                || forced_now.iter().any(|f| matches!(f, Forced::GraspMiss { .. })));
+                || forced_now
+                    .iter()
+                    .any(|f| matches!(f, Forced::GraspMiss { .. })));
         step.slip = kind == StepKind::Place && roll(&mut st, self.noise.place_slip);
         let force = matches!(kind, StepKind::Pick | StepKind::Place)
             && (roll(&mut st, self.noise.force_limit)
-                || forced_now.iter().any(|f| matches!(f, Forced::ForceLimit { .. })));
+                || forced_now
+                    .iter()
+                    .any(|f| matches!(f, Forced::ForceLimit { .. })));
         let blocked = kind == StepKind::Navigate
             && (roll(&mut st, self.noise.nav_blocked)
-                || forced_now.iter().any(|f| matches!(f, Forced::NavBlocked { .. })));
+                || forced_now
+                    .iter()
+                    .any(|f| matches!(f, Forced::NavBlocked { .. })));
         st.step = step;
         drop(st);
         if force {
@@ -261,7 +271,8 @@ impl SimWorld {
                 .first()
                 .map(|g| g.gripper.to_string())
                 .unwrap_or_default();
-            self.arm_handle(&arm).inject(PiperFault::Collision { joint: 2 });
+            self.arm_handle(&arm)
+                .inject(PiperFault::Collision { joint: 2 });
         }
         if blocked {
             self.sim.base().inject(TracerFault::EmergencyStop);
@@ -305,9 +316,10 @@ impl WorldHooks for SimWorld {
     fn gripper_commanded(&self, gripper: &str, width: f64) {
         let region = self.true_region();
         let mut st = self.lock();
-        let held = st.objects.iter().find_map(|(o, l)| {
-            (*l == ObjectLocation::Held(gripper.to_owned())).then(|| o.clone())
-        });
+        let held = st
+            .objects
+            .iter()
+            .find_map(|(o, l)| (*l == ObjectLocation::Held(gripper.to_owned())).then(|| o.clone()));
         match held {
             Some(o) => {
                 // Opening wider than the object releases it.
@@ -347,10 +359,7 @@ impl WorldHooks for SimWorld {
 fn resolve(t: &ssg::Term, args: &[ssg::Argument]) -> Option<String> {
     match t {
         ssg::Term::Named(n) => Some(n.clone()),
-        ssg::Term::Param(p) => args
-            .iter()
-            .find(|a| a.name == *p)
-            .map(|a| a.value.clone()),
+        ssg::Term::Param(p) => args.iter().find(|a| a.name == *p).map(|a| a.value.clone()),
     }
 }
 

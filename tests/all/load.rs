@@ -6,7 +6,7 @@ use std::process::Command;
 use momastage_host::plugin::{LoadReport, Loader, PluginKind};
 use momastage_host::runtime::Runtime;
 use momastage_host::scene::Scene;
-use momastage_tests::{host_binary, plugin, plugins_dir, program};
+use momastage_tests::{host_binary, plugin, plugins_dir, program, shared_cache};
 
 fn kitchen() -> Scene {
     Scene::load("cobot-magic-kitchen").expect("the kitchen scene is built in")
@@ -40,9 +40,9 @@ fn mixed_folder() -> tempfile::TempDir {
 
 #[test]
 fn bundled_plugins_declare_their_nodes_for_the_kitchen() {
-    let cache = tempfile::tempdir().expect("tempdir");
+    let cache = shared_cache();
     let scene = kitchen();
-    let report = load(&plugins_dir(), Some(&scene), cache.path());
+    let report = load(&plugins_dir(), Some(&scene), &cache);
     assert!(report.failures.is_empty(), "{:?}", report.failures);
 
     let nav = report
@@ -77,14 +77,22 @@ fn bundled_plugins_declare_their_nodes_for_the_kitchen() {
 
     // Capabilities are imported only where used: the navigation skill
     // never touches an arm.
-    assert!(nav.imports.iter().any(|i| i == "momastage:platform/base@0.1.0"));
-    assert!(!nav.imports.iter().any(|i| i == "momastage:platform/arm@0.1.0"));
+    assert!(
+        nav.imports
+            .iter()
+            .any(|i| i == "momastage:platform/base@0.1.0")
+    );
+    assert!(
+        !nav.imports
+            .iter()
+            .any(|i| i == "momastage:platform/arm@0.1.0")
+    );
 }
 
 #[test]
 fn without_a_scene_scene_configured_skills_serve_nothing() {
-    let cache = tempfile::tempdir().expect("tempdir");
-    let report = load(&plugins_dir(), None, cache.path());
+    let cache = shared_cache();
+    let report = load(&plugins_dir(), None, &cache);
     assert!(report.failures.is_empty(), "{:?}", report.failures);
     // Routes and per-arm actions come from the scene: none without one.
     for name in ["momastage-skill-navigate", "momastage-skill-arm-actions"] {
@@ -100,9 +108,9 @@ fn without_a_scene_scene_configured_skills_serve_nothing() {
 #[test]
 fn broken_components_fail_one_line_each_and_the_rest_load() {
     let dir = mixed_folder();
-    let cache = tempfile::tempdir().expect("tempdir");
+    let cache = shared_cache();
     let scene = kitchen();
-    let report = load(dir.path(), Some(&scene), cache.path());
+    let report = load(dir.path(), Some(&scene), &cache);
 
     assert_eq!(report.plugins.len(), 2, "{:?}", report.plugins);
     assert_eq!(report.failures.len(), 3, "{:?}", report.failures);
@@ -120,11 +128,23 @@ fn broken_components_fail_one_line_each_and_the_rest_load() {
         reason("corrupt.wasm")
     );
     let wrong = reason("wrong-world.wasm");
-    assert!(wrong.starts_with("wrong world: exports wasi:cli/run@"), "{wrong}");
-    assert!(wrong.contains("momastage:platform/skill-plugin@0.1.0"), "{wrong}");
+    assert!(
+        wrong.starts_with("wrong world: exports wasi:cli/run@"),
+        "{wrong}"
+    );
+    assert!(
+        wrong.contains("momastage:platform/skill-plugin@0.1.0"),
+        "{wrong}"
+    );
     let invalid = reason("invalid-metadata.wasm");
-    assert!(invalid.starts_with("invalid metadata: broken-pick"), "{invalid}");
-    assert!(invalid.contains("(and "), "both problems are counted: {invalid}");
+    assert!(
+        invalid.starts_with("invalid metadata: broken-pick"),
+        "{invalid}"
+    );
+    assert!(
+        invalid.contains("(and "),
+        "both problems are counted: {invalid}"
+    );
     for f in &report.failures {
         assert!(!f.reason.contains('\n'), "one line: {:?}", f.reason);
     }
@@ -134,24 +154,31 @@ fn broken_components_fail_one_line_each_and_the_rest_load() {
 fn second_load_comes_from_the_compile_cache() {
     let cache = tempfile::tempdir().expect("tempdir");
     let scene = kitchen();
-    let first = load(&plugins_dir(), Some(&scene), cache.path());
+    let dir = tempfile::tempdir().expect("tempdir");
+    for name in ["navigate", "arm-actions"] {
+        std::fs::copy(plugin(name), dir.path().join(format!("{name}.wasm"))).expect("copy");
+    }
+    let first = load(dir.path(), Some(&scene), cache.path());
     assert!(first.plugins.iter().all(|p| !p.cached));
-    let second = load(&plugins_dir(), Some(&scene), cache.path());
+    let second = load(dir.path(), Some(&scene), cache.path());
     assert!(second.plugins.iter().all(|p| p.cached));
     assert_eq!(node_ids(&first), node_ids(&second));
 
     // A damaged cache entry is recompiled, not trusted.
-    for e in std::fs::read_dir(cache.path()).expect("cache dir").flatten() {
+    for e in std::fs::read_dir(cache.path())
+        .expect("cache dir")
+        .flatten()
+    {
         std::fs::write(e.path(), b"garbage").expect("overwrite");
     }
-    let third = load(&plugins_dir(), Some(&scene), cache.path());
+    let third = load(dir.path(), Some(&scene), cache.path());
     assert!(third.failures.is_empty(), "{:?}", third.failures);
     assert!(third.plugins.iter().all(|p| !p.cached));
 }
 
 #[test]
 fn cli_prints_the_table_and_fails_on_broken_components() {
-    let cache = tempfile::tempdir().expect("tempdir");
+    let cache = shared_cache();
     let two = tempfile::tempdir().expect("tempdir");
     for name in ["navigate", "arm-actions"] {
         std::fs::copy(plugin(name), two.path().join(format!("{name}.wasm"))).expect("copy");
@@ -159,11 +186,15 @@ fn cli_prints_the_table_and_fails_on_broken_components() {
     let out = Command::new(host_binary())
         .args(["load"])
         .arg(two.path())
-        .env("MOMASTAGE_CACHE_DIR", cache.path())
+        .env("MOMASTAGE_CACHE_DIR", &cache)
         .output()
         .expect("run momastage-host");
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let first = stdout.lines().next().unwrap_or_default();
     for col in ["PLUGIN", "VERSION", "NODE", "KIND", "PRECONDITION", "DELTA"] {
         assert!(first.contains(col), "{first}");
@@ -201,7 +232,7 @@ fn cli_prints_the_table_and_fails_on_broken_components() {
     let out = Command::new(host_binary())
         .args(["load", "--format", "json"])
         .arg(dir.path())
-        .env("MOMASTAGE_CACHE_DIR", cache.path())
+        .env("MOMASTAGE_CACHE_DIR", &cache)
         .output()
         .expect("run momastage-host");
     assert_eq!(out.status.code(), Some(1));

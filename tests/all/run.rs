@@ -7,10 +7,10 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use momastage_host::db::RunDb;
-use momastage_tests::{host_binary, plugins_dir};
+use momastage_tests::{host_binary, plugins_dir, shared_cache};
 use serde_json::Value;
 
-fn run(db: &Path, cache: &Path, args: &[&str]) -> Output {
+fn run(db: &Path, args: &[&str]) -> Output {
     Command::new(host_binary())
         .arg("run")
         .arg("--plugins")
@@ -18,7 +18,7 @@ fn run(db: &Path, cache: &Path, args: &[&str]) -> Output {
         .arg("--db")
         .arg(db)
         .args(args)
-        .env("MOMASTAGE_CACHE_DIR", cache)
+        .env("MOMASTAGE_CACHE_DIR", shared_cache())
         .output()
         .expect("run momastage-host")
 }
@@ -41,11 +41,19 @@ fn a_missed_grasp_is_noticed_from_the_gripper_and_recovered_with_an_action_skill
     let db = dir.path().join("runs.sqlite");
     let out = run(
         &db,
-        dir.path(),
-        &["--task", "easy-plate-to-cupboard", "--force", "grasp-miss@0"],
+        &[
+            "--task",
+            "easy-plate-to-cupboard",
+            "--force",
+            "grasp-miss@0",
+        ],
     );
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let (status, events) = events(&db);
     assert_eq!(status, "succeeded");
 
@@ -101,17 +109,18 @@ fn a_force_limit_ends_the_run_with_nothing_replanned() {
     let db = dir.path().join("runs.sqlite");
     let out = run(
         &db,
-        dir.path(),
-        &["--task", "easy-plate-to-cupboard", "--force", "force-limit@0"],
+        &[
+            "--task",
+            "easy-plate-to-cupboard",
+            "--force",
+            "force-limit@0",
+        ],
     );
     assert_eq!(out.status.code(), Some(1));
     let (status, events) = events(&db);
     assert_eq!(status, "force-limit");
     assert!(!events.iter().any(|(k, _)| k == "replanned" || k == "retry"));
-    let finished = events
-        .iter()
-        .filter(|(k, _)| k == "step-finished")
-        .count();
+    let finished = events.iter().filter(|(k, _)| k == "step-finished").count();
     assert_eq!(finished, 1, "nothing runs after the FLE");
     let (_, end) = events.last().expect("events");
     assert_eq!(end["end"]["end"], "force-limit");
@@ -121,7 +130,7 @@ fn a_force_limit_ends_the_run_with_nothing_replanned() {
 fn the_ground_truth_runs_open_loop_to_the_goals_with_noise_off() {
     let dir = tempfile::tempdir().expect("tempdir");
     let db = dir.path().join("runs.sqlite");
-    let out = run(&db, dir.path(), &["--task", "medium-breakfast", "--method", "gt"]);
+    let out = run(&db, &["--task", "medium-breakfast", "--method", "gt"]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}");
     let (status, events) = events(&db);
@@ -140,7 +149,7 @@ fn a_killed_run_leaves_its_log_and_is_marked_interrupted() {
         .arg("--db")
         .arg(&db)
         .args(["--task", "hard-rearrange-everything", "--method", "gt"])
-        .env("MOMASTAGE_CACHE_DIR", dir.path())
+        .env("MOMASTAGE_CACHE_DIR", shared_cache())
         .stdout(std::process::Stdio::null())
         .spawn()
         .expect("spawn");
@@ -162,7 +171,11 @@ fn a_killed_run_leaves_its_log_and_is_marked_interrupted() {
 
     let (status, events) = events(&db);
     assert_eq!(status, "interrupted");
-    assert!(events.len() >= seen, "{} events after kill, {seen} before", events.len());
+    assert!(
+        events.len() >= seen,
+        "{} events after kill, {seen} before",
+        events.len()
+    );
     assert!(events.iter().all(|(k, _)| k != "finished"));
     assert_eq!(events[0].0, "step-started");
 }

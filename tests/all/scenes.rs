@@ -29,6 +29,20 @@ fn load(scene: &Scene) -> LoadReport {
         scene.name,
         report.failures
     );
+    // The bundled Rust skill library and the adapters; the Python and
+    // JavaScript examples beside them add nodes of their own.
+    let examples: Vec<String> = ["plugins/skills-py", "plugins/skills-js"]
+        .iter()
+        .filter_map(|d| std::fs::read_dir(momastage_tests::root().join(d)).ok())
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    let mut report = report;
+    report.plugins.retain(|p| {
+        let stem = p.file.file_stem().map(|s| s.to_string_lossy().into_owned());
+        !stem.is_some_and(|s| examples.contains(&s))
+    });
     report
 }
 

@@ -50,6 +50,13 @@ fn root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from("."))
 }
 
+/// Cargo's target directory: `$CARGO_TARGET_DIR`, else `target/`.
+fn target_dir() -> PathBuf {
+    std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target"))
+}
+
 fn cargo() -> Command {
     let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
     c.current_dir(root());
@@ -59,7 +66,9 @@ fn cargo() -> Command {
 fn run(cmd: &mut Command) -> Result<()> {
     let shown = format!("{cmd:?}");
     eprintln!("xtask: {shown}");
-    let status = cmd.status().map_err(|e| format!("cannot run {shown}: {e}"))?;
+    let status = cmd
+        .status()
+        .map_err(|e| format!("cannot run {shown}: {e}"))?;
     if status.success() {
         Ok(())
     } else {
@@ -85,16 +94,12 @@ impl Guest {
     }
 
     fn artifact(&self) -> PathBuf {
-        root()
-            .join("target")
-            .join(TARGET)
-            .join("release")
-            .join(if self.bin {
-                // Binaries keep their name; libraries use the crate name.
-                format!("{}.wasm", self.package)
-            } else {
-                format!("{}.wasm", self.package.replace('-', "_"))
-            })
+        target_dir().join(TARGET).join("release").join(if self.bin {
+            // Binaries keep their name; libraries use the crate name.
+            format!("{}.wasm", self.package)
+        } else {
+            format!("{}.wasm", self.package.replace('-', "_"))
+        })
     }
 }
 
@@ -133,7 +138,7 @@ fn guests(folder: &str) -> Result<Vec<Guest>> {
 /// `skill` and `adapter` features are never unified into one build.
 fn groups() -> Result<Vec<(Vec<Guest>, PathBuf)>> {
     let plugins = root().join("plugins");
-    let programs = root().join("target").join("test-programs");
+    let programs = target_dir().join("test-programs");
     Ok(vec![
         (guests("plugins/skills")?, plugins.clone()),
         (guests("plugins/vlm-adapters")?, plugins),
@@ -176,9 +181,8 @@ fn build_guests() -> Result<()> {
         for g in &group {
             let from = g.artifact();
             let to = out_dir.join(format!("{}.wasm", g.short_name()));
-            std::fs::copy(&from, &to).map_err(|e| {
-                format!("cannot copy {} to {}: {e}", from.display(), to.display())
-            })?;
+            std::fs::copy(&from, &to)
+                .map_err(|e| format!("cannot copy {} to {}: {e}", from.display(), to.display()))?;
         }
     }
     Ok(())
@@ -220,8 +224,15 @@ fn test() -> Result<()> {
 /// readings and recovered.
 fn demo(extra: &[String]) -> Result<()> {
     build()?;
-    run(cargo()
-        .args(["run", "--quiet", "-p", "momastage-host", "--", "load", "plugins"]))?;
+    run(cargo().args([
+        "run",
+        "--quiet",
+        "-p",
+        "momastage-host",
+        "--",
+        "load",
+        "plugins",
+    ]))?;
     run(cargo()
         .args(["run", "--quiet", "-p", "momastage-host", "--", "run"])
         .args(["--task", "medium-breakfast", "--noise", "on", "--seed", "3"])
@@ -243,7 +254,10 @@ fn vendor_wit() -> Result<()> {
         .ok_or_else(|| format!("{WASI_HTTP_CRATE} is not in {}", registry.display()))?;
     let dest = root().join("wit").join("deps");
     std::fs::create_dir_all(&dest).map_err(|e| e.to_string())?;
-    for e in std::fs::read_dir(&source).map_err(|e| e.to_string())?.flatten() {
+    for e in std::fs::read_dir(&source)
+        .map_err(|e| e.to_string())?
+        .flatten()
+    {
         let to = dest.join(e.file_name());
         std::fs::copy(e.path(), &to).map_err(|err| format!("copy to {}: {err}", to.display()))?;
         eprintln!("xtask: vendored {}", to.display());

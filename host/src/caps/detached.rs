@@ -40,7 +40,12 @@ impl Robot for Detached {
     fn move_home(&self, _: &str, _: f64) -> Result<(), CapabilityError> {
         none()
     }
-    fn arm_wait(&self, _: &str, _: Duration, _: &CallControl) -> Result<arm::ArmState, CapabilityError> {
+    fn arm_wait(
+        &self,
+        _: &str,
+        _: Duration,
+        _: &CallControl,
+    ) -> Result<arm::ArmState, CapabilityError> {
         none()
     }
     fn arm_halt(&self, _: &str) -> Result<(), CapabilityError> {
@@ -84,7 +89,11 @@ impl Robot for Detached {
     fn capture(&self, _: &str) -> Result<types::Image, CapabilityError> {
         none()
     }
-    fn run_policy(&self, _: &str, _: policy::Observation) -> Result<policy::ActionChunk, CapabilityError> {
+    fn run_policy(
+        &self,
+        _: &str,
+        _: policy::Observation,
+    ) -> Result<policy::ActionChunk, CapabilityError> {
         none()
     }
     fn now(&self) -> Duration {

@@ -41,7 +41,12 @@ pub trait Robot: Send + Sync {
 
     /// Gripper names.
     fn grippers(&self) -> Vec<String>;
-    fn gripper_command(&self, gripper: &str, width: f64, effort: f64) -> Result<(), CapabilityError>;
+    fn gripper_command(
+        &self,
+        gripper: &str,
+        width: f64,
+        effort: f64,
+    ) -> Result<(), CapabilityError>;
     fn gripper_wait(
         &self,
         gripper: &str,

@@ -193,8 +193,18 @@ impl arm::Host for PluginState {
         self.robot.move_joints(&arm, &positions, speed)
     }
 
-    fn move_pose(&mut self, arm: String, target: arm::Pose, speed: f64) -> Result<(), CapabilityError> {
-        self.note(|| format!("arm.move-pose({arm}, ({:.3}, {:.3}, {:.3}), speed {speed})", target.x, target.y, target.z));
+    fn move_pose(
+        &mut self,
+        arm: String,
+        target: arm::Pose,
+        speed: f64,
+    ) -> Result<(), CapabilityError> {
+        self.note(|| {
+            format!(
+                "arm.move-pose({arm}, ({:.3}, {:.3}, {:.3}), speed {speed})",
+                target.x, target.y, target.z
+            )
+        });
         self.guard()?;
         self.robot.move_pose(&arm, target, speed)
     }

@@ -8,8 +8,9 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
-use momastage_host::adapter::{self, Adapter, AdapterConfig};
+use momastage_host::adapter::{self, Adapter};
 use momastage_host::caps::Robot;
+use momastage_host::config::HostConfig;
 use momastage_host::db::{self, Attempt, DbSink, RunDb};
 use momastage_host::executor::{Event, EventSink, ExecOptions, Executor, RunEnd};
 use momastage_host::monitor::state_text;
@@ -37,9 +38,14 @@ pub struct TaskArgs {
     /// The planning strategy.
     #[arg(long, value_enum, default_value_t = Method::Momastage)]
     pub method: Method,
-    /// The adapter plugin that plans.
+    /// The adapter that plans: a table of the configuration's `[adapters]`
+    /// or, without one, an adapter plugin by name.
     #[arg(long, default_value = "offline")]
     pub adapter: String,
+    /// The host configuration file (default: `$MOMASTAGE_CONFIG`, else
+    /// `momastage.toml` when present).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// The plugin folder.
     #[arg(long, default_value = "plugins")]
     pub plugins: PathBuf,
@@ -83,7 +89,8 @@ fn parse_noise(text: &str) -> Result<Noise> {
     match text {
         "off" => Ok(Noise::OFF),
         "on" => Ok(DEFAULT_NOISE),
-        t => toml::from_str(t).with_context(|| format!("--noise {t:?}: not `off`, `on` or a noise table")),
+        t => toml::from_str(t)
+            .with_context(|| format!("--noise {t:?}: not `off`, `on` or a noise table")),
     }
 }
 
@@ -101,10 +108,29 @@ fn parse_forced(items: &[String]) -> Result<Vec<Forced>> {
                 "grasp-miss" => Forced::GraspMiss { step },
                 "force-limit" => Forced::ForceLimit { step },
                 "nav-blocked" => Forced::NavBlocked { step },
-                k => bail!("--force {f:?}: unknown kind {k:?} (grasp-miss, force-limit, nav-blocked)"),
+                k => bail!(
+                    "--force {f:?}: unknown kind {k:?} (grasp-miss, force-limit, nav-blocked)"
+                ),
             })
         })
         .collect()
+}
+
+fn start_adapter(
+    runtime: &Runtime,
+    report: &momastage_host::plugin::LoadReport,
+    a: &TaskArgs,
+) -> Result<Adapter> {
+    let config = HostConfig::load(a.config.as_deref())?;
+    let (cfg, plugin) = config.adapter(&a.adapter);
+    let loaded = adapter::find(report, &plugin).ok_or_else(|| {
+        anyhow!(
+            "adapter {:?}: no adapter plugin named {plugin:?} in {}",
+            a.adapter,
+            a.plugins.display()
+        )
+    })?;
+    Adapter::start(runtime, loaded, &a.adapter, &cfg)
 }
 
 struct Setup {
@@ -121,7 +147,11 @@ fn setup(a: &TaskArgs) -> Result<Setup> {
         (Some(id), _) => {
             let Some(task) = scene.task(id) else {
                 let ids: Vec<&str> = scene.tasks().iter().map(|t| t.id.as_str()).collect();
-                bail!("scene {} has no task {id:?}; its tasks: {}", scene.name, ids.join(", "));
+                bail!(
+                    "scene {} has no task {id:?}; its tasks: {}",
+                    scene.name,
+                    ids.join(", ")
+                );
             };
             (
                 task.instruction.clone(),
@@ -193,7 +223,11 @@ fn plan_once(
             };
         };
         let (plan, trace, verdict) = match graph.verify(c0, gt) {
-            Ok(v) => (Some(gt.clone()), v.trace, "accepted: the task's ground truth".to_owned()),
+            Ok(v) => (
+                Some(gt.clone()),
+                v.trace,
+                "accepted: the task's ground truth".to_owned(),
+            ),
             Err(r) => (None, Vec::new(), format!("rejected: {r}")),
         };
         return Planning {
@@ -222,9 +256,7 @@ pub fn plan(a: &TaskArgs) -> Result<ExitCode> {
     let graph = session::graph(&report, &s.scene)?;
     let vocabulary = s.scene.vocabulary()?;
     let c0 = s.scene.initial_state()?;
-    let plugin = adapter::find(&report, &a.adapter)
-        .ok_or_else(|| anyhow!("no adapter plugin named {:?} in {}", a.adapter, a.plugins.display()))?;
-    let mut adapter = Adapter::start(&runtime, plugin, &a.adapter, &AdapterConfig::default())?;
+    let mut adapter = start_adapter(&runtime, &report, a)?;
     let mut planner = Planner {
         graph: &graph,
         vocabulary: &vocabulary,
@@ -277,7 +309,11 @@ impl EventSink for LiveSink<'_> {
         self.db.event(event);
         match event {
             Event::StepStarted {
-                position, total, node, plugin, ..
+                position,
+                total,
+                node,
+                plugin,
+                ..
             } => {
                 self.total = *total;
                 println!(
@@ -290,18 +326,34 @@ impl EventSink for LiveSink<'_> {
             } => {
                 let what = match outcome.failure {
                     None => format!("ok in {:.1} s", outcome.duration_ms as f64 / 1e3),
-                    Some(k) => format!("FAILED ({}) after {:.1} s: {}", k.as_str(), outcome.duration_ms as f64 / 1e3, outcome.message),
+                    Some(k) => format!(
+                        "FAILED ({}) after {:.1} s: {}",
+                        k.as_str(),
+                        outcome.duration_ms as f64 / 1e3,
+                        outcome.message
+                    ),
                 };
                 println!("        {what}");
                 println!("        state: {}", state_text(observed));
             }
-            Event::SemanticCheck { holds, explanation, .. } => {
-                println!("        semantic check: {} — {explanation}", if *holds { "holds" } else { "does not hold" });
+            Event::SemanticCheck {
+                holds, explanation, ..
+            } => {
+                println!(
+                    "        semantic check: {} — {explanation}",
+                    if *holds { "holds" } else { "does not hold" }
+                );
             }
-            Event::Deviation { mismatches, failure, .. } => {
+            Event::Deviation {
+                mismatches,
+                failure,
+                ..
+            } => {
                 println!(
                     "  ! deviation{}: {}",
-                    failure.map(|f| format!(" ({})", f.as_str())).unwrap_or_default(),
+                    failure
+                        .map(|f| format!(" ({})", f.as_str()))
+                        .unwrap_or_default(),
                     mismatches.join("; ")
                 );
             }
@@ -336,23 +388,35 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let report = session::load_plugins(&runtime, &a.task.plugins, &s.scene)?;
     let graph = session::graph(&report, &s.scene)?;
     let vocabulary = s.scene.vocabulary()?;
-    let sim = session::simulated(&s.scene, &SimSetup { seed: a.seed, noise })?;
+    let sim = session::simulated(
+        &s.scene,
+        &SimSetup {
+            seed: a.seed,
+            noise,
+        },
+    )?;
     sim.world.force(forced);
     let robot: Arc<dyn Robot> = sim.robot.clone();
     let c0 = session::initial_state(robot.as_ref(), &s.scene);
 
     let db_path = a.db.clone().unwrap_or_else(RunDb::default_path);
     let db = RunDb::open(&db_path)?;
-    let run = db.start_run(&s.scene.name, s.task_id.as_deref(), &s.instruction, a.task.method.as_str())?;
+    let run = db.start_run(
+        &s.scene.name,
+        s.task_id.as_deref(),
+        &s.instruction,
+        a.task.method.as_str(),
+    )?;
     db.snapshot(run, "initial (observed)", &c0)?;
-    println!("run {run} — scene {}, task {}", s.scene.name, s.task_id.as_deref().unwrap_or("(free instruction)"));
+    println!(
+        "run {run} — scene {}, task {}",
+        s.scene.name,
+        s.task_id.as_deref().unwrap_or("(free instruction)")
+    );
     println!("instruction: {}", s.instruction);
     println!("observed initial state: {}", state_text(&c0));
 
-    let plugin = adapter::find(&report, &a.task.adapter).ok_or_else(|| {
-        anyhow!("no adapter plugin named {:?} in {}", a.task.adapter, a.task.plugins.display())
-    })?;
-    let mut adapter = Adapter::start(&runtime, plugin, &a.task.adapter, &AdapterConfig::default())?;
+    let mut adapter = start_adapter(&runtime, &report, &a.task)?;
     let mut planner = Planner {
         graph: &graph,
         vocabulary: &vocabulary,
@@ -423,9 +487,16 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         started.elapsed().as_secs_f64()
     );
     println!("  final state: {}", state_text(&result.final_state));
-    let met = s.goals.iter().filter(|g| g.holds(&result.final_state)).count();
+    let met = s
+        .goals
+        .iter()
+        .filter(|g| g.holds(&result.final_state))
+        .count();
     println!("  goals met: {met} of {}", s.goals.len());
-    println!("  run log: {} (momastage-host show {run})", db.path().display());
+    println!(
+        "  run log: {} (momastage-host show {run})",
+        db.path().display()
+    );
     Ok(if result.end == RunEnd::Succeeded {
         ExitCode::SUCCESS
     } else {
@@ -443,7 +514,10 @@ pub struct RunsArgs {
 /// `runs`: list the runs, newest first.
 pub fn runs(a: &RunsArgs) -> Result<ExitCode> {
     let db = RunDb::open(&a.db.clone().unwrap_or_else(RunDb::default_path))?;
-    println!("{:>5}  {:<14}  {:<20}  {:<30}  METHOD", "RUN", "STATUS", "SCENE", "TASK");
+    println!(
+        "{:>5}  {:<14}  {:<20}  {:<30}  METHOD",
+        "RUN", "STATUS", "SCENE", "TASK"
+    );
     for r in db.runs()? {
         println!(
             "{:>5}  {:<14}  {:<20}  {:<30}  {}",
@@ -472,7 +546,13 @@ pub fn show(a: &ShowArgs) -> Result<ExitCode> {
     let Some((row, events, attempts)) = db.show(a.run)? else {
         bail!("no run {} in {}", a.run, db.path().display());
     };
-    println!("run {}: {} — {} / {}", row.id, row.status, row.scene, row.task.as_deref().unwrap_or("-"));
+    println!(
+        "run {}: {} — {} / {}",
+        row.id,
+        row.status,
+        row.scene,
+        row.task.as_deref().unwrap_or("-")
+    );
     println!("instruction: {}", row.instruction);
     println!("method: {}", row.method);
     println!("attempts:");

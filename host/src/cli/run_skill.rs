@@ -53,7 +53,11 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
     let report = session::load_plugins(&runtime, &a.plugins, &scene)?;
     let graph = session::graph(&report, &scene)?;
     let Some(node) = graph.node(&a.node).cloned() else {
-        let near: Vec<String> = graph.nearest(&a.node, 3).iter().map(ToString::to_string).collect();
+        let near: Vec<String> = graph
+            .nearest(&a.node, 3)
+            .iter()
+            .map(ToString::to_string)
+            .collect();
         bail!("no node named {:?}; nearest: {}", a.node, near.join(", "));
     };
     let mut step = ssg::PlanStep::new(node.id.clone());
@@ -63,7 +67,13 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
         };
         step = step.with_arg(k, v);
     }
-    let sim = session::simulated(&scene, &SimSetup { seed: a.seed, ..SimSetup::default() })?;
+    let sim = session::simulated(
+        &scene,
+        &SimSetup {
+            seed: a.seed,
+            ..SimSetup::default()
+        },
+    )?;
     let robot: Arc<dyn Robot> = sim.robot.clone();
     let before = session::initial_state(robot.as_ref(), &scene);
     println!("state before: {}", state_text(&before));
@@ -102,7 +112,10 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
         println!("  base: ({x:.3}, {y:.3}) m, {th:.3} rad");
     }
     match &outcome.failure {
-        None => println!("outcome: success in {} ms: {}", outcome.duration_ms, outcome.message),
+        None => println!(
+            "outcome: success in {} ms: {}",
+            outcome.duration_ms, outcome.message
+        ),
         Some(k) => println!(
             "outcome: {} after {} ms: {}",
             k.as_str(),

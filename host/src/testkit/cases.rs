@@ -265,6 +265,21 @@ impl Mismatch {
     }
 }
 
+/// The first line of a message, at most 200 characters: a trap's message
+/// carries a whole backtrace, shown once under "what happened".
+fn short(message: &str) -> String {
+    let line = message.lines().next().unwrap_or_default();
+    let mut cut = line.len().min(200);
+    while !line.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    if cut < message.len() {
+        format!("{}…", &line[..cut])
+    } else {
+        line.to_owned()
+    }
+}
+
 /// Check `run` (and the robot it ran on) against `expect`.
 #[must_use]
 pub fn check(expect: &Expect, run: &Run, robot: &MockRobot) -> Vec<Mismatch> {
@@ -274,7 +289,11 @@ pub fn check(expect: &Expect, run: &Run, robot: &MockRobot) -> Vec<Mismatch> {
         out.push(Mismatch::new(
             "outcome",
             outcome_text(want),
-            format!("{}: {:?}", outcome_text(run.failure()), run.message()),
+            format!(
+                "{}: {:?}",
+                outcome_text(run.failure()),
+                short(run.message())
+            ),
         ));
     }
     if let Some(m) = &expect.message
@@ -284,7 +303,7 @@ pub fn check(expect: &Expect, run: &Run, robot: &MockRobot) -> Vec<Mismatch> {
             what: "message".into(),
             lines: vec![
                 format!("- expected to contain: {m:?}"),
-                format!("+ actual:              {:?}", run.message()),
+                format!("+ actual:              {:?}", short(run.message())),
             ],
         });
     }

@@ -145,7 +145,16 @@ mod tests {
 
     #[test]
     fn rejects_other_forms() {
-        for bad in ["", "Left", "a_b", "-a", "a-", "a--b", "a b", &"x".repeat(65)] {
+        for bad in [
+            "",
+            "Left",
+            "a_b",
+            "-a",
+            "a-",
+            "a--b",
+            "a b",
+            &"x".repeat(65),
+        ] {
             assert!(validate_name(bad).is_err(), "{bad:?} should be rejected");
         }
         assert_eq!(

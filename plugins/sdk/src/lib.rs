@@ -78,7 +78,7 @@ pub use ids::{FlagId, GripperId, InvalidName, ObjectId, RegionId, SkillId, valid
 #[cfg(feature = "skill")]
 mod skill;
 #[cfg(feature = "skill")]
-pub use skill::{Args, Outcome, Skill, Success, SuccessExt, Failure, FailureExt};
+pub use skill::{Args, Failure, FailureExt, Outcome, Skill, Success, SuccessExt};
 
 #[cfg(feature = "skill")]
 pub mod node;
@@ -136,45 +136,45 @@ pub mod types {
 
 /// Everything a skill or adapter usually needs, in one import.
 pub mod prelude {
+    #[cfg(feature = "adapter")]
+    pub use crate::VlmAdapter;
+    #[cfg(feature = "adapter")]
+    pub use crate::caps::log;
     #[cfg(feature = "skill")]
     pub use crate::caps::{arm, base, clock, gripper, log, perception, policy};
     #[cfg(feature = "skill")]
     pub use crate::node;
+    #[cfg(feature = "adapter")]
+    pub use crate::types::{
+        AdapterError, AdapterInfo, CheckRequest, PlanRequest, PlanStep, Proposal, Setting, Usage,
+        Verdict,
+    };
     #[cfg(feature = "skill")]
     pub use crate::types::{
         CapabilityError, FailureKind, SceneContext, SkillKind, SkillNode, Term,
     };
     #[cfg(feature = "skill")]
     pub use crate::{Args, Failure, FailureExt, Outcome, Skill, Success, SuccessExt};
-    #[cfg(feature = "adapter")]
-    pub use crate::caps::log;
-    #[cfg(feature = "adapter")]
-    pub use crate::types::{
-        AdapterError, AdapterInfo, CheckRequest, PlanRequest, PlanStep, Proposal, Setting, Usage,
-        Verdict,
-    };
-    #[cfg(feature = "adapter")]
-    pub use crate::VlmAdapter;
     pub use crate::{GripperId, ObjectId, RegionId, SkillId};
 }
 
 /// Support for the export macros; not part of the public API.
 #[doc(hidden)]
 pub mod __private {
+    #[cfg(feature = "adapter")]
+    pub use crate::adapter::run_describe as run_adapter_describe;
+    #[cfg(feature = "adapter")]
+    pub use crate::bindings::adapter as adapter_world;
+    #[cfg(feature = "adapter")]
+    pub use crate::bindings::adapter::__momastage_export_adapter_world as export_adapter_world;
+    #[cfg(feature = "adapter")]
+    pub use crate::bindings::adapter::exports::momastage::platform::adapter::Guest as AdapterGuest;
     #[cfg(feature = "skill")]
     pub use crate::bindings::skill as skill_world;
+    #[cfg(feature = "skill")]
+    pub use crate::bindings::skill::__momastage_export_skill_world as export_skill_world;
     #[cfg(feature = "skill")]
     pub use crate::bindings::skill::exports::momastage::platform::skill_plugin::Guest as SkillGuest;
     #[cfg(feature = "skill")]
     pub use crate::skill::{run_describe, run_execute};
-    #[cfg(feature = "adapter")]
-    pub use crate::bindings::adapter as adapter_world;
-    #[cfg(feature = "adapter")]
-    pub use crate::bindings::adapter::exports::momastage::platform::adapter::Guest as AdapterGuest;
-    #[cfg(feature = "adapter")]
-    pub use crate::adapter::run_describe as run_adapter_describe;
-    #[cfg(feature = "skill")]
-    pub use crate::bindings::skill::__momastage_export_skill_world as export_skill_world;
-    #[cfg(feature = "adapter")]
-    pub use crate::bindings::adapter::__momastage_export_adapter_world as export_adapter_world;
 }

@@ -62,13 +62,11 @@ impl From<&String> for Term {
 }
 
 /// Start a semantic node.
-#[must_use]
 pub fn semantic(id: impl Into<String>, description: impl Into<String>) -> NodeBuilder {
     NodeBuilder::new(SkillKind::Semantic, id.into(), description.into())
 }
 
 /// Start an action node.
-#[must_use]
 pub fn action(id: impl Into<String>, description: impl Into<String>) -> NodeBuilder {
     NodeBuilder::new(SkillKind::Action, id.into(), description.into())
 }

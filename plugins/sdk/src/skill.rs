@@ -9,9 +9,7 @@ use crate::bindings::skill::momastage::platform::types::{
     Argument, FailureKind, Measurement, SkillNode,
 };
 
-pub use crate::bindings::skill::momastage::platform::types::{
-    Failure, SuccessReport as Success,
-};
+pub use crate::bindings::skill::momastage::platform::types::{Failure, SuccessReport as Success};
 
 /// The result of executing one node: `Ok` with a report, or a failure with
 /// its kind in the platform's taxonomy.
@@ -206,7 +204,8 @@ macro_rules! export_skill {
             impl $crate::__private::SkillGuest for Export {
                 fn describe(
                     scene: $crate::types::SceneContext,
-                ) -> ::core::result::Result<$crate::types::Description, ::std::string::String> {
+                ) -> ::core::result::Result<$crate::types::Description, ::std::string::String>
+                {
                     with_instance(|s| {
                         $crate::__private::run_describe(
                             s,

@@ -93,7 +93,11 @@ fn drive_to(goal: base::Pose2d) -> Result<base::OdometryReading, CapabilityError
             } else {
                 (0.8 * dist).min(MAX_LINEAR) * bearing.cos()
             };
-            (linear, (2.0 * bearing).clamp(-MAX_ANGULAR, MAX_ANGULAR), dist + bearing.abs())
+            (
+                linear,
+                (2.0 * bearing).clamp(-MAX_ANGULAR, MAX_ANGULAR),
+                dist + bearing.abs(),
+            )
         } else {
             let yaw = wrap(goal.theta - p.theta);
             if yaw.abs() <= YAW_TOL {
@@ -123,28 +127,46 @@ impl Skill for Navigate {
             Some(s) => parse_routes(&s.value, &regions)?,
             None => regions
                 .iter()
-                .flat_map(|a| regions.iter().filter(move |b| *b != a).map(move |b| (a.clone(), b.clone())))
+                .flat_map(|a| {
+                    regions
+                        .iter()
+                        .filter(move |b| *b != a)
+                        .map(move |b| (a.clone(), b.clone()))
+                })
                 .collect(),
         };
         Ok(self
             .routes
             .iter()
             .map(|(a, b)| {
-                node::semantic(node_id(a, b), format!("drive the base from the {a} to the {b}"))
-                    .in_region(a)
-                    .moves(a, b)
-                    .budget_ms(60_000)
-                    .build()
+                node::semantic(
+                    node_id(a, b),
+                    format!("drive the base from the {a} to the {b}"),
+                )
+                .in_region(a)
+                .moves(a, b)
+                .budget_ms(60_000)
+                .build()
             })
             .collect())
     }
 
     fn execute(&mut self, node: &SkillId, _args: &Args) -> Outcome {
-        let Some((_, to)) = self.routes.iter().find(|(a, b)| node_id(a, b) == node.as_str()) else {
-            return Err(Failure::new(FailureKind::Other, format!("{node} is not a route of this scene")));
+        let Some((_, to)) = self
+            .routes
+            .iter()
+            .find(|(a, b)| node_id(a, b) == node.as_str())
+        else {
+            return Err(Failure::new(
+                FailureKind::Other,
+                format!("{node} is not a route of this scene"),
+            ));
         };
         let goal = base::region_goal(to)?;
-        log::info(&format!("{node}: driving to ({:.2}, {:.2})", goal.x, goal.y));
+        log::info(&format!(
+            "{node}: driving to ({:.2}, {:.2})",
+            goal.x, goal.y
+        ));
         match drive_to(goal) {
             Ok(odom) => Ok(Success::new(format!("arrived at the {to}"))
                 .observed("base-x", odom.pose.x, "m")
@@ -157,4 +179,3 @@ impl Skill for Navigate {
 }
 
 momastage_sdk::export_skill!(Navigate);
-

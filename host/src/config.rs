@@ -1,0 +1,95 @@
+//! The host configuration file (TOML).
+//!
+//! Every field has a default, so the embedded default needs no file. The
+//! file is `--config <path>`, else `$MOMASTAGE_CONFIG`, else
+//! `momastage.toml` in the working directory when it exists.
+//!
+//! ```toml
+//! [adapters.local]                  # see `adapter` for every key
+//! plugin = "openai-compatible"
+//! endpoint = "http://127.0.0.1:8080/v1"
+//! model = "qwen2.5-vl-7b-instruct"
+//! ```
+//!
+//! Then `momastage-host run --adapter local …` plans with that server.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use serde::Deserialize;
+
+use crate::adapter::{AdapterConfig, AdaptersConfig};
+
+/// The whole host configuration.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct HostConfig {
+    /// Model back ends by the name the planner uses.
+    #[serde(default)]
+    pub adapters: AdaptersConfig,
+}
+
+impl HostConfig {
+    /// Parse configuration text; `origin` names it in errors.
+    ///
+    /// # Errors
+    /// A TOML error naming the file, the line and the field.
+    pub fn parse(text: &str, origin: &str) -> Result<HostConfig> {
+        toml::from_str(text).with_context(|| format!("configuration {origin}"))
+    }
+
+    /// Load `path`, or the default file when `path` is `None` (none at all
+    /// gives the defaults).
+    ///
+    /// # Errors
+    /// An unreadable or invalid file.
+    pub fn load(path: Option<&Path>) -> Result<HostConfig> {
+        let path: Option<PathBuf> = path
+            .map(Path::to_path_buf)
+            .or_else(|| std::env::var_os("MOMASTAGE_CONFIG").map(PathBuf::from))
+            .or_else(|| {
+                let p = PathBuf::from("momastage.toml");
+                p.exists().then_some(p)
+            });
+        match path {
+            None => Ok(HostConfig::default()),
+            Some(p) => {
+                let text = std::fs::read_to_string(&p)
+                    .with_context(|| format!("reading configuration {}", p.display()))?;
+                HostConfig::parse(&text, &p.display().to_string())
+            }
+        }
+    }
+
+    /// The configuration of adapter `name` (the defaults when it has no
+    /// table) and the plugin that serves it.
+    #[must_use]
+    pub fn adapter(&self, name: &str) -> (AdapterConfig, String) {
+        let cfg = self.adapters.get(name).cloned().unwrap_or_default();
+        let plugin = cfg.plugin_name(name).to_owned();
+        (cfg, plugin)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn adapters_parse_and_unknown_sections_are_refused() {
+        let c = HostConfig::parse(
+            "[adapters.local]\nplugin = \"openai-compatible\"\nendpoint = \"http://127.0.0.1:8080/v1\"\n",
+            "t.toml",
+        )
+        .expect("parses");
+        let (cfg, plugin) = c.adapter("local");
+        assert_eq!(plugin, "openai-compatible");
+        assert_eq!(cfg.endpoint.as_deref(), Some("http://127.0.0.1:8080/v1"));
+        assert_eq!(c.adapter("offline").1, "offline");
+        let err = format!(
+            "{:#}",
+            HostConfig::parse("[robots]\n", "t.toml").unwrap_err()
+        );
+        assert!(err.contains("t.toml") && err.contains("robots"), "{err}");
+    }
+}
