@@ -36,15 +36,18 @@
 //! ```no_run
 //! use momastage_host::adapter::{Adapter, AdapterConfig};
 //! use momastage_host::{plugin::Loader, runtime::Runtime};
-//! # fn main() -> anyhow::Result<()> {
-//! # let request: momastage_host::adapter::contract::PlanRequest = unimplemented!();
+//! use momastage_host::adapter::contract::PlanRequest;
+//! # fn main() {}
+//! // `request` comes from `momastage_host::prompt::plan_request`.
+//! fn plan_once(request: &PlanRequest) -> anyhow::Result<()> {
 //! let runtime = Runtime::new(None)?;
 //! let report = Loader::new(&runtime)?.load_dir("plugins".as_ref(), None)?;
 //! let plugin = momastage_host::adapter::find(&report, "offline").expect("built");
 //! let mut adapter = Adapter::start(&runtime, plugin, "offline", &AdapterConfig::default())?;
-//! let call = adapter.plan(&request)?;
+//! let call = adapter.plan(request)?;
 //! println!("{:?} in {:?}, {:?} tokens", call.result.is_ok(), call.latency, call.usage);
-//! # Ok(()) }
+//! Ok(())
+//! }
 //! ```
 
 use std::collections::BTreeMap;
