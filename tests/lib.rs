@@ -5,6 +5,8 @@
 //! test` runs first): bundled plugins into `plugins/`, test programs into
 //! `target/test-programs/`.
 
+pub mod server;
+
 use std::path::{Path, PathBuf};
 
 /// The repository root.

@@ -27,6 +27,22 @@ pub struct HostConfig {
     /// Model back ends by the name the planner uses.
     #[serde(default)]
     pub adapters: AdaptersConfig,
+    /// The real robot. Without this table `run` drives the simulated
+    /// Cobot Magic; with it, the hardware on the named SocketCAN
+    /// interfaces, e.g.
+    ///
+    /// ```toml
+    /// [[robot.arms]]
+    /// name = "left"
+    /// transport = { socketcan = "can_left" }
+    /// [[robot.arms]]
+    /// name = "right"
+    /// transport = { socketcan = "can_right" }
+    /// [robot.base]
+    /// transport = { socketcan = "can_base" }
+    /// ```
+    #[serde(default)]
+    pub robot: Option<momastage_robot::RobotConfig>,
 }
 
 impl HostConfig {
@@ -91,5 +107,27 @@ mod tests {
             HostConfig::parse("[robots]\n", "t.toml").unwrap_err()
         );
         assert!(err.contains("t.toml") && err.contains("robots"), "{err}");
+    }
+
+    #[test]
+    fn a_robot_table_names_the_interfaces() {
+        let c = HostConfig::parse(
+            "[[robot.arms]]\nname = \"left\"\ntransport = { socketcan = \"can_left\" }\n\
+             [robot.base]\ntransport = { socketcan = \"can_base\" }\n",
+            "t.toml",
+        )
+        .expect("parses");
+        let r = c.robot.expect("a robot");
+        assert_eq!(r.arms.len(), 1);
+        assert_eq!(
+            r.base.transport,
+            momastage_robot::Transport::Socketcan("can_base".into())
+        );
+        assert!(
+            HostConfig::parse("", "t.toml")
+                .expect("empty")
+                .robot
+                .is_none()
+        );
     }
 }

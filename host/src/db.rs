@@ -370,6 +370,7 @@ pub fn status_of(end: &RunEnd) -> &'static str {
         RunEnd::Unrecoverable(_) => "unrecoverable",
         RunEnd::GaveUp(_) => "gave-up",
         RunEnd::Cancelled => "cancelled",
+        RunEnd::Failed(_) => "failed",
     }
 }
 

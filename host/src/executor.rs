@@ -117,6 +117,9 @@ pub enum RunEnd {
     GaveUp(String),
     /// Cancelled or e-stopped.
     Cancelled,
+    /// A step failed or no longer fitted the state, and the run does not
+    /// recover (the open-loop baselines).
+    Failed(String),
 }
 
 /// The summary of a run.
@@ -138,11 +141,34 @@ pub struct RunReport {
 pub struct ExecOptions {
     /// Deviations recovered before giving up.
     pub max_recoveries: usize,
+    /// Recover from deviations (replan). Off for the open-loop baselines:
+    /// the first deviation, or a step whose precondition does not hold,
+    /// ends the run as [`RunEnd::Failed`]. The host never runs a step whose
+    /// precondition does not hold in the observed state, either way.
+    pub recover: bool,
+    /// Ask the adapter for semantic scene checks.
+    pub semantic_checks: bool,
 }
 
 impl Default for ExecOptions {
     fn default() -> Self {
-        ExecOptions { max_recoveries: 6 }
+        ExecOptions {
+            max_recoveries: 6,
+            recover: true,
+            semantic_checks: true,
+        }
+    }
+}
+
+impl ExecOptions {
+    /// Open loop: no recovery and no scene checks.
+    #[must_use]
+    pub fn open_loop(self) -> ExecOptions {
+        ExecOptions {
+            recover: false,
+            semantic_checks: false,
+            ..self
+        }
     }
 }
 
@@ -241,10 +267,20 @@ impl Executor<'_, '_> {
             sink.event(&Event::Finished { end: end.clone() });
             end
         };
+        let cancel = self.runner.cancel_flag();
         let end = loop {
+            if cancel.load(std::sync::atomic::Ordering::SeqCst) {
+                break finish(RunEnd::Cancelled, sink);
+            }
             if remaining.is_empty() {
                 if goals.iter().all(|g| g.holds(&state)) {
                     break finish(RunEnd::Succeeded, sink);
+                }
+                if !self.options.recover {
+                    break finish(
+                        RunEnd::Failed("the plan ended with goals unmet".to_owned()),
+                        sink,
+                    );
                 }
                 // Plan ran out with goals unmet: plan the rest.
                 match planner.replan(&state, goals, last_done.as_ref()) {
@@ -281,6 +317,12 @@ impl Executor<'_, '_> {
                         mismatches: vec![rej.to_string()],
                     });
                     deviations += 1;
+                    if !self.options.recover {
+                        break finish(
+                            RunEnd::Failed(format!("step {} refused: {rej}", index + 1)),
+                            sink,
+                        );
+                    }
                     match planner.replan(&state, goals, last_done.as_ref()) {
                         Ok(p) => {
                             replans += 1;
@@ -333,7 +375,8 @@ impl Executor<'_, '_> {
             // Semantic check only where proprioception cannot confirm the
             // outcome or the step changed the scene, and only when the
             // step itself reports success.
-            if outcome.ok()
+            if self.options.semantic_checks
+                && outcome.ok()
                 && obs.matches()
                 && (changes_scene(&node, &state) || !obs.unconfirmed.is_empty())
             {
@@ -393,6 +436,15 @@ impl Executor<'_, '_> {
                     obs.mismatches.clone()
                 },
             });
+            if !self.options.recover {
+                break finish(
+                    RunEnd::Failed(format!(
+                        "step {index} {} deviated and the method does not recover",
+                        step.node
+                    )),
+                    sink,
+                );
+            }
             if deviations > self.options.max_recoveries {
                 break finish(
                     RunEnd::GaveUp(format!(

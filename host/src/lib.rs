@@ -37,5 +37,6 @@ pub mod runtime;
 pub mod scene;
 pub mod session;
 pub mod skills;
+pub mod strategies;
 pub mod testkit;
 pub mod world;

@@ -8,8 +8,8 @@
 use momastage_ssg as ssg;
 use serde::Serialize;
 
-use crate::adapter::contract::GraphForm;
-use crate::adapter::{Adapter, describe_error};
+use crate::adapter::contract::{CheckRequest, GraphForm, PlanRequest, Proposal, Verdict};
+use crate::adapter::{Adapter, AdapterInfo, Call, describe_error};
 use crate::db::Attempt;
 use crate::prompt::{self, PlanContext, RejectedProposal};
 use crate::world::SimWorld;
@@ -18,10 +18,21 @@ use crate::world::SimWorld;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
-    /// Topology only, verify, repair.
+    /// Task-relevant topology only, SSG verification, repair from the
+    /// structured errors; closed-loop execution.
     Momastage,
-    /// The full SSG (P and Δ) exposed, verify, repair.
+    /// The full SSG (every node's P and Δ) exposed, verify, repair.
     MomastageFull,
+    /// A flat skill list, one proposal, no verification; open loop.
+    VlmDirect,
+    /// One fragment per subgoal, each planned and checked from the initial
+    /// state on its own, concatenated without cumulative state checks;
+    /// open loop.
+    Deco,
+    /// A scene-graph description of regions and objects, iterative
+    /// replanning from a scene-graph simulator's feedback (which knows
+    /// locations, not the embodiment); open loop.
+    Sayplan,
     /// The task's ground-truth sequence.
     Gt,
 }
@@ -33,32 +44,90 @@ impl Method {
         match self {
             Method::Momastage => "momastage",
             Method::MomastageFull => "momastage-full",
+            Method::VlmDirect => "vlm-direct",
+            Method::Deco => "deco",
+            Method::Sayplan => "sayplan",
             Method::Gt => "gt",
         }
+    }
+
+    /// Whether the method's plans pass SSG verification before they run
+    /// and its runs recover from deviations. The others run open loop.
+    #[must_use]
+    pub fn closed_loop(self) -> bool {
+        matches!(self, Method::Momastage | Method::MomastageFull | Method::Gt)
+    }
+
+    fn form(self) -> GraphForm {
+        match self {
+            Method::Momastage | Method::Deco | Method::Gt => GraphForm::Topology,
+            Method::MomastageFull => GraphForm::Full,
+            Method::VlmDirect | Method::Sayplan => GraphForm::Flat,
+        }
+    }
+}
+
+/// What the planner asks: a model behind an adapter.
+pub trait Model {
+    fn info(&self) -> &AdapterInfo;
+    /// # Errors
+    /// As [`Adapter::plan`].
+    fn plan(&mut self, request: &PlanRequest) -> anyhow::Result<Call<Proposal>>;
+    /// # Errors
+    /// As [`Adapter::check`].
+    fn check(&mut self, request: &CheckRequest) -> anyhow::Result<Call<Verdict>>;
+}
+
+impl Model for Adapter {
+    fn info(&self) -> &AdapterInfo {
+        Adapter::info(self)
+    }
+    fn plan(&mut self, request: &PlanRequest) -> anyhow::Result<Call<Proposal>> {
+        Adapter::plan(self, request)
+    }
+    fn check(&mut self, request: &CheckRequest) -> anyhow::Result<Call<Verdict>> {
+        Adapter::check(self, request)
     }
 }
 
 /// The outcome of a planning round.
 #[derive(Debug, Clone, Serialize)]
 pub struct Planned {
-    /// The verified plan, or `None` when every attempt was rejected.
+    /// The plan, or `None` when every attempt was rejected.
     pub plan: Option<Vec<ssg::PlanStep>>,
-    /// `c_0 … c_n` of the verified plan.
+    /// Whether the plan passed SSG verification from the state it will
+    /// run from (always, for the closed-loop methods).
+    pub verified: bool,
+    /// `c_0 … c_n` of a verified plan (empty otherwise).
     pub trace: Vec<ssg::RobotState>,
     pub attempts: Vec<Attempt>,
     /// The first proposal (for planning-validity metrics).
     pub first_proposal: Option<Vec<ssg::PlanStep>>,
 }
 
+impl Planned {
+    fn none() -> Planned {
+        Planned {
+            plan: None,
+            verified: false,
+            trace: Vec::new(),
+            attempts: Vec::new(),
+            first_proposal: None,
+        }
+    }
+}
+
 /// The planner over one graph and adapter.
 pub struct Planner<'p> {
     pub graph: &'p ssg::SkillGraph,
     pub vocabulary: &'p ssg::SceneVocabulary,
-    pub adapter: &'p mut Adapter,
+    pub adapter: &'p mut dyn Model,
     pub method: Method,
     pub max_attempts: usize,
     /// The instruction the replans work toward.
     pub instruction: String,
+    /// The task's ground-truth sequence (for [`Method::Gt`]).
+    pub ground_truth: Option<Vec<ssg::PlanStep>>,
     /// The simulator's structured observation for scene checks.
     pub world: Option<&'p SimWorld>,
     /// Attempts made through [`crate::executor::Replanner`], drained by the
@@ -82,51 +151,180 @@ fn steps_text(steps: &[ssg::PlanStep]) -> String {
         .join(" ; ")
 }
 
+/// What a proposal is checked against within a round.
+#[derive(Debug, Clone, Copy)]
+enum Judge<'o> {
+    /// SSG verification with these options: conflicts are repaired.
+    Ssg(&'o ssg::VerifyOptions),
+    /// The scene-graph simulator: its findings are fed back.
+    SceneGraph,
+    /// Nothing: the first well-formed proposal is taken.
+    Nothing,
+}
+
+/// One round's request inputs.
+struct Round<'a> {
+    form: GraphForm,
+    instruction: &'a str,
+    goals: &'a [ssg::Goal],
+    state: &'a ssg::RobotState,
+    repair: bool,
+    scene_graph: Option<&'a str>,
+    purpose: &'a str,
+    attempts: usize,
+}
+
 impl Planner<'_> {
-    /// One planning round from `state` toward `goals`.
-    ///
-    /// `repair` allows action skills (recovery); `after` is the node that
-    /// ran just before step 1 (for its edge check).
-    pub fn plan(
-        &mut self,
-        state: &ssg::RobotState,
-        goals: &[ssg::Goal],
-        repair: bool,
-        after: Option<&ssg::SkillId>,
-        purpose: &str,
-    ) -> Planned {
-        let form = if self.method == Method::MomastageFull || self.adapter.info().wants_full_graph {
+    fn form(&self, method: Method) -> GraphForm {
+        if self.adapter.info().wants_full_graph {
+            // A symbolic planner cannot plan without P and Δ.
             GraphForm::Full
         } else {
-            GraphForm::Topology
-        };
-        let mut rejected: Vec<RejectedProposal> = Vec::new();
-        let mut out = Planned {
-            plan: None,
-            trace: Vec::new(),
-            attempts: Vec::new(),
-            first_proposal: None,
-        };
-        let opts = ssg::VerifyOptions {
-            after: after.cloned(),
-            ..ssg::VerifyOptions::default()
+            method.form()
         }
-        .collect_all();
+    }
+
+    /// The task plan of the configured method from `state` toward `goals`.
+    pub fn plan_task(&mut self, state: &ssg::RobotState, goals: &[ssg::Goal]) -> Planned {
+        match self.method {
+            Method::Momastage | Method::MomastageFull => {
+                self.plan(state, goals, false, None, "plan")
+            }
+            Method::Gt => self.ground_truth(state),
+            Method::VlmDirect => {
+                let instruction = self.instruction.clone();
+                let round = Round {
+                    form: self.form(Method::VlmDirect),
+                    instruction: &instruction,
+                    goals,
+                    state,
+                    repair: false,
+                    scene_graph: None,
+                    purpose: "plan",
+                    attempts: 1,
+                };
+                let out = self.round(&round, Judge::Nothing);
+                self.finish_unverified(state, out)
+            }
+            Method::Sayplan => {
+                let instruction = self.instruction.clone();
+                let scene_graph = crate::strategies::scene_graph_text(self.vocabulary, state);
+                let round = Round {
+                    form: self.form(Method::Sayplan),
+                    instruction: &instruction,
+                    goals,
+                    state,
+                    repair: false,
+                    scene_graph: Some(&scene_graph),
+                    purpose: "plan",
+                    attempts: self.max_attempts,
+                };
+                let out = self.round(&round, Judge::SceneGraph);
+                self.finish_unverified(state, out)
+            }
+            Method::Deco => self.deco(state, goals),
+        }
+    }
+
+    fn ground_truth(&self, state: &ssg::RobotState) -> Planned {
+        let mut out = Planned::none();
+        let Some(gt) = &self.ground_truth else {
+            out.attempts.push(Attempt {
+                purpose: "plan".into(),
+                verdict: "the gt method needs a task with a ground truth".into(),
+                ..Attempt::default()
+            });
+            return out;
+        };
+        let verdict = match self.graph.verify(state, gt) {
+            Ok(v) => {
+                out.plan = Some(gt.clone());
+                out.verified = true;
+                out.trace = v.trace;
+                "accepted: the task's ground truth".to_owned()
+            }
+            Err(r) => format!("rejected: {r}"),
+        };
+        out.first_proposal = Some(gt.clone());
+        out.attempts.push(Attempt {
+            purpose: "plan".into(),
+            verdict,
+            ..Attempt::default()
+        });
+        out
+    }
+
+    /// One fragment per subgoal, each checked from the initial state on
+    /// its own; the concatenation is not checked.
+    fn deco(&mut self, state: &ssg::RobotState, goals: &[ssg::Goal]) -> Planned {
+        let mut out = Planned::none();
+        let mut plan = Vec::new();
+        let opts = ssg::VerifyOptions::default().collect_all();
         let instruction = self.instruction.clone();
-        for _ in 0..self.max_attempts.max(1) {
+        for (text, sub) in crate::strategies::subgoals(&instruction, goals) {
+            let round = Round {
+                form: self.form(Method::Deco),
+                instruction: &text,
+                goals: &sub,
+                state,
+                repair: false,
+                scene_graph: None,
+                purpose: "plan fragment",
+                attempts: self.max_attempts,
+            };
+            let fragment = self.round(&round, Judge::Ssg(&opts));
+            out.attempts.extend(fragment.attempts);
+            if out.first_proposal.is_none() {
+                out.first_proposal = fragment.first_proposal;
+            }
+            match fragment.plan {
+                Some(p) => plan.extend(p),
+                None => return out,
+            }
+        }
+        out.plan = Some(plan);
+        self.finish_unverified(state, out)
+    }
+
+    /// Verify an open-loop method's plan for the record: the verdict goes
+    /// into the last attempt, the plan runs either way.
+    fn finish_unverified(&self, state: &ssg::RobotState, mut out: Planned) -> Planned {
+        out.verified = false;
+        out.trace = Vec::new();
+        if let Some(plan) = &out.plan {
+            let note = match self.graph.verify(state, plan) {
+                Ok(v) => {
+                    out.trace = v.trace;
+                    "the SSG would accept it".to_owned()
+                }
+                Err(r) => format!("the SSG would reject it: {r}"),
+            };
+            if let Some(a) = out.attempts.last_mut() {
+                a.verdict = format!("{}; the plan runs unverified: {note}", a.verdict);
+            }
+        }
+        out
+    }
+
+    /// Propose, judge, feed back, up to the round's attempts.
+    fn round(&mut self, r: &Round<'_>, judge: Judge<'_>) -> Planned {
+        let mut rejected: Vec<RejectedProposal> = Vec::new();
+        let mut out = Planned::none();
+        for _ in 0..r.attempts.max(1) {
             let request = prompt::plan_request(&PlanContext {
                 graph: self.graph,
                 vocabulary: Some(self.vocabulary),
-                form,
-                instruction: &instruction,
-                goals,
-                state,
+                form: r.form,
+                instruction: r.instruction,
+                goals: r.goals,
+                state: r.state,
                 rejected: &rejected,
-                repair,
+                repair: r.repair,
                 images: &[],
+                scene_graph: r.scene_graph,
             });
             let mut attempt = Attempt {
-                purpose: purpose.to_owned(),
+                purpose: r.purpose.to_owned(),
                 prompt: format!("{}\n\n{}", request.prompt.system, request.prompt.user),
                 ..Attempt::default()
             };
@@ -164,25 +362,77 @@ impl Planner<'_> {
             if out.first_proposal.is_none() {
                 out.first_proposal = Some(steps.clone());
             }
-            match self.graph.verify_with(state, &steps, &opts) {
-                Ok(v) => {
-                    attempt.verdict = format!("accepted: {}", steps_text(&steps));
-                    out.attempts.push(attempt);
-                    out.plan = Some(steps);
-                    out.trace = v.trace;
-                    break;
+            let conflicts = match judge {
+                Judge::Ssg(opts) => match self.graph.verify_with(r.state, &steps, opts) {
+                    Ok(v) => {
+                        out.trace = v.trace;
+                        out.verified = true;
+                        Vec::new()
+                    }
+                    Err(rej) => {
+                        attempt.verdict = format!("rejected: {rej}");
+                        rej.conflicts
+                    }
+                },
+                Judge::SceneGraph => {
+                    let found =
+                        crate::strategies::simulate_on_scene_graph(self.graph, r.state, &steps);
+                    if !found.is_empty() {
+                        let text: Vec<&str> = found.iter().map(|c| c.message.as_str()).collect();
+                        attempt.verdict =
+                            format!("rejected by the scene-graph simulator: {}", text.join("; "));
+                    }
+                    found
                 }
-                Err(rej) => {
-                    attempt.verdict = format!("rejected: {rej}");
-                    out.attempts.push(attempt);
-                    rejected.push(RejectedProposal {
-                        steps,
-                        conflicts: rej.conflicts,
-                    });
-                }
+                Judge::Nothing => Vec::new(),
+            };
+            if conflicts.is_empty() {
+                attempt.verdict = format!("accepted: {}", steps_text(&steps));
+                out.attempts.push(attempt);
+                out.plan = Some(steps);
+                break;
             }
+            out.attempts.push(attempt);
+            rejected.push(RejectedProposal { steps, conflicts });
         }
         out
+    }
+
+    /// One verified planning round (the `momastage` loop) from `state`
+    /// toward `goals`.
+    ///
+    /// `repair` allows action skills (recovery); `after` is the node that
+    /// ran just before step 1 (for its edge check).
+    pub fn plan(
+        &mut self,
+        state: &ssg::RobotState,
+        goals: &[ssg::Goal],
+        repair: bool,
+        after: Option<&ssg::SkillId>,
+        purpose: &str,
+    ) -> Planned {
+        let method = if self.method == Method::MomastageFull {
+            Method::MomastageFull
+        } else {
+            Method::Momastage
+        };
+        let opts = ssg::VerifyOptions {
+            after: after.cloned(),
+            ..ssg::VerifyOptions::default()
+        }
+        .collect_all();
+        let instruction = self.instruction.clone();
+        let round = Round {
+            form: self.form(method),
+            instruction: &instruction,
+            goals,
+            state,
+            repair,
+            scene_graph: None,
+            purpose,
+            attempts: self.max_attempts,
+        };
+        self.round(&round, Judge::Ssg(&opts))
     }
 }
 

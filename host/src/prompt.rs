@@ -25,6 +25,13 @@ Use only the skills listed, with the arguments their parameters name; consecutiv
 must be connected by an edge of the graph. Reply with JSON only, of the form \
 {\"steps\":[{\"node\":\"<skill id>\",\"args\":{\"<parameter>\":\"<value>\"}}]}.";
 
+/// The system prompt of a planning request over a flat skill list (no
+/// graph edges to follow).
+pub const PLAN_SYSTEM_FLAT: &str = "You are the task planner of a mobile manipulator. \
+Propose the sequence of skills that carries out the instruction from the current state. \
+Use only the skills listed, with the arguments their parameters name. Reply with JSON only, \
+of the form {\"steps\":[{\"node\":\"<skill id>\",\"args\":{\"<parameter>\":\"<value>\"}}]}.";
+
 /// The system prompt of a scene check.
 pub const CHECK_SYSTEM: &str = "You check whether a robot skill achieved its expected outcome, \
 judging from the observation. Reply with JSON only, of the form \
@@ -53,6 +60,9 @@ pub struct PlanContext<'a> {
     /// Add the action skills to the vocabulary (repair and recovery).
     pub repair: bool,
     pub images: &'a [wit::Image],
+    /// A scene-graph description to include (`sayplan`); its rejections
+    /// then come from the scene-graph simulator rather than verification.
+    pub scene_graph: Option<&'a str>,
 }
 
 fn form_name(form: GraphForm) -> &'static str {
@@ -150,6 +160,9 @@ pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
     let mut user = String::new();
     let _ = writeln!(user, "Instruction: {}\n", ctx.instruction.trim());
     let _ = writeln!(user, "Current state: {}\n", describe_state(ctx.state));
+    if let Some(sg) = ctx.scene_graph {
+        let _ = writeln!(user, "{}\n", sg.trim_end());
+    }
     if !ctx.goals.is_empty() {
         let goals: Vec<String> = ctx.goals.iter().map(describe_goal).collect();
         let _ = writeln!(user, "Goals: {}\n", goals.join("; "));
@@ -161,7 +174,11 @@ pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
         text.trim_end()
     );
     if !ctx.rejected.is_empty() {
-        user.push_str("\nEarlier proposals were rejected by verification; repair them:\n");
+        user.push_str(if ctx.scene_graph.is_some() {
+            "\nEarlier proposals failed in the scene-graph simulator; revise them:\n"
+        } else {
+            "\nEarlier proposals were rejected by verification; repair them:\n"
+        });
         for (i, r) in ctx.rejected.iter().enumerate() {
             let steps: Vec<String> = r.steps.iter().map(ToString::to_string).collect();
             let _ = writeln!(user, "attempt {}: {}", i + 1, steps.join(", "));
@@ -175,7 +192,12 @@ pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
     PlanRequest {
         instruction: ctx.instruction.to_owned(),
         prompt: Prompt {
-            system: PLAN_SYSTEM.to_owned(),
+            system: if ctx.form == GraphForm::Flat {
+                PLAN_SYSTEM_FLAT
+            } else {
+                PLAN_SYSTEM
+            }
+            .to_owned(),
             user,
         },
         graph_form: ctx.form,
@@ -251,7 +273,9 @@ pub fn describe_state(s: &ssg::RobotState) -> String {
     parts.join("; ")
 }
 
-fn describe_goal(g: &ssg::Goal) -> String {
+/// A goal in words, for prompts.
+#[must_use]
+pub fn describe_goal(g: &ssg::Goal) -> String {
     match g {
         ssg::Goal::ObjectAt(p) => format!("{} at {}", p.object, p.region),
         ssg::Goal::Gripper(gs) => match &gs.occupancy {
@@ -534,6 +558,7 @@ mod tests {
             rejected: &rejected,
             repair: false,
             images: &[],
+            scene_graph: None,
         };
         let r = plan_request(&ctx);
         assert!(r.prompt.user.contains("Instruction: pick the cup"));

@@ -76,6 +76,30 @@ pub fn simulated(scene: &Scene, setup: &SimSetup) -> Result<SimRobot> {
     Ok(SimRobot { robot, world })
 }
 
+/// Connect to the real robot described by `config` (SocketCAN), in real
+/// time, with odometry reset to the scene's start pose: the operator
+/// places the robot there before the run.
+///
+/// # Errors
+/// An interface that cannot be opened (named in the error), or a failed
+/// bring-up; nothing has moved then.
+pub fn real(scene: &Scene, config: &momastage_robot::RobotConfig) -> Result<Arc<DriverRobot>> {
+    let drivers = momastage_robot::Robot::connect(config).context("connecting to the robot")?;
+    if let Some(start) = scene
+        .embodiment
+        .start_region
+        .as_ref()
+        .and_then(|s| scene.regions.iter().find(|r| &r.name == s))
+    {
+        drivers.base().reset_odometry(momastage_robot::Pose2 {
+            x: start.goal.x,
+            y: start.goal.y,
+            theta: start.goal.theta,
+        });
+    }
+    Ok(Arc::new(DriverRobot::new(drivers, scene, None)))
+}
+
 /// The initial symbolic state: read from proprioception (region from
 /// odometry, grippers from width and effort), with the scene's object
 /// placements.

@@ -3,14 +3,14 @@
 
 use std::collections::HashMap;
 use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow};
 use momastage_ssg as ssg;
 use serde::Serialize;
 use wasmtime::component::{HasSelf, Linker};
-use wasmtime::{Store, StoreLimitsBuilder};
+use wasmtime::{Store, StoreLimitsBuilder, UpdateDeadline};
 
 use crate::bindings::skill;
 use crate::bindings::wit;
@@ -262,15 +262,27 @@ impl<'r> SkillRunner<'r> {
         };
         instance.store.data_mut().control = CallControl {
             deadline: Some(now + budget),
-            cancel,
+            cancel: cancel.clone(),
         };
         instance.store.data_mut().logs.clear();
         instance.store.data_mut().calls.clear();
         instance.store.data_mut().trace = trace;
         // The wall-clock guard: generous, since simulated time may run
-        // faster or slower than the wall clock.
+        // faster or slower than the wall clock. The engine's epoch ticks
+        // every 10 ms; at each tick the guard also looks at the cancel
+        // flag, so a cancel preempts even a component that never calls a
+        // capability.
         let wall = budget.max(Duration::from_secs(1)) * 4;
-        instance.store.set_epoch_deadline(Runtime::ticks(wall));
+        let wall_end = Instant::now() + wall;
+        let guard_cancel = cancel.clone();
+        instance.store.epoch_deadline_callback(move |_| {
+            if guard_cancel.load(Ordering::SeqCst) || Instant::now() >= wall_end {
+                Ok(UpdateDeadline::Interrupt)
+            } else {
+                Ok(UpdateDeadline::Continue(1))
+            }
+        });
+        instance.store.set_epoch_deadline(1);
         let wit_args: Vec<wit::Argument> = args
             .iter()
             .map(|a| wit::Argument {
@@ -324,7 +336,12 @@ impl<'r> SkillRunner<'r> {
                 let interrupted = e
                     .downcast_ref::<wasmtime::Trap>()
                     .is_some_and(|t| *t == wasmtime::Trap::Interrupt);
-                let mut out = if interrupted {
+                let mut out = if interrupted && self.cancel.load(Ordering::SeqCst) {
+                    fail(
+                        FailureKind::Cancelled,
+                        format!("{} was preempted by the cancel", node.id),
+                    )
+                } else if interrupted {
                     fail(
                         FailureKind::Timeout,
                         format!(

@@ -2,12 +2,8 @@
 //! the OpenAI-compatible and Gemini adapters against a local HTTP server
 //! on 127.0.0.1 that speaks the documented request and response shapes.
 
-use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::sync::{Arc, Mutex, OnceLock};
-use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::sync::OnceLock;
+use std::time::Duration;
 
 use momastage_host::adapter::contract::{AdapterError, GraphForm, PlanRequest, Proposal};
 use momastage_host::adapter::{self, Adapter, AdapterConfig, Call};
@@ -18,6 +14,7 @@ use momastage_host::prompt::{self, PlanContext};
 use momastage_host::runtime::Runtime;
 use momastage_host::scene::Scene;
 use momastage_ssg as ssg;
+use momastage_tests::server::{Reply, Server};
 use momastage_tests::{plugin, plugins_dir};
 use serde_json::{Value, json};
 
@@ -49,166 +46,6 @@ fn start(plugin_name: &str, config: &AdapterConfig) -> anyhow::Result<Adapter> {
     let (runtime, report) = loaded();
     let p = adapter::find(report, plugin_name).expect("adapter loaded");
     Adapter::start_with_env(runtime, p, plugin_name, config, &env)
-}
-
-// ---------------------------------------------------------------- server
-
-/// A request as the server received it.
-#[derive(Debug, Clone)]
-struct Seen {
-    method: String,
-    path: String,
-    headers: BTreeMap<String, String>,
-    body: Vec<u8>,
-}
-
-impl Seen {
-    fn json(&self) -> Value {
-        serde_json::from_slice(&self.body).expect("request body is JSON")
-    }
-}
-
-/// What the server answers to one request.
-#[derive(Debug, Clone)]
-struct Reply {
-    status: u16,
-    headers: Vec<(String, String)>,
-    body: Vec<u8>,
-    /// Wait this long before answering.
-    delay: Duration,
-    /// Send no `content-length` (the body ends when the connection closes).
-    unframed: bool,
-}
-
-impl Reply {
-    fn json(status: u16, body: &Value) -> Reply {
-        Reply {
-            status,
-            headers: vec![("content-type".into(), "application/json".into())],
-            body: body.to_string().into_bytes(),
-            delay: Duration::ZERO,
-            unframed: false,
-        }
-    }
-
-    fn header(mut self, k: &str, v: &str) -> Reply {
-        self.headers.push((k.into(), v.into()));
-        self
-    }
-}
-
-/// A one-shot HTTP/1.1 server on 127.0.0.1: answers one connection per
-/// reply, in order, then stops; it also stops by itself after 30 s.
-struct Server {
-    addr: SocketAddr,
-    seen: Arc<Mutex<Vec<Seen>>>,
-    thread: Option<JoinHandle<()>>,
-}
-
-impl Server {
-    fn start(replies: Vec<Reply>) -> Server {
-        let listener = TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1");
-        listener.set_nonblocking(true).expect("nonblocking");
-        let addr = listener.local_addr().expect("addr");
-        let seen = Arc::new(Mutex::new(Vec::new()));
-        let log = seen.clone();
-        let thread = std::thread::spawn(move || {
-            let until = Instant::now() + Duration::from_secs(30);
-            let mut replies = replies.into_iter();
-            let mut next = replies.next();
-            while let Some(reply) = next.take() {
-                if Instant::now() > until {
-                    return;
-                }
-                match listener.accept() {
-                    Ok((stream, _)) => {
-                        serve(stream, &reply, &log);
-                        next = replies.next();
-                    }
-                    Err(_) => {
-                        next = Some(reply);
-                        std::thread::sleep(Duration::from_millis(5));
-                    }
-                }
-            }
-        });
-        Server {
-            addr,
-            seen,
-            thread: Some(thread),
-        }
-    }
-
-    fn url(&self, path: &str) -> String {
-        format!("http://{}{path}", self.addr)
-    }
-
-    fn authority(&self) -> String {
-        self.addr.to_string()
-    }
-
-    fn seen(&self) -> Vec<Seen> {
-        self.seen.lock().expect("log").clone()
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        // Unblock a server still waiting for a connection, then join it.
-        let _ = TcpStream::connect_timeout(&self.addr, Duration::from_millis(200));
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-/// Read one request, record it, then answer it.
-fn serve(stream: TcpStream, reply: &Reply, log: &Mutex<Vec<Seen>>) -> Option<()> {
-    stream.set_nonblocking(false).ok()?;
-    stream.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
-    let mut reader = BufReader::new(stream.try_clone().ok()?);
-    let mut line = String::new();
-    reader.read_line(&mut line).ok()?;
-    let mut parts = line.split_whitespace();
-    let method = parts.next()?.to_owned();
-    let path = parts.next()?.to_owned();
-    let mut headers = BTreeMap::new();
-    loop {
-        let mut h = String::new();
-        reader.read_line(&mut h).ok()?;
-        let h = h.trim_end();
-        if h.is_empty() {
-            break;
-        }
-        let (k, v) = h.split_once(':')?;
-        headers.insert(k.trim().to_ascii_lowercase(), v.trim().to_owned());
-    }
-    let len: usize = headers
-        .get("content-length")
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0);
-    let mut body = vec![0; len];
-    reader.read_exact(&mut body).ok()?;
-    log.lock().ok()?.push(Seen {
-        method,
-        path,
-        headers,
-        body,
-    });
-    std::thread::sleep(reply.delay);
-    let mut out = stream;
-    let mut head = format!("HTTP/1.1 {} X\r\nconnection: close\r\n", reply.status);
-    for (k, v) in &reply.headers {
-        head.push_str(&format!("{k}: {v}\r\n"));
-    }
-    if !reply.unframed {
-        head.push_str(&format!("content-length: {}\r\n", reply.body.len()));
-    }
-    head.push_str("\r\n");
-    let _ = out.write_all(head.as_bytes());
-    let _ = out.write_all(&reply.body);
-    let _ = out.flush();
-    Some(())
 }
 
 // ---------------------------------------------------------------- requests
@@ -292,6 +129,7 @@ fn request(
         rejected: &[],
         repair: false,
         images,
+        scene_graph: None,
     })
 }
 
@@ -472,6 +310,7 @@ fn offline_navigates_the_kitchen_with_the_bundled_skills() {
         rejected: &[],
         repair: false,
         images: &[],
+        scene_graph: None,
     });
     let p = adapter::find(&report, "offline").expect("offline in plugins/");
     let mut a = Adapter::start(runtime, p, "offline", &AdapterConfig::default()).expect("start");

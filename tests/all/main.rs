@@ -5,3 +5,4 @@ mod harness;
 mod load;
 mod run;
 mod scenes;
+mod scripted;

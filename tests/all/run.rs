@@ -195,3 +195,36 @@ fn rusqlite_events(db: &Path) -> usize {
         })
         .unwrap_or(0)
 }
+
+#[test]
+fn a_robot_table_in_the_configuration_drives_the_real_robot_and_names_a_missing_interface() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let config = dir.path().join("momastage.toml");
+    std::fs::write(
+        &config,
+        "[[robot.arms]]\nname = \"left\"\ntransport = { socketcan = \"momastage-none0\" }\n\
+         [robot.base]\ntransport = { socketcan = \"momastage-none1\" }\n",
+    )
+    .expect("config");
+    let cfg = config.to_string_lossy().into_owned();
+    let out = run(&db, &["--task", "easy-plate-to-cupboard", "--config", &cfg]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("connecting to the robot"), "{stderr}");
+    assert!(stderr.contains("momastage-none0"), "{stderr}");
+    // Simulation-only options are refused on the real robot.
+    let out = run(
+        &db,
+        &[
+            "--task",
+            "easy-plate-to-cupboard",
+            "--config",
+            &cfg,
+            "--noise",
+            "on",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("simulated robot only"), "{stderr}");
+}

@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
@@ -19,7 +20,7 @@ use momastage_host::runtime::{CompileCache, Runtime};
 use momastage_host::scene::{DEFAULT_SCENE, Scene};
 use momastage_host::session::{self, SimSetup};
 use momastage_host::skills::SkillRunner;
-use momastage_host::world::{Forced, Noise};
+use momastage_host::world::{Forced, Noise, SimWorld};
 use momastage_ssg as ssg;
 
 /// What `plan` and `run` share.
@@ -120,8 +121,8 @@ fn start_adapter(
     runtime: &Runtime,
     report: &momastage_host::plugin::LoadReport,
     a: &TaskArgs,
+    config: &HostConfig,
 ) -> Result<Adapter> {
-    let config = HostConfig::load(a.config.as_deref())?;
     let (cfg, plugin) = config.adapter(&a.adapter);
     let loaded = adapter::find(report, &plugin).ok_or_else(|| {
         anyhow!(
@@ -181,6 +182,14 @@ fn print_plan(steps: &[ssg::PlanStep], trace: &[ssg::RobotState]) {
     }
 }
 
+fn plan_heading(verified: bool) -> &'static str {
+    if verified {
+        "verified plan"
+    } else {
+        "plan (not verified: this method runs it open loop)"
+    }
+}
+
 fn print_attempts(attempts: &[Attempt]) {
     for (i, a) in attempts.iter().enumerate() {
         let tokens = match (a.prompt_tokens, a.completion_tokens) {
@@ -197,57 +206,6 @@ fn print_attempts(attempts: &[Attempt]) {
     }
 }
 
-struct Planning {
-    plan: Option<Vec<ssg::PlanStep>>,
-    trace: Vec<ssg::RobotState>,
-    attempts: Vec<Attempt>,
-}
-
-fn plan_once(
-    s: &Setup,
-    method: Method,
-    graph: &ssg::SkillGraph,
-    planner: &mut Planner<'_>,
-    c0: &ssg::RobotState,
-) -> Planning {
-    if method == Method::Gt {
-        let Some(gt) = &s.ground_truth else {
-            return Planning {
-                plan: None,
-                trace: Vec::new(),
-                attempts: vec![Attempt {
-                    purpose: "plan".into(),
-                    verdict: "the gt method needs a task with a ground truth".into(),
-                    ..Attempt::default()
-                }],
-            };
-        };
-        let (plan, trace, verdict) = match graph.verify(c0, gt) {
-            Ok(v) => (
-                Some(gt.clone()),
-                v.trace,
-                "accepted: the task's ground truth".to_owned(),
-            ),
-            Err(r) => (None, Vec::new(), format!("rejected: {r}")),
-        };
-        return Planning {
-            plan,
-            trace,
-            attempts: vec![Attempt {
-                purpose: "plan".into(),
-                verdict,
-                ..Attempt::default()
-            }],
-        };
-    }
-    let p = planner.plan(c0, &s.goals, false, None, "plan");
-    Planning {
-        plan: p.plan,
-        trace: p.trace,
-        attempts: p.attempts,
-    }
-}
-
 /// `plan`: propose, verify, repair; print the plan, the trace and the cost.
 pub fn plan(a: &TaskArgs) -> Result<ExitCode> {
     let s = setup(a)?;
@@ -256,7 +214,8 @@ pub fn plan(a: &TaskArgs) -> Result<ExitCode> {
     let graph = session::graph(&report, &s.scene)?;
     let vocabulary = s.scene.vocabulary()?;
     let c0 = s.scene.initial_state()?;
-    let mut adapter = start_adapter(&runtime, &report, a)?;
+    let config = HostConfig::load(a.config.as_deref())?;
+    let mut adapter = start_adapter(&runtime, &report, a, &config)?;
     let mut planner = Planner {
         graph: &graph,
         vocabulary: &vocabulary,
@@ -264,12 +223,13 @@ pub fn plan(a: &TaskArgs) -> Result<ExitCode> {
         method: a.method,
         max_attempts: a.max_attempts,
         instruction: s.instruction.clone(),
+        ground_truth: s.ground_truth.clone(),
         world: None,
         log: Vec::new(),
     };
     println!("instruction: {}", s.instruction);
     println!("from: {}", state_text(&c0));
-    let p = plan_once(&s, a.method, &graph, &mut planner, &c0);
+    let p = planner.plan_task(&c0, &s.goals);
     print_attempts(&p.attempts);
     let tokens: u32 = p
         .attempts
@@ -279,7 +239,7 @@ pub fn plan(a: &TaskArgs) -> Result<ExitCode> {
     let latency: f64 = p.attempts.iter().map(|x| x.latency_ms).sum();
     match p.plan {
         Some(plan) => {
-            println!("verified plan ({} steps):", plan.len());
+            println!("{} ({} steps):", plan_heading(p.verified), plan.len());
             print_plan(&plan, &p.trace);
             if let Some(last) = p.trace.last() {
                 let met = s.goals.iter().filter(|g| g.holds(last)).count();
@@ -292,7 +252,14 @@ pub fn plan(a: &TaskArgs) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         None => {
-            println!("no verified plan");
+            println!(
+                "{}",
+                if a.method.closed_loop() {
+                    "no verified plan"
+                } else {
+                    "no plan"
+                }
+            );
             Ok(ExitCode::FAILURE)
         }
     }
@@ -375,7 +342,30 @@ fn end_text(end: &RunEnd) -> String {
         RunEnd::ForceLimit(m) => format!("force limit exceeded (FLE), nothing replanned: {m}"),
         RunEnd::Unrecoverable(m) => format!("unrecoverable: {m}"),
         RunEnd::GaveUp(m) => format!("gave up: {m}"),
-        RunEnd::Cancelled => "cancelled".to_owned(),
+        RunEnd::Cancelled => "cancelled: the robot was stopped".to_owned(),
+        RunEnd::Failed(m) => format!("failed (no recovery with this method): {m}"),
+    }
+}
+
+/// Ctrl-C (or SIGTERM) cancels the run at once: the robot is stopped from
+/// the signal's thread, the running skill is preempted at its next
+/// capability call or within one epoch tick (10 ms), and the run ends
+/// `cancelled` with its log complete. A second Ctrl-C exits at once, the
+/// robot stopped again first.
+fn install_cancel(cancel: Arc<AtomicBool>, robot: Arc<dyn Robot>) {
+    let result = ctrlc::set_handler(move || {
+        let again = cancel.swap(true, Ordering::SeqCst);
+        robot.make_safe();
+        if again {
+            eprintln!("\nstopped; exiting now");
+            std::process::exit(130);
+        }
+        eprintln!(
+            "\ncancel: the robot is stopped; the run ends now (Ctrl-C again to exit at once)"
+        );
+    });
+    if let Err(e) = result {
+        eprintln!("warning: Ctrl-C will not cancel the run: {e}");
     }
 }
 
@@ -388,15 +378,27 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let report = session::load_plugins(&runtime, &a.task.plugins, &s.scene)?;
     let graph = session::graph(&report, &s.scene)?;
     let vocabulary = s.scene.vocabulary()?;
-    let sim = session::simulated(
-        &s.scene,
-        &SimSetup {
-            seed: a.seed,
-            noise,
-        },
-    )?;
-    sim.world.force(forced);
-    let robot: Arc<dyn Robot> = sim.robot.clone();
+    let config = HostConfig::load(a.task.config.as_deref())?;
+    let (robot, world): (Arc<dyn Robot>, Option<Arc<SimWorld>>) = match &config.robot {
+        Some(rc) => {
+            if a.noise != "off" || !forced.is_empty() {
+                bail!("--noise and --force apply to the simulated robot only");
+            }
+            println!("connecting to the real robot (Ctrl-C stops it)");
+            (session::real(&s.scene, rc)?, None)
+        }
+        None => {
+            let sim = session::simulated(
+                &s.scene,
+                &SimSetup {
+                    seed: a.seed,
+                    noise,
+                },
+            )?;
+            sim.world.force(forced);
+            (sim.robot, Some(sim.world))
+        }
+    };
     let c0 = session::initial_state(robot.as_ref(), &s.scene);
 
     let db_path = a.db.clone().unwrap_or_else(RunDb::default_path);
@@ -416,7 +418,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     println!("instruction: {}", s.instruction);
     println!("observed initial state: {}", state_text(&c0));
 
-    let mut adapter = start_adapter(&runtime, &report, &a.task)?;
+    let mut adapter = start_adapter(&runtime, &report, &a.task, &config)?;
     let mut planner = Planner {
         graph: &graph,
         vocabulary: &vocabulary,
@@ -424,10 +426,11 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         method: a.task.method,
         max_attempts: a.task.max_attempts,
         instruction: s.instruction.clone(),
-        world: Some(&sim.world),
+        ground_truth: s.ground_truth.clone(),
+        world: world.as_deref(),
         log: Vec::new(),
     };
-    let p = plan_once(&s, a.task.method, &graph, &mut planner, &c0);
+    let p = planner.plan_task(&c0, &s.goals);
     for at in &p.attempts {
         db.attempt(run, at)?;
     }
@@ -437,7 +440,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         println!("no verified plan: nothing moved");
         return Ok(ExitCode::FAILURE);
     };
-    println!("verified plan ({} steps):", plan.len());
+    println!("{} ({} steps):", plan_heading(p.verified), plan.len());
     print_plan(&plan, &p.trace);
 
     let mut runner = SkillRunner::new(&runtime, &report.plugins, robot.clone(), Some(&s.scene))?;
@@ -446,9 +449,17 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         graph: &graph,
         scene: &s.scene,
         robot: robot.as_ref(),
-        world: Some(&sim.world),
-        options: ExecOptions {
-            max_recoveries: a.max_recoveries,
+        world: world.as_deref(),
+        options: {
+            let o = ExecOptions {
+                max_recoveries: a.max_recoveries,
+                ..ExecOptions::default()
+            };
+            if a.task.method.closed_loop() {
+                o
+            } else {
+                o.open_loop()
+            }
         },
     };
     let mut sink = LiveSink {
@@ -459,6 +470,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         },
         total: plan.len(),
     };
+    install_cancel(exec.runner.cancel_flag(), robot.clone());
     let started = std::time::Instant::now();
     let t_robot = robot.now();
     let result = exec.run(&c0, plan, &s.goals, &mut planner, &mut sink);

@@ -1,0 +1,442 @@
+//! What the baseline planning strategies need beyond the adapter: the
+//! scene-graph description and the scene-graph simulator of `sayplan`,
+//! and the subgoal split of `deco`.
+//!
+//! The scene-graph simulator models what a scene graph holds: where the
+//! robot is, where each object is (in a region or in the robot's hands),
+//! and receptacle states. It checks the conditions a scene graph can state
+//! — the robot is where a skill must run, an object to pick is in the
+//! robot's region and not already held, an object to place is held, a
+//! receptacle is open or closed as required — and applies each skill's
+//! effect. What it does not model is the embodiment: which gripper holds
+//! what, that a gripper is free before a pick, and the skill graph's
+//! edges. Those are exactly the cumulative-state constraints the SSG adds.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use momastage_ssg as ssg;
+use ssg::{Conflict, ConflictKind};
+
+/// Where an object is, as the scene graph knows it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Location {
+    In(String),
+    Held,
+}
+
+/// The scene graph's state.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct SceneGraphState {
+    robot: Option<String>,
+    objects: BTreeMap<String, Location>,
+    flags: BTreeMap<String, bool>,
+}
+
+impl SceneGraphState {
+    fn from_robot_state(s: &ssg::RobotState) -> SceneGraphState {
+        let mut objects: BTreeMap<String, Location> = s
+            .placements
+            .iter()
+            .map(|(o, r)| (o.to_string(), Location::In(r.to_string())))
+            .collect();
+        for g in &s.grippers {
+            if let Some(o) = g.occupancy.held() {
+                objects.insert(o.to_string(), Location::Held);
+            }
+        }
+        SceneGraphState {
+            robot: s.region.as_ref().map(ToString::to_string),
+            objects,
+            flags: s.flags.iter().map(|(f, v)| (f.to_string(), *v)).collect(),
+        }
+    }
+}
+
+/// A scene graph of `state` for the prompt: regions with the objects in
+/// them, the robot and what it holds, and receptacle states.
+#[must_use]
+pub fn scene_graph_text(vocabulary: &ssg::SceneVocabulary, state: &ssg::RobotState) -> String {
+    let sg = SceneGraphState::from_robot_state(state);
+    let mut out = String::from("scene graph:\n");
+    for r in &vocabulary.regions {
+        let name = r.id.as_str();
+        let objects: Vec<&str> = sg
+            .objects
+            .iter()
+            .filter(|(_, l)| **l == Location::In(name.to_owned()))
+            .map(|(o, _)| o.as_str())
+            .collect();
+        let robot = if sg.robot.as_deref() == Some(name) {
+            " [robot]"
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            out,
+            "  region {name}{robot}: {}",
+            if objects.is_empty() {
+                "no objects".to_owned()
+            } else {
+                objects.join(", ")
+            }
+        );
+    }
+    let held: Vec<&str> = sg
+        .objects
+        .iter()
+        .filter(|(_, l)| **l == Location::Held)
+        .map(|(o, _)| o.as_str())
+        .collect();
+    let _ = writeln!(
+        out,
+        "  robot holds: {}",
+        if held.is_empty() {
+            "nothing".to_owned()
+        } else {
+            held.join(", ")
+        }
+    );
+    for (f, v) in &sg.flags {
+        let _ = writeln!(out, "  state {f}: {v}");
+    }
+    if sg.robot.is_none() {
+        out.push_str("  the robot is in no known region\n");
+    }
+    out
+}
+
+fn resolve<'a>(term: &'a ssg::Term, step: &'a ssg::PlanStep) -> Option<&'a str> {
+    match term {
+        ssg::Term::Named(n) => Some(n),
+        ssg::Term::Param(p) => step
+            .args
+            .iter()
+            .find(|a| &a.name == p)
+            .map(|a| a.value.as_str()),
+    }
+}
+
+fn finding(
+    step: usize,
+    node: &str,
+    kind: ConflictKind,
+    variable: String,
+    required: String,
+    held: String,
+    message: String,
+) -> Conflict {
+    Conflict {
+        step: u32::try_from(step).unwrap_or(u32::MAX),
+        node: node.to_owned(),
+        kind,
+        variable,
+        required,
+        held,
+        nearest: Vec::new(),
+        message: format!("step {step} {node}: {message}"),
+    }
+}
+
+/// Simulates `steps` on the scene graph of `state`; returns every problem
+/// found (empty when the plan is feasible on the scene graph).
+#[must_use]
+pub fn simulate_on_scene_graph(
+    graph: &ssg::SkillGraph,
+    state: &ssg::RobotState,
+    steps: &[ssg::PlanStep],
+) -> Vec<Conflict> {
+    let mut sg = SceneGraphState::from_robot_state(state);
+    let mut found = Vec::new();
+    for (i, step) in steps.iter().enumerate() {
+        let k = i + 1;
+        let name = step.node.as_str();
+        let Some(node) = graph.node(name) else {
+            let nearest = graph.nearest(name, 3);
+            let mut c = finding(
+                k,
+                name,
+                ConflictKind::UnknownSkill,
+                "skill".into(),
+                "a skill of the list".into(),
+                name.into(),
+                format!("there is no skill {name}"),
+            );
+            c.nearest = nearest;
+            found.push(c);
+            continue;
+        };
+        let unresolved = |t: &ssg::Term| match t {
+            ssg::Term::Param(p) => Some(p.clone()),
+            ssg::Term::Named(_) => None,
+        };
+        let bad_arg = |t: &ssg::Term, found: &mut Vec<Conflict>| {
+            if let Some(p) = unresolved(t) {
+                found.push(finding(
+                    k,
+                    name,
+                    ConflictKind::BadArgument,
+                    format!("arg:{p}"),
+                    "a value".into(),
+                    "none".into(),
+                    format!("no value for parameter {p}"),
+                ));
+            }
+        };
+        // Where the skill must run.
+        let required: Vec<&str> = match &node.precondition.region {
+            ssg::RegionCondition::Any => Vec::new(),
+            ssg::RegionCondition::Equals(t) => resolve(t, step).into_iter().collect(),
+            ssg::RegionCondition::OneOf(ts) => ts.iter().filter_map(|t| resolve(t, step)).collect(),
+        };
+        if !required.is_empty() && !required.iter().any(|r| sg.robot.as_deref() == Some(*r)) {
+            let at = sg.robot.clone().unwrap_or_else(|| "nowhere known".into());
+            found.push(finding(
+                k,
+                name,
+                ConflictKind::RegionMismatch,
+                "region".into(),
+                required.join(" or "),
+                at.clone(),
+                format!(
+                    "the robot is at {at}, the skill runs at {}",
+                    required.join(" or ")
+                ),
+            ));
+        }
+        for f in &node.precondition.flags {
+            let have = sg.flags.get(f.flag.as_str()).copied();
+            if have != Some(f.value) {
+                found.push(finding(
+                    k,
+                    name,
+                    ConflictKind::Flag,
+                    format!("flag:{}", f.flag),
+                    f.value.to_string(),
+                    have.map_or_else(|| "unknown".to_owned(), |v| v.to_string()),
+                    format!("{} must be {}", f.flag, f.value),
+                ));
+            }
+        }
+        let mut not_here: Vec<String> = Vec::new();
+        for t in &node.precondition.objects_here {
+            let Some(o) = resolve(t, step) else {
+                bad_arg(t, &mut found);
+                continue;
+            };
+            let here = sg.robot.as_ref().map(|r| Location::In(r.clone()));
+            if sg.objects.get(o) != here.as_ref() {
+                not_here.push(o.to_owned());
+                found.push(finding(
+                    k,
+                    name,
+                    ConflictKind::ObjectNotHere,
+                    format!("object:{o}"),
+                    "here".into(),
+                    location_text(sg.objects.get(o)),
+                    format!("{o} is not in the robot's region"),
+                ));
+            }
+        }
+        // Effects, with the conditions the scene graph states for them.
+        let mut picked = Vec::new();
+        let mut placed = Vec::new();
+        for g in &node.delta.grippers {
+            match &g.change {
+                ssg::GripperChange::Add(t) => match resolve(t, step) {
+                    Some(o) => picked.push(o.to_owned()),
+                    None => bad_arg(t, &mut found),
+                },
+                ssg::GripperChange::Sub(t) => match resolve(t, step) {
+                    Some(o) => placed.push(o.to_owned()),
+                    None => bad_arg(t, &mut found),
+                },
+                ssg::GripperChange::Clear => {}
+            }
+        }
+        for o in &picked {
+            let here = sg.robot.as_ref().map(|r| Location::In(r.clone()));
+            let at = sg.objects.get(o.as_str());
+            if (at.is_none() || at != here.as_ref()) && !not_here.contains(o) {
+                found.push(finding(
+                    k,
+                    name,
+                    ConflictKind::ObjectNotHere,
+                    format!("object:{o}"),
+                    "in the robot's region".into(),
+                    location_text(at),
+                    format!("{o} is {}, not in the robot's region", location_text(at)),
+                ));
+            }
+            sg.objects.insert(o.clone(), Location::Held);
+        }
+        if let Some(m) = &node.delta.region
+            && let Some(to) = resolve(&m.to, step)
+        {
+            sg.robot = Some(to.to_owned());
+        }
+        for o in &placed {
+            if sg.objects.get(o.as_str()) != Some(&Location::Held) {
+                found.push(finding(
+                    k,
+                    name,
+                    ConflictKind::GripperEmpty,
+                    format!("object:{o}"),
+                    "held".into(),
+                    location_text(sg.objects.get(o.as_str())),
+                    format!("the robot does not hold {o}"),
+                ));
+            }
+            match &sg.robot {
+                Some(r) => sg.objects.insert(o.clone(), Location::In(r.clone())),
+                None => sg.objects.remove(o.as_str()),
+            };
+        }
+        for f in &node.delta.flags {
+            sg.flags.insert(f.flag.to_string(), f.value);
+        }
+    }
+    found
+}
+
+fn location_text(l: Option<&Location>) -> String {
+    match l {
+        Some(Location::In(r)) => format!("in {r}"),
+        Some(Location::Held) => "held".to_owned(),
+        None => "nowhere known".to_owned(),
+    }
+}
+
+/// The subgoals `deco` plans one by one: one per goal, in the task's
+/// order, each with its instruction text.
+#[must_use]
+pub fn subgoals(instruction: &str, goals: &[ssg::Goal]) -> Vec<(String, Vec<ssg::Goal>)> {
+    if goals.len() <= 1 {
+        return vec![(instruction.to_owned(), goals.to_vec())];
+    }
+    goals
+        .iter()
+        .map(|g| (crate::prompt::describe_goal(g), vec![g.clone()]))
+        .collect()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
+mod tests {
+    use super::*;
+
+    fn id(s: &str) -> ssg::SkillId {
+        ssg::SkillId::new(s).unwrap()
+    }
+
+    /// Two objects on the table, one gripper, a pantry to drive to.
+    fn graph() -> ssg::SkillGraph {
+        let left = ssg::GripperId::new("left").unwrap();
+        let nav = |to: &str| {
+            ssg::SkillNode::new(
+                id(&format!("navigate-to-{to}")),
+                ssg::SkillKind::Semantic,
+                "",
+            )
+            .with_delta(ssg::Delta::default().moving(None, ssg::Term::named(to)))
+        };
+        let pick = |o: &str| {
+            ssg::SkillNode::new(id(&format!("pick-{o}")), ssg::SkillKind::Semantic, "")
+                .with_precondition(
+                    ssg::Precondition::default()
+                        .free(left.clone())
+                        .here(ssg::Term::named(o)),
+                )
+                .with_delta(ssg::Delta::default().add(left.clone(), ssg::Term::named(o)))
+        };
+        let place = |o: &str| {
+            ssg::SkillNode::new(id(&format!("place-{o}")), ssg::SkillKind::Semantic, "")
+                .with_precondition(
+                    ssg::Precondition::default().holding(left.clone(), ssg::Term::named(o)),
+                )
+                .with_delta(ssg::Delta::default().sub(left.clone(), ssg::Term::named(o)))
+        };
+        ssg::SkillGraph::new(vec![
+            nav("pantry"),
+            nav("table"),
+            pick("cup"),
+            pick("plate"),
+            place("cup"),
+            place("plate"),
+        ])
+        .unwrap()
+    }
+
+    fn state() -> ssg::RobotState {
+        let mut s = ssg::RobotState::new(
+            Some(ssg::RegionId::new("table").unwrap()),
+            [ssg::GripperId::new("left").unwrap()],
+        );
+        for o in ["cup", "plate"] {
+            s.placements.insert(
+                ssg::ObjectId::new(o).unwrap(),
+                ssg::RegionId::new("table").unwrap(),
+            );
+        }
+        s
+    }
+
+    fn plan(nodes: &[&str]) -> Vec<ssg::PlanStep> {
+        nodes.iter().map(|n| ssg::PlanStep::new(id(n))).collect()
+    }
+
+    #[test]
+    fn the_scene_graph_sees_locations_but_not_the_embodiment() {
+        let g = graph();
+        let s = state();
+        // Two objects in one gripper: feasible on the scene graph, not on
+        // the robot.
+        let two = plan(&["pick-cup", "pick-plate", "navigate-to-pantry", "place-cup"]);
+        assert!(simulate_on_scene_graph(&g, &s, &two).is_empty());
+        let rej = g.verify(&s, &two).unwrap_err();
+        assert_eq!(rej.conflicts[0].kind, ConflictKind::GripperOccupied);
+
+        // Picking at the wrong place, placing what is not held, an
+        // unknown skill: all seen, each with its step.
+        let bad = plan(&["navigate-to-pantry", "pick-cup", "place-plate", "fly"]);
+        let found = simulate_on_scene_graph(&g, &s, &bad);
+        let kinds: Vec<(u32, ConflictKind)> = found.iter().map(|c| (c.step, c.kind)).collect();
+        assert_eq!(
+            kinds,
+            [
+                (2, ConflictKind::ObjectNotHere),
+                (3, ConflictKind::GripperEmpty),
+                (4, ConflictKind::UnknownSkill),
+            ]
+        );
+        assert_eq!(
+            found[1].message,
+            "step 3 place-plate: the robot does not hold plate"
+        );
+        assert!(!found[2].nearest.is_empty());
+    }
+
+    #[test]
+    fn the_scene_graph_text_lists_regions_objects_and_the_robot() {
+        let v = ssg::SceneVocabulary::default()
+            .region(ssg::RegionId::new("table").unwrap(), &[])
+            .region(ssg::RegionId::new("pantry").unwrap(), &[]);
+        let text = scene_graph_text(&v, &state());
+        assert_eq!(
+            text,
+            "scene graph:\n  region table [robot]: cup, plate\n  region pantry: no objects\n  robot holds: nothing\n"
+        );
+    }
+
+    #[test]
+    fn deco_splits_one_subgoal_per_goal() {
+        let goals = [
+            ssg::Goal::RobotAt(ssg::RegionId::new("table").unwrap()),
+            ssg::Goal::AllGrippersFree,
+        ];
+        let subs = subgoals("do it", &goals);
+        assert_eq!(subs.len(), 2);
+        assert_eq!(subs[1].1, [ssg::Goal::AllGrippersFree]);
+        assert_eq!(subgoals("do it", &goals[..1])[0].0, "do it");
+    }
+}

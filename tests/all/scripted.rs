@@ -1,0 +1,294 @@
+//! End-to-end runs with scripted model replies: the real
+//! `openai-compatible` adapter component talks to a local server that
+//! answers from a script, so the planner's repair loop, the baselines'
+//! feedback and the executor's guard are exercised as a model would drive
+//! them, through the CLI, on the simulated Cobot Magic.
+
+use std::path::Path;
+use std::process::{Command, Output};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use momastage_host::db::RunDb;
+use momastage_tests::server::{Reply, Seen, Server};
+use momastage_tests::{host_binary, plugins_dir, shared_cache};
+use serde_json::{Value, json};
+
+/// A chat-completions reply whose message is `content`.
+fn chat(content: &str) -> Reply {
+    Reply::json(
+        200,
+        &json!({
+            "id": "chatcmpl-e2e",
+            "object": "chat.completion",
+            "model": "scripted",
+            "choices": [{
+                "index": 0,
+                "message": { "role": "assistant", "content": content },
+                "finish_reason": "stop"
+            }],
+            "usage": { "prompt_tokens": 100, "completion_tokens": 20, "total_tokens": 120 }
+        }),
+    )
+}
+
+fn plan_json(nodes: &[&str]) -> String {
+    let steps: Vec<Value> = nodes
+        .iter()
+        .map(|n| json!({ "node": n, "args": {} }))
+        .collect();
+    json!({ "steps": steps }).to_string()
+}
+
+/// Whether a request is a scene check (the check prompt) or a plan.
+fn is_check(seen: &Seen) -> bool {
+    String::from_utf8_lossy(&seen.body).contains("You check whether a robot skill")
+}
+
+/// A server that answers plan requests from `plans` in order (the last
+/// one again when they run out) and every scene check with "holds".
+fn model(plans: Vec<String>) -> (Server, Arc<Mutex<Vec<String>>>) {
+    let prompts = Arc::new(Mutex::new(Vec::new()));
+    let log = prompts.clone();
+    let server = Server::respond(move |seen, _| {
+        if is_check(seen) {
+            return chat(r#"{"holds":true,"explanation":"the scene shows it"}"#);
+        }
+        let mut log = log.lock().expect("prompts");
+        let body: Value = serde_json::from_slice(&seen.body).unwrap_or(Value::Null);
+        log.push(body["messages"].to_string());
+        let i = (log.len() - 1).min(plans.len() - 1);
+        chat(&plans[i])
+    });
+    (server, prompts)
+}
+
+fn run(db: &Path, server: &Server, args: &[&str]) -> Output {
+    let dir = db.parent().expect("db dir");
+    let config = dir.join("momastage.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[adapters.scripted]\nplugin = \"openai-compatible\"\nendpoint = \"{}\"\nmodel = \"scripted\"\ntimeout-ms = 10000\n",
+            server.url("/v1")
+        ),
+    )
+    .expect("write config");
+    Command::new(host_binary())
+        .arg("run")
+        .arg("--plugins")
+        .arg(plugins_dir())
+        .arg("--db")
+        .arg(db)
+        .arg("--config")
+        .arg(&config)
+        .args(["--adapter", "scripted"])
+        .args(args)
+        .env("MOMASTAGE_CACHE_DIR", shared_cache())
+        .output()
+        .expect("run momastage-host")
+}
+
+struct Logged {
+    status: String,
+    events: Vec<(String, Value)>,
+    verdicts: Vec<String>,
+}
+
+fn newest(db: &Path) -> Logged {
+    let db = RunDb::open(db).expect("open run db");
+    let newest = db.runs().expect("runs").into_iter().next().expect("a run");
+    let (row, events, attempts) = db.show(newest.id).expect("show").expect("run exists");
+    Logged {
+        status: row.status,
+        events: events
+            .into_iter()
+            .map(|(k, b)| (k, serde_json::from_str(&b).expect("event JSON")))
+            .collect(),
+        verdicts: attempts.into_iter().map(|a| a.verdict).collect(),
+    }
+}
+
+fn nodes_run(events: &[(String, Value)]) -> Vec<String> {
+    events
+        .iter()
+        .filter(|(k, _)| k == "step-finished")
+        .map(|(_, v)| v["node"].as_str().unwrap_or_default().to_owned())
+        .collect()
+}
+
+const GROUND_TRUTH: [&str; 4] = [
+    "left-arm-pick-blue-plate",
+    "navigate-from-dining-table-to-cupboard",
+    "left-arm-place-blue-plate",
+    "navigate-from-cupboard-to-dining-table",
+];
+
+#[test]
+fn an_invalid_proposal_is_rejected_with_its_structured_error_and_the_repair_runs() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    // First the model forgets to pick the plate up; then it repairs.
+    let (server, prompts) = model(vec![
+        plan_json(&[
+            "navigate-from-dining-table-to-cupboard",
+            "left-arm-place-blue-plate",
+            "navigate-from-cupboard-to-dining-table",
+        ]),
+        plan_json(&GROUND_TRUTH),
+    ]);
+    let out = run(&db, &server, &["--task", "easy-plate-to-cupboard"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let log = newest(&db);
+    assert_eq!(log.status, "succeeded");
+    // The rejection names the step, the node, the gripper and both sides.
+    let rejected = &log.verdicts[0];
+    assert!(rejected.starts_with("rejected:"), "{rejected}");
+    assert!(
+        rejected.contains(
+            "step 2 left-arm-place-blue-plate: left gripper holds nothing, requires blue-plate"
+        ),
+        "{rejected}"
+    );
+    assert!(
+        log.verdicts[1].starts_with("accepted:"),
+        "{:?}",
+        log.verdicts
+    );
+    // The repair request carried the structured error back to the model.
+    let prompts = prompts.lock().expect("prompts").clone();
+    assert_eq!(prompts.len(), 2, "one proposal and one repair");
+    assert!(!prompts[0].contains("rejected by verification"));
+    assert!(
+        prompts[1].contains("rejected by verification"),
+        "{}",
+        prompts[1]
+    );
+    assert!(
+        prompts[1].contains("left gripper holds nothing, requires blue-plate"),
+        "{}",
+        prompts[1]
+    );
+    // Only the repaired plan moved the robot.
+    assert_eq!(nodes_run(&log.events), GROUND_TRUTH);
+    assert!(stdout.contains("goals met: 3 of 3"), "{stdout}");
+}
+
+#[test]
+fn sayplan_repairs_from_the_scene_graph_and_the_host_refuses_what_the_embodiment_cannot_do() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let (server, prompts) = model(vec![
+        // The bowl is in the cupboard, not at the table: the scene graph
+        // sees that.
+        plan_json(&["left-arm-pick-bowl"]),
+        // Two objects in one gripper: the scene graph cannot see that.
+        plan_json(&[
+            "left-arm-pick-blue-plate",
+            "navigate-from-dining-table-to-cupboard",
+            "left-arm-pick-bowl",
+            "left-arm-place-blue-plate",
+            "navigate-from-cupboard-to-dining-table",
+        ]),
+    ]);
+    let out = run(
+        &db,
+        &server,
+        &["--task", "easy-plate-to-cupboard", "--method", "sayplan"],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+
+    let log = newest(&db);
+    assert_eq!(log.status, "failed");
+    let first = &log.verdicts[0];
+    assert!(
+        first.starts_with("rejected by the scene-graph simulator:"),
+        "{first}"
+    );
+    assert!(first.contains("bowl is in cupboard"), "{first}");
+    let second = &log.verdicts[1];
+    assert!(second.contains("the plan runs unverified"), "{second}");
+    assert!(second.contains("left gripper holds blue-plate"), "{second}");
+    let prompts = prompts.lock().expect("prompts").clone();
+    assert!(prompts[0].contains("scene graph:"), "{}", prompts[0]);
+    assert!(
+        prompts[1].contains("failed in the scene-graph simulator"),
+        "{}",
+        prompts[1]
+    );
+    // Open loop: the two feasible steps ran, the third was refused before
+    // anything moved, and nothing was replanned.
+    assert_eq!(
+        nodes_run(&log.events),
+        [
+            "left-arm-pick-blue-plate",
+            "navigate-from-dining-table-to-cupboard"
+        ]
+    );
+    assert!(!log.events.iter().any(|(k, _)| k == "replanned"));
+    let (_, end) = log.events.last().expect("events");
+    assert_eq!(end["end"]["end"], "failed");
+    let reason = end["end"]["reason"].as_str().unwrap_or_default();
+    assert!(
+        reason.contains("left gripper holds blue-plate, requires free"),
+        "{reason}"
+    );
+}
+
+#[test]
+fn ctrl_c_cancels_the_run_at_once_and_the_log_says_so() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let child = Command::new(host_binary())
+        .arg("run")
+        .arg("--plugins")
+        .arg(plugins_dir())
+        .arg("--db")
+        .arg(&db)
+        .args(["--task", "hard-rearrange-everything", "--method", "gt"])
+        .env("MOMASTAGE_CACHE_DIR", shared_cache())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        let started = RunDb::open(&db)
+            .ok()
+            .and_then(|d| {
+                let newest = d.runs().ok()?.into_iter().next()?;
+                Some(d.show(newest.id).ok()??.1.len())
+            })
+            .unwrap_or(0);
+        if started >= 2 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the run never got going");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill -INT");
+    assert!(sent.success());
+    let out = child.wait_with_output().expect("wait");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("the robot is stopped"), "{stderr}");
+
+    let log = newest(&db);
+    assert_eq!(log.status, "cancelled");
+    let (kind, end) = log.events.last().expect("events");
+    assert_eq!(kind, "finished");
+    assert_eq!(end["end"]["end"], "cancelled");
+    // Far fewer than the task's 17 steps ran.
+    let ran = nodes_run(&log.events).len();
+    assert!(ran < 17, "{ran} steps ran after the cancel");
+}
