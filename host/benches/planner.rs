@@ -105,7 +105,7 @@ fn bench(c: &mut Criterion) {
     let scene = Scene::load("cobot-magic-kitchen").unwrap();
     let report = session::load_plugins(&runtime, &root.join("plugins"), &scene)
         .expect("the bundled plugins (cargo xtask build)");
-    let graph = session::graph(&report, &scene).unwrap();
+    let graph = std::sync::Arc::new(session::graph(&report, &scene).unwrap());
     let vocabulary = scene.vocabulary().unwrap();
     let c0 = scene.initial_state().unwrap();
     let task = scene.task("medium-breakfast").unwrap();
@@ -132,7 +132,7 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 model.next = 0;
                 let mut planner = Planner {
-                    graph: &graph,
+                    graph: graph.clone(),
                     vocabulary: &vocabulary,
                     adapter: &mut model,
                     method: Method::Momastage,
@@ -159,7 +159,7 @@ fn bench(c: &mut Criterion) {
         request: None,
     };
     let mut planner = Planner {
-        graph: &graph,
+        graph: graph.clone(),
         vocabulary: &vocabulary,
         adapter: &mut capture,
         method: Method::Momastage,

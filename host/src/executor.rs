@@ -14,7 +14,10 @@
 use momastage_ssg as ssg;
 use serde::Serialize;
 
+use std::sync::Arc;
+
 use crate::monitor::{self, Observation};
+use crate::reload::ReloadEvent;
 use crate::scene::Scene;
 use crate::skills::{FailureKind, SkillRunner, StepOutcome};
 use crate::world::SimWorld;
@@ -33,6 +36,11 @@ pub trait Replanner {
         after: Option<&ssg::SkillId>,
     ) -> Result<Vec<ssg::PlanStep>, String>;
 
+    /// Plan over `graph` from now on (after a reload).
+    fn set_graph(&mut self, graph: std::sync::Arc<ssg::SkillGraph>) {
+        let _ = graph;
+    }
+
     /// A semantic check: does the scene show `expected` after `node`?
     /// Returns the verdict and an explanation.
     ///
@@ -43,6 +51,18 @@ pub trait Replanner {
         node: &ssg::SkillNode,
         expected: &ssg::RobotState,
     ) -> Result<(bool, String), String>;
+}
+
+/// Where reloaded plugin sets come from (the plugin-folder watcher).
+pub trait Reloads {
+    /// The next reload outcome, if one is waiting; never blocks.
+    fn poll(&mut self) -> Option<ReloadEvent>;
+}
+
+impl Reloads for std::sync::mpsc::Receiver<ReloadEvent> {
+    fn poll(&mut self) -> Option<ReloadEvent> {
+        self.try_recv().ok()
+    }
 }
 
 /// Where run events go (the run database), each written before the
@@ -97,6 +117,22 @@ pub enum Event {
         index: usize,
         prefix: Vec<String>,
         plan: Vec<String>,
+    },
+    /// A reloaded plugin set was swapped in before step `index + 1`.
+    Reloaded {
+        index: usize,
+        files: Vec<String>,
+        removed: Vec<String>,
+        added_nodes: Vec<String>,
+        removed_nodes: Vec<String>,
+        /// From the first file event to the swap, milliseconds.
+        latency_ms: Option<f64>,
+    },
+    /// A changed plugin was refused; the old version keeps serving.
+    ReloadRejected {
+        index: usize,
+        files: Vec<String>,
+        reason: String,
     },
     Finished {
         end: RunEnd,
@@ -175,11 +211,13 @@ impl ExecOptions {
 /// Runs verified plans through the skill components.
 pub struct Executor<'e, 'r> {
     pub runner: &'e mut SkillRunner<'r>,
-    pub graph: &'e ssg::SkillGraph,
+    pub graph: Arc<ssg::SkillGraph>,
     pub scene: &'e Scene,
     pub robot: &'e dyn crate::caps::Robot,
     pub world: Option<&'e SimWorld>,
     pub options: ExecOptions,
+    /// Reloaded plugin sets, applied between steps.
+    pub reloads: Option<&'e mut dyn Reloads>,
 }
 
 impl std::fmt::Debug for Executor<'_, '_> {
@@ -247,6 +285,54 @@ impl Executor<'_, '_> {
         prefix
     }
 
+    /// Swap in every waiting reload; true when the node set changed.
+    fn take_reloads(
+        &mut self,
+        index: usize,
+        planner: &mut dyn Replanner,
+        sink: &mut dyn EventSink,
+    ) -> bool {
+        let Some(reloads) = self.reloads.as_mut() else {
+            return false;
+        };
+        let names = |v: &[std::path::PathBuf]| -> Vec<String> {
+            v.iter().map(|p| p.display().to_string()).collect()
+        };
+        let mut changed = false;
+        while let Some(event) = reloads.poll() {
+            match event {
+                ReloadEvent::Updated(u) => {
+                    if let Err(e) = self.runner.apply(&u) {
+                        sink.event(&Event::ReloadRejected {
+                            index,
+                            files: names(&u.changed),
+                            reason: format!("{e:#}"),
+                        });
+                        continue;
+                    }
+                    self.graph = u.graph.clone();
+                    planner.set_graph(u.graph.clone());
+                    sink.event(&Event::Reloaded {
+                        index,
+                        files: names(&u.changed),
+                        removed: names(&u.removed),
+                        added_nodes: u.added_nodes.clone(),
+                        removed_nodes: u.removed_nodes.clone(),
+                        latency_ms: u.since.map(|t| t.elapsed().as_secs_f64() * 1e3),
+                    });
+                    changed = true;
+                }
+                ReloadEvent::Rejected { files, reason } => sink.event(&Event::ReloadRejected {
+                    index,
+                    files: names(&files),
+                    reason,
+                }),
+                ReloadEvent::Deferred { .. } => {}
+            }
+        }
+        changed
+    }
+
     /// Run `plan` (already verified from `initial`) toward `goals`.
     pub fn run(
         &mut self,
@@ -271,6 +357,46 @@ impl Executor<'_, '_> {
         let end = loop {
             if cancel.load(std::sync::atomic::Ordering::SeqCst) {
                 break finish(RunEnd::Cancelled, sink);
+            }
+            if self.take_reloads(index, planner, sink) {
+                // The node set changed: the rest must still verify from
+                // here, or it is replanned.
+                let opts = ssg::VerifyOptions {
+                    after: last_done.clone(),
+                    ..ssg::VerifyOptions::default()
+                }
+                .without_trace();
+                if !remaining.is_empty()
+                    && let Err(rej) = self.graph.verify_with(&state, &remaining, &opts)
+                {
+                    if !self.options.recover {
+                        break finish(
+                            RunEnd::Failed(format!(
+                                "after a reload the plan no longer verifies: {rej}"
+                            )),
+                            sink,
+                        );
+                    }
+                    match planner.replan(&state, goals, last_done.as_ref()) {
+                        Ok(p) => {
+                            replans += 1;
+                            sink.event(&Event::Replanned {
+                                index,
+                                prefix: Vec::new(),
+                                plan: p.iter().map(step_text).collect(),
+                            });
+                            remaining = p;
+                        }
+                        Err(e) => {
+                            break finish(
+                                RunEnd::Unrecoverable(format!(
+                                    "after a reload the plan no longer verifies ({rej}) and no new plan was found: {e}"
+                                )),
+                                sink,
+                            );
+                        }
+                    }
+                }
             }
             if remaining.is_empty() {
                 if goals.iter().all(|g| g.holds(&state)) {

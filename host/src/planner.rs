@@ -119,7 +119,7 @@ impl Planned {
 
 /// The planner over one graph and adapter.
 pub struct Planner<'p> {
-    pub graph: &'p ssg::SkillGraph,
+    pub graph: std::sync::Arc<ssg::SkillGraph>,
     pub vocabulary: &'p ssg::SceneVocabulary,
     pub adapter: &'p mut dyn Model,
     pub method: Method,
@@ -312,7 +312,7 @@ impl Planner<'_> {
         let mut out = Planned::none();
         for _ in 0..r.attempts.max(1) {
             let request = prompt::plan_request(&PlanContext {
-                graph: self.graph,
+                graph: &self.graph,
                 vocabulary: Some(self.vocabulary),
                 form: r.form,
                 instruction: r.instruction,
@@ -376,7 +376,7 @@ impl Planner<'_> {
                 },
                 Judge::SceneGraph => {
                     let found =
-                        crate::strategies::simulate_on_scene_graph(self.graph, r.state, &steps);
+                        crate::strategies::simulate_on_scene_graph(&self.graph, r.state, &steps);
                     if !found.is_empty() {
                         let text: Vec<&str> = found.iter().map(|c| c.message.as_str()).collect();
                         attempt.verdict =
@@ -437,6 +437,10 @@ impl Planner<'_> {
 }
 
 impl crate::executor::Replanner for Planner<'_> {
+    fn set_graph(&mut self, graph: std::sync::Arc<ssg::SkillGraph>) {
+        self.graph = graph;
+    }
+
     fn replan(
         &mut self,
         state: &ssg::RobotState,

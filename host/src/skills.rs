@@ -2,6 +2,7 @@
 //! node's time budget, and a fresh instance after any trap.
 
 use std::collections::HashMap;
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -99,6 +100,7 @@ struct Instance {
 
 struct PluginSlot {
     name: String,
+    file: PathBuf,
     /// The component's file name without `.wasm`: the key of its scene
     /// settings, as when it was loaded.
     stem: String,
@@ -111,10 +113,28 @@ pub struct SkillRunner<'r> {
     runtime: &'r Runtime,
     robot: Arc<dyn Robot>,
     scene: Option<Scene>,
+    linker: Linker<PluginState>,
     slots: Vec<PluginSlot>,
     owner: HashMap<String, usize>,
     cancel: Arc<AtomicBool>,
     trace: bool,
+}
+
+fn slot_for(linker: &Linker<PluginState>, p: &LoadedPlugin) -> Result<PluginSlot> {
+    let pre = skill::SkillPre::new(linker.instantiate_pre(&p.component)?)
+        .map_err(anyhow::Error::from)
+        .with_context(|| format!("linking plugin {}", p.info.name))?;
+    Ok(PluginSlot {
+        name: p.info.name.clone(),
+        file: p.file.clone(),
+        stem: p
+            .file
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default(),
+        pre,
+        instance: None,
+    })
 }
 
 impl std::fmt::Debug for SkillRunner<'_> {
@@ -142,27 +162,16 @@ impl<'r> SkillRunner<'r> {
         let mut slots = Vec::new();
         let mut owner = HashMap::new();
         for p in plugins.iter().filter(|p| p.kind == PluginKind::Skill) {
-            let pre = skill::SkillPre::new(linker.instantiate_pre(&p.component)?)
-                .map_err(anyhow::Error::from)
-                .with_context(|| format!("linking plugin {}", p.info.name))?;
             for n in &p.nodes {
                 owner.insert(n.id.to_string(), slots.len());
             }
-            slots.push(PluginSlot {
-                name: p.info.name.clone(),
-                stem: p
-                    .file
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_default(),
-                pre,
-                instance: None,
-            });
+            slots.push(slot_for(&linker, p)?);
         }
         Ok(SkillRunner {
             runtime,
             robot,
             scene: scene.cloned(),
+            linker,
             slots,
             owner,
             cancel: Arc::new(AtomicBool::new(false)),
@@ -179,6 +188,42 @@ impl<'r> SkillRunner<'r> {
     #[must_use]
     pub fn cancel_flag(&self) -> Arc<AtomicBool> {
         self.cancel.clone()
+    }
+
+    /// Swap in a reloaded plugin set between steps: plugins of changed
+    /// files get fresh instances of their new version, removed ones are
+    /// dropped, the others keep their live instances.
+    ///
+    /// # Errors
+    /// When a new component cannot be linked; the runner is unchanged then.
+    pub fn apply(&mut self, update: &crate::reload::Update) -> Result<()> {
+        let skills: Vec<&LoadedPlugin> = update
+            .plugins
+            .iter()
+            .filter(|p| p.kind == PluginKind::Skill)
+            .collect();
+        // Link every new version first: a failure leaves the runner as it was.
+        let mut fresh: HashMap<PathBuf, PluginSlot> = HashMap::new();
+        for p in &skills {
+            let known = self.slots.iter().any(|s| s.file == p.file);
+            if update.changed.contains(&p.file) || !known {
+                fresh.insert(p.file.clone(), slot_for(&self.linker, p)?);
+            }
+        }
+        let mut old: HashMap<PathBuf, PluginSlot> =
+            self.slots.drain(..).map(|s| (s.file.clone(), s)).collect();
+        let mut owner = HashMap::new();
+        for p in skills {
+            let Some(slot) = fresh.remove(&p.file).or_else(|| old.remove(&p.file)) else {
+                continue;
+            };
+            for n in &p.nodes {
+                owner.insert(n.id.to_string(), self.slots.len());
+            }
+            self.slots.push(slot);
+        }
+        self.owner = owner;
+        Ok(())
     }
 
     /// The plugin serving `node`.

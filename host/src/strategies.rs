@@ -393,12 +393,18 @@ mod tests {
         // the robot.
         let two = plan(&["pick-cup", "pick-plate", "navigate-to-pantry", "place-cup"]);
         assert!(simulate_on_scene_graph(&g, &s, &two).is_empty());
-        let rej = g.verify(&s, &two).unwrap_err();
-        assert_eq!(rej.conflicts[0].kind, ConflictKind::GripperOccupied);
+        let all = ssg::VerifyOptions::default().collect_all();
+        let rej = g.verify_with(&s, &two, &all).unwrap_err();
+        assert!(
+            rej.conflicts
+                .iter()
+                .any(|c| c.step == 2 && c.kind == ConflictKind::GripperOccupied),
+            "{rej}"
+        );
 
         // Picking at the wrong place, placing what is not held, an
         // unknown skill: all seen, each with its step.
-        let bad = plan(&["navigate-to-pantry", "pick-cup", "place-plate", "fly"]);
+        let bad = plan(&["navigate-to-pantry", "pick-cup", "place-plate", "pick-cupp"]);
         let found = simulate_on_scene_graph(&g, &s, &bad);
         let kinds: Vec<(u32, ConflictKind)> = found.iter().map(|c| (c.step, c.kind)).collect();
         assert_eq!(
@@ -413,7 +419,7 @@ mod tests {
             found[1].message,
             "step 3 place-plate: the robot does not hold plate"
         );
-        assert!(!found[2].nearest.is_empty());
+        assert_eq!(found[2].nearest[0].as_str(), "pick-cup");
     }
 
     #[test]

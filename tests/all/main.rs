@@ -3,6 +3,7 @@
 mod adapters;
 mod harness;
 mod load;
+mod reload;
 mod run;
 mod scenes;
 mod scripted;

@@ -5,7 +5,12 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::{Args, ValueEnum};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
 use momastage_host::plugin::Loader;
+use momastage_host::reload::{self, ReloadEvent, Reloader};
 use momastage_host::report;
 use momastage_host::runtime::{CompileCache, Runtime};
 use momastage_host::scene::{DEFAULT_SCENE, Scene};
@@ -30,6 +35,10 @@ pub struct LoadArgs {
     /// Compile every component afresh, without the compile cache.
     #[arg(long)]
     pub no_cache: bool,
+    /// Keep running: watch the folder and validate every changed skill as
+    /// the long-running host would swap it in (Ctrl-C to stop).
+    #[arg(long)]
+    pub watch: bool,
 }
 
 /// Exit code 0 when every component loaded, 1 otherwise.
@@ -48,9 +57,73 @@ pub fn run(args: &LoadArgs) -> Result<ExitCode> {
         Format::Table => print!("{}", report::table(&summary)),
         Format::Json => println!("{}", serde_json::to_string_pretty(&summary)?),
     }
+    if args.watch {
+        watch(&runtime, args, scene.as_ref(), &loaded.plugins)?;
+    }
     Ok(if loaded.failures.is_empty() {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
     })
+}
+
+/// Report every reload outcome until Ctrl-C.
+fn watch(
+    runtime: &Runtime,
+    args: &LoadArgs,
+    scene: Option<&Scene>,
+    plugins: &[momastage_host::plugin::LoadedPlugin],
+) -> Result<()> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let on_signal = stop.clone();
+    ctrlc::set_handler(move || on_signal.store(true, Ordering::SeqCst))?;
+    let reloader = Reloader::new(runtime, scene, plugins)?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    println!("watching {} (Ctrl-C to stop)", args.dir.display());
+    std::thread::scope(|scope| -> Result<()> {
+        let watcher = scope.spawn(|| reload::watch(reloader, &args.dir, &tx, &stop));
+        while !stop.load(Ordering::SeqCst) {
+            let Ok(event) = rx.recv_timeout(Duration::from_millis(200)) else {
+                if watcher.is_finished() {
+                    break;
+                }
+                continue;
+            };
+            match event {
+                ReloadEvent::Updated(u) => {
+                    let ms = u.since.map(|t| t.elapsed().as_secs_f64() * 1e3);
+                    println!(
+                        "reloaded{}: {} plugins, {} nodes; changed: {}; removed: {}; nodes added: {}; nodes removed: {}",
+                        ms.map(|m| format!(" in {m:.0} ms")).unwrap_or_default(),
+                        u.plugins.len(),
+                        u.graph.nodes().len(),
+                        list(u.changed.iter().map(|p| p.display().to_string())),
+                        list(u.removed.iter().map(|p| p.display().to_string())),
+                        list(u.added_nodes.iter().cloned()),
+                        list(u.removed_nodes.iter().cloned()),
+                    );
+                }
+                ReloadEvent::Rejected { reason, .. } => {
+                    println!("refused, the old version keeps serving: {reason}");
+                }
+                ReloadEvent::Deferred { files } => println!(
+                    "adapter changed (takes effect on the next run): {}",
+                    list(files.iter().map(|p| p.display().to_string()))
+                ),
+            }
+        }
+        stop.store(true, Ordering::SeqCst);
+        watcher
+            .join()
+            .map_err(|_| anyhow::anyhow!("the watcher thread failed"))?
+    })
+}
+
+fn list(items: impl Iterator<Item = String>) -> String {
+    let v: Vec<String> = items.collect();
+    if v.is_empty() {
+        "-".to_owned()
+    } else {
+        v.join(", ")
+    }
 }

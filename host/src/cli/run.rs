@@ -13,9 +13,10 @@ use momastage_host::adapter::{self, Adapter};
 use momastage_host::caps::Robot;
 use momastage_host::config::HostConfig;
 use momastage_host::db::{self, Attempt, DbSink, RunDb};
-use momastage_host::executor::{Event, EventSink, ExecOptions, Executor, RunEnd};
+use momastage_host::executor::{Event, EventSink, ExecOptions, Executor, Reloads, RunEnd};
 use momastage_host::monitor::state_text;
 use momastage_host::planner::{Method, Planner};
+use momastage_host::reload::{self, Reloader};
 use momastage_host::runtime::{CompileCache, Runtime};
 use momastage_host::scene::{DEFAULT_SCENE, Scene};
 use momastage_host::session::{self, SimSetup};
@@ -76,6 +77,10 @@ pub struct RunArgs {
     /// Deviations recovered before giving up.
     #[arg(long, default_value_t = 6)]
     pub max_recoveries: usize,
+    /// Watch the plugin folder and swap in changed skills between steps
+    /// (a broken new version is refused and the old one keeps serving).
+    #[arg(long)]
+    pub watch: bool,
 }
 
 /// Default noise levels for `--noise on`.
@@ -211,13 +216,13 @@ pub fn plan(a: &TaskArgs) -> Result<ExitCode> {
     let s = setup(a)?;
     let runtime = Runtime::new(Some(CompileCache::default_dir()))?;
     let report = session::load_plugins(&runtime, &a.plugins, &s.scene)?;
-    let graph = session::graph(&report, &s.scene)?;
+    let graph = Arc::new(session::graph(&report, &s.scene)?);
     let vocabulary = s.scene.vocabulary()?;
     let c0 = s.scene.initial_state()?;
     let config = HostConfig::load(a.config.as_deref())?;
     let mut adapter = start_adapter(&runtime, &report, a, &config)?;
     let mut planner = Planner {
-        graph: &graph,
+        graph: graph.clone(),
         vocabulary: &vocabulary,
         adapter: &mut adapter,
         method: a.method,
@@ -331,6 +336,40 @@ impl EventSink for LiveSink<'_> {
                 }
                 println!("  ~ replanned ({} steps): {}", plan.len(), plan.join(" ; "));
             }
+            Event::Reloaded {
+                files,
+                removed,
+                added_nodes,
+                removed_nodes,
+                latency_ms,
+                ..
+            } => {
+                let mut what = Vec::new();
+                if !files.is_empty() {
+                    what.push(format!("new version of {}", files.join(", ")));
+                }
+                if !removed.is_empty() {
+                    what.push(format!("removed {}", removed.join(", ")));
+                }
+                if !added_nodes.is_empty() {
+                    what.push(format!("nodes added: {}", added_nodes.join(", ")));
+                }
+                if !removed_nodes.is_empty() {
+                    what.push(format!("nodes removed: {}", removed_nodes.join(", ")));
+                }
+                let after = latency_ms.map(|l| format!(" ({l:.0} ms after the change)"));
+                println!(
+                    "  ~ reloaded{}: {}",
+                    after.unwrap_or_default(),
+                    what.join("; ")
+                );
+            }
+            Event::ReloadRejected { files, reason, .. } => {
+                println!(
+                    "  ! reload of {} refused, the old version keeps serving: {reason}",
+                    files.join(", ")
+                );
+            }
             Event::Finished { end } => println!("run ended: {}", end_text(end)),
         }
     }
@@ -376,7 +415,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let forced = parse_forced(&a.forced)?;
     let runtime = Runtime::new(Some(CompileCache::default_dir()))?;
     let report = session::load_plugins(&runtime, &a.task.plugins, &s.scene)?;
-    let graph = session::graph(&report, &s.scene)?;
+    let graph = Arc::new(session::graph(&report, &s.scene)?);
     let vocabulary = s.scene.vocabulary()?;
     let config = HostConfig::load(a.task.config.as_deref())?;
     let (robot, world): (Arc<dyn Robot>, Option<Arc<SimWorld>>) = match &config.robot {
@@ -420,7 +459,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
 
     let mut adapter = start_adapter(&runtime, &report, &a.task, &config)?;
     let mut planner = Planner {
-        graph: &graph,
+        graph: graph.clone(),
         vocabulary: &vocabulary,
         adapter: &mut adapter,
         method: a.task.method,
@@ -444,23 +483,16 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     print_plan(&plan, &p.trace);
 
     let mut runner = SkillRunner::new(&runtime, &report.plugins, robot.clone(), Some(&s.scene))?;
-    let mut exec = Executor {
-        runner: &mut runner,
-        graph: &graph,
-        scene: &s.scene,
-        robot: robot.as_ref(),
-        world: world.as_deref(),
-        options: {
-            let o = ExecOptions {
-                max_recoveries: a.max_recoveries,
-                ..ExecOptions::default()
-            };
-            if a.task.method.closed_loop() {
-                o
-            } else {
-                o.open_loop()
-            }
-        },
+    let options = {
+        let o = ExecOptions {
+            max_recoveries: a.max_recoveries,
+            ..ExecOptions::default()
+        };
+        if a.task.method.closed_loop() {
+            o
+        } else {
+            o.open_loop()
+        }
     };
     let mut sink = LiveSink {
         db: DbSink {
@@ -470,10 +502,41 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         },
         total: plan.len(),
     };
-    install_cancel(exec.runner.cancel_flag(), robot.clone());
+    install_cancel(runner.cancel_flag(), robot.clone());
     let started = std::time::Instant::now();
     let t_robot = robot.now();
-    let result = exec.run(&c0, plan, &s.goals, &mut planner, &mut sink);
+    let stop_watching = AtomicBool::new(false);
+    let result = std::thread::scope(|scope| -> Result<_> {
+        let mut events;
+        let reloads: Option<&mut dyn Reloads> = if a.watch {
+            let reloader = Reloader::new(&runtime, Some(&s.scene), &report.plugins)?;
+            let (tx, rx) = std::sync::mpsc::channel();
+            let dir = a.task.plugins.clone();
+            let stop = &stop_watching;
+            scope.spawn(move || {
+                if let Err(e) = reload::watch(reloader, &dir, &tx, stop) {
+                    eprintln!("warning: no hot reload: {e:#}");
+                }
+            });
+            println!("watching {} for changed skills", a.task.plugins.display());
+            events = rx;
+            Some(&mut events)
+        } else {
+            None
+        };
+        let mut exec = Executor {
+            runner: &mut runner,
+            graph: graph.clone(),
+            scene: &s.scene,
+            robot: robot.as_ref(),
+            world: world.as_deref(),
+            options,
+            reloads,
+        };
+        let result = exec.run(&c0, plan, &s.goals, &mut planner, &mut sink);
+        stop_watching.store(true, Ordering::SeqCst);
+        Ok(result)
+    })?;
     robot.make_safe();
     for at in planner.log.drain(..) {
         db.attempt(run, &at)?;

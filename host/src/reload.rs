@@ -1,0 +1,280 @@
+//! Hot reload of skill plugins.
+//!
+//! A [`Reloader`] holds the skill plugins being served. Given the files
+//! that changed, it compiles them (through the compile cache), checks the
+//! world and imports, runs `describe`, validates the metadata, checks that
+//! node ids stay unique and that the resulting skill-state graph builds,
+//! and only then commits the new set and returns an [`Update`]. A broken
+//! new version never replaces a working one: [`Reloader::apply`] returns
+//! the error and the old set stays. Removing a file removes its nodes the
+//! same way.
+//!
+//! [`watch`] runs a reloader on a folder off the execution path: it
+//! watches the folder (`notify`), debounces bursts of file events (a copy
+//! or a build writes a file in several steps), applies the batch and sends
+//! each outcome as a [`ReloadEvent`]. The executor picks events up between
+//! steps ([`crate::executor::Reloads`]), so a skill that is running when
+//! its file changes finishes on the old version and the next step uses
+//! the new one; the rest of the plan is re-verified against the new graph
+//! and replanned when it no longer holds.
+//!
+//! Adapter components are not swapped during a run: a changed adapter
+//! file is validated and reported, and takes effect on the next run.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use momastage_ssg as ssg;
+use notify::Watcher as _;
+
+use crate::plugin::{LoadedPlugin, Loader, PluginKind};
+use crate::runtime::Runtime;
+use crate::scene::Scene;
+
+/// Quiet time after the last file event before a batch is applied.
+pub const DEBOUNCE: Duration = Duration::from_millis(40);
+/// The longest a burst of events may delay a batch.
+pub const MAX_BATCH_DELAY: Duration = Duration::from_millis(300);
+
+/// A validated new plugin set, ready to swap in.
+#[derive(Debug, Clone)]
+pub struct Update {
+    /// Every skill plugin now served.
+    pub plugins: Vec<LoadedPlugin>,
+    /// The graph over their nodes.
+    pub graph: Arc<ssg::SkillGraph>,
+    /// Files loaded anew (changed or added).
+    pub changed: Vec<PathBuf>,
+    /// Files whose plugin is gone.
+    pub removed: Vec<PathBuf>,
+    /// Nodes that are new, and nodes no longer served.
+    pub added_nodes: Vec<String>,
+    pub removed_nodes: Vec<String>,
+    /// When the first file event of the batch arrived (for latency).
+    pub since: Option<Instant>,
+}
+
+/// What the watcher reports.
+#[derive(Debug, Clone)]
+pub enum ReloadEvent {
+    /// A new set passed every check; swap it in.
+    Updated(Box<Update>),
+    /// The files changed but the new version was refused; the old one
+    /// keeps serving.
+    Rejected { files: Vec<PathBuf>, reason: String },
+    /// Only adapters changed: they take effect on the next run.
+    Deferred { files: Vec<PathBuf> },
+}
+
+/// The skill plugins being served, and how to reload them.
+pub struct Reloader<'r> {
+    loader: Loader<'r>,
+    scene: Option<Scene>,
+    current: BTreeMap<PathBuf, LoadedPlugin>,
+}
+
+impl std::fmt::Debug for Reloader<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Reloader")
+            .field("plugins", &self.current.keys().collect::<Vec<_>>())
+            .finish_non_exhaustive()
+    }
+}
+
+fn is_component(p: &Path) -> bool {
+    p.extension().is_some_and(|x| x == "wasm")
+}
+
+impl<'r> Reloader<'r> {
+    /// A reloader serving the skill plugins of `plugins`.
+    ///
+    /// # Errors
+    /// When the loader cannot be built (a host bug).
+    pub fn new(
+        runtime: &'r Runtime,
+        scene: Option<&Scene>,
+        plugins: &[LoadedPlugin],
+    ) -> Result<Reloader<'r>> {
+        Ok(Reloader {
+            loader: Loader::new(runtime)?,
+            scene: scene.cloned(),
+            current: plugins
+                .iter()
+                .filter(|p| p.kind == PluginKind::Skill)
+                .map(|p| (p.file.clone(), p.clone()))
+                .collect(),
+        })
+    }
+
+    /// The skill plugins served now, by file.
+    #[must_use]
+    pub fn plugins(&self) -> Vec<LoadedPlugin> {
+        self.current.values().cloned().collect()
+    }
+
+    fn graph(&self, plugins: &BTreeMap<PathBuf, LoadedPlugin>) -> Result<ssg::SkillGraph> {
+        let nodes: Vec<ssg::SkillNode> = plugins
+            .values()
+            .flat_map(|p| p.nodes.iter().cloned())
+            .collect();
+        match &self.scene {
+            Some(s) => s.graph_builder(nodes)?.build(),
+            None => ssg::SkillGraph::builder().nodes(nodes).build(),
+        }
+        .context("the skill-state graph of the new plugin set")
+    }
+
+    /// Reload after `paths` changed (written, created or removed). Returns
+    /// the outcome to report, or `None` when no component changed.
+    pub fn apply(&mut self, paths: &[PathBuf]) -> Option<ReloadEvent> {
+        let paths: BTreeSet<PathBuf> = paths.iter().filter(|p| is_component(p)).cloned().collect();
+        if paths.is_empty() {
+            return None;
+        }
+        let mut next = self.current.clone();
+        let mut changed = Vec::new();
+        let mut removed = Vec::new();
+        let mut deferred = Vec::new();
+        let reject = |files: &BTreeSet<PathBuf>, reason: String| {
+            Some(ReloadEvent::Rejected {
+                files: files.iter().cloned().collect(),
+                reason,
+            })
+        };
+        for path in &paths {
+            if !path.is_file() {
+                if next.remove(path).is_some() {
+                    removed.push(path.clone());
+                }
+                continue;
+            }
+            let report = self
+                .loader
+                .load_files(std::slice::from_ref(path), self.scene.as_ref());
+            if let Some(f) = report.failures.first() {
+                return reject(&paths, format!("{}: {}", f.file.display(), f.reason));
+            }
+            for p in report.plugins {
+                match p.kind {
+                    PluginKind::Skill => {
+                        next.insert(path.clone(), p);
+                        changed.push(path.clone());
+                    }
+                    PluginKind::Adapter => deferred.push(path.clone()),
+                }
+            }
+        }
+        if changed.is_empty() && removed.is_empty() {
+            return (!deferred.is_empty()).then_some(ReloadEvent::Deferred { files: deferred });
+        }
+        // Node ids stay unique across plugins.
+        let mut owner: BTreeMap<&str, &Path> = BTreeMap::new();
+        for (file, p) in &next {
+            for n in &p.nodes {
+                if let Some(other) = owner.insert(n.id.as_str(), file) {
+                    return reject(
+                        &paths,
+                        format!(
+                            "node {} is served by both {} and {}",
+                            n.id,
+                            other.display(),
+                            file.display()
+                        ),
+                    );
+                }
+            }
+        }
+        let graph = match self.graph(&next) {
+            Ok(g) => g,
+            Err(e) => return reject(&paths, format!("{e:#}")),
+        };
+        let names = |m: &BTreeMap<PathBuf, LoadedPlugin>| -> BTreeSet<String> {
+            m.values()
+                .flat_map(|p| p.nodes.iter().map(|n| n.id.to_string()))
+                .collect()
+        };
+        let (before, after) = (names(&self.current), names(&next));
+        let update = Update {
+            plugins: next.values().cloned().collect(),
+            graph: Arc::new(graph),
+            changed,
+            removed,
+            added_nodes: after.difference(&before).cloned().collect(),
+            removed_nodes: before.difference(&after).cloned().collect(),
+            since: None,
+        };
+        self.current = next;
+        Some(ReloadEvent::Updated(Box::new(update)))
+    }
+}
+
+/// Watch `dir` and reload into `out` until `stop` is set (checked every
+/// 100 ms) or the receiver is dropped. Run it on its own thread.
+///
+/// # Errors
+/// When the folder cannot be watched.
+pub fn watch(
+    mut reloader: Reloader<'_>,
+    dir: &Path,
+    out: &Sender<ReloadEvent>,
+    stop: &AtomicBool,
+) -> Result<()> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut watcher = notify::recommended_watcher(tx)
+        .with_context(|| format!("cannot watch {}", dir.display()))?;
+    watcher
+        .watch(dir, notify::RecursiveMode::NonRecursive)
+        .with_context(|| format!("cannot watch {}", dir.display()))?;
+    while !stop.load(Ordering::SeqCst) {
+        let Some((paths, since)) = next_batch(&rx, stop) else {
+            continue;
+        };
+        if let Some(mut event) = reloader.apply(&paths) {
+            if let ReloadEvent::Updated(u) = &mut event {
+                u.since = Some(since);
+            }
+            if out.send(event).is_err() {
+                break;
+            }
+        }
+    }
+    Ok(())
+}
+
+type FileEvents = Receiver<notify::Result<notify::Event>>;
+
+/// The paths of the next burst of file events: after the first one, wait
+/// until the folder has been quiet for [`DEBOUNCE`] (at most
+/// [`MAX_BATCH_DELAY`]). `None` on a 100 ms timeout with nothing.
+fn next_batch(rx: &FileEvents, stop: &AtomicBool) -> Option<(Vec<PathBuf>, Instant)> {
+    let first = match rx.recv_timeout(Duration::from_millis(100)) {
+        Ok(e) => e,
+        Err(RecvTimeoutError::Timeout) => return None,
+        Err(RecvTimeoutError::Disconnected) => {
+            stop.store(true, Ordering::SeqCst);
+            return None;
+        }
+    };
+    let since = Instant::now();
+    let mut paths: BTreeSet<PathBuf> = BTreeSet::new();
+    let mut take = |e: notify::Result<notify::Event>| {
+        if let Ok(e) = e
+            && !matches!(e.kind, notify::EventKind::Access(_))
+        {
+            paths.extend(e.paths);
+        }
+    };
+    take(first);
+    while since.elapsed() < MAX_BATCH_DELAY {
+        match rx.recv_timeout(DEBOUNCE) {
+            Ok(e) => take(e),
+            Err(_) => break,
+        }
+    }
+    (!paths.is_empty()).then(|| (paths.into_iter().collect(), since))
+}

@@ -1,0 +1,303 @@
+//! Hot reload of skills: a new version swapped in between steps of a run,
+//! a broken one refused while the old keeps serving, a removed file's
+//! nodes gone, and the folder watcher turning file changes into reloads.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use momastage_host::caps::Robot;
+use momastage_host::executor::{
+    Event, EventSink, ExecOptions, Executor, Reloads, Replanner, RunEnd,
+};
+use momastage_host::plugin::{LoadedPlugin, Loader};
+use momastage_host::reload::{self, ReloadEvent, Reloader};
+use momastage_host::runtime::Runtime;
+use momastage_host::scene::Scene;
+use momastage_host::session::{self, SimSetup};
+use momastage_host::skills::SkillRunner;
+use momastage_ssg as ssg;
+use momastage_tests::{program, shared_cache};
+
+fn runtime() -> Runtime {
+    Runtime::new(Some(shared_cache())).expect("runtime")
+}
+
+/// A plugin folder holding version one as `versioned.wasm`.
+fn folder() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("versioned.wasm");
+    std::fs::copy(program("versioned-one"), &file).expect("copy version one");
+    (dir, file)
+}
+
+fn load(runtime: &Runtime, file: &Path, scene: &Scene) -> Vec<LoadedPlugin> {
+    let report = Loader::new(runtime)
+        .expect("loader")
+        .load_files(&[file.to_path_buf()], Some(scene));
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    report.plugins
+}
+
+/// Replace `file` the way a build or a copy does: write a new file beside
+/// it, then rename it over.
+fn replace(file: &Path, bytes: &[u8]) {
+    let tmp = file.with_extension("part");
+    std::fs::write(&tmp, bytes).expect("write");
+    std::fs::rename(&tmp, file).expect("rename");
+}
+
+/// What happens at each step boundary of the run, in turn.
+enum Change {
+    Nothing,
+    Install(&'static str),
+    Corrupt,
+}
+
+/// Reloads that happen at chosen step boundaries: the reloader runs the
+/// real checks on the real files, synchronously, so the test is exact.
+struct Scripted<'r> {
+    reloader: Reloader<'r>,
+    file: PathBuf,
+    plan: VecDeque<Change>,
+}
+
+impl Reloads for Scripted<'_> {
+    fn poll(&mut self) -> Option<ReloadEvent> {
+        match self.plan.pop_front()? {
+            Change::Nothing => None,
+            Change::Install(name) => {
+                replace(&self.file, &std::fs::read(program(name)).expect("read"));
+                self.reloader.apply(std::slice::from_ref(&self.file))
+            }
+            Change::Corrupt => {
+                replace(&self.file, b"\0asm but not really a component");
+                self.reloader.apply(std::slice::from_ref(&self.file))
+            }
+        }
+    }
+}
+
+struct NoReplans;
+
+impl Replanner for NoReplans {
+    fn replan(
+        &mut self,
+        _state: &ssg::RobotState,
+        _goals: &[ssg::Goal],
+        _after: Option<&ssg::SkillId>,
+    ) -> Result<Vec<ssg::PlanStep>, String> {
+        Err("no replanning in this test".into())
+    }
+    fn check(
+        &mut self,
+        _node: &ssg::SkillNode,
+        _expected: &ssg::RobotState,
+    ) -> Result<(bool, String), String> {
+        Ok((true, "not asked".into()))
+    }
+}
+
+#[derive(Default)]
+struct Events(Vec<Event>);
+
+impl EventSink for Events {
+    fn event(&mut self, event: &Event) {
+        self.0.push(event.clone());
+    }
+}
+
+#[test]
+fn a_skill_reloaded_mid_run_serves_the_next_step_and_a_broken_reload_leaves_it_serving() {
+    let runtime = runtime();
+    let scene = Scene::load("cobot-magic-kitchen").expect("scene");
+    let (_dir, file) = folder();
+    let plugins = load(&runtime, &file, &scene);
+    let graph = Arc::new(
+        scene
+            .graph_builder(plugins[0].nodes.clone())
+            .expect("builder")
+            .build()
+            .expect("graph"),
+    );
+    let sim = session::simulated(&scene, &SimSetup::default()).expect("simulated robot");
+    let robot: Arc<dyn Robot> = sim.robot.clone();
+    let c0 = session::initial_state(robot.as_ref(), &scene);
+    let mut runner =
+        SkillRunner::new(&runtime, &plugins, robot.clone(), Some(&scene)).expect("runner");
+    let mut reloads = Scripted {
+        reloader: Reloader::new(&runtime, Some(&scene), &plugins).expect("reloader"),
+        file: file.clone(),
+        // Step 1 on version one; version two before step 2; a broken
+        // file before step 3.
+        plan: VecDeque::from([
+            Change::Nothing,
+            Change::Install("versioned-two"),
+            Change::Nothing,
+            Change::Corrupt,
+            Change::Nothing,
+        ]),
+    };
+    let step = ssg::PlanStep::new(ssg::SkillId::new("report-version").expect("id"));
+    let mut events = Events::default();
+    let report = Executor {
+        runner: &mut runner,
+        graph,
+        scene: &scene,
+        robot: robot.as_ref(),
+        world: Some(&sim.world),
+        options: ExecOptions::default(),
+        reloads: Some(&mut reloads),
+    }
+    .run(
+        &c0,
+        vec![step.clone(), step.clone(), step],
+        &[],
+        &mut NoReplans,
+        &mut events,
+    );
+    assert_eq!(report.end, RunEnd::Succeeded, "{:?}", events.0);
+
+    let messages: Vec<&str> = events
+        .0
+        .iter()
+        .filter_map(|e| match e {
+            Event::StepFinished { outcome, .. } => Some(outcome.message.as_str()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(messages, ["version 1", "version 2", "version 2"]);
+    let reloaded = events
+        .0
+        .iter()
+        .find_map(|e| match e {
+            Event::Reloaded {
+                index, added_nodes, ..
+            } => Some((*index, added_nodes.clone())),
+            _ => None,
+        })
+        .expect("a reload");
+    assert_eq!(reloaded, (1, vec!["report-version-twice".to_owned()]));
+    let (index, reason) = events
+        .0
+        .iter()
+        .find_map(|e| match e {
+            Event::ReloadRejected { index, reason, .. } => Some((*index, reason.clone())),
+            _ => None,
+        })
+        .expect("the broken reload is reported");
+    assert_eq!(index, 2);
+    assert!(reason.contains("versioned.wasm"), "{reason}");
+    assert!(
+        reason.contains("not a valid WebAssembly component"),
+        "{reason}"
+    );
+}
+
+#[test]
+fn a_reload_that_breaks_the_graph_is_refused_and_a_removed_file_takes_its_nodes() {
+    let runtime = runtime();
+    let scene = Scene::load("cobot-magic-kitchen").expect("scene");
+    let (dir, file) = folder();
+    let plugins = load(&runtime, &file, &scene);
+    let mut reloader = Reloader::new(&runtime, Some(&scene), &plugins).expect("reloader");
+
+    // A second file serving the same node: refused, nothing changes.
+    let twin = dir.path().join("twin.wasm");
+    std::fs::copy(program("versioned-one"), &twin).expect("copy");
+    match reloader.apply(std::slice::from_ref(&twin)) {
+        Some(ReloadEvent::Rejected { reason, .. }) => {
+            assert!(
+                reason.contains("node report-version is served by both"),
+                "{reason}"
+            );
+        }
+        other => panic!("expected a refusal, got {other:?}"),
+    }
+    assert_eq!(reloader.plugins().len(), 1);
+    std::fs::remove_file(&twin).expect("rm twin");
+    assert!(
+        reloader.apply(std::slice::from_ref(&twin)).is_none(),
+        "the refused file was never served, so its removal changes nothing"
+    );
+
+    // Files that are not components are no reload at all.
+    assert!(reloader.apply(&[dir.path().join("notes.txt")]).is_none());
+
+    // Removing the served file removes its node.
+    std::fs::remove_file(&file).expect("rm");
+    match reloader.apply(std::slice::from_ref(&file)) {
+        Some(ReloadEvent::Updated(u)) => {
+            assert_eq!(u.removed, std::slice::from_ref(&file));
+            assert_eq!(u.removed_nodes, ["report-version"]);
+            assert!(u.graph.node("report-version").is_none());
+        }
+        other => panic!("expected an update, got {other:?}"),
+    }
+    assert!(reloader.plugins().is_empty());
+}
+
+#[test]
+fn the_watcher_turns_file_changes_into_reloads() {
+    let runtime = runtime();
+    let scene = Scene::load("cobot-magic-kitchen").expect("scene");
+    let (dir, file) = folder();
+    let plugins = load(&runtime, &file, &scene);
+    // Warm the compile cache with version two, as a rebuilt plugin that
+    // was loaded before would be.
+    load(&runtime, &program("versioned-two"), &scene);
+    let reloader = Reloader::new(&runtime, Some(&scene), &plugins).expect("reloader");
+    let (tx, rx) = std::sync::mpsc::channel();
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        let watched = dir.path().to_path_buf();
+        let stop = &stop;
+        scope.spawn(move || reload::watch(reloader, &watched, &tx, stop).expect("watch"));
+        // Let the watch be registered before the first change.
+        std::thread::sleep(Duration::from_millis(200));
+        let next = || {
+            rx.recv_timeout(Duration::from_secs(20))
+                .expect("a reload event within 20 s")
+        };
+
+        let written = Instant::now();
+        replace(
+            &file,
+            &std::fs::read(program("versioned-two")).expect("read"),
+        );
+        match next() {
+            ReloadEvent::Updated(u) => {
+                assert_eq!(u.changed, std::slice::from_ref(&file));
+                assert_eq!(u.added_nodes, ["report-version-twice"]);
+                eprintln!(
+                    "file change to validated new version: {:.0} ms",
+                    written.elapsed().as_secs_f64() * 1e3
+                );
+            }
+            other => panic!("expected an update, got {other:?}"),
+        }
+
+        replace(&file, b"not wasm");
+        match next() {
+            ReloadEvent::Rejected { files, reason } => {
+                assert_eq!(files, std::slice::from_ref(&file));
+                assert!(
+                    reason.contains("not a valid WebAssembly component"),
+                    "{reason}"
+                );
+            }
+            other => panic!("expected a refusal, got {other:?}"),
+        }
+
+        std::fs::remove_file(&file).expect("rm");
+        match next() {
+            ReloadEvent::Updated(u) => {
+                assert_eq!(u.removed_nodes, ["report-version", "report-version-twice"]);
+            }
+            other => panic!("expected the removal, got {other:?}"),
+        }
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+    });
+}
