@@ -444,8 +444,19 @@ impl Executor<'_, '_> {
                     });
                     deviations += 1;
                     if !self.options.recover {
+                        let lead = format!("step 1 {}: ", step.node);
+                        let why: Vec<&str> = rej
+                            .conflicts
+                            .iter()
+                            .map(|c| c.message.strip_prefix(&lead).unwrap_or(&c.message))
+                            .collect();
                         break finish(
-                            RunEnd::Failed(format!("step {} refused: {rej}", index + 1)),
+                            RunEnd::Failed(format!(
+                                "step {} {} refused, its precondition does not hold: {}",
+                                index + 1,
+                                step.node,
+                                why.join("; ")
+                            )),
                             sink,
                         );
                     }

@@ -143,6 +143,15 @@ impl std::fmt::Debug for Planner<'_> {
     }
 }
 
+/// "replace steps 1–k with …": the new opening leads to step k + 1.
+fn replace_text(k: usize, list: &str) -> String {
+    if k == 1 {
+        format!("replace step 1 with {list}")
+    } else {
+        format!("replace steps 1-{k} with {list}")
+    }
+}
+
 fn steps_text(steps: &[ssg::PlanStep]) -> String {
     steps
         .iter()
@@ -392,10 +401,71 @@ impl Planner<'_> {
                 out.plan = Some(steps);
                 break;
             }
+            let suggestion = match judge {
+                Judge::Ssg(opts) => self.suggest(r, opts, &steps, &conflicts),
+                _ => None,
+            };
             out.attempts.push(attempt);
-            rejected.push(RejectedProposal { steps, conflicts });
+            rejected.push(RejectedProposal {
+                steps,
+                conflicts,
+                suggestion,
+            });
         }
         out
+    }
+
+    /// A repair hint from the SSG search for the first conflict, at step
+    /// k: the shorter of a bridge inserted before step k (from the state
+    /// the plan reached there) and a new opening that replaces steps
+    /// 1..k-1 (from the start). Bounded small: it only helps the model.
+    fn suggest(
+        &self,
+        r: &Round<'_>,
+        opts: &ssg::VerifyOptions,
+        steps: &[ssg::PlanStep],
+        conflicts: &[ssg::Conflict],
+    ) -> Option<String> {
+        let first = conflicts.iter().map(|c| c.step).min()?;
+        let k = usize::try_from(first).ok()?.checked_sub(1)?;
+        let target = steps.get(k)?;
+        self.graph.node(target.node.as_str())?;
+        let bridge = |from: &ssg::RobotState, after: Option<ssg::SkillId>| {
+            let search = ssg::SearchOptions {
+                max_depth: 6,
+                max_expansions: 5_000,
+                actions: r.repair,
+                after,
+                ..ssg::SearchOptions::default()
+            };
+            self.graph
+                .bridge(from, target, &search)
+                .ok()
+                .map(|p| p.0)
+                .filter(|p| !p.is_empty())
+        };
+        let from_start = bridge(r.state, opts.after.clone());
+        let inserted = if k == 0 {
+            None
+        } else {
+            let prefix = ssg::VerifyOptions {
+                after: opts.after.clone(),
+                ..ssg::VerifyOptions::default()
+            }
+            .without_trace();
+            self.graph
+                .verify_with(r.state, &steps[..k], &prefix)
+                .ok()
+                .and_then(|v| bridge(&v.final_state, Some(steps[k - 1].node.clone())))
+        };
+        let list = |p: &[ssg::PlanStep]| steps_text(p).replace(" ; ", ", ");
+        match (inserted, from_start) {
+            (Some(i), Some(s)) if s.len() < i.len() => Some(replace_text(k, &list(&s))),
+            (Some(i), _) => Some(format!("insert {} before step {}", list(&i), k + 1)),
+            (None, Some(s)) if k > 0 => Some(replace_text(k, &list(&s))),
+            (None, Some(s)) => Some(format!("insert {} before step 1", list(&s))),
+            (None, None) => None,
+        }
     }
 
     /// One verified planning round (the `momastage` loop) from `state`

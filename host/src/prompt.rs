@@ -42,6 +42,9 @@ judging from the observation. Reply with JSON only, of the form \
 pub struct RejectedProposal {
     pub steps: Vec<ssg::PlanStep>,
     pub conflicts: Vec<ssg::Conflict>,
+    /// A repair hint from the SSG search, e.g. "insert
+    /// navigate-to-pantry before step 2".
+    pub suggestion: Option<String>,
 }
 
 /// Everything a planning request is built from.
@@ -184,6 +187,9 @@ pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
             let _ = writeln!(user, "attempt {}: {}", i + 1, steps.join(", "));
             for c in &r.conflicts {
                 let _ = writeln!(user, "  - {}", c.message);
+            }
+            if let Some(hint) = &r.suggestion {
+                let _ = writeln!(user, "  suggestion: {hint}");
             }
         }
     }
@@ -547,6 +553,7 @@ mod tests {
                 ssg::SkillId::new("left-arm-pick-cup").unwrap(),
             )],
             conflicts: Vec::new(),
+            suggestion: Some("insert navigate-to-pantry before step 1".into()),
         }];
         let ctx = PlanContext {
             graph: &g,
@@ -568,6 +575,11 @@ mod tests {
                 .contains("robot at kitchen; left gripper free")
         );
         assert!(r.prompt.user.contains("attempt 1: left-arm-pick-cup"));
+        assert!(
+            r.prompt
+                .user
+                .contains("  suggestion: insert navigate-to-pantry before step 1")
+        );
         assert_eq!(r.vocabulary.len(), 2);
         assert!(r.nodes.is_empty());
         assert!(

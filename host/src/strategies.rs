@@ -234,7 +234,10 @@ pub fn simulate_on_scene_graph(
                     format!("object:{o}"),
                     "here".into(),
                     location_text(sg.objects.get(o)),
-                    format!("{o} is not in the robot's region"),
+                    format!(
+                        "{o} is {}, not in the robot's region",
+                        location_text(sg.objects.get(o))
+                    ),
                 ));
             }
         }

@@ -175,6 +175,14 @@ fn an_invalid_proposal_is_rejected_with_its_structured_error_and_the_repair_runs
         "{}",
         prompts[1]
     );
+    // With a bridge the SSG search found to the offending step.
+    assert!(
+        prompts[1].contains(
+            "suggestion: replace step 1 with left-arm-pick-blue-plate, navigate-from-dining-table-to-cupboard"
+        ),
+        "{}",
+        prompts[1]
+    );
     // Only the repaired plan moved the robot.
     assert_eq!(nodes_run(&log.events), GROUND_TRUTH);
     assert!(stdout.contains("goals met: 3 of 3"), "{stdout}");
