@@ -71,3 +71,49 @@ pub fn host_binary() -> PathBuf {
         .unwrap_or_default();
     must_exist(dir.join("momastage-host"))
 }
+
+/// The newest run of a run database, as the tests read it.
+#[derive(Debug)]
+pub struct LoggedRun {
+    pub status: String,
+    /// Events as (kind, body).
+    pub events: Vec<(String, serde_json::Value)>,
+    /// The verdict of each plan attempt, in order.
+    pub verdicts: Vec<String>,
+}
+
+/// The newest run in `db`.
+///
+/// # Panics
+/// When the database has no run (a test failure).
+#[must_use]
+pub fn newest_run(db: &Path) -> LoggedRun {
+    let db = momastage_host::db::RunDb::open(db).expect("open run db");
+    let newest = db.runs().expect("runs").into_iter().next().expect("a run");
+    let (row, events, attempts) = db.show(newest.id).expect("show").expect("run exists");
+    LoggedRun {
+        status: row.status,
+        events: events
+            .into_iter()
+            .map(|(k, b)| (k, serde_json::from_str(&b).expect("event JSON")))
+            .collect(),
+        verdicts: attempts.into_iter().map(|a| a.verdict).collect(),
+    }
+}
+
+/// Events of the newest run recorded so far (0 without a database or a
+/// run). Opening the database marks a run interrupted only if its process
+/// is gone, so this only reads while the run's process is alive.
+#[must_use]
+pub fn events_so_far(db: &Path) -> usize {
+    if !db.exists() {
+        return 0;
+    }
+    momastage_host::db::RunDb::open(db)
+        .ok()
+        .and_then(|d| {
+            let newest = d.runs().ok()?.into_iter().next()?;
+            Some(d.show(newest.id).ok()??.1.len())
+        })
+        .unwrap_or(0)
+}

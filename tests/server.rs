@@ -68,44 +68,25 @@ pub struct Server {
 
 impl Server {
     pub fn start(replies: Vec<Reply>) -> Server {
-        let listener = TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1");
-        listener.set_nonblocking(true).expect("nonblocking");
-        let addr = listener.local_addr().expect("addr");
-        let seen = Arc::new(Mutex::new(Vec::new()));
-        let log = seen.clone();
-        let stop = Arc::new(AtomicBool::new(false));
-        let stopping = stop.clone();
-        let thread = std::thread::spawn(move || {
-            let until = Instant::now() + Duration::from_secs(30);
-            let mut replies = replies.into_iter();
-            let mut next = replies.next();
-            while let Some(reply) = next.take() {
-                if Instant::now() > until || stopping.load(Ordering::SeqCst) {
-                    return;
-                }
-                match listener.accept() {
-                    Ok((stream, _)) => {
-                        serve(stream, &reply, &log);
-                        next = replies.next();
-                    }
-                    Err(_) => {
-                        next = Some(reply);
-                        std::thread::sleep(Duration::from_millis(5));
-                    }
-                }
-            }
-        });
-        Server {
-            addr,
-            seen,
-            stop,
-            thread: Some(thread),
-        }
+        let mut replies = replies.into_iter();
+        Server::serve(Duration::from_secs(30), move |_, _| replies.next())
     }
 
     /// A server that answers every request with `answer(request, n)`
     /// (`n` counts from 0) until it is dropped, or for at most 120 s.
     pub fn respond(answer: impl Fn(&Seen, usize) -> Reply + Send + 'static) -> Server {
+        Server::serve(Duration::from_secs(120), move |seen, n| {
+            Some(answer(seen, n))
+        })
+    }
+
+    /// Accept connections for at most `lifetime`, reading one request
+    /// from each and answering it with `answer`; stop when it has no more
+    /// answers or the server is dropped.
+    fn serve(
+        lifetime: Duration,
+        mut answer: impl FnMut(&Seen, usize) -> Option<Reply> + Send + 'static,
+    ) -> Server {
         let listener = TcpListener::bind("127.0.0.1:0").expect("bind 127.0.0.1");
         listener.set_nonblocking(true).expect("nonblocking");
         let addr = listener.local_addr().expect("addr");
@@ -114,10 +95,9 @@ impl Server {
         let stop = Arc::new(AtomicBool::new(false));
         let stopping = stop.clone();
         let thread = std::thread::spawn(move || {
-            let stop = stopping;
-            let until = Instant::now() + Duration::from_secs(120);
+            let until = Instant::now() + lifetime;
             let mut n = 0;
-            while Instant::now() < until && !stop.load(Ordering::SeqCst) {
+            while Instant::now() < until && !stopping.load(Ordering::SeqCst) {
                 match listener.accept() {
                     Ok((stream, _)) => {
                         let Some(request) = read_request(&stream) else {
@@ -130,7 +110,10 @@ impl Server {
                         if let Ok(mut l) = log.lock() {
                             l.push(request);
                         }
-                        write_reply(stream, &reply);
+                        match reply {
+                            Some(r) => write_reply(stream, &r),
+                            None => return,
+                        }
                     }
                     Err(_) => std::thread::sleep(Duration::from_millis(2)),
                 }
@@ -155,14 +138,6 @@ impl Server {
     pub fn seen(&self) -> Vec<Seen> {
         self.seen.lock().expect("log").clone()
     }
-}
-
-/// Read one request, record it, then answer it.
-fn serve(stream: TcpStream, reply: &Reply, log: &Mutex<Vec<Seen>>) -> Option<()> {
-    let request = read_request(&stream)?;
-    log.lock().ok()?.push(request);
-    write_reply(stream, reply);
-    Some(())
 }
 
 fn read_request(stream: &TcpStream) -> Option<Seen> {

@@ -6,8 +6,7 @@ use std::path::Path;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-use momastage_host::db::RunDb;
-use momastage_tests::{host_binary, plugins_dir, shared_cache};
+use momastage_tests::{events_so_far, host_binary, newest_run, plugins_dir, shared_cache};
 use serde_json::Value;
 
 fn run(db: &Path, args: &[&str]) -> Output {
@@ -23,16 +22,10 @@ fn run(db: &Path, args: &[&str]) -> Output {
         .expect("run momastage-host")
 }
 
-/// The events of the newest run, as (kind, body).
+/// The status and events of the newest run.
 fn events(db: &Path) -> (String, Vec<(String, Value)>) {
-    let db = RunDb::open(db).expect("open run db");
-    let newest = db.runs().expect("runs").into_iter().next().expect("a run");
-    let (row, events, _) = db.show(newest.id).expect("show").expect("run exists");
-    let events = events
-        .into_iter()
-        .map(|(k, b)| (k, serde_json::from_str(&b).expect("event JSON")))
-        .collect();
-    (row.status, events)
+    let run = newest_run(db);
+    (run.status, run.events)
 }
 
 #[test]
@@ -156,7 +149,7 @@ fn a_killed_run_leaves_its_log_and_is_marked_interrupted() {
     // Wait until a few steps are recorded, then kill -9.
     let deadline = Instant::now() + Duration::from_secs(120);
     let seen = loop {
-        let n = rusqlite_events(&db);
+        let n = events_so_far(&db);
         if n >= 4 {
             break n;
         }
@@ -178,22 +171,6 @@ fn a_killed_run_leaves_its_log_and_is_marked_interrupted() {
     );
     assert!(events.iter().all(|(k, _)| k != "finished"));
     assert_eq!(events[0].0, "step-started");
-}
-
-/// Events recorded so far, read without marking anything.
-fn rusqlite_events(db: &Path) -> usize {
-    if !db.exists() {
-        return 0;
-    }
-    // Opening the database would mark a live run interrupted only if its
-    // process were gone; the child is alive, so this only reads.
-    RunDb::open(db)
-        .ok()
-        .and_then(|d| {
-            let newest = d.runs().ok()?.into_iter().next()?;
-            Some(d.show(newest.id).ok()??.1.len())
-        })
-        .unwrap_or(0)
 }
 
 #[test]
@@ -227,4 +204,52 @@ fn a_robot_table_in_the_configuration_drives_the_real_robot_and_names_a_missing_
     );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("simulated robot only"), "{stderr}");
+}
+
+#[test]
+fn ctrl_c_cancels_the_run_at_once_and_the_log_says_so() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let child = Command::new(host_binary())
+        .arg("run")
+        .arg("--plugins")
+        .arg(plugins_dir())
+        .arg("--db")
+        .arg(&db)
+        .args(["--task", "hard-rearrange-everything", "--method", "gt"])
+        .env("MOMASTAGE_CACHE_DIR", shared_cache())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let deadline = Instant::now() + Duration::from_secs(120);
+    loop {
+        if events_so_far(&db) >= 2 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the run never got going");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill -INT");
+    assert!(sent.success());
+    let out = child.wait_with_output().expect("wait");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("the robot is stopped"), "{stderr}");
+
+    let log = newest_run(&db);
+    assert_eq!(log.status, "cancelled");
+    let (kind, end) = log.events.last().expect("events");
+    assert_eq!(kind, "finished");
+    assert_eq!(end["end"]["end"], "cancelled");
+    // Far fewer than the task's 17 steps ran.
+    let ran = log
+        .events
+        .iter()
+        .filter(|(k, _)| k == "step-finished")
+        .count();
+    assert!(ran < 17, "{ran} steps ran after the cancel");
 }

@@ -7,11 +7,9 @@
 use std::path::Path;
 use std::process::{Command, Output};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
 
-use momastage_host::db::RunDb;
 use momastage_tests::server::{Reply, Seen, Server};
-use momastage_tests::{host_binary, plugins_dir, shared_cache};
+use momastage_tests::{host_binary, newest_run, plugins_dir, shared_cache};
 use serde_json::{Value, json};
 
 /// A chat-completions reply whose message is `content`.
@@ -89,26 +87,6 @@ fn run(db: &Path, server: &Server, args: &[&str]) -> Output {
         .expect("run momastage-host")
 }
 
-struct Logged {
-    status: String,
-    events: Vec<(String, Value)>,
-    verdicts: Vec<String>,
-}
-
-fn newest(db: &Path) -> Logged {
-    let db = RunDb::open(db).expect("open run db");
-    let newest = db.runs().expect("runs").into_iter().next().expect("a run");
-    let (row, events, attempts) = db.show(newest.id).expect("show").expect("run exists");
-    Logged {
-        status: row.status,
-        events: events
-            .into_iter()
-            .map(|(k, b)| (k, serde_json::from_str(&b).expect("event JSON")))
-            .collect(),
-        verdicts: attempts.into_iter().map(|a| a.verdict).collect(),
-    }
-}
-
 fn nodes_run(events: &[(String, Value)]) -> Vec<String> {
     events
         .iter()
@@ -145,7 +123,7 @@ fn an_invalid_proposal_is_rejected_with_its_structured_error_and_the_repair_runs
         String::from_utf8_lossy(&out.stderr)
     );
 
-    let log = newest(&db);
+    let log = newest_run(&db);
     assert_eq!(log.status, "succeeded");
     // The rejection names the step, the node, the gripper and both sides.
     let rejected = &log.verdicts[0];
@@ -213,7 +191,7 @@ fn sayplan_repairs_from_the_scene_graph_and_the_host_refuses_what_the_embodiment
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(1), "{stdout}");
 
-    let log = newest(&db);
+    let log = newest_run(&db);
     assert_eq!(log.status, "failed");
     let first = &log.verdicts[0];
     assert!(
@@ -248,55 +226,4 @@ fn sayplan_repairs_from_the_scene_graph_and_the_host_refuses_what_the_embodiment
         reason.contains("left gripper holds blue-plate, requires free"),
         "{reason}"
     );
-}
-
-#[test]
-fn ctrl_c_cancels_the_run_at_once_and_the_log_says_so() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let db = dir.path().join("runs.sqlite");
-    let child = Command::new(host_binary())
-        .arg("run")
-        .arg("--plugins")
-        .arg(plugins_dir())
-        .arg("--db")
-        .arg(&db)
-        .args(["--task", "hard-rearrange-everything", "--method", "gt"])
-        .env("MOMASTAGE_CACHE_DIR", shared_cache())
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("spawn");
-    let deadline = Instant::now() + Duration::from_secs(120);
-    loop {
-        let started = RunDb::open(&db)
-            .ok()
-            .and_then(|d| {
-                let newest = d.runs().ok()?.into_iter().next()?;
-                Some(d.show(newest.id).ok()??.1.len())
-            })
-            .unwrap_or(0);
-        if started >= 2 {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the run never got going");
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    let sent = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .expect("kill -INT");
-    assert!(sent.success());
-    let out = child.wait_with_output().expect("wait");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("the robot is stopped"), "{stderr}");
-
-    let log = newest(&db);
-    assert_eq!(log.status, "cancelled");
-    let (kind, end) = log.events.last().expect("events");
-    assert_eq!(kind, "finished");
-    assert_eq!(end["end"]["end"], "cancelled");
-    // Far fewer than the task's 17 steps ran.
-    let ran = nodes_run(&log.events).len();
-    assert!(ran < 17, "{ran} steps ran after the cancel");
 }
