@@ -76,6 +76,8 @@ mod error;
 mod frame;
 #[cfg(all(target_os = "linux", feature = "socketcan"))]
 mod socketcan;
+#[cfg(all(target_os = "linux", feature = "socketcan"))]
+mod sys;
 mod task;
 mod transport;
 mod virtual_bus;

@@ -2,6 +2,7 @@
 
 use std::fmt;
 use std::io;
+use std::os::fd::AsRawFd;
 use std::time::Duration;
 
 use socketcan::{
@@ -86,10 +87,20 @@ impl CanTransport for SocketCanTransport {
     }
 
     fn recv_timeout(&self, timeout: Duration) -> Result<Option<Frame>> {
+        // `read_frame_timeout` polls with whole milliseconds, so a wait shorter than 1 ms
+        // would return at once and a longer one up to 1 ms early; `ppoll` keeps the runtime's
+        // waits as long as asked.
         let deadline = std::time::Instant::now() + timeout;
         loop {
             let left = deadline.saturating_duration_since(std::time::Instant::now());
-            match self.socket.read_frame_timeout(left) {
+            if !crate::sys::wait_readable(self.socket.as_raw_fd(), left).map_err(|e| self.io(e))? {
+                if left.is_zero() {
+                    return Ok(None);
+                }
+                // Timed out or interrupted: the loop ends once the deadline has passed.
+                continue;
+            }
+            match self.socket.read_frame() {
                 Ok(f) => {
                     if let Some(f) = from_socketcan(&f) {
                         return Ok(Some(f));
