@@ -293,6 +293,7 @@ impl CanTransport for VirtualNode {
         let at = now + faults.delay;
         let mut delivered = 0;
         let mut overflowed = 0;
+        let mut wake = Vec::new();
         st.nodes.retain(|w| w.strong_count() > 0);
         for peer in st.nodes.iter().filter_map(Weak::upgrade) {
             if Arc::ptr_eq(&peer, &self.node) {
@@ -310,10 +311,16 @@ impl CanTransport for VirtualNode {
             q.frames.push_back((at, frame));
             delivered += 1;
             drop(q);
-            peer.ready.notify_all();
+            wake.push(peer);
         }
         st.stats.delivered += delivered;
         st.stats.overflowed += overflowed;
+        // Wake the receivers after letting go of the bus, so that a sender preempted while
+        // waking them does not hold up every other sender on the bus.
+        drop(st);
+        for peer in wake {
+            peer.ready.notify_all();
+        }
         Ok(())
     }
 
