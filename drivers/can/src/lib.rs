@@ -12,6 +12,7 @@
 //! | [`SocketCanTransport`] | Linux SocketCAN (`can0`, `vcan0`, slcan); feature `socketcan`, on by default |
 //! | [`candump`] | parse and write `candump -l` logs, [`candump::Recorder`] to record a live transport, [`candump::Replay`] to play a log back as a transport |
 //! | [`Runtime`], [`BusTask`], [`VirtualClock`] | run driver and device tasks on threads in real time, or on a virtual clock faster than real time |
+//! | [`Periodic`], [`TickTiming`], [`Scheduling`] | absolute periodic deadlines; spin margin, timer slack, scheduler slice and optional `SCHED_FIFO` for a task's thread |
 //!
 //! ## Time
 //!
@@ -21,6 +22,36 @@
 //! [`VirtualClock::advance`]); then every task due in the interval runs on the calling
 //! thread in time order, so a simulation runs as fast as the CPU allows and repeats exactly
 //! for the same inputs. A virtual bus on a virtual clock never blocks in `recv_timeout`.
+//!
+//! ## Periodic senders on the wall clock
+//!
+//! A task that streams commands keeps a [`Periodic`] and returns
+//! [`Periodic::next_after`] from `tick`: deadlines are `start + k·period` and never drift,
+//! and a tick so late that the next deadline has passed already skips (and counts) the
+//! missed periods instead of sending a burst.
+//!
+//! Started with [`Runtime::spawn_with`] and a [`TickTiming`], its thread blocks until
+//! `spin_margin` before each deadline and then spins (polling the transport, never yielding:
+//! a yield hands the core to a busy thread for its whole slice) to the exact time. A plain
+//! sleep wakes late by the timer slack and by the time the scheduler takes to run the thread
+//! again, which on a loaded machine is milliseconds. [`TickTiming::SENDER`], the default for
+//! the drivers' streams, also sets the thread's timer slack to 1 ns
+//! (`prctl(PR_SET_TIMERSLACK)`) and, on Linux ≥ 6.12, asks for a 300 µs scheduler slice
+//! (`sched_setattr`, no privilege needed), which lets its wake-ups preempt busy threads at
+//! once; the 100 µs spin then covers what is left. The spin costs at most
+//! `spin_margin / period` of a core (2 % at 200 Hz).
+//!
+//! On a robot, the sender thread should also run with a real-time priority:
+//! `TickTiming { realtime: Some(50), .. }` asks for `SCHED_FIFO` priority 50
+//! (`pthread_setschedparam`). That needs `CAP_SYS_NICE` or an `RLIMIT_RTPRIO` of at least
+//! the priority (for example `@robot - rtprio 60` in `/etc/security/limits.conf`, or
+//! `LimitRTPRIO=60` in a systemd unit). When it is refused the runtime logs a warning and
+//! the task runs on the normal scheduler; [`TaskHandle::scheduling`] reports which happened.
+//! Spin margins are cut to [`MAX_SPIN_MARGIN`].
+//!
+//! None of this applies on a virtual clock: its tasks run exactly at their due times on the
+//! thread that advances the clock, so there is nothing to spin for and no thread to
+//! prioritise.
 //!
 //! ## Example
 //!
@@ -76,9 +107,9 @@ mod error;
 mod frame;
 #[cfg(all(target_os = "linux", feature = "socketcan"))]
 mod socketcan;
-#[cfg(all(target_os = "linux", feature = "socketcan"))]
 mod sys;
 mod task;
+mod timing;
 mod transport;
 mod virtual_bus;
 
@@ -87,7 +118,8 @@ pub use error::{CanError, Result};
 pub use frame::{CanId, Frame, IdFilter, MAX_EXTENDED_ID, MAX_STANDARD_ID, passes};
 #[cfg(all(target_os = "linux", feature = "socketcan"))]
 pub use socketcan::SocketCanTransport;
-pub use task::{BusTask, Runtime, TaskHandle};
+pub use task::{BusTask, Runtime, TaskHandle, TaskOptions};
+pub use timing::{MAX_SPIN_MARGIN, Periodic, Scheduling, TickTiming};
 pub use transport::CanTransport;
 pub use virtual_bus::{
     BusStats, DEFAULT_QUEUE_CAPACITY, FaultConfig, NodeStats, SplitMix64, VirtualBus, VirtualNode,

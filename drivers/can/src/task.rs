@@ -10,6 +10,8 @@ use std::time::Duration;
 use crate::clock::{Clock, SystemClock, VirtualClock};
 use crate::error::{CanError, Result};
 use crate::frame::Frame;
+use crate::sys;
+use crate::timing::{Scheduling, TickTiming};
 use crate::transport::CanTransport;
 
 /// Longest a real-time task waits for a frame before checking whether it should stop.
@@ -31,6 +33,41 @@ pub trait BusTask: Send {
     /// being dropped, or by the transport closing. It must leave the hardware safe.
     fn stop(&mut self, now: Duration, bus: &dyn CanTransport) {
         let _ = (now, bus);
+    }
+}
+
+/// How [`Runtime::spawn_with`] runs a task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TaskOptions {
+    /// Whether the task receives frames ([`BusTask::on_frame`]). A sender that shares its
+    /// transport with a receiving task must not, or the two would split the frames between
+    /// them; without it the real-time thread sleeps between ticks instead of waiting on the
+    /// transport.
+    pub receive: bool,
+    /// How the thread waits for ticks on the wall clock (ignored on a virtual clock).
+    pub timing: TickTiming,
+}
+
+impl TaskOptions {
+    /// What [`Runtime::spawn`] uses: receive frames, block all the way to each tick.
+    pub const DEFAULT: Self = Self {
+        receive: true,
+        timing: TickTiming::BLOCKING,
+    };
+
+    /// A task that only sends, with the given timing.
+    #[must_use]
+    pub const fn sender(timing: TickTiming) -> Self {
+        Self {
+            receive: false,
+            timing,
+        }
+    }
+}
+
+impl Default for TaskOptions {
+    fn default() -> Self {
+        Self::DEFAULT
     }
 }
 
@@ -113,6 +150,23 @@ impl Runtime {
         bus: Arc<dyn CanTransport>,
         task: T,
     ) -> Result<TaskHandle> {
+        self.spawn_with(name, bus, task, TaskOptions::DEFAULT)
+    }
+
+    /// As [`Runtime::spawn`], with options: whether the task receives, and how its thread
+    /// keeps time in real time (spin margin, timer slack, real-time priority). A refused
+    /// real-time priority is logged and the task runs anyway; [`TaskHandle::scheduling`]
+    /// tells which happened.
+    ///
+    /// # Errors
+    /// [`CanError::Io`] if the operating system cannot create the thread.
+    pub fn spawn_with<T: BusTask + 'static>(
+        &self,
+        name: &str,
+        bus: Arc<dyn CanTransport>,
+        task: T,
+        options: TaskOptions,
+    ) -> Result<TaskHandle> {
         let stop = Arc::new(AtomicBool::new(false));
         let finished = Arc::new(AtomicBool::new(false));
         match &self.kind {
@@ -122,34 +176,54 @@ impl Runtime {
                     bus,
                     stop: Arc::clone(&stop),
                     finished: Arc::clone(&finished),
+                    options,
                 };
                 clock.schedule(clock.now(), Box::new(move |now| runner.run_virtual(now)));
                 Ok(TaskHandle {
                     name: name.to_owned(),
                     stop,
                     finished,
+                    scheduling: Scheduling::Normal,
                     thread: None,
                 })
             }
             Kind::Real(clock) => {
                 let clock = *clock;
+                if options.timing.spin_margin > options.timing.effective_spin_margin() {
+                    log::warn!(
+                        "task {name}: spin margin {:?} cut to {:?}",
+                        options.timing.spin_margin,
+                        options.timing.effective_spin_margin()
+                    );
+                }
                 let runner = Runner {
                     task,
                     bus,
                     stop: Arc::clone(&stop),
                     finished: Arc::clone(&finished),
+                    options,
                 };
+                // The thread sets itself up (timer slack, priority, slice: all per thread,
+                // and in that order so a slice request cannot undo a granted priority) and
+                // reports the outcome before its first tick.
+                let (report, outcome) = std::sync::mpsc::sync_channel(1);
+                let thread_name = name.to_owned();
                 let thread = std::thread::Builder::new()
                     .name(name.to_owned())
-                    .spawn(move || runner.run_real(clock))
+                    .spawn(move || {
+                        let _ = report.send(prepare_thread(&thread_name, &options.timing));
+                        runner.run_real(clock);
+                    })
                     .map_err(|source| CanError::Io {
                         interface: name.to_owned(),
                         source,
                     })?;
+                let scheduling = outcome.recv().unwrap_or(Scheduling::Normal);
                 Ok(TaskHandle {
                     name: name.to_owned(),
                     stop,
                     finished,
+                    scheduling,
                     thread: Some(thread),
                 })
             }
@@ -157,11 +231,50 @@ impl Runtime {
     }
 }
 
+/// Apply `timing` to the calling thread; never fails, only logs.
+fn prepare_thread(name: &str, timing: &TickTiming) -> Scheduling {
+    if timing.fine_timer_slack
+        && let Err(e) = sys::set_timer_slack(1)
+    {
+        log::debug!("task {name}: timer slack unchanged: {e}");
+    }
+    let scheduling = match timing.realtime {
+        Some(priority) => match sys::set_fifo(priority) {
+            Ok(()) => {
+                log::info!("task {name}: SCHED_FIFO priority {priority}");
+                Scheduling::Realtime { priority }
+            }
+            Err(reason) => {
+                log::warn!(
+                    "task {name}: real-time priority {priority} refused ({reason}); \
+                     running on the normal scheduler"
+                );
+                Scheduling::Fallback { priority, reason }
+            }
+        },
+        None => match sys::inherited_realtime() {
+            Some(priority) => Scheduling::Realtime { priority },
+            None => Scheduling::Normal,
+        },
+    };
+    if !scheduling.is_realtime()
+        && let Some(slice) = timing.fair_slice
+    {
+        match sys::set_fair_slice(slice) {
+            Ok(Some(got)) => log::debug!("task {name}: scheduler slice {got:?}"),
+            Ok(None) => log::debug!("task {name}: scheduler slice request ignored"),
+            Err(e) => log::debug!("task {name}: scheduler slice unchanged: {e}"),
+        }
+    }
+    scheduling
+}
+
 struct Runner<T> {
     task: T,
     bus: Arc<dyn CanTransport>,
     stop: Arc<AtomicBool>,
     finished: Arc<AtomicBool>,
+    options: TaskOptions,
 }
 
 impl<T: BusTask> Runner<T> {
@@ -175,7 +288,7 @@ impl<T: BusTask> Runner<T> {
             self.finish(now);
             return None;
         }
-        loop {
+        while self.options.receive {
             match self.bus.try_recv() {
                 Ok(Some(f)) => self.task.on_frame(&f, now, &*self.bus),
                 Ok(None) => break,
@@ -196,7 +309,25 @@ impl<T: BusTask> Runner<T> {
         next
     }
 
+    /// Handle one received frame; `false` when the transport closed and the task finished.
+    fn handle(&mut self, got: Result<Option<Frame>>, clock: SystemClock, wait: Duration) -> bool {
+        match got {
+            Ok(Some(f)) => self.task.on_frame(&f, clock.now(), &*self.bus),
+            Ok(None) => {}
+            Err(CanError::Closed) => {
+                self.finish(clock.now());
+                return false;
+            }
+            Err(e) => {
+                log::warn!("{}: receive failed: {e}", self.bus.name());
+                std::thread::sleep(wait);
+            }
+        }
+        true
+    }
+
     fn run_real(mut self, clock: SystemClock) {
+        let margin = self.options.timing.effective_spin_margin();
         let mut next = clock.now();
         loop {
             let now = clock.now();
@@ -214,18 +345,22 @@ impl<T: BusTask> Runner<T> {
                 }
                 continue;
             }
-            let wait = (next - now).min(STOP_POLL);
-            match self.bus.recv_timeout(wait) {
-                Ok(Some(f)) => self.task.on_frame(&f, clock.now(), &*self.bus),
-                Ok(None) => {}
-                Err(CanError::Closed) => {
-                    self.finish(clock.now());
+            let left = next - now;
+            if left > margin {
+                // Block until `margin` before the tick (a stop is noticed within STOP_POLL).
+                let wait = (left - margin).min(STOP_POLL);
+                if !self.options.receive {
+                    std::thread::sleep(wait);
+                } else if !self.handle(self.bus.recv_timeout(wait), clock, wait) {
                     return;
                 }
-                Err(e) => {
-                    log::warn!("{}: receive failed: {e}", self.bus.name());
-                    std::thread::sleep(wait);
+            } else {
+                // The last `margin` before the tick: poll and spin, never block. Bounded by
+                // the margin; only ever on the wall clock.
+                if self.options.receive && !self.handle(self.bus.try_recv(), clock, left) {
+                    return;
                 }
+                std::hint::spin_loop();
             }
         }
     }
@@ -236,6 +371,7 @@ pub struct TaskHandle {
     name: String,
     stop: Arc<AtomicBool>,
     finished: Arc<AtomicBool>,
+    scheduling: Scheduling,
     thread: Option<JoinHandle<()>>,
 }
 
@@ -244,6 +380,13 @@ impl TaskHandle {
     #[must_use]
     pub fn is_finished(&self) -> bool {
         self.finished.load(Ordering::Acquire)
+    }
+
+    /// The scheduler the task's thread runs on (whether a requested real-time priority was
+    /// granted).
+    #[must_use]
+    pub fn scheduling(&self) -> &Scheduling {
+        &self.scheduling
     }
 
     /// Ask the task to end. In real time its `stop` runs within about 20 ms; on a virtual
@@ -258,6 +401,7 @@ impl fmt::Debug for TaskHandle {
         f.debug_struct("TaskHandle")
             .field("name", &self.name)
             .field("finished", &self.is_finished())
+            .field("scheduling", &self.scheduling)
             .finish()
     }
 }
@@ -330,6 +474,120 @@ mod tests {
         rt.sleep(Duration::from_millis(10));
         assert!(stopped.load(Ordering::Acquire));
         assert_eq!(clock.pending_jobs(), 0);
+    }
+
+    /// Ticks every 5 ms on absolute deadlines and records when it ran.
+    struct Metronome {
+        schedule: Option<crate::Periodic>,
+        at: Arc<Mutex<Vec<Duration>>>,
+    }
+
+    impl BusTask for Metronome {
+        fn tick(&mut self, now: Duration, _bus: &dyn CanTransport) -> Option<Duration> {
+            self.at.lock().unwrap().push(now);
+            let p = self
+                .schedule
+                .get_or_insert_with(|| crate::Periodic::new(now, Duration::from_millis(5)));
+            Some(p.next_after(now))
+        }
+        fn on_frame(&mut self, _frame: &Frame, _now: Duration, _bus: &dyn CanTransport) {
+            panic!("a sender must not receive");
+        }
+    }
+
+    #[test]
+    fn sender_on_a_virtual_clock_ticks_exactly_and_leaves_frames_alone() {
+        let clock = VirtualClock::new();
+        let rt = Runtime::virtual_time(clock.clone());
+        let bus = VirtualBus::with_clock("b", rt.clock());
+        let node = Arc::new(bus.node("task"));
+        let peer = bus.node("peer");
+        let at = Arc::new(Mutex::new(Vec::new()));
+        let h = rt
+            .spawn_with(
+                "metronome",
+                Arc::clone(&node) as Arc<dyn CanTransport>,
+                Metronome {
+                    schedule: None,
+                    at: Arc::clone(&at),
+                },
+                TaskOptions::sender(TickTiming::SENDER.with_realtime(50)),
+            )
+            .unwrap();
+        assert_eq!(h.scheduling(), &Scheduling::Normal);
+        peer.send(&Frame::standard8(0x1, [1; 8])).unwrap();
+        rt.sleep(Duration::from_millis(20));
+        let got: Vec<u128> = at.lock().unwrap().iter().map(Duration::as_millis).collect();
+        assert_eq!(got, vec![0, 5, 10, 15, 20]);
+        assert!(node.try_recv().unwrap().is_some());
+    }
+
+    #[test]
+    fn real_time_sender_spins_to_its_deadlines() {
+        let rt = Runtime::real_time();
+        let bus = VirtualBus::new("b");
+        let at = Arc::new(Mutex::new(Vec::new()));
+        let h = rt
+            .spawn_with(
+                "metronome",
+                Arc::new(bus.node("task")),
+                Metronome {
+                    schedule: None,
+                    at: Arc::clone(&at),
+                },
+                TaskOptions::sender(TickTiming {
+                    spin_margin: Duration::from_millis(1),
+                    ..TickTiming::SENDER
+                }),
+            )
+            .unwrap();
+        assert_eq!(h.scheduling(), &Scheduling::Normal);
+        std::thread::sleep(Duration::from_millis(60));
+        drop(h);
+        let at = at.lock().unwrap().clone();
+        assert!(at.len() >= 3, "{} ticks", at.len());
+        // Each tick belongs to its own period of the absolute grid: a late wake-up skips,
+        // it never runs two ticks for one deadline. (How late is not asserted: the machine
+        // running the tests may be busy.)
+        let period = Duration::from_millis(5).as_nanos();
+        let slots: Vec<u128> = at
+            .iter()
+            .map(|t| (*t - at[0]).as_nanos() / period)
+            .collect();
+        assert!(slots.windows(2).all(|w| w[1] > w[0]), "{slots:?}");
+    }
+
+    #[test]
+    fn a_refused_realtime_priority_falls_back_and_the_task_runs() {
+        let rt = Runtime::real_time();
+        let bus = VirtualBus::new("b");
+        let peer = bus.node("peer");
+        peer.set_filters(&[crate::IdFilter::exact(0x7)]).unwrap();
+        let stopped = Arc::new(AtomicBool::new(false));
+        // Priority 0 is outside SCHED_FIFO's range everywhere, so this is refused even with
+        // the privilege to use real-time scheduling.
+        let h = rt
+            .spawn_with(
+                "echo",
+                Arc::new(bus.node("task")),
+                Echo {
+                    seen: Arc::new(Mutex::new(Vec::new())),
+                    stopped: Arc::clone(&stopped),
+                },
+                TaskOptions {
+                    receive: true,
+                    timing: TickTiming::SENDER.with_realtime(0),
+                },
+            )
+            .unwrap();
+        assert!(matches!(
+            h.scheduling(),
+            Scheduling::Fallback { priority: 0, .. }
+        ));
+        assert!(!h.scheduling().is_realtime());
+        assert!(peer.recv_timeout(Duration::from_secs(1)).unwrap().is_some());
+        drop(h);
+        assert!(stopped.load(Ordering::Acquire));
     }
 
     #[test]
