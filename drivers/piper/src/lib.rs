@@ -33,7 +33,40 @@
 //! 40 Hz (the split is inferred from the documented 3040 frames/s total). The client's
 //! watchdog marks the arm [`Health::Silent`] when no feedback arrived for
 //! [`ArmConfig::feedback_timeout`] (100 ms by default) and logs it once. Commands are sent
-//! when called; a 200 Hz joint stream is the caller's loop.
+//! on the caller's thread when called; a periodic joint stream has its own sender thread
+//! ([`ArmClient::start_joint_stream`], below).
+//!
+//! ## Joint streaming at 200 Hz
+//!
+//! [`ArmClient::start_joint_stream`] starts a sender task that sends `0x151` and
+//! `0x155`-`0x157` with the latest target ([`JointStream::set_target`]) every
+//! [`ArmConfig::stream_period`] (5 ms). Deadlines are absolute (start + k·period), so a late
+//! period never shifts the next ones, and a period the thread wakes too late for is skipped
+//! and counted ([`StreamStats::missed`]) rather than sent in a burst. The sender only sends;
+//! the receive task keeps every feedback frame.
+//!
+//! How its thread keeps time is [`ArmConfig::stream_timing`]
+//! ([`momastage_can::TickTiming`]); on a virtual clock none of it applies and the stream
+//! runs exactly on its deadlines, faster than real time.
+//!
+//! | setting | default | what it does |
+//! |---|---|---|
+//! | `spin_margin` | 100 µs | sleep until this long before each deadline, then spin to it (at most `spin_margin / period` of a core: 2 % at 200 Hz) |
+//! | `fine_timer_slack` | on | `prctl(PR_SET_TIMERSLACK, 1)` for the thread: sleeps end when asked, not up to 50 µs later |
+//! | `fair_slice` | 300 µs | Linux ≥ 6.12: a short scheduler slice (`sched_setattr`, no privilege needed), so the thread's wake-ups preempt busy threads at once; older kernels ignore it |
+//! | `realtime` | none | `Some(p)`: `SCHED_FIFO` priority `p` for the thread (`pthread_setschedparam`) |
+//!
+//! On a robot, ask for real-time priority: `realtime = 50` under `[driver.stream_timing]` of
+//! an arm in the robot configuration (the other fields keep their defaults). It needs `CAP_SYS_NICE` or an `RLIMIT_RTPRIO` of
+//! at least the priority (`@robot - rtprio 60` in `/etc/security/limits.conf`, or
+//! `LimitRTPRIO=60` in the systemd unit). When it is refused, bring-up still succeeds: the
+//! runtime logs a warning and the stream runs on the normal scheduler;
+//! [`JointStream::scheduling`] says which happened.
+//!
+//! `cargo bench -p momastage-piper --bench joint_stream` measures the send-time jitter
+//! against a simulated arm, for a plain sleep, the defaults and `SCHED_FIFO`. On a
+//! saturated two-core machine (load average about 5) the p99 was 3-4 ms with a plain sleep
+//! and 0.01-0.05 ms with the defaults, at 2 % of a core for the sender thread.
 //!
 //! ## Stop behaviour
 //!
@@ -42,6 +75,7 @@
 //! | [`ArmClient::emergency_stop`] | `0x150 01`: the arm halts and reports `EmergencyStop` |
 //! | [`ArmClient::resume`] | `0x150 02` then bring-up again; the vendor warns this reset can cut motor power (the arm falls) |
 //! | client dropped | receive task stops; the arm keeps holding its last target (not disabled: that would drop it) |
+//! | [`JointStream`] dropped, or its transport fails | the stream stops sending (a failed send is counted and retried next period; a closed transport ends it); the arm holds the last target it received |
 //! | limit broken | clamped and logged, or refused with [`ArmError::Limit`] ([`LimitPolicy`]) — nothing is sent when refused |
 //! | arm silent | [`ArmClient::health`] reports it; waits time out with [`ArmError::Timeout`] |
 //!
@@ -78,7 +112,7 @@ mod error;
 pub mod protocol;
 
 pub use client::{
-    ArmClient, ArmConfig, ArmLimits, ArmRole, ArmState, EndPose, GripperState, Health, LimitPolicy,
-    MotorState, Replies, enforce,
+    ArmClient, ArmConfig, ArmLimits, ArmRole, ArmState, EndPose, GripperState, Health, JointStream,
+    LimitPolicy, MIN_STREAM_PERIOD, MotorState, Replies, StreamStats, enforce,
 };
 pub use error::{ArmError, LimitViolation, Result};

@@ -2,16 +2,18 @@
 
 mod limits;
 mod state;
+mod stream;
 
 use std::fmt;
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
-use momastage_can::{BusTask, CanTransport, Frame, Runtime, TaskHandle};
+use momastage_can::{BusTask, CanTransport, Frame, Runtime, TaskHandle, TaskOptions, TickTiming};
 use serde::{Deserialize, Serialize};
 
 pub use limits::{ArmLimits, LimitPolicy, enforce};
 pub use state::{ArmState, EndPose, GripperState, Health, MotorState, Replies};
+pub use stream::{JointStream, MIN_STREAM_PERIOD, StreamStats};
 
 use crate::error::{ArmError, Result};
 use crate::protocol::{
@@ -59,6 +61,14 @@ pub struct ArmConfig {
     /// At bring-up, write `limits.joint_max_speed` into each motor with 0x474. Off by default
     /// because it changes stored firmware parameters.
     pub program_speed_limits: bool,
+    /// Period of [`ArmClient::start_joint_stream`]: 5 ms = 200 Hz, the rate the SDK
+    /// streams at. At least [`MIN_STREAM_PERIOD`].
+    pub stream_period: Duration,
+    /// How the joint stream's sender thread keeps time on the wall clock: spin margin
+    /// before each deadline, timer slack, and an optional real-time priority
+    /// (`realtime = 50` asks for `SCHED_FIFO` 50 and falls back to the normal scheduler
+    /// with a warning when refused). Ignored on a virtual clock.
+    pub stream_timing: TickTiming,
 }
 
 impl Default for ArmConfig {
@@ -74,6 +84,8 @@ impl Default for ArmConfig {
             default_speed_percent: 50,
             legacy_torque_feedback: false,
             program_speed_limits: false,
+            stream_period: Duration::from_millis(5),
+            stream_timing: TickTiming::SENDER,
         }
     }
 }
@@ -260,6 +272,26 @@ impl BusTask for RxTask {
         }
         Some(now + WATCHDOG_PERIOD)
     }
+}
+
+/// Check joint targets (rad) against the limits.
+fn check_joints(name: &str, l: &ArmLimits, q: [f64; 6]) -> Result<[f64; 6]> {
+    let mut out = [0.0; 6];
+    for i in 0..6 {
+        out[i] = enforce(
+            name,
+            || format!("joint {} position (rad)", i + 1),
+            q[i],
+            l.joint_min[i],
+            l.joint_max[i],
+            l.policy,
+        )
+        .map_err(|violation| ArmError::Limit {
+            arm: name.to_owned(),
+            violation,
+        })?;
+    }
+    Ok(out)
 }
 
 impl ArmClient {
@@ -508,20 +540,7 @@ impl ArmClient {
     }
 
     fn check_joints(&self, q: [f64; 6]) -> Result<[f64; 6]> {
-        let l = &self.config.limits;
-        let mut out = [0.0; 6];
-        for i in 0..6 {
-            out[i] = enforce(
-                &self.name,
-                || format!("joint {} position (rad)", i + 1),
-                q[i],
-                l.joint_min[i],
-                l.joint_max[i],
-                l.policy,
-            )
-            .map_err(|v| self.limit_err(v))?;
-        }
-        Ok(out)
+        check_joints(&self.name, &self.config.limits, q)
     }
 
     fn ready_for_motion(&self) -> Result<()> {
@@ -561,6 +580,67 @@ impl ArmClient {
             })?;
         }
         Ok(q)
+    }
+
+    /// Start streaming joint targets (rad) from a sender thread of the arm's own: `0x151`
+    /// (MOVE J at the default speed) and `0x155`-`0x157` every
+    /// [`ArmConfig::stream_period`], on absolute deadlines, starting with `q` now. Update the
+    /// target with [`JointStream::set_target`]; drop the stream to end it (the arm holds the
+    /// last target). Periods the thread wakes too late for are skipped and counted, never
+    /// sent in a burst. [`ArmConfig::stream_timing`] sets the spin margin and the optional
+    /// real-time priority; a refused priority is logged and the stream runs anyway
+    /// ([`JointStream::scheduling`]).
+    ///
+    /// Other commands may still be sent meanwhile; their frames go out between the
+    /// stream's.
+    ///
+    /// # Errors
+    /// [`ArmError::NotReady`] for a leader arm or a period below [`MIN_STREAM_PERIOD`];
+    /// [`ArmError::Limit`] for a refused `q`; [`ArmError::Transport`] if the thread cannot
+    /// start.
+    pub fn start_joint_stream(&self, q: [f64; 6]) -> Result<JointStream> {
+        self.ready_for_motion()?;
+        if self.config.stream_period < MIN_STREAM_PERIOD {
+            return Err(ArmError::NotReady {
+                arm: self.name.clone(),
+                reason: format!(
+                    "stream period {:?} is below the minimum {MIN_STREAM_PERIOD:?}",
+                    self.config.stream_period
+                ),
+            });
+        }
+        let q = self.check_joints(q)?;
+        let speed_percent = self.speed(self.default_speed())?;
+        let shared = Arc::new(stream::StreamShared::new(q));
+        let task = stream::StreamTask {
+            name: self.name.clone(),
+            codec: self.codec,
+            speed_percent,
+            period: self.config.stream_period,
+            schedule: None,
+            shared: Arc::clone(&shared),
+            target: q,
+            failing: false,
+        };
+        // The stream only sends: the receive task keeps every frame from the arm.
+        let handle = self
+            .rt
+            .spawn_with(
+                &format!("arm-{}-tx", self.name),
+                Arc::clone(&self.bus),
+                task,
+                TaskOptions::sender(self.config.stream_timing),
+            )
+            .map_err(|source| ArmError::Transport {
+                arm: self.name.clone(),
+                source,
+            })?;
+        Ok(JointStream {
+            name: self.name.clone(),
+            limits: self.config.limits.clone(),
+            shared,
+            task: handle,
+        })
     }
 
     /// Move the end effector to `pose` with MOVE P (`linear = false`) or MOVE L (`true`).

@@ -250,3 +250,117 @@ fn corrupted_frames_are_counted_not_fatal() {
     assert!(sim.bus().stats().corrupted > 0);
     let _ = sim.transport().name();
 }
+
+/// Count the 0x155 frames waiting on `listener`.
+fn drain_joint_frames(listener: &dyn CanTransport) -> usize {
+    let mut n = 0;
+    while let Ok(Some(_)) = listener.try_recv() {
+        n += 1;
+    }
+    n
+}
+
+#[test]
+fn joint_stream_sends_every_period_on_a_virtual_clock_and_moves_the_arm() {
+    let (rt, sim, arm) = up();
+    let listener = sim.transport();
+    listener
+        .set_filters(&[momastage_can::IdFilter::exact(0x155)])
+        .unwrap();
+    let q = [0.3, 0.8, -0.8, 0.0, 0.4, 0.0];
+    let stream = arm.start_joint_stream(q).unwrap();
+    assert_eq!(stream.scheduling(), &momastage_can::Scheduling::Normal);
+    rt.sleep(Duration::from_millis(100));
+    // t = 0, 5, …, 100 ms: no drift and nothing missed on a virtual clock.
+    assert_eq!(drain_joint_frames(&*listener), 21);
+    let stats = stream.stats();
+    assert_eq!((stats.sent, stats.missed, stats.errors), (21, 0, 0));
+    arm.wait_joints(q, 1e-3, Duration::from_secs(3)).unwrap();
+
+    let q2 = [-0.2, 1.0, -0.5, 0.1, 0.2, 0.3];
+    assert_eq!(stream.set_target(q2).unwrap(), q2);
+    assert_eq!(stream.target(), q2);
+    arm.wait_joints(q2, 1e-3, Duration::from_secs(3)).unwrap();
+    assert!(stream.is_running());
+
+    // Dropped: nothing more is sent and the arm holds the last target.
+    drop(stream);
+    rt.sleep(Duration::from_millis(20));
+    let _ = drain_joint_frames(&*listener);
+    rt.sleep(Duration::from_millis(100));
+    assert_eq!(drain_joint_frames(&*listener), 0);
+    let held = sim.handle().truth().targets;
+    assert!(
+        held.iter().zip(q2).all(|(a, b)| (a - b).abs() < 1e-4),
+        "{held:?}"
+    );
+}
+
+#[test]
+fn joint_stream_checks_limits_and_configuration() {
+    let (rt, _sim, strict) = setup(ArmConfig {
+        limits: momastage_piper::ArmLimits {
+            policy: LimitPolicy::Refuse,
+            ..Default::default()
+        },
+        ..ArmConfig::default()
+    });
+    strict.bring_up().unwrap();
+    assert!(matches!(
+        strict.start_joint_stream([0.0, 0.5, 0.4, 0.0, 0.0, 0.0]),
+        Err(ArmError::Limit { .. })
+    ));
+    let q = [0.0, 0.5, -0.4, 0.0, 0.0, 0.0];
+    let stream = strict.start_joint_stream(q).unwrap();
+    assert!(stream.set_target([f64::NAN; 6]).is_err());
+    assert!(stream.set_target([0.0, 0.5, 0.4, 0.0, 0.0, 0.0]).is_err());
+    assert_eq!(stream.target(), q, "a refused target leaves the last one");
+    rt.sleep(Duration::from_millis(10));
+    stream.stop();
+
+    let (_rt, _sim, fast) = setup(ArmConfig {
+        stream_period: Duration::from_micros(100),
+        ..ArmConfig::default()
+    });
+    assert!(matches!(
+        fast.start_joint_stream([0.0; 6]),
+        Err(ArmError::NotReady { .. })
+    ));
+    let (_rt, _sim, leader) = setup(ArmConfig {
+        role: ArmRole::Leader,
+        ..ArmConfig::default()
+    });
+    assert!(matches!(
+        leader.start_joint_stream([0.0; 6]),
+        Err(ArmError::NotReady { .. })
+    ));
+}
+
+#[test]
+fn joint_stream_in_real_time_runs_when_its_priority_is_refused() {
+    let rt = Runtime::real_time();
+    let sim = SimPiper::start(&rt, SimPiperConfig::default()).unwrap();
+    let arm = ArmClient::start(
+        &rt,
+        sim.transport(),
+        ArmConfig {
+            // Priority 0 is outside SCHED_FIFO's range, so it is refused even where real-time
+            // scheduling is permitted.
+            stream_timing: momastage_can::TickTiming::SENDER.with_realtime(0),
+            ..ArmConfig::default()
+        },
+    )
+    .unwrap();
+    arm.bring_up().unwrap();
+    let stream = arm
+        .start_joint_stream([0.0, 0.5, -0.5, 0.0, 0.0, 0.0])
+        .unwrap();
+    assert!(matches!(
+        stream.scheduling(),
+        momastage_can::Scheduling::Fallback { priority: 0, .. }
+    ));
+    std::thread::sleep(Duration::from_millis(100));
+    let stats = stream.stats();
+    assert!(stats.sent >= 5, "{stats:?}");
+    assert_eq!(stats.errors, 0);
+}
