@@ -1,56 +1,135 @@
-//! A 200 Hz joint-command stream through `ArmClient` on the virtual bus in real time, with a
-//! simulated arm streaming its 3040 frames/s of feedback on the same bus. Measures the period
-//! of the 0x155 frames as a listener receives them and prints p50 / p99 / max jitter.
+//! The driver's 200 Hz joint stream ([`ArmClient::start_joint_stream`]) on the virtual bus in
+//! real time, with a simulated arm streaming its 3040 frames/s of feedback on the same bus.
+//! Prints p50 / p99 / max jitter of the 0x155 period, the sender thread's CPU use and the
+//! missed periods, for three timings of the sender thread:
 //!
-//! `cargo bench -p momastage-piper --bench joint_stream` (about 5 s). A control loop on the
-//! robot runs with real-time priority; measure the same way with
-//! `chrt -f 50 target/release/deps/joint_stream-*`. Without it, on a loaded machine the
-//! sender's own wake-up dominates (compare "sender-side jitter" with "period jitter"; the
-//! "send-to-receive latency" line is what the bus and driver add).
+//! * `plain sleep`: blocking all the way to each deadline, default timer slack (how the
+//!   runtime waited before the spin margin existed);
+//! * `default`: [`ArmConfig::default`] (spin margin, 1 ns timer slack, normal scheduler
+//!   with a short slice);
+//! * `realtime`: the default with `realtime = Some(50)`; where `SCHED_FIFO` is not permitted
+//!   the stream falls back to the normal scheduler, and the line says so.
+//!
+//! `cargo bench -p momastage-piper --bench joint_stream` (about 20 s). Set
+//! `JOINT_STREAM_SPIN_US` / `JOINT_STREAM_SLICE_US` (0: none) to try another spin margin /
+//! scheduler slice for `default` and `realtime`,
+//! `JOINT_STREAM_PERIODS` for a longer run (default 1000 periods, 5 s), and
+//! `JOINT_STREAM_CONFIGS` to run only some (`plain,default,realtime`). The "sender"
+//! figures are taken as the stream calls `send`; the "receiver" ones as a listener thread
+//! on the bus gets the frame, so they include that thread's own wake-up.
 
 #![allow(clippy::unwrap_used, reason = "benchmark set-up")]
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use momastage_can::{CanTransport, IdFilter, Runtime};
+use momastage_can::{CanTransport, Frame, IdFilter, Runtime, TickTiming};
 use momastage_piper::{ArmClient, ArmConfig};
 use momastage_sim::{SimPiper, SimPiperConfig};
 
 const PERIOD: Duration = Duration::from_millis(5);
-const PERIODS: usize = 1000;
-/// The last stretch before a deadline is spent yielding instead of sleeping, because a
-/// plain sleep overshoots by the scheduler's timer slack.
-const SPIN: Duration = Duration::from_micros(300);
 
-fn sleep_until(t: Instant) {
-    loop {
-        let now = Instant::now();
-        if now >= t {
-            return;
+/// Records when each 0x155 is handed to the bus.
+#[derive(Debug)]
+struct Tap {
+    inner: Arc<dyn CanTransport>,
+    sent: Mutex<Vec<Instant>>,
+}
+
+impl CanTransport for Tap {
+    fn send(&self, frame: &Frame) -> momastage_can::Result<()> {
+        if frame.id().raw() == 0x155 {
+            let t = Instant::now();
+            self.sent.lock().unwrap().push(t);
         }
-        let left = t - now;
-        if left > SPIN {
-            std::thread::sleep(left - SPIN);
-        } else {
-            std::thread::yield_now();
-        }
+        self.inner.send(frame)
+    }
+    fn recv_timeout(&self, timeout: Duration) -> momastage_can::Result<Option<Frame>> {
+        self.inner.recv_timeout(timeout)
+    }
+    fn try_recv(&self) -> momastage_can::Result<Option<Frame>> {
+        self.inner.try_recv()
+    }
+    fn set_filters(&self, filters: &[IdFilter]) -> momastage_can::Result<()> {
+        self.inner.set_filters(filters)
+    }
+    fn name(&self) -> &str {
+        self.inner.name()
     }
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
     let i = ((sorted.len() - 1) as f64 * p).round() as usize;
     sorted[i]
 }
 
-fn main() {
-    if std::env::args().any(|a| a == "--list") {
-        return;
-    }
+/// |Δt − period| between consecutive instants, ms, sorted.
+fn jitter_of(at: &[Instant]) -> Vec<f64> {
+    let mut j: Vec<f64> = at
+        .windows(2)
+        .map(|w| ((w[1] - w[0]).as_secs_f64() - PERIOD.as_secs_f64()).abs() * 1e3)
+        .collect();
+    j.sort_by(f64::total_cmp);
+    j
+}
+
+fn summary(j: &[f64]) -> String {
+    format!(
+        "p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+        percentile(j, 0.5),
+        percentile(j, 0.99),
+        j.last().copied().unwrap_or(f64::NAN)
+    )
+}
+
+/// A file of this process's thread called `name` under /proc (Linux).
+fn thread_file(name: &str, file: &str) -> Option<String> {
+    std::fs::read_dir("/proc/self/task")
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .find(|dir| std::fs::read_to_string(dir.join("comm")).is_ok_and(|comm| comm.trim() == name))
+        .and_then(|dir| std::fs::read_to_string(dir.join(file)).ok())
+}
+
+/// CPU time of the thread called `name`.
+fn thread_cpu(name: &str) -> Option<Duration> {
+    let stat = thread_file(name, "schedstat")?;
+    let ns: u64 = stat.split_whitespace().next()?.parse().ok()?;
+    Some(Duration::from_nanos(ns))
+}
+
+/// The scheduler slice of the thread called `name`, as the kernel reports it.
+fn thread_slice(name: &str) -> Option<Duration> {
+    let sched = thread_file(name, "sched")?;
+    let line = sched.lines().find(|l| l.starts_with("se.slice"))?;
+    let ns: u64 = line.split(':').nth(1)?.trim().parse().ok()?;
+    Some(Duration::from_nanos(ns))
+}
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "?".to_owned())
+}
+
+fn run(label: &str, timing: TickTiming, periods: usize) {
     let rt = Runtime::real_time();
     let sim = SimPiper::start(&rt, SimPiperConfig::default()).unwrap();
-    let arm = ArmClient::start(&rt, sim.transport(), ArmConfig::default()).unwrap();
+    let tap = Arc::new(Tap {
+        inner: sim.transport(),
+        sent: Mutex::new(Vec::with_capacity(periods + 10)),
+    });
+    let config = ArmConfig {
+        stream_period: PERIOD,
+        stream_timing: timing,
+        ..ArmConfig::default()
+    };
+    let arm = ArmClient::start(&rt, Arc::clone(&tap) as Arc<dyn CanTransport>, config).unwrap();
     arm.bring_up().unwrap();
 
     let listener = sim.transport();
@@ -58,7 +137,7 @@ fn main() {
     let done = Arc::new(AtomicBool::new(false));
     let done2 = Arc::clone(&done);
     let rx = std::thread::spawn(move || {
-        let mut at = Vec::with_capacity(PERIODS + 10);
+        let mut at = Vec::with_capacity(periods + 10);
         while !done2.load(Ordering::Acquire) {
             if let Ok(Some(_)) = listener.recv_timeout(Duration::from_millis(20)) {
                 at.push(Instant::now());
@@ -67,59 +146,90 @@ fn main() {
         at
     });
 
-    let start = Instant::now() + Duration::from_millis(20);
-    let mut sent_at = Vec::with_capacity(PERIODS);
-    let mut batch_start = Vec::with_capacity(PERIODS);
-    for k in 0..PERIODS {
-        sleep_until(start + PERIOD * u32::try_from(k).unwrap());
+    let q = |k: usize| {
         let phase = k as f64 * 0.005;
-        let q = [0.3 * phase.sin(), 0.5, -0.5, 0.0, 0.2, 0.0];
-        batch_start.push(Instant::now());
-        arm.move_joints(q).unwrap();
-        sent_at.push(Instant::now());
+        [0.3 * phase.sin(), 0.5, -0.5, 0.0, 0.2, 0.0]
+    };
+    let frames_before = arm.state().frames;
+    let started = Instant::now();
+    let stream = arm.start_joint_stream(q(0)).unwrap();
+    let thread = format!("arm-{}-tx", arm.name());
+    let cpu_before = thread_cpu(&thread);
+    let slice = thread_slice(&thread);
+    let mut k = 0;
+    // The caller updates the target at about the stream's rate; when does not matter.
+    while stream.stats().sent < u64::try_from(periods).unwrap() + 1 {
+        k += 1;
+        stream.set_target(q(k)).unwrap();
+        std::thread::sleep(PERIOD);
     }
+    let cpu_after = thread_cpu(&thread);
+    let wall = started.elapsed();
+    let stats = stream.stats();
+    let scheduling = stream.scheduling().clone();
+    drop(stream);
     std::thread::sleep(Duration::from_millis(50));
     done.store(true, Ordering::Release);
-    let at = rx.join().unwrap();
+    let received = rx.join().unwrap();
+    let feedback_rate = (arm.state().frames - frames_before) as f64 / wall.as_secs_f64();
 
-    let jitter_of = |at: &[Instant]| {
-        let mut j: Vec<f64> = at
-            .windows(2)
-            .map(|w| ((w[1] - w[0]).as_secs_f64() - PERIOD.as_secs_f64()).abs() * 1e3)
-            .collect();
-        j.sort_by(f64::total_cmp);
-        j
+    let sent = tap.sent.lock().unwrap().clone();
+    let cpu = match (cpu_before, cpu_after) {
+        (Some(a), Some(b)) => format!(
+            "{:.1} % of a core",
+            (b - a).as_secs_f64() / wall.as_secs_f64() * 100.0
+        ),
+        _ => "unknown".to_owned(),
     };
-    let jitter = jitter_of(&at);
-    let send_jitter = jitter_of(&sent_at);
+    let slice = slice.map_or_else(|| "unknown".to_owned(), |s| format!("{s:?}"));
     println!(
-        "joint_stream: {} frames at 200 Hz with {} feedback frames/s on the bus",
-        at.len(),
-        (arm.state().frames as f64 / (Instant::now() - start).as_secs_f64()).round()
+        "[{label}] spin margin {:?}, {scheduling}, scheduler slice {slice}",
+        timing.effective_spin_margin()
     );
+    println!("  sender jitter:   {}", summary(&jitter_of(&sent)));
+    println!("  receiver jitter: {}", summary(&jitter_of(&received)));
     println!(
-        "period jitter: p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
-        percentile(&jitter, 0.5),
-        percentile(&jitter, 0.99),
-        jitter.last().copied().unwrap_or(0.0)
+        "  {} periods sent, {} missed, {} failed; sender thread CPU {cpu}; \
+         {feedback_rate:.0} feedback frames/s",
+        stats.sent, stats.missed, stats.errors
     );
-    // Time from the start of a batch (0x151 + 0x155..0x157) to the listener holding 0x155:
-    // what the bus and the driver add, independent of when the sender woke.
-    let mut latency: Vec<f64> = batch_start
-        .iter()
-        .zip(&at)
-        .map(|(s, a)| a.saturating_duration_since(*s).as_secs_f64() * 1e3)
-        .collect();
-    latency.sort_by(f64::total_cmp);
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    let periods = std::env::var("JOINT_STREAM_PERIODS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1000);
+    let mut default = ArmConfig::default().stream_timing;
+    if let Some(us) = std::env::var("JOINT_STREAM_SPIN_US")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        default.spin_margin = Duration::from_micros(us);
+    }
+    if let Some(us) = std::env::var("JOINT_STREAM_SLICE_US")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        default.fair_slice = (us > 0).then(|| Duration::from_micros(us));
+    }
     println!(
-        "send-to-receive latency: p50 {:.3} ms, p99 {:.3} ms",
-        percentile(&latency, 0.5),
-        percentile(&latency, 0.99)
+        "joint_stream: {periods} periods at 200 Hz; load average {}",
+        loadavg()
     );
-    println!(
-        "sender-side jitter: p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
-        percentile(&send_jitter, 0.5),
-        percentile(&send_jitter, 0.99),
-        send_jitter.last().copied().unwrap_or(0.0)
-    );
+    let only = std::env::var("JOINT_STREAM_CONFIGS").unwrap_or_default();
+    let wanted = |c: &str| only.is_empty() || only.split(',').any(|o| o.trim() == c);
+    if wanted("plain") {
+        run("plain sleep", TickTiming::BLOCKING, periods);
+    }
+    if wanted("default") {
+        run("default", default, periods);
+    }
+    if wanted("realtime") {
+        run("realtime", default.with_realtime(50), periods);
+    }
+    println!("load average at the end {}", loadavg());
 }
