@@ -39,6 +39,18 @@
 //! Speeding up and ordinary slowing down follow the acceleration limits; every forced stop
 //! commands zero at once.
 //!
+//! ## Stream timing
+//!
+//! The 0x111 stream runs on absolute deadlines (start + k·[`BaseConfig::command_period`]);
+//! a period its thread wakes too late for is skipped and counted in
+//! [`BaseState::missed_periods`], never sent twice. How the thread keeps time on the wall
+//! clock is [`BaseConfig::stream_timing`] ([`momastage_can::TickTiming`]): by default it
+//! sleeps until 100 µs before each deadline and spins to it (about 0.5 % of a core at 50 Hz),
+//! with 1 ns timer slack and, on Linux ≥ 6.12, a 300 µs scheduler slice. `realtime =
+//! Some(p)` asks for `SCHED_FIFO` priority `p` (needs `CAP_SYS_NICE` or `RLIMIT_RTPRIO`); when
+//! refused, start-up still succeeds with a warning and the stream runs on the normal
+//! scheduler ([`BaseClient::scheduling`]). On a virtual clock none of this applies.
+//!
 //! ## Example: drive a simulated base and read odometry
 //!
 //! ```

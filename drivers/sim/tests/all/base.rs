@@ -30,6 +30,43 @@ fn enters_command_mode_and_streams_at_50_hz() {
 }
 
 #[test]
+fn stream_keeps_its_deadlines_on_a_virtual_clock() {
+    let (rt, _sim, base) = setup(BaseConfig::default());
+    assert_eq!(base.scheduling(), Some(&momastage_can::Scheduling::Normal));
+    rt.sleep(Duration::from_secs(2));
+    assert_eq!(base.state().missed_periods, 0);
+}
+
+#[test]
+fn stream_in_real_time_runs_and_stops_when_its_priority_is_refused() {
+    let rt = Runtime::real_time();
+    let sim = SimTracer::start(&rt, SimTracerConfig::default()).unwrap();
+    let base = BaseClient::start(
+        &rt,
+        sim.transport(),
+        BaseConfig {
+            stream_timing: momastage_can::TickTiming::SENDER.with_realtime(0),
+            ..BaseConfig::default()
+        },
+    )
+    .unwrap();
+    assert!(matches!(
+        base.scheduling(),
+        Some(momastage_can::Scheduling::Fallback { priority: 0, .. })
+    ));
+    base.wait_ready(Duration::from_secs(1)).unwrap();
+    for _ in 0..10 {
+        base.set_velocity(0.3, 0.0).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(base.state().commands_sent >= 5);
+    assert!(sim.handle().truth().target.0 > 0.0);
+    drop(base);
+    std::thread::sleep(Duration::from_millis(50));
+    assert_eq!(sim.handle().truth().target, (0.0, 0.0));
+}
+
+#[test]
 fn ramps_within_the_acceleration_limit() {
     let (rt, _sim, base) = setup(BaseConfig::default());
     let mut last = 0.0;

@@ -5,7 +5,10 @@ use std::fmt;
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
-use momastage_can::{BusTask, CanTransport, Frame, Runtime, TaskHandle};
+use momastage_can::{
+    BusTask, CanTransport, Frame, Periodic, Runtime, Scheduling, TaskHandle, TaskOptions,
+    TickTiming,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::protocol::{
@@ -81,8 +84,15 @@ pub struct BaseConfig {
     pub protocol: ProtocolOptions,
     /// Safety limits.
     pub limits: BaseLimits,
-    /// Motion command period; 20 ms = 50 Hz (ugv_sdk: call at ≥ 50 Hz).
+    /// Motion command period; 20 ms = 50 Hz (ugv_sdk: call at ≥ 50 Hz). The stream keeps
+    /// absolute deadlines (start + k·period); periods it wakes too late for are skipped and
+    /// counted in [`BaseState::missed_periods`].
     pub command_period: Duration,
+    /// How the stream's thread keeps time on the wall clock: spin margin before each
+    /// deadline, timer slack, scheduler slice, and an optional real-time priority
+    /// (`realtime = 50` asks for `SCHED_FIFO` 50 and falls back to the normal scheduler
+    /// with a warning when refused). Ignored on a virtual clock.
+    pub stream_timing: TickTiming,
     /// If the caller sends no velocity for this long, the base is stopped.
     pub caller_timeout: Duration,
     /// Feedback older than this counts as a silent base, which stops it.
@@ -98,6 +108,7 @@ impl Default for BaseConfig {
             protocol: ProtocolOptions::default(),
             limits: BaseLimits::default(),
             command_period: Duration::from_millis(20),
+            stream_timing: TickTiming::SENDER,
             caller_timeout: Duration::from_millis(300),
             feedback_timeout: Duration::from_millis(200),
             odometry: OdometrySource::Wheels {
@@ -172,6 +183,9 @@ pub struct BaseState {
     pub last_feedback: Option<Duration>,
     /// Motion frames sent.
     pub commands_sent: u64,
+    /// Stream periods skipped because the stream woke after the following deadline had
+    /// passed (nothing is sent twice to catch up).
+    pub missed_periods: u64,
     /// Frames dropped because they did not decode.
     pub dropped: u64,
 }
@@ -271,6 +285,7 @@ struct StreamTask {
     name: String,
     codec: Codec,
     config: BaseConfig,
+    schedule: Option<Periodic>,
     shared: Arc<Mutex<Shared>>,
 }
 
@@ -362,10 +377,17 @@ impl BusTask for StreamTask {
     }
 
     fn tick(&mut self, now: Duration, bus: &dyn CanTransport) -> Option<Duration> {
+        let period = self.config.command_period;
+        let schedule = self
+            .schedule
+            .get_or_insert_with(|| Periodic::new(now, period));
+        let next_tick = schedule.next_after(now);
+        let missed = schedule.missed();
         let mut sh = lock(&self.shared);
         if sh.stopping {
             return None;
         }
+        sh.state.missed_periods = missed;
         let moving = sh.state.target != Twist::default();
         if moving && now.saturating_sub(sh.last_call) > self.config.caller_timeout {
             self.force_stop(&mut sh, StopReason::CallerQuiet);
@@ -409,7 +431,7 @@ impl BusTask for StreamTask {
             let mut sh = lock(&self.shared);
             self.force_stop(&mut sh, StopReason::TransportError);
         }
-        Some(now + self.config.command_period)
+        Some(next_tick)
     }
 
     fn stop(&mut self, _now: Duration, bus: &dyn CanTransport) {
@@ -482,10 +504,15 @@ impl BaseClient {
             name: client.name.clone(),
             codec,
             config: client.config.clone(),
+            schedule: None,
             shared,
         };
+        let options = TaskOptions {
+            receive: true,
+            timing: client.config.stream_timing,
+        };
         let handle = rt
-            .spawn(&format!("base-{}", client.name), bus, task)
+            .spawn_with(&format!("base-{}", client.name), bus, task, options)
             .map_err(|source| BaseError::Transport {
                 base: client.name.clone(),
                 source,
@@ -604,6 +631,13 @@ impl BaseClient {
             }
             self.rt.sleep(self.config.command_period);
         }
+    }
+
+    /// The scheduler the stream's thread runs on (whether a requested real-time priority
+    /// was granted); `None` once the client is shut down.
+    #[must_use]
+    pub fn scheduling(&self) -> Option<&Scheduling> {
+        self.task.as_ref().map(TaskHandle::scheduling)
     }
 
     /// A snapshot of the state.
