@@ -458,6 +458,32 @@ mod tests {
     }
 
     #[test]
+    fn stream_timing_reads_from_toml() {
+        let text = r#"
+            name = "left"
+            transport = { socketcan = "can_left" }
+            [driver.stream_timing]
+            realtime = 50
+        "#;
+        let arm: ArmProfile = toml::from_str(text).unwrap();
+        let t = arm.driver.stream_timing;
+        assert_eq!(t.realtime, Some(50));
+        assert_eq!(
+            t.spin_margin,
+            momastage_can::TickTiming::DEFAULT_SPIN_MARGIN
+        );
+        let text = r#"
+            transport = "simulated"
+            [driver.stream_timing]
+            realtime = 40
+            spin_margin = { secs = 0, nanos = 0 }
+        "#;
+        let base: BaseProfile = toml::from_str(text).unwrap();
+        assert_eq!(base.driver.stream_timing.realtime, Some(40));
+        assert_eq!(base.driver.stream_timing.spin_margin, Duration::ZERO);
+    }
+
+    #[test]
     fn handles_can_be_shared_across_threads() {
         fn send_sync<T: Send + Sync>() {}
         send_sync::<Robot>();
