@@ -12,6 +12,7 @@ use crate::error::{Error, Result};
 use crate::node::{
     GripperChange, GripperCondition, ParameterKind, RegionCondition, SkillKind, SkillNode, Term,
 };
+use crate::replay::Fast;
 
 /// "No value": a free gripper, an object with no known place, the robot in
 /// no known region, an unbound argument.
@@ -152,6 +153,8 @@ pub(crate) struct Compiled {
     pub params: Vec<ParameterKind>,
     pub param_names: Vec<String>,
     pub succ: Vec<u32>,
+    /// The nodes compiled for the verification fast path, by node index.
+    pub fast: Vec<Fast>,
 }
 
 impl Compiled {
@@ -302,6 +305,11 @@ impl Compiled {
             self.params.push(p.kind);
             self.param_names.push(p.name.clone());
         }
+        self.fast.push(Fast::new(
+            n.kind,
+            &self.ops[ops_start..ops_start + checks],
+            &self.ops[ops_start + checks..],
+        ));
         let mut inline_ops = [Op::Present(NONE); INLINE_OPS];
         if checks + effects <= INLINE_OPS {
             inline_ops[..checks + effects].copy_from_slice(&self.ops[ops_start..]);
@@ -333,6 +341,9 @@ impl Compiled {
                 if s.len() <= INLINE_SUCC {
                     n.inline_succ[..s.len()].copy_from_slice(&s);
                 }
+            }
+            if let Some(f) = self.fast.get_mut(i) {
+                f.set_successors(&s);
             }
             self.succ.extend(s);
         }

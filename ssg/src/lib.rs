@@ -114,6 +114,7 @@ mod id;
 mod node;
 mod plan;
 mod render;
+mod replay;
 mod search;
 mod state;
 pub mod text;

@@ -33,6 +33,7 @@ use crate::graph::SkillGraph;
 use crate::id::{FlagId, GripperId, ObjectId, RegionId, SkillId, name_problem};
 use crate::node::{ParameterKind, SkillKind};
 use crate::plan::PlanStep;
+use crate::replay::{Hot, RStep, replay};
 use crate::state::{GripperState, Occupancy, RobotState};
 
 /// The kind of a verification conflict. Serialises in kebab-case
@@ -258,12 +259,6 @@ impl VerifyOptions {
         self.after = Some(node);
         self
     }
-}
-
-#[derive(Debug, Clone, Copy)]
-struct RStep {
-    node: u32,
-    args: u32,
 }
 
 /// A plan resolved to graph indices, ready for [`SkillGraph::verify_resolved`].
@@ -701,7 +696,11 @@ impl SkillGraph {
         // explains that step.
         let mut start_at = 0;
         if first_only && !options.trace {
-            match replay_fast(c, &plan.steps, &plan.args, &mut cs, &mut prev, check_edges) {
+            let words = cs.flags.len();
+            let mut hot = Hot::load(&mut cs);
+            let failed = replay(c, &plan.steps, &plan.args, &mut hot, &mut prev, check_edges);
+            hot.store(&mut cs, words);
+            match failed {
                 None => {
                     let naming = Naming {
                         c,
@@ -1048,42 +1047,6 @@ impl SearchCtx {
     pub(crate) fn gripper_extra(&self) -> &Extra {
         &self.0.grippers
     }
-}
-
-/// Replays until the first step that fails (returned), leaving `cs` and
-/// `prev` as they were just before it.
-#[inline(never)]
-fn replay_fast(
-    c: &Compiled,
-    steps: &[RStep],
-    args: &[u32],
-    cs: &mut CState,
-    prev: &mut u32,
-    check_edges: bool,
-) -> Option<usize> {
-    let mut p = *prev;
-    for (i, st) in steps.iter().enumerate() {
-        let ix = st.node;
-        let Some(n) = c.nodes.get(ix as usize) else {
-            *prev = p;
-            return Some(i);
-        };
-        let a = args
-            .get(st.args as usize..st.args as usize + n.params as usize)
-            .unwrap_or(&[]);
-        let semantic = n.kind == SkillKind::Semantic;
-        let (checks, effects) = c.ops_of(n);
-        if (check_edges && semantic && p != NONE && !c.has_edge(p, ix))
-            || !checks.iter().all(|&op| c.holds(op, a, cs))
-        {
-            *prev = p;
-            return Some(i);
-        }
-        c.apply_ops(effects, a, cs);
-        p = if semantic { ix } else { NONE };
-    }
-    *prev = p;
-    None
 }
 
 fn step_number(i: usize) -> u32 {

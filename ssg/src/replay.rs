@@ -1,0 +1,497 @@
+//! The verification fast path: each node's checks and effects compiled to
+//! fixed-size integer records, replayed on a compact state.
+//!
+//! The region and the first [`GRIPPER_SLOTS`] grippers live in a small
+//! array of slots. A node's checks on them are one cyclic range per slot
+//! (`value - lo <= span`, wrapping): a point for "equals", the whole range
+//! for "anything", and two fixed ranges for "holds something" and "the
+//! gripper exists". Its effects on them are one value per slot
+//! ([`ABSENT`] keeps the slot). The first 64 flags are one word kept in a
+//! register, checked and written with masks; "object rests here" is one
+//! indexed compare, and placement changes are at most two indexed writes.
+//! Placements are stored one place up so that index 0 is a scratch entry:
+//! a record without a placement check or write points there, and the hot
+//! loop has no branch per operation.
+//!
+//! A node the records cannot express (parameters, several allowed regions,
+//! CLEAR, more checks or writes than fit, grippers past the slots, flags
+//! past the first 64) is marked generic and replayed by the [`Op`]
+//! interpreter on the same state, so every node keeps its exact meaning.
+
+use crate::compile::{ABSENT, CState, Compiled, NONE, Op, PARAM, View};
+use crate::node::SkillKind;
+
+/// The region and the first grippers: slot 0 is the region, slot `1 + g`
+/// gripper `g`.
+pub(crate) const LANES: usize = 4;
+/// Grippers held in slots; the others live in [`Hot::more`].
+pub(crate) const GRIPPER_SLOTS: usize = LANES - 1;
+/// Successors copied into a record; more are looked up in the pool.
+pub(crate) const FAST_SUCC: usize = 4;
+
+const SEMANTIC: u8 = 1;
+const GENERIC: u8 = 2;
+const MANY_SUCC: u8 = 4;
+
+/// "Any value": the whole cyclic range.
+const ANY: (u32, u32) = (0, u32::MAX);
+/// Holds an object: `0 ..= ABSENT - 1`.
+const HOLDING_ANY: (u32, u32) = (0, ABSENT - 1);
+/// The gripper exists: `NONE, 0, 1, … ABSENT - 1`.
+const PRESENT: (u32, u32) = (NONE, ABSENT);
+
+/// One node, compiled for the fast path.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+pub(crate) struct Fast {
+    /// Slot `j` passes when `slot[j] - lo[j] <= span[j]` (wrapping).
+    lo: [u32; LANES],
+    span: [u32; LANES],
+    /// The new value of slot `j`; [`ABSENT`] keeps it.
+    set: [u32; LANES],
+    /// The first successors, padded with [`NONE`].
+    succ: [u32; FAST_SUCC],
+    /// Flags checked and written, all in word 0 (flags 0 to 63).
+    flag_mask: u64,
+    flag_want: u64,
+    set_mask: u64,
+    set_bits: u64,
+    /// Object that must rest in the robot's region, plus one; 0 for none.
+    here: u32,
+    /// Objects whose placement is written, plus one; 0 for none.
+    put: [u32; 2],
+    /// Placement write `k` stores `region | put_or[k]`: 0 writes the
+    /// robot's region, [`NONE`] writes "no known place".
+    put_or: [u32; 2],
+    bits: u8,
+}
+
+impl Fast {
+    /// Compiles a node from its checks and effects.
+    pub(crate) fn new(kind: SkillKind, checks: &[Op], effects: &[Op]) -> Fast {
+        let mut f = Fast {
+            lo: [ANY.0; LANES],
+            span: [ANY.1; LANES],
+            set: [ABSENT; LANES],
+            succ: [NONE; FAST_SUCC],
+            flag_mask: 0,
+            flag_want: 0,
+            set_mask: 0,
+            set_bits: 0,
+            here: 0,
+            put: [0; 2],
+            put_or: [NONE; 2],
+            bits: if kind == SkillKind::Semantic {
+                SEMANTIC
+            } else {
+                0
+            },
+        };
+        if f.fill(checks, effects).is_none() {
+            let semantic = f.bits & SEMANTIC;
+            f = Fast {
+                bits: semantic | GENERIC,
+                succ: [NONE; FAST_SUCC],
+                ..f
+            };
+        }
+        f
+    }
+
+    /// Sets the successors (sorted).
+    pub(crate) fn set_successors(&mut self, succ: &[u32]) {
+        self.succ = [NONE; FAST_SUCC];
+        let k = succ.len().min(FAST_SUCC);
+        self.succ[..k].copy_from_slice(&succ[..k]);
+        if succ.len() > FAST_SUCC {
+            self.bits |= MANY_SUCC;
+        } else {
+            self.bits &= !MANY_SUCC;
+        }
+    }
+
+    fn fill(&mut self, checks: &[Op], effects: &[Op]) -> Option<()> {
+        for &op in checks {
+            match op {
+                Op::RegionEq(t) => self.narrow(0, (named(t)?, 0))?,
+                Op::Free(g) => self.narrow(slot(g)?, (NONE, 0))?,
+                Op::Holding(g, t) => self.narrow(slot(g)?, (named(t)?, 0))?,
+                Op::HoldingAny(g) => self.narrow(slot(g)?, HOLDING_ANY)?,
+                Op::Present(g) => self.narrow(slot(g)?, PRESENT)?,
+                Op::Flag(f, v) => {
+                    let bit = word0_bit(f)?;
+                    if self.flag_mask & bit != 0 && (self.flag_want & bit != 0) != v {
+                        return None;
+                    }
+                    self.flag_mask |= bit;
+                    if v {
+                        self.flag_want |= bit;
+                    }
+                }
+                Op::Here(t) => {
+                    if self.here != 0 {
+                        return None;
+                    }
+                    self.here = named(t)? + 1;
+                }
+                _ => return None,
+            }
+        }
+        let mut written = [false; LANES];
+        let mut puts = 0;
+        for &op in effects {
+            match op {
+                Op::Add(g, t) | Op::Sub(g, t) => {
+                    let j = slot(g)?;
+                    // The delta applies only to a gripper the robot has;
+                    // the checks must already rule out a missing one.
+                    if written[j] || contains((self.lo[j], self.span[j]), ABSENT) || puts == 2 {
+                        return None;
+                    }
+                    written[j] = true;
+                    let o = named(t)?;
+                    self.put[puts] = o + 1;
+                    if let Op::Add(..) = op {
+                        self.set[j] = o;
+                    } else {
+                        self.set[j] = NONE;
+                        self.put_or[puts] = 0;
+                    }
+                    puts += 1;
+                }
+                Op::SetFlag(f, v) => {
+                    let bit = word0_bit(f)?;
+                    self.set_mask |= bit;
+                    if v {
+                        self.set_bits |= bit;
+                    } else {
+                        self.set_bits &= !bit;
+                    }
+                }
+                Op::Move(t) => {
+                    if written[0] {
+                        return None;
+                    }
+                    written[0] = true;
+                    self.set[0] = named(t)?;
+                }
+                _ => return None,
+            }
+        }
+        Some(())
+    }
+
+    /// Adds the check `r` on slot `j`: the intersection when one range
+    /// contains the other.
+    fn narrow(&mut self, j: usize, r: (u32, u32)) -> Option<()> {
+        let old = (self.lo[j], self.span[j]);
+        let new = if subset(r, old) {
+            r
+        } else if subset(old, r) {
+            old
+        } else {
+            return None;
+        };
+        (self.lo[j], self.span[j]) = new;
+        Some(())
+    }
+}
+
+fn named(t: u32) -> Option<u32> {
+    (t & PARAM == 0).then_some(t)
+}
+
+fn slot(g: u32) -> Option<usize> {
+    let g = g as usize;
+    (g < GRIPPER_SLOTS).then_some(g + 1)
+}
+
+fn word0_bit(f: u32) -> Option<u64> {
+    (f < 64).then(|| 1u64 << f)
+}
+
+fn flag_bit(f: u32) -> (u32, u64) {
+    (f / 64, 1u64 << (f % 64))
+}
+
+fn contains(r: (u32, u32), v: u32) -> bool {
+    v.wrapping_sub(r.0) <= r.1
+}
+
+/// Is the cyclic range `a` inside `b`?
+fn subset(a: (u32, u32), b: (u32, u32)) -> bool {
+    u64::from(a.0.wrapping_sub(b.0)) + u64::from(a.1) <= u64::from(b.1)
+}
+
+/// The state the fast path runs on; see the module documentation.
+#[derive(Debug, Clone)]
+pub(crate) struct Hot {
+    /// The region and grippers `0 .. GRIPPER_SLOTS`.
+    slots: [u32; LANES],
+    /// Grippers from `GRIPPER_SLOTS` on.
+    more: Vec<u32>,
+    grippers: usize,
+    flags: Vec<u64>,
+    known: Vec<u64>,
+    /// `places[o + 1]` is where object `o` rests; `places[0]` is scratch.
+    places: Vec<u32>,
+}
+
+impl Hot {
+    /// Takes over `cs` (which it leaves empty until [`store`](Self::store)).
+    pub(crate) fn load(cs: &mut CState) -> Hot {
+        let mut slots = [ABSENT; LANES];
+        slots[0] = cs.region;
+        let k = cs.grippers.len().min(GRIPPER_SLOTS);
+        slots[1..=k].copy_from_slice(&cs.grippers[..k]);
+        let more = cs.grippers.split_off(k);
+        let mut flags = std::mem::take(&mut cs.flags);
+        let mut known = std::mem::take(&mut cs.known);
+        if flags.is_empty() {
+            flags.push(0);
+        }
+        known.resize(flags.len(), 0);
+        let mut places = Vec::with_capacity(cs.placements.len() + 1);
+        places.push(NONE);
+        places.extend_from_slice(&cs.placements);
+        Hot {
+            slots,
+            more,
+            grippers: k,
+            flags,
+            known,
+            places,
+        }
+    }
+
+    /// Writes the state back into `cs`, which [`load`](Self::load) emptied.
+    pub(crate) fn store(self, cs: &mut CState, words: usize) {
+        cs.region = self.slots[0];
+        cs.grippers.clear();
+        cs.grippers
+            .extend_from_slice(&self.slots[1..=self.grippers]);
+        cs.grippers.extend_from_slice(&self.more);
+        let (mut flags, mut known) = (self.flags, self.known);
+        while flags.len() > words && flags.last() == Some(&0) && known.last() == Some(&0) {
+            flags.pop();
+            known.pop();
+        }
+        cs.flags = flags;
+        cs.known = known;
+        cs.placements.clear();
+        cs.placements.extend_from_slice(&self.places[1..]);
+    }
+
+    fn gripper_ix(&self, g: u32) -> Option<usize> {
+        let g = g as usize;
+        (g < self.grippers + self.more.len()).then_some(g)
+    }
+}
+
+impl View for Hot {
+    #[inline]
+    fn region(&self) -> u32 {
+        self.slots[0]
+    }
+    #[inline]
+    fn set_region(&mut self, r: u32) {
+        self.slots[0] = r;
+    }
+    #[inline]
+    fn gripper(&self, g: u32) -> u32 {
+        match self.gripper_ix(g) {
+            Some(g) if g < GRIPPER_SLOTS => self.slots[g + 1],
+            Some(g) => self.more[g - GRIPPER_SLOTS],
+            None => ABSENT,
+        }
+    }
+    #[inline]
+    fn set_gripper(&mut self, g: u32, o: u32) {
+        match self.gripper_ix(g) {
+            Some(g) if g < GRIPPER_SLOTS => self.slots[g + 1] = o,
+            Some(g) => self.more[g - GRIPPER_SLOTS] = o,
+            None => {}
+        }
+    }
+    #[inline]
+    fn flag(&self, f: u32) -> bool {
+        let (w, bit) = flag_bit(f);
+        self.flags.get(w as usize).is_some_and(|x| x & bit != 0)
+    }
+    #[inline]
+    fn set_flag(&mut self, f: u32, v: bool) {
+        let (w, bit) = flag_bit(f);
+        let w = w as usize;
+        if w >= self.flags.len() {
+            self.flags.resize(w + 1, 0);
+            self.known.resize(w + 1, 0);
+        }
+        if v {
+            self.flags[w] |= bit;
+        } else {
+            self.flags[w] &= !bit;
+        }
+        self.known[w] |= bit;
+    }
+    #[inline]
+    fn placement(&self, o: u32) -> u32 {
+        (o as usize)
+            .checked_add(1)
+            .and_then(|i| self.places.get(i))
+            .copied()
+            .unwrap_or(NONE)
+    }
+    #[inline]
+    fn set_placement(&mut self, o: u32, r: u32) {
+        let i = o as usize + 1;
+        if let Some(x) = self.places.get_mut(i) {
+            *x = r;
+        } else if o != NONE && r != NONE {
+            self.places.resize(i + 1, NONE);
+            self.places[i] = r;
+        }
+    }
+}
+
+/// A plan step resolved to indices: the node (or [`NONE`] when it could
+/// not be resolved) and where its arguments start.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RStep {
+    pub node: u32,
+    pub args: u32,
+}
+
+/// Replays `steps` from `hot` up to the first step that fails, which is
+/// returned; `hot` and `prev` are then as they were just before it.
+///
+/// Per step: the edge from the previous semantic step, then every check,
+/// then the delta, as the general loop in `verify` does.
+pub(crate) fn replay(
+    c: &Compiled,
+    steps: &[RStep],
+    args: &[u32],
+    hot: &mut Hot,
+    prev: &mut u32,
+    check_edges: bool,
+) -> Option<usize> {
+    let mut r = Regs {
+        slots: hot.slots,
+        flags: hot.flags[0],
+        known: hot.known[0],
+        prev: *prev,
+    };
+    let mut i = 0;
+    let failed = loop {
+        i += run(c, &steps[i..], &mut hot.places, &mut r, check_edges);
+        let Some(st) = steps.get(i) else {
+            break None;
+        };
+        // `run` stops at a step that fails and at a generic node.
+        let ix = st.node;
+        let f = match c.fast.get(ix as usize) {
+            Some(f) if f.bits & GENERIC != 0 => f,
+            _ => break Some(i),
+        };
+        let semantic = f.bits & SEMANTIC != 0;
+        if check_edges && semantic && r.prev != NONE && !c.has_edge(r.prev, ix) {
+            break Some(i);
+        }
+        (hot.slots, hot.flags[0], hot.known[0]) = (r.slots, r.flags, r.known);
+        let n = &c.nodes[ix as usize];
+        let a = args
+            .get(st.args as usize..st.args as usize + n.params as usize)
+            .unwrap_or(&[]);
+        let (checks, effects) = c.ops_of(n);
+        if !checks.iter().all(|&op| c.holds(op, a, hot)) {
+            break Some(i);
+        }
+        c.apply_ops(effects, a, hot);
+        (r.slots, r.flags, r.known) = (hot.slots, hot.flags[0], hot.known[0]);
+        r.prev = if semantic { ix } else { NONE };
+        i += 1;
+    };
+    (hot.slots, hot.flags[0], hot.known[0]) = (r.slots, r.flags, r.known);
+    *prev = r.prev;
+    failed
+}
+
+/// What the hot loop keeps in registers: the slots, flag word 0 and the
+/// previous node.
+#[derive(Debug)]
+struct Regs {
+    slots: [u32; LANES],
+    flags: u64,
+    known: u64,
+    prev: u32,
+}
+
+/// Replays records until a step fails or names a generic node; returns the
+/// number of steps replayed.
+#[inline(never)]
+fn run(
+    c: &Compiled,
+    steps: &[RStep],
+    places: &mut [u32],
+    r: &mut Regs,
+    check_edges: bool,
+) -> usize {
+    let fast = &c.fast[..];
+    let mut s = r.slots;
+    let (mut flags, mut known) = (r.flags, r.known);
+    let mut p = r.prev;
+    // The previous node's successors, carried from step to step; `gate`
+    // says whether the next semantic step is edge-checked.
+    let mut gate = check_edges && p != NONE;
+    let (mut succ, mut many) = match fast.get(p as usize) {
+        Some(pf) => (pf.succ, pf.bits & MANY_SUCC != 0),
+        None => ([NONE; FAST_SUCC], false),
+    };
+    let mut done = steps.len();
+    for (i, st) in steps.iter().enumerate() {
+        let ix = st.node;
+        let Some(f) = fast.get(ix as usize) else {
+            done = i;
+            break;
+        };
+        let semantic = f.bits & SEMANTIC != 0;
+        if f.bits & GENERIC != 0 {
+            done = i;
+            break;
+        }
+        if gate & semantic {
+            let listed = succ.iter().fold(false, |a, &x| a | (x == ix));
+            if !listed && (!many || !c.has_edge(p, ix)) {
+                done = i;
+                break;
+            }
+        }
+        let mut bad = s
+            .iter()
+            .zip(&f.lo)
+            .zip(&f.span)
+            .fold(false, |b, ((&v, &lo), &span)| {
+                b | (v.wrapping_sub(lo) > span)
+            });
+        bad |= (flags ^ f.flag_want) & f.flag_mask != 0;
+        let rests = places[f.here as usize];
+        bad |= (f.here != 0) & ((s[0] == NONE) | (rests != s[0]));
+        if bad {
+            done = i;
+            break;
+        }
+        for k in 0..2 {
+            places[f.put[k] as usize] = s[0] | f.put_or[k];
+        }
+        for (v, &x) in s.iter_mut().zip(&f.set) {
+            *v = if x == ABSENT { *v } else { x };
+        }
+        flags = (flags & !f.set_mask) | f.set_bits;
+        known |= f.set_mask;
+        p = if semantic { ix } else { NONE };
+        gate = check_edges & semantic;
+        succ = f.succ;
+        many = f.bits & MANY_SUCC != 0;
+    }
+    (r.slots, r.flags, r.known, r.prev) = (s, flags, known, p);
+    done
+}
