@@ -372,6 +372,42 @@ fn ref_verify(
     Ok(trace)
 }
 
+/// Verification (traced and fast) against the reference simulation.
+fn agrees_with_reference(
+    g: &SkillGraph,
+    nodes: &[SkillNode],
+    c0: &RobotState,
+    raw: &[(usize, usize)],
+) -> Result<(), TestCaseError> {
+    let plan = to_plan(nodes, raw);
+    let got = g.verify(c0, &plan);
+    let want = ref_verify(g, c0, &plan);
+    // The no-trace fast path must agree with the traced replay.
+    let fast = g.verify_with(
+        c0,
+        &plan,
+        &momastage_ssg::VerifyOptions::default().without_trace(),
+    );
+    match (&got, &fast) {
+        (Ok(a), Ok(b)) => prop_assert_eq!(&a.final_state, &b.final_state),
+        (Err(a), Err(b)) => prop_assert_eq!(a, b),
+        (a, b) => prop_assert!(false, "traced {:?} vs fast {:?}", a, b),
+    }
+    match (got, want) {
+        (Ok(v), Ok(trace)) => {
+            prop_assert_eq!(&v.trace, &trace);
+            prop_assert_eq!(v.final_state, trace.last().cloned().unwrap_or_default());
+        }
+        (Err(r), Err((step, kind))) => {
+            let c = &r.conflicts[0];
+            prop_assert_eq!((c.step, c.kind), (step, kind), "{}", c.message);
+            prop_assert_eq!(r.conflicts.len(), 1);
+        }
+        (got, want) => prop_assert!(false, "verify {:?} vs reference {:?}", got, want),
+    }
+    Ok(())
+}
+
 fn cfg() -> ProptestConfig {
     ProptestConfig {
         cases: 256,
@@ -391,28 +427,26 @@ proptest! {
     #[test]
     fn verification_agrees_with_reference(nodes in arb_nodes(6), c0 in arb_state(), raw in arb_plan(6)) {
         let g = SkillGraph::new(nodes.clone()).expect("valid");
-        let plan = to_plan(&nodes, &raw);
-        let got = g.verify(&c0, &plan);
-        let want = ref_verify(&g, &c0, &plan);
-        // The no-trace fast path must agree with the traced replay.
-        let fast = g.verify_with(&c0, &plan, &momastage_ssg::VerifyOptions::default().without_trace());
-        match (&got, &fast) {
-            (Ok(a), Ok(b)) => prop_assert_eq!(&a.final_state, &b.final_state),
-            (Err(a), Err(b)) => prop_assert_eq!(a, b),
-            (a, b) => prop_assert!(false, "traced {:?} vs fast {:?}", a, b),
+        agrees_with_reference(&g, &nodes, &c0, &raw)?;
+    }
+
+    #[test]
+    fn verification_agrees_with_reference_past_the_first_grippers_and_flags(nodes in arb_nodes(6), c0 in arb_state(), raw in arb_plan(6)) {
+        // A first node naming two other grippers and 63 other flags puts
+        // g0 in the last gripper slot of the verification fast path and g1
+        // past it, f0 in the last bit of the first flag word and f1 past it.
+        let mut pre = Precondition::default();
+        for g in ["ga", "gb"] {
+            pre = pre.gripper(gid(g), GripperCondition::Any);
         }
-        match (got, want) {
-            (Ok(v), Ok(trace)) => {
-                prop_assert_eq!(&v.trace, &trace);
-                prop_assert_eq!(v.final_state, trace.last().cloned().unwrap_or_default());
-            }
-            (Err(r), Err((step, kind))) => {
-                let c = &r.conflicts[0];
-                prop_assert_eq!((c.step, c.kind), (step, kind), "{}", c.message);
-                prop_assert_eq!(r.conflicts.len(), 1);
-            }
-            (got, want) => prop_assert!(false, "verify {:?} vs reference {:?}", got, want),
+        for f in 0..63 {
+            pre = pre.flag(fid(&format!("fx{f}")), false);
         }
+        let filler = SkillNode::new(sid("filler"), SkillKind::Action, "filler").with_precondition(pre);
+        let mut all = vec![filler];
+        all.extend(nodes.iter().cloned());
+        let g = SkillGraph::new(all).expect("valid");
+        agrees_with_reference(&g, &nodes, &c0, &raw)?;
     }
 
     #[test]

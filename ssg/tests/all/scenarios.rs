@@ -512,3 +512,114 @@ fn prompt_sizes_shrink_with_topology() {
         println!("{enc:?}: {exact:?} (approx {approx:?})");
     }
 }
+
+/// Grippers and flags on both sides of the verification fast path's
+/// limits (three gripper slots, the first 64 flags): the replay without a
+/// trace agrees with the traced one, and both with the expected states.
+#[test]
+fn fast_replay_at_the_gripper_and_flag_limits() {
+    let mut pre = Precondition::default();
+    for g in ["ga", "gb"] {
+        pre = pre.gripper(gid(g), momastage_ssg::GripperCondition::Any);
+    }
+    for f in 0..63 {
+        pre = pre.flag(fid(&format!("fx{f}")), false);
+    }
+    let action = |id: &str| SkillNode::new(sid(id), SkillKind::Action, id);
+    // `left` is gripper 2 (the last slot), `right` gripper 3; `fa` is flag
+    // 63, `fb` flag 64.
+    let g = SkillGraph::new(vec![
+        action("filler").with_precondition(pre),
+        action("set-a").with_delta(Delta::default().flag(fid("fa"), true)),
+        action("set-b")
+            .with_precondition(Precondition::default().flag(fid("fa"), true))
+            .with_delta(Delta::default().flag(fid("fb"), true)),
+        action("left-pick-cup")
+            .with_precondition(
+                Precondition::default()
+                    .free(gid("left"))
+                    .here(Term::named("cup")),
+            )
+            .with_delta(Delta::default().add(gid("left"), Term::named("cup"))),
+        action("right-pick-plate")
+            .with_precondition(Precondition::default().here(Term::named("plate")))
+            .with_delta(Delta::default().add(gid("right"), Term::named("plate"))),
+        action("need-a").with_precondition(Precondition::default().flag(fid("fa"), true)),
+        action("need-b").with_precondition(Precondition::default().flag(fid("fb"), true)),
+        action("check-all").with_precondition(
+            Precondition::default()
+                .flag(fid("fa"), true)
+                .flag(fid("fb"), true)
+                .holding(gid("left"), Term::named("cup"))
+                .holding(gid("right"), Term::named("plate")),
+        ),
+        action("left-place-cup")
+            .with_delta(Delta::default().sub(gid("left"), Term::named("cup")))
+            .with_precondition(Precondition::default().flag(fid("fa"), true)),
+        action("go-shelf").with_delta(Delta::default().moving(None, Term::named("shelf"))),
+    ])
+    .expect("valid");
+    let mut c0 = RobotState::new(Some(rid("table")), [gid("left"), gid("right")]);
+    c0.placements.insert(oid("cup"), rid("table"));
+    c0.placements.insert(oid("plate"), rid("table"));
+    let fast = VerifyOptions::default().without_trace();
+
+    let steps =
+        plan("set-a\nset-b\nleft-pick-cup\nright-pick-plate\ncheck-all\ngo-shelf\nleft-place-cup");
+    let traced = g.verify(&c0, &steps).expect("accepted");
+    let quick = g.verify_with(&c0, &steps, &fast).expect("accepted");
+    assert_eq!(quick.final_state, traced.final_state);
+    let end = &traced.final_state;
+    assert_eq!(end.region, Some(rid("shelf")));
+    assert!(end.flag(&fid("fa")) && end.flag(&fid("fb")));
+    assert_eq!(end.flags.len(), 2);
+    assert_eq!(end.occupancy(&gid("left")), Some(&Occupancy::Free));
+    assert_eq!(
+        end.occupancy(&gid("right")),
+        Some(&Occupancy::Holding(oid("plate")))
+    );
+    assert_eq!(end.placement(&oid("cup")), Some(&rid("shelf")));
+    assert_eq!(end.placement(&oid("plate")), None);
+
+    // Each check fails on its own side of the limits, in both replays.
+    for (text, step, kind, variable) in [
+        ("need-a", 1, ConflictKind::Flag, "flag:fa"),
+        ("set-b", 1, ConflictKind::Flag, "flag:fa"),
+        ("set-a\nneed-b", 2, ConflictKind::Flag, "flag:fb"),
+        (
+            "set-a\nset-b\nneed-a\nneed-b\ncheck-all",
+            5,
+            ConflictKind::GripperEmpty,
+            "gripper:left",
+        ),
+        (
+            "set-a\nset-b\nleft-pick-cup\ncheck-all",
+            4,
+            ConflictKind::GripperEmpty,
+            "gripper:right",
+        ),
+        (
+            "set-a\nset-b\nright-pick-plate\ncheck-all",
+            4,
+            ConflictKind::GripperEmpty,
+            "gripper:left",
+        ),
+        (
+            "go-shelf\nleft-pick-cup",
+            2,
+            ConflictKind::ObjectNotHere,
+            "object:cup",
+        ),
+    ] {
+        let steps = plan(text);
+        let traced = g.verify(&c0, &steps).expect_err(text);
+        let quick = g.verify_with(&c0, &steps, &fast).expect_err(text);
+        assert_eq!(quick, traced, "{text}");
+        let c = traced.first().expect("a conflict");
+        assert_eq!(
+            (c.step, c.kind, c.variable.as_str()),
+            (step, kind, variable),
+            "{text}"
+        );
+    }
+}
