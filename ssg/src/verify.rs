@@ -24,6 +24,7 @@
 //! be resolved changes nothing (the next step is not edge-checked against
 //! it).
 
+use std::collections::BTreeMap;
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
@@ -336,6 +337,13 @@ struct StateCtx {
     other_flags: Vec<(FlagId, bool)>,
 }
 
+/// A state already converted back, for [`SkillGraph::to_state`]: the
+/// compiled placements and the converted ones.
+struct Base<'a> {
+    cs: &'a [u32],
+    placements: &'a BTreeMap<ObjectId, RegionId>,
+}
+
 impl SkillGraph {
     /// Verifies `plan` from `initial` with the default options (first
     /// conflict, full trace, edges checked).
@@ -567,10 +575,16 @@ impl SkillGraph {
             .region
             .as_ref()
             .map_or(NONE, |r| regions.intern(&c.regions, r.as_str()));
-        for (o, r) in &s.placements {
-            objects.intern(&c.objects, o.as_str());
-            regions.intern(&c.regions, r.as_str());
-        }
+        let places: Vec<(u32, u32)> = s
+            .placements
+            .iter()
+            .map(|(o, r)| {
+                (
+                    objects.intern(&c.objects, o.as_str()),
+                    regions.intern(&c.regions, r.as_str()),
+                )
+            })
+            .collect();
         for g in &s.grippers {
             if let Occupancy::Holding(o) = &g.occupancy {
                 objects.intern(&c.objects, o.as_str());
@@ -589,13 +603,8 @@ impl SkillGraph {
             };
             cs.grippers[gi as usize] = v;
         }
-        for (o, r) in &s.placements {
-            if let (Some(oi), Some(ri)) = (
-                objects.get(&c.objects, o.as_str()),
-                regions.get(&c.regions, r.as_str()),
-            ) {
-                cs.set_placement(oi, ri);
-            }
+        for (oi, ri) in places {
+            cs.set_placement(oi, ri);
         }
         for (f, &v) in &s.flags {
             match c.flags.get(f.as_str()) {
@@ -606,7 +615,16 @@ impl SkillGraph {
         Ok((cs, ctx))
     }
 
-    fn to_state(&self, cs: &CState, ctx: &StateCtx, naming: &Naming<'_>) -> RobotState {
+    /// Turns a compiled state back into a [`RobotState`]. Placements are
+    /// the costly part of a large scene: they are taken from `base`, an
+    /// earlier state already converted, and changed where they differ.
+    fn to_state(
+        &self,
+        cs: &CState,
+        ctx: &StateCtx,
+        naming: &Naming<'_>,
+        base: &Base<'_>,
+    ) -> RobotState {
         let c = &self.compiled;
         let mut s = RobotState {
             region: if cs.region == NONE {
@@ -638,15 +656,26 @@ impl SkillGraph {
         for (f, v) in &ctx.other_flags {
             s.flags.insert(f.clone(), *v);
         }
-        for (o, &r) in cs.placements.iter().enumerate() {
-            if r != NONE
-                && let (Ok(o), Ok(r)) = (
-                    ObjectId::new(naming.object(o as u32)),
-                    RegionId::new(naming.region(r)),
-                )
-            {
-                s.placements.insert(o, r);
+        s.placements = base.placements.clone();
+        let n = cs.placements.len().max(base.cs.len());
+        for o in 0..n {
+            let was = base.cs.get(o).copied().unwrap_or(NONE);
+            let r = cs.placements.get(o).copied().unwrap_or(NONE);
+            if r == was {
+                continue;
             }
+            let Ok(o) = ObjectId::new(naming.object(o as u32)) else {
+                continue;
+            };
+            let r = if r == NONE {
+                None
+            } else {
+                RegionId::new(naming.region(r)).ok()
+            };
+            match r {
+                Some(r) => s.placements.insert(o, r),
+                None => s.placements.remove(&o),
+            };
         }
         s
     }
@@ -682,6 +711,12 @@ impl SkillGraph {
                 });
             }
         };
+        // The initial placements convert back to `initial.placements`.
+        let start = cs.placements.clone();
+        let base = Base {
+            cs: &start,
+            placements: &initial.placements,
+        };
         let first_only = options.mode == VerifyMode::FirstConflict;
         let mut prev = match &options.after {
             Some(a) => match self.index_of(a.as_str()) {
@@ -710,7 +745,7 @@ impl SkillGraph {
                     };
                     return Ok(Verified {
                         steps: plan.steps.len(),
-                        final_state: self.to_state(&cs, &ctx, &naming),
+                        final_state: self.to_state(&cs, &ctx, &naming, &base),
                         trace: Vec::new(),
                     });
                 }
@@ -797,16 +832,32 @@ impl SkillGraph {
             let before = state_before.unwrap_or(cs);
             return Err(Rejection {
                 conflicts,
-                state_before: self.to_state(&before, &ctx, &naming),
+                state_before: self.to_state(&before, &ctx, &naming, &base),
             });
         }
+        // Each state of the trace converts from the one before.
+        let mut states: Vec<RobotState> = Vec::with_capacity(trace.len());
+        for (i, t) in trace.iter().enumerate() {
+            let state = match i.checked_sub(1) {
+                Some(j) => {
+                    let prev = Base {
+                        cs: &trace[j].placements,
+                        placements: &states[j].placements,
+                    };
+                    self.to_state(t, &ctx, &naming, &prev)
+                }
+                None => self.to_state(t, &ctx, &naming, &base),
+            };
+            states.push(state);
+        }
+        let final_state = match states.last() {
+            Some(s) => s.clone(),
+            None => self.to_state(&cs, &ctx, &naming, &base),
+        };
         Ok(Verified {
             steps: plan.steps.len(),
-            final_state: self.to_state(&cs, &ctx, &naming),
-            trace: trace
-                .iter()
-                .map(|s| self.to_state(s, &ctx, &naming))
-                .collect(),
+            final_state,
+            trace: states,
         })
     }
 
