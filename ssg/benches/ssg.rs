@@ -118,14 +118,28 @@ fn verification(c: &mut Criterion) {
     let c0 = big_start();
     let plan = big_plan();
     let opts = VerifyOptions::default().without_trace();
-    g.verify_with(&c0, &plan, &opts).unwrap();
+    // The whole plan is replayed: 200,000 rounds of five steps, a hundred
+    // times round the ring, end where they began, every object back home.
+    let v = g.verify_with(&c0, &plan, &opts).unwrap();
+    assert_eq!(v.steps, plan.len());
+    assert_eq!(v.final_state.region, Some(rid("r0")));
+    assert_eq!(v.final_state, c0);
     let resolved = g.resolve(&plan);
+    assert_eq!(
+        g.verify_resolved(&c0, &resolved, &opts)
+            .unwrap()
+            .final_state,
+        c0
+    );
     // Wall time suffers on a shared machine; on Linux also report the
     // throughput per second of this thread's CPU time.
     if let Some(t0) = thread_cpu_ns() {
         let rounds = 20;
         for _ in 0..rounds {
-            black_box(g.verify_resolved(&c0, &resolved, &opts).unwrap());
+            black_box(
+                g.verify_resolved(black_box(&c0), black_box(&resolved), black_box(&opts))
+                    .unwrap(),
+            );
         }
         if let Some(t1) = thread_cpu_ns() {
             let per = (t1 - t0) as f64 / rounds as f64;
@@ -141,13 +155,13 @@ fn verification(c: &mut Criterion) {
     group.throughput(Throughput::Elements(plan.len() as u64));
     group.bench_function("1m-steps-10k-nodes/replay-resolved", |b| {
         b.iter(|| {
-            g.verify_resolved(black_box(&c0), black_box(&resolved), &opts)
+            g.verify_resolved(black_box(&c0), black_box(&resolved), black_box(&opts))
                 .unwrap()
         });
     });
     group.bench_function("1m-steps-10k-nodes/resolve-and-replay", |b| {
         b.iter(|| {
-            g.verify_with(black_box(&c0), black_box(&plan), &opts)
+            g.verify_with(black_box(&c0), black_box(&plan), black_box(&opts))
                 .unwrap()
         });
     });
