@@ -23,11 +23,11 @@ use crate::node::SkillKind;
 
 /// The region and the first grippers: slot 0 is the region, slot `1 + g`
 /// gripper `g`.
-pub(crate) const LANES: usize = 4;
+const LANES: usize = 4;
 /// Grippers held in slots; the others live in [`Hot::more`].
-pub(crate) const GRIPPER_SLOTS: usize = LANES - 1;
+const GRIPPER_SLOTS: usize = LANES - 1;
 /// Successors copied into a record; more are looked up in the pool.
-pub(crate) const FAST_SUCC: usize = 4;
+const FAST_SUCC: usize = 4;
 
 const SEMANTIC: u8 = 1;
 const GENERIC: u8 = 2;
@@ -88,12 +88,7 @@ impl Fast {
             },
         };
         if f.fill(checks, effects).is_none() {
-            let semantic = f.bits & SEMANTIC;
-            f = Fast {
-                bits: semantic | GENERIC,
-                succ: [NONE; FAST_SUCC],
-                ..f
-            };
+            f.bits |= GENERIC;
         }
         f
     }
@@ -238,7 +233,8 @@ pub(crate) struct Hot {
 }
 
 impl Hot {
-    /// Takes over `cs` (which it leaves empty until [`store`](Self::store)).
+    /// Moves the state out of `cs`, which is not to be read until
+    /// [`store`](Self::store) puts it back.
     pub(crate) fn load(cs: &mut CState) -> Hot {
         let mut slots = [ABSENT; LANES];
         slots[0] = cs.region;
@@ -264,7 +260,8 @@ impl Hot {
         }
     }
 
-    /// Writes the state back into `cs`, which [`load`](Self::load) emptied.
+    /// Puts the state back into `cs`; `words` is the length its flag words
+    /// had.
     pub(crate) fn store(self, cs: &mut CState, words: usize) {
         cs.region = self.slots[0];
         cs.grippers.clear();
