@@ -379,7 +379,12 @@ pub(crate) fn replay(
     };
     let mut i = 0;
     let failed = loop {
-        i += run(c, &steps[i..], &mut hot.places, &mut r, check_edges);
+        let rest = &steps[i..];
+        i += if check_edges {
+            run::<true>(c, rest, &mut hot.places, &mut r)
+        } else {
+            run::<false>(c, rest, &mut hot.places, &mut r)
+        };
         let Some(st) = steps.get(i) else {
             break None;
         };
@@ -423,25 +428,24 @@ struct Regs {
 }
 
 /// Replays records until a step fails or names a generic node; returns the
-/// number of steps replayed.
+/// number of steps replayed. `EDGES`: whether consecutive semantic steps
+/// are edge-checked.
 #[inline(never)]
-fn run(
+fn run<const EDGES: bool>(
     c: &Compiled,
     steps: &[RStep],
     places: &mut [u32],
     r: &mut Regs,
-    check_edges: bool,
 ) -> usize {
     let fast = &c.fast[..];
     let mut s = r.slots;
     let (mut flags, mut known) = (r.flags, r.known);
-    let mut p = r.prev;
-    // The previous node's successors, carried from step to step; `gate`
-    // says whether the next semantic step is edge-checked.
-    let mut gate = check_edges && p != NONE;
-    let (mut succ, mut many) = match fast.get(p as usize) {
-        Some(pf) => (pf.succ, pf.bits & MANY_SUCC != 0),
-        None => ([NONE; FAST_SUCC], false),
+    // The previous step: its node, its bits (0 when there is none) and its
+    // successors, carried from step to step. Its node counts as previous
+    // for the edge check only when it is semantic.
+    let (mut prev, mut prev_bits, mut succ) = match fast.get(r.prev as usize) {
+        Some(pf) => (r.prev, pf.bits, pf.succ),
+        None => (NONE, 0, [NONE; FAST_SUCC]),
     };
     let mut done = steps.len();
     for (i, st) in steps.iter().enumerate() {
@@ -450,14 +454,13 @@ fn run(
             done = i;
             break;
         };
-        let semantic = f.bits & SEMANTIC != 0;
         if f.bits & GENERIC != 0 {
             done = i;
             break;
         }
-        if gate & semantic {
+        if EDGES && f.bits & prev_bits & SEMANTIC != 0 {
             let listed = succ.iter().fold(false, |a, &x| a | (x == ix));
-            if !listed && (!many || !c.has_edge(p, ix)) {
+            if !listed && (prev_bits & MANY_SUCC == 0 || !c.has_edge(prev, ix)) {
                 done = i;
                 break;
             }
@@ -476,19 +479,21 @@ fn run(
             done = i;
             break;
         }
-        for k in 0..2 {
-            places[f.put[k] as usize] = s[0] | f.put_or[k];
+        for (&at, &or) in f.put.iter().zip(&f.put_or) {
+            places[at as usize] = s[0] | or;
         }
         for (v, &x) in s.iter_mut().zip(&f.set) {
             *v = if x == ABSENT { *v } else { x };
         }
         flags = (flags & !f.set_mask) | f.set_bits;
         known |= f.set_mask;
-        p = if semantic { ix } else { NONE };
-        gate = check_edges & semantic;
-        succ = f.succ;
-        many = f.bits & MANY_SUCC != 0;
+        (prev, prev_bits, succ) = (ix, f.bits, f.succ);
     }
-    (r.slots, r.flags, r.known, r.prev) = (s, flags, known, p);
+    r.prev = if prev_bits & SEMANTIC != 0 {
+        prev
+    } else {
+        NONE
+    };
+    (r.slots, r.flags, r.known) = (s, flags, known);
     done
 }

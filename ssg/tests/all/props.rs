@@ -393,6 +393,21 @@ fn agrees_with_reference(
         (Err(a), Err(b)) => prop_assert_eq!(a, b),
         (a, b) => prop_assert!(false, "traced {:?} vs fast {:?}", a, b),
     }
+    // So must it with edges unchecked.
+    let loose = momastage_ssg::VerifyOptions {
+        check_edges: false,
+        ..momastage_ssg::VerifyOptions::default()
+    };
+    let traced = g.verify_with(c0, &plan, &loose);
+    let fast = g.verify_with(c0, &plan, &loose.clone().without_trace());
+    match (&traced, &fast) {
+        (Ok(a), Ok(b)) => prop_assert_eq!(&a.final_state, &b.final_state),
+        (Err(a), Err(b)) => {
+            prop_assert_eq!(a, b);
+            prop_assert!(a.conflicts[0].kind != ConflictKind::NotAnEdge);
+        }
+        (a, b) => prop_assert!(false, "traced {:?} vs fast {:?} without edges", a, b),
+    }
     match (got, want) {
         (Ok(v), Ok(trace)) => {
             prop_assert_eq!(&v.trace, &trace);
