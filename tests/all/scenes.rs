@@ -516,17 +516,23 @@ mod execution {
         );
     }
 
-    /// The long drives of the house scenes go by base-motion's controller:
-    /// the route controller of `navigate` can stall at the edge of its
-    /// position tolerance there. Ignored: at the end of the long drive back
-    /// to the table the simulated base does not turn in place to the goal
-    /// heading (odometry heading stays put while turning is commanded).
+    /// The long drives of the house scenes, by base-motion's controller
+    /// (`return-to-<region>` in place of each route): after the drive back
+    /// to the table the base turns about 160 degrees in place to the goal
+    /// heading, longer than the stall window.
     #[test]
-    #[ignore = "the simulated base stalls turning in place after long drives"]
     fn single_arm_tasks_reach_their_goals() {
         reaches_goals("set-table-per-object", "fetch-yogurt", true);
         reaches_goals("prepare-groceries-per-object", "put-milk-away", true);
         reaches_goals("tidy-house-per-object", "tidy-mug", true);
+    }
+
+    /// The same drives by the route controller of `navigate`.
+    #[test]
+    fn single_arm_tasks_reach_their_goals_on_routes() {
+        reaches_goals("set-table-per-object", "fetch-yogurt", false);
+        reaches_goals("prepare-groceries-per-object", "put-milk-away", false);
+        reaches_goals("tidy-house-per-object", "tidy-mug", false);
     }
 
     #[test]

@@ -28,9 +28,11 @@
 //!
 //! The velocity is re-sent every 50 ms and the base is stopped on every way
 //! out. Driving to a goal turns toward it, drives with a proportional
-//! controller and, once in position, turns to the goal heading. No progress for 3 s is
-//! `blocked`; the time budget running out is `timeout`; a tripped bumper or
-//! e-stop reported by the base keeps its capability kind.
+//! controller and, once in position, turns to the goal heading. No progress for 3 s
+//! within a phase (the distance while driving, the heading error while
+//! turning to the goal heading) is `blocked`; the time budget running out is
+//! `timeout`; a tripped bumper or e-stop reported by the base keeps its
+//! capability kind.
 
 use momastage_sdk::prelude::*;
 use momastage_sdk::types::SkillNode;
@@ -137,10 +139,18 @@ fn drive_to(goal: &base::Pose2d) -> Result<base::OdometryReading, Failure> {
         let p = &odom.pose;
         let (dx, dy) = (goal.x - p.x, goal.y - p.y);
         let dist = dx.hypot(dy);
+        let was_in_position = in_position;
         if dist <= POS_TOL {
             in_position = true;
         } else if dist > 3.0 * POS_TOL {
             in_position = false;
+        }
+        if in_position != was_in_position {
+            // Each phase measures progress in its own terms: the heading
+            // error left after a long drive can be larger than the last
+            // distance error, and must not count as a stall while it
+            // shrinks.
+            progress = Progress::new();
         }
         let (linear, angular, remaining) = if in_position {
             let yaw = wrap(goal.theta - p.theta);

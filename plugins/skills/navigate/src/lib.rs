@@ -7,9 +7,12 @@
 //!
 //! Execution drives the base to the region's goal pose on odometry: turn
 //! toward the goal, drive with a proportional controller, turn to the goal
-//! heading. The velocity is re-sent every 50 ms; the base is stopped on
-//! every way out. A robot that stops making progress for 3 s is `blocked`;
-//! one that runs out of its time budget reports `timeout`.
+//! heading once within the position tolerance (and keep turning unless the
+//! base drifts to three times the tolerance). The velocity is re-sent every
+//! 50 ms; the base is stopped on every way out. A robot that stops making
+//! progress for 3 s within a phase (distance while driving, heading error
+//! while turning to the goal heading) is `blocked`; one that runs out of
+//! its time budget reports `timeout`.
 
 use momastage_sdk::prelude::*;
 use momastage_sdk::types::CapabilityError;
@@ -23,6 +26,8 @@ const YAW_TOL: f64 = 0.05;
 /// Speed limits the skill asks for (the driver enforces its own).
 const MAX_LINEAR: f64 = 0.5;
 const MAX_ANGULAR: f64 = 1.0;
+/// Slowest forward speed while driving to a goal, m/s.
+const MIN_LINEAR: f64 = 0.08;
 /// No progress for this long means blocked.
 const STALL_MS: u64 = 3_000;
 /// Progress smaller than this does not count, metres or radians.
@@ -76,45 +81,84 @@ impl Drop for StopOnDrop {
     }
 }
 
+/// Tracks progress in one phase of a drive; `Err` after a stall.
+struct Progress {
+    best: f64,
+    since: u64,
+}
+
+impl Progress {
+    fn new() -> Self {
+        Progress {
+            best: f64::INFINITY,
+            since: clock::now_ms(),
+        }
+    }
+
+    fn update(&mut self, remaining: f64, dist: f64) -> Result<(), CapabilityError> {
+        let now = clock::now_ms();
+        if remaining < self.best - STALL_EPS {
+            self.best = remaining;
+            self.since = now;
+            Ok(())
+        } else if now.saturating_sub(self.since) > STALL_MS {
+            Err(CapabilityError::Refused(format!(
+                "no progress for {} s, {dist:.2} m from the goal",
+                STALL_MS / 1000
+            )))
+        } else {
+            Ok(())
+        }
+    }
+}
+
 fn drive_to(goal: base::Pose2d) -> Result<base::OdometryReading, CapabilityError> {
     let _stop = StopOnDrop;
-    let mut best = f64::INFINITY;
-    let mut last_progress = clock::now_ms();
+    let mut progress = Progress::new();
+    // Once in position only the heading is corrected, until the base has
+    // drifted well outside the tolerance: turning on the spot moves the
+    // odometry centre a little, and going back to driving at the edge of
+    // the tolerance would turn toward a goal that lies beside the base.
+    let mut in_position = false;
     loop {
         let odom = base::odometry()?;
         let p = odom.pose;
         let (dx, dy) = (goal.x - p.x, goal.y - p.y);
         let dist = dx.hypot(dy);
-        let (linear, angular, remaining) = if dist > POS_TOL {
-            let bearing = wrap(dy.atan2(dx) - p.theta);
-            // Turn in place first when far off the bearing, then drive.
-            let linear = if bearing.abs() > 0.5 {
-                0.0
-            } else {
-                (0.8 * dist).min(MAX_LINEAR) * bearing.cos()
-            };
-            (
-                linear,
-                (2.0 * bearing).clamp(-MAX_ANGULAR, MAX_ANGULAR),
-                dist + bearing.abs(),
-            )
-        } else {
+        let was_in_position = in_position;
+        if dist <= POS_TOL {
+            in_position = true;
+        } else if dist > 3.0 * POS_TOL {
+            in_position = false;
+        }
+        if in_position != was_in_position {
+            // Each phase measures progress in its own terms: the heading
+            // error after a long drive can exceed the last distance error.
+            progress = Progress::new();
+        }
+        let (linear, angular, remaining) = if in_position {
             let yaw = wrap(goal.theta - p.theta);
             if yaw.abs() <= YAW_TOL {
                 base::stop()?;
                 return Ok(odom);
             }
             (0.0, (2.0 * yaw).clamp(-MAX_ANGULAR, MAX_ANGULAR), yaw.abs())
+        } else {
+            let bearing = wrap(dy.atan2(dx) - p.theta);
+            // Turn in place when off the bearing, then drive: driving while
+            // turning hard orbits a goal that lies inside the turn.
+            let linear = if bearing.abs() > 0.3 {
+                0.0
+            } else {
+                (0.8 * dist).clamp(MIN_LINEAR, MAX_LINEAR) * bearing.cos()
+            };
+            (
+                linear,
+                (2.0 * bearing).clamp(-MAX_ANGULAR, MAX_ANGULAR),
+                dist + bearing.abs(),
+            )
         };
-        if remaining < best - STALL_EPS {
-            best = remaining;
-            last_progress = clock::now_ms();
-        } else if clock::now_ms().saturating_sub(last_progress) > STALL_MS {
-            return Err(CapabilityError::Refused(format!(
-                "no progress for {} s, {dist:.2} m from the goal",
-                STALL_MS / 1000
-            )));
-        }
+        progress.update(remaining, dist)?;
         base::set_velocity(linear, angular)?;
         clock::sleep(PERIOD_MS)?;
     }
