@@ -31,6 +31,7 @@ pub mod monitor;
 pub mod planner;
 pub mod plugin;
 pub mod prompt;
+pub mod render;
 pub mod report;
 pub mod robot;
 pub mod runtime;

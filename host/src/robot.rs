@@ -3,7 +3,9 @@
 //!
 //! The same code drives the real Cobot Magic and the simulated one; in
 //! simulation an optional [`WorldHooks`] sees gripper commands so the
-//! simulated world can put objects between the fingers.
+//! simulated world can put objects between the fingers, and renders the
+//! simulated camera frames. Without one (the real robot) there are no
+//! cameras.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, PoisonError};
@@ -31,6 +33,18 @@ pub trait WorldHooks: Send + Sync {
     /// A gripper was commanded to `width`; called before the command goes
     /// out, so the world can place or remove an object between the fingers.
     fn gripper_commanded(&self, gripper: &str, width: f64);
+
+    /// The cameras the world renders frames for; none unless overridden.
+    fn cameras(&self) -> Vec<String> {
+        Vec::new()
+    }
+
+    /// The current frame of `camera`: `None` when the world has no such
+    /// camera, `Some(Err(why))` when it could not render it.
+    fn capture(&self, camera: &str) -> Option<Result<types::Image, String>> {
+        let _ = camera;
+        None
+    }
 }
 
 #[derive(Debug, Default, Clone, Copy)]
@@ -431,13 +445,30 @@ impl Robot for DriverRobot {
     }
 
     fn cameras(&self) -> Vec<String> {
-        Vec::new()
+        self.hooks.as_ref().map(|h| h.cameras()).unwrap_or_default()
     }
 
     fn capture(&self, camera: &str) -> Result<types::Image, CapabilityError> {
-        Err(CapabilityError::InvalidArgument(format!(
-            "no camera named {camera:?} is configured"
-        )))
+        let Some(hooks) = &self.hooks else {
+            return Err(CapabilityError::InvalidArgument(format!(
+                "no camera named {camera:?}: this robot has no cameras (frames are rendered only in simulation)"
+            )));
+        };
+        match hooks.capture(camera) {
+            Some(Ok(image)) => Ok(image),
+            Some(Err(why)) => Err(CapabilityError::Fault(format!("camera {camera}: {why}"))),
+            None => {
+                let there = hooks.cameras();
+                Err(CapabilityError::InvalidArgument(if there.is_empty() {
+                    format!("no camera named {camera:?}: this robot has no cameras")
+                } else {
+                    format!(
+                        "no camera named {camera:?}; this robot has {}",
+                        there.join(", ")
+                    )
+                }))
+            }
+        }
     }
 
     fn run_policy(
@@ -470,6 +501,81 @@ impl Robot for DriverRobot {
         self.robot.safe_stop();
         for n in self.robot.arm_names() {
             self.set_target(&n, None);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session::{SimSetup, simulated};
+
+    fn scene() -> Scene {
+        Scene::load("set-table-per-object").expect("built-in scene")
+    }
+
+    fn decode(image: &types::Image) -> (u32, u32, Vec<u8>) {
+        assert_eq!(image.encoding, types::ImageEncoding::Png);
+        let decoder = png::Decoder::new(std::io::Cursor::new(&image.data[..]));
+        let mut reader = decoder.read_info().expect("png header");
+        let mut buf = vec![0; reader.output_buffer_size().expect("size")];
+        let info = reader.next_frame(&mut buf).expect("png frame");
+        buf.truncate(info.buffer_size());
+        (info.width, info.height, buf)
+    }
+
+    #[test]
+    fn the_simulated_robot_has_rendered_cameras() {
+        let scene = scene();
+        let sim = simulated(&scene, &SimSetup::default()).expect("simulated robot");
+        let robot = &sim.robot;
+        assert_eq!(robot.cameras(), ["head", "right-wrist"]);
+        let head = robot.capture("head").expect("head frame");
+        assert_eq!(head.camera, "head");
+        assert_eq!((head.width, head.height), crate::render::HEAD_SIZE);
+        let (w, h, pixels) = decode(&head);
+        assert_eq!((w, h), crate::render::HEAD_SIZE);
+        // The robot marker is where the simulator says the base is.
+        let layout = crate::render::Layout::new(&scene, w, h).expect("layout");
+        let pose = sim.world.true_pose();
+        let (x, y) = layout.to_pixel(pose.x, pose.y);
+        let i = (y as usize * w as usize + x as usize) * 3;
+        let centre = [pixels[i], pixels[i + 1], pixels[i + 2]];
+        assert!(
+            centre == crate::render::ROBOT || centre == crate::render::NOSE,
+            "{centre:?} at the robot's pose"
+        );
+        // The same state gives the same frame; the wrist sees open jaws.
+        assert_eq!(robot.capture("head").expect("again").data, head.data);
+        let wrist = robot.capture("right-wrist").expect("wrist frame");
+        assert_eq!(
+            (wrist.width, wrist.height),
+            crate::render::WRIST_SIZE,
+            "{}",
+            wrist.camera
+        );
+        match robot.capture("left-wrist") {
+            Err(CapabilityError::InvalidArgument(m)) => {
+                assert!(
+                    m.contains("\"left-wrist\"") && m.contains("head, right-wrist"),
+                    "{m}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn without_a_simulated_world_there_are_no_cameras() {
+        let scene = scene();
+        let (drivers, _sim) = drv::Robot::simulated(drv::SimOptions::default()).expect("drivers");
+        let robot = DriverRobot::new(drivers, &scene, None);
+        assert!(robot.cameras().is_empty());
+        match robot.capture("head") {
+            Err(CapabilityError::InvalidArgument(m)) => {
+                assert!(m.contains("\"head\"") && m.contains("no cameras"), "{m}");
+            }
+            other => panic!("{other:?}"),
         }
     }
 }

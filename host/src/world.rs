@@ -19,8 +19,10 @@ use momastage_sim::{CobotMagic, PiperFault, TracerFault};
 use momastage_ssg as ssg;
 use serde::{Deserialize, Serialize};
 
+use crate::bindings::wit;
+use crate::render;
 use crate::robot::WorldHooks;
-use crate::scene::Scene;
+use crate::scene::{Pose2d, Scene};
 
 /// Where an object physically is.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -163,6 +165,88 @@ impl SimWorld {
     #[must_use]
     pub fn objects(&self) -> BTreeMap<String, ObjectLocation> {
         self.lock().objects.clone()
+    }
+
+    /// Receptacle flags as they truly are.
+    #[must_use]
+    pub fn flags(&self) -> BTreeMap<String, bool> {
+        self.lock().flags.clone()
+    }
+
+    /// The base's true pose in the map frame.
+    #[must_use]
+    pub fn true_pose(&self) -> Pose2d {
+        let p = self.sim.base().true_pose();
+        Pose2d {
+            x: p.x,
+            y: p.y,
+            theta: p.theta,
+        }
+    }
+
+    /// The simulated cameras: `head` (top-down over the whole scene) and
+    /// `<gripper>-wrist` for each gripper of the embodiment.
+    #[must_use]
+    pub fn camera_names(&self) -> Vec<String> {
+        std::iter::once("head".to_owned())
+            .chain(
+                self.scene
+                    .embodiment
+                    .grippers
+                    .iter()
+                    .map(|g| format!("{g}-wrist")),
+            )
+            .collect()
+    }
+
+    /// A frame of `camera` rendered from the world as it is now (see
+    /// [`render`]); the same state gives the same bytes.
+    ///
+    /// # Errors
+    /// An unknown camera, naming the cameras there are; a scene the
+    /// renderer cannot draw.
+    pub fn render(&self, camera: &str) -> anyhow::Result<wit::Image> {
+        let canvas = if camera == "head" {
+            let (objects, flags) = {
+                let st = self.lock();
+                (st.objects.clone(), st.flags.clone())
+            };
+            render::head(&render::WorldView {
+                scene: &self.scene,
+                objects: &objects,
+                flags: &flags,
+                robot: self.true_pose(),
+            })?
+        } else if let Some(g) = camera
+            .strip_suffix("-wrist")
+            .filter(|g| self.scene.embodiment.grippers.iter().any(|x| x == g))
+        {
+            let held =
+                self.lock().objects.iter().find_map(|(o, l)| {
+                    (*l == ObjectLocation::Held(g.to_owned())).then(|| o.clone())
+                });
+            let stroke = self.scene.embodiment.gripper_stroke.unwrap_or(0.07);
+            let width = self.arm_handle(g).truth().gripper_width;
+            render::wrist(
+                held.map(|o| render::object_colour(&self.scene, &o)),
+                width / stroke,
+            )
+        } else {
+            anyhow::bail!(
+                "no camera named {camera:?}; the simulated cameras are {}",
+                self.camera_names().join(", ")
+            );
+        };
+        render::image(camera, &canvas)
+    }
+
+    /// Every camera's frame, in [`SimWorld::camera_names`] order: the
+    /// images a semantic scene check can be given.
+    ///
+    /// # Errors
+    /// As [`SimWorld::render`].
+    pub fn frames(&self) -> anyhow::Result<Vec<wit::Image>> {
+        self.camera_names().iter().map(|c| self.render(c)).collect()
     }
 
     /// The region the base truly stands in.
@@ -313,6 +397,17 @@ impl SimWorld {
 }
 
 impl WorldHooks for SimWorld {
+    fn cameras(&self) -> Vec<String> {
+        self.camera_names()
+    }
+
+    fn capture(&self, camera: &str) -> Option<Result<wit::Image, String>> {
+        if !self.camera_names().iter().any(|c| c == camera) {
+            return None;
+        }
+        Some(self.render(camera).map_err(|e| format!("{e:#}")))
+    }
+
     fn gripper_commanded(&self, gripper: &str, width: f64) {
         let region = self.true_region();
         let mut st = self.lock();
