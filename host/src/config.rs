@@ -12,6 +12,26 @@
 //! ```
 //!
 //! Then `momastage-host run --adapter local …` plans with that server.
+//!
+//! Learned policies a skill runs through the `policy` capability
+//! (`policy.run(name, obs)`) are `[policies.<name>]` tables; `kind`
+//! chooses the back end (see `policies` for every key and the HTTP
+//! exchange; `Policies::from_config` checks the tables):
+//!
+//! ```toml
+//! [policies.act-pick]               # a policy server on the robot's network
+//! kind = "http"
+//! endpoint = "http://192.168.1.20:8000/act"
+//! timeout-ms = 2000                 # default 5000
+//! action-width = 14                 # optional check of every action
+//!
+//! [policies.reach]                  # simulation: scripted, deterministic
+//! kind = "scripted"
+//! target = [0.0, 0.9, -0.9, 0.0, 0.7, 0.0]   # interpolate from the proprio ...
+//! steps = 10                        # ... in this many actions (default 10)
+//! period-ms = 50                    # default 50
+//! # or: actions = [[…], …]          # a fixed chunk
+//! ```
 
 use std::path::{Path, PathBuf};
 
@@ -19,6 +39,7 @@ use anyhow::{Context, Result};
 use serde::Deserialize;
 
 use crate::adapter::{AdapterConfig, AdaptersConfig};
+use crate::policies::PoliciesConfig;
 
 /// The whole host configuration.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
@@ -27,6 +48,9 @@ pub struct HostConfig {
     /// Model back ends by the name the planner uses.
     #[serde(default)]
     pub adapters: AdaptersConfig,
+    /// Learned-policy back ends by the name skills run them by.
+    #[serde(default)]
+    pub policies: PoliciesConfig,
 }
 
 impl HostConfig {

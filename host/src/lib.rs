@@ -30,6 +30,7 @@ pub mod http;
 pub mod monitor;
 pub mod planner;
 pub mod plugin;
+pub mod policies;
 pub mod prompt;
 pub mod render;
 pub mod report;

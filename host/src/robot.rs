@@ -5,16 +5,19 @@
 //! simulation an optional [`WorldHooks`] sees gripper commands so the
 //! simulated world can put objects between the fingers, and renders the
 //! simulated camera frames. Without one (the real robot) there are no
-//! cameras.
+//! cameras. Learned policies go to the back ends set with
+//! [`DriverRobot::set_policies`] (the host configuration's
+//! `[policies.<name>]` tables).
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::{Arc, Mutex, PoisonError, RwLock};
 use std::time::Duration;
 
 use momastage_robot as drv;
 
 use crate::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
 use crate::caps::{CallControl, CapabilityError, Robot};
+use crate::policies::Policies;
 use crate::scene::Scene;
 
 /// How often blocking waits look at the feedback.
@@ -60,6 +63,7 @@ pub struct DriverRobot {
     last_jaw: Mutex<HashMap<String, f64>>,
     max_stroke: f64,
     hooks: Option<Arc<dyn WorldHooks>>,
+    policies: RwLock<Arc<Policies>>,
 }
 
 impl std::fmt::Debug for DriverRobot {
@@ -100,7 +104,17 @@ impl DriverRobot {
             last_jaw: Mutex::new(HashMap::new()),
             max_stroke,
             hooks,
+            policies: RwLock::new(Arc::new(Policies::default())),
         }
+    }
+
+    /// Serve `policy.run` from these back ends from now on (none are
+    /// configured until this is called).
+    pub fn set_policies(&self, policies: Policies) {
+        *self
+            .policies
+            .write()
+            .unwrap_or_else(PoisonError::into_inner) = Arc::new(policies);
     }
 
     /// The drivers underneath.
@@ -474,11 +488,10 @@ impl Robot for DriverRobot {
     fn run_policy(
         &self,
         name: &str,
-        _obs: policy::Observation,
+        obs: policy::Observation,
     ) -> Result<policy::ActionChunk, CapabilityError> {
-        Err(CapabilityError::InvalidArgument(format!(
-            "no policy named {name:?} is configured"
-        )))
+        let policies = Arc::clone(&self.policies.read().unwrap_or_else(PoisonError::into_inner));
+        policies.run(name, &obs)
     }
 
     fn now(&self) -> Duration {
@@ -574,6 +587,39 @@ mod tests {
         match robot.capture("head") {
             Err(CapabilityError::InvalidArgument(m)) => {
                 assert!(m.contains("\"head\"") && m.contains("no cameras"), "{m}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn skills_reach_the_configured_policies() {
+        let scene = scene();
+        let sim = simulated(&scene, &SimSetup::default()).expect("simulated robot");
+        let robot = &sim.robot;
+        let obs = || policy::Observation {
+            instruction: "reach".to_owned(),
+            images: Vec::new(),
+            proprio: robot.arm_state("right").expect("arm").positions,
+        };
+        match robot.run_policy("reach", obs()) {
+            Err(CapabilityError::InvalidArgument(m)) => assert!(m.contains("\"reach\""), "{m}"),
+            other => panic!("{other:?}"),
+        }
+        let config: crate::policies::PoliciesConfig = toml::from_str(
+            "[reach]\nkind = \"scripted\"\ntarget = [0.0, 0.9, -0.9, 0.0, 0.7, 0.0]\nsteps = 5\n",
+        )
+        .expect("config");
+        robot.set_policies(crate::policies::Policies::from_config(&config).expect("valid"));
+        let chunk = robot.run_policy("reach", obs()).expect("chunk");
+        assert_eq!(chunk.actions.len(), 5);
+        assert_eq!(
+            chunk.actions.last().map(Vec::as_slice),
+            Some(&[0.0, 0.9, -0.9, 0.0, 0.7, 0.0][..])
+        );
+        match robot.run_policy("grasp", obs()) {
+            Err(CapabilityError::InvalidArgument(m)) => {
+                assert!(m.contains("\"grasp\"") && m.contains("reach"), "{m}");
             }
             other => panic!("{other:?}"),
         }
