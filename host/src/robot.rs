@@ -3,16 +3,21 @@
 //!
 //! The same code drives the real Cobot Magic and the simulated one; in
 //! simulation an optional [`WorldHooks`] sees gripper commands so the
-//! simulated world can put objects between the fingers.
+//! simulated world can put objects between the fingers, and renders the
+//! simulated camera frames. Without one (the real robot) there are no
+//! cameras. Learned policies go to the back ends set with
+//! [`DriverRobot::set_policies`] (the host configuration's
+//! `[policies.<name>]` tables).
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex, PoisonError};
+use std::sync::{Arc, Mutex, PoisonError, RwLock};
 use std::time::Duration;
 
 use momastage_robot as drv;
 
 use crate::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
 use crate::caps::{CallControl, CapabilityError, Robot};
+use crate::policies::Policies;
 use crate::scene::Scene;
 
 /// How often blocking waits look at the feedback.
@@ -31,6 +36,18 @@ pub trait WorldHooks: Send + Sync {
     /// A gripper was commanded to `width`; called before the command goes
     /// out, so the world can place or remove an object between the fingers.
     fn gripper_commanded(&self, gripper: &str, width: f64);
+
+    /// The cameras the world renders frames for; none unless overridden.
+    fn cameras(&self) -> Vec<String> {
+        Vec::new()
+    }
+
+    /// The current frame of `camera`: `None` when the world has no such
+    /// camera, `Some(Err(why))` when it could not render it.
+    fn capture(&self, camera: &str) -> Option<Result<types::Image, String>> {
+        let _ = camera;
+        None
+    }
 }
 
 #[derive(Debug, Default, Clone, Copy)]
@@ -46,6 +63,7 @@ pub struct DriverRobot {
     last_jaw: Mutex<HashMap<String, f64>>,
     max_stroke: f64,
     hooks: Option<Arc<dyn WorldHooks>>,
+    policies: RwLock<Arc<Policies>>,
 }
 
 impl std::fmt::Debug for DriverRobot {
@@ -86,7 +104,17 @@ impl DriverRobot {
             last_jaw: Mutex::new(HashMap::new()),
             max_stroke,
             hooks,
+            policies: RwLock::new(Arc::new(Policies::default())),
         }
+    }
+
+    /// Serve `policy.run` from these back ends from now on (none are
+    /// configured until this is called).
+    pub fn set_policies(&self, policies: Policies) {
+        *self
+            .policies
+            .write()
+            .unwrap_or_else(PoisonError::into_inner) = Arc::new(policies);
     }
 
     /// The drivers underneath.
@@ -431,23 +459,39 @@ impl Robot for DriverRobot {
     }
 
     fn cameras(&self) -> Vec<String> {
-        Vec::new()
+        self.hooks.as_ref().map(|h| h.cameras()).unwrap_or_default()
     }
 
     fn capture(&self, camera: &str) -> Result<types::Image, CapabilityError> {
-        Err(CapabilityError::InvalidArgument(format!(
-            "no camera named {camera:?} is configured"
-        )))
+        let Some(hooks) = &self.hooks else {
+            return Err(CapabilityError::InvalidArgument(format!(
+                "no camera named {camera:?}: this robot has no cameras (frames are rendered only in simulation)"
+            )));
+        };
+        match hooks.capture(camera) {
+            Some(Ok(image)) => Ok(image),
+            Some(Err(why)) => Err(CapabilityError::Fault(format!("camera {camera}: {why}"))),
+            None => {
+                let there = hooks.cameras();
+                Err(CapabilityError::InvalidArgument(if there.is_empty() {
+                    format!("no camera named {camera:?}: this robot has no cameras")
+                } else {
+                    format!(
+                        "no camera named {camera:?}; this robot has {}",
+                        there.join(", ")
+                    )
+                }))
+            }
+        }
     }
 
     fn run_policy(
         &self,
         name: &str,
-        _obs: policy::Observation,
+        obs: policy::Observation,
     ) -> Result<policy::ActionChunk, CapabilityError> {
-        Err(CapabilityError::InvalidArgument(format!(
-            "no policy named {name:?} is configured"
-        )))
+        let policies = Arc::clone(&self.policies.read().unwrap_or_else(PoisonError::into_inner));
+        policies.run(name, &obs)
     }
 
     fn now(&self) -> Duration {
@@ -470,6 +514,114 @@ impl Robot for DriverRobot {
         self.robot.safe_stop();
         for n in self.robot.arm_names() {
             self.set_target(&n, None);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::session::{SimSetup, simulated};
+
+    fn scene() -> Scene {
+        Scene::load("set-table-per-object").expect("built-in scene")
+    }
+
+    fn decode(image: &types::Image) -> (u32, u32, Vec<u8>) {
+        assert_eq!(image.encoding, types::ImageEncoding::Png);
+        let decoder = png::Decoder::new(std::io::Cursor::new(&image.data[..]));
+        let mut reader = decoder.read_info().expect("png header");
+        let mut buf = vec![0; reader.output_buffer_size().expect("size")];
+        let info = reader.next_frame(&mut buf).expect("png frame");
+        buf.truncate(info.buffer_size());
+        (info.width, info.height, buf)
+    }
+
+    #[test]
+    fn the_simulated_robot_has_rendered_cameras() {
+        let scene = scene();
+        let sim = simulated(&scene, &SimSetup::default()).expect("simulated robot");
+        let robot = &sim.robot;
+        assert_eq!(robot.cameras(), ["head", "right-wrist"]);
+        let head = robot.capture("head").expect("head frame");
+        assert_eq!(head.camera, "head");
+        assert_eq!((head.width, head.height), crate::render::HEAD_SIZE);
+        let (w, h, pixels) = decode(&head);
+        assert_eq!((w, h), crate::render::HEAD_SIZE);
+        // The robot marker is where the simulator says the base is.
+        let layout = crate::render::Layout::new(&scene, w, h).expect("layout");
+        let pose = sim.world.true_pose();
+        let (x, y) = layout.to_pixel(pose.x, pose.y);
+        let i = (y as usize * w as usize + x as usize) * 3;
+        let centre = [pixels[i], pixels[i + 1], pixels[i + 2]];
+        assert!(
+            centre == crate::render::ROBOT || centre == crate::render::NOSE,
+            "{centre:?} at the robot's pose"
+        );
+        // The same state gives the same frame; the wrist sees open jaws.
+        assert_eq!(robot.capture("head").expect("again").data, head.data);
+        let wrist = robot.capture("right-wrist").expect("wrist frame");
+        assert_eq!(
+            (wrist.width, wrist.height),
+            crate::render::WRIST_SIZE,
+            "{}",
+            wrist.camera
+        );
+        match robot.capture("left-wrist") {
+            Err(CapabilityError::InvalidArgument(m)) => {
+                assert!(
+                    m.contains("\"left-wrist\"") && m.contains("head, right-wrist"),
+                    "{m}"
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn without_a_simulated_world_there_are_no_cameras() {
+        let scene = scene();
+        let (drivers, _sim) = drv::Robot::simulated(drv::SimOptions::default()).expect("drivers");
+        let robot = DriverRobot::new(drivers, &scene, None);
+        assert!(robot.cameras().is_empty());
+        match robot.capture("head") {
+            Err(CapabilityError::InvalidArgument(m)) => {
+                assert!(m.contains("\"head\"") && m.contains("no cameras"), "{m}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn skills_reach_the_configured_policies() {
+        let scene = scene();
+        let sim = simulated(&scene, &SimSetup::default()).expect("simulated robot");
+        let robot = &sim.robot;
+        let obs = || policy::Observation {
+            instruction: "reach".to_owned(),
+            images: Vec::new(),
+            proprio: robot.arm_state("right").expect("arm").positions,
+        };
+        match robot.run_policy("reach", obs()) {
+            Err(CapabilityError::InvalidArgument(m)) => assert!(m.contains("\"reach\""), "{m}"),
+            other => panic!("{other:?}"),
+        }
+        let config: crate::policies::PoliciesConfig = toml::from_str(
+            "[reach]\nkind = \"scripted\"\ntarget = [0.0, 0.9, -0.9, 0.0, 0.7, 0.0]\nsteps = 5\n",
+        )
+        .expect("config");
+        robot.set_policies(crate::policies::Policies::from_config(&config).expect("valid"));
+        let chunk = robot.run_policy("reach", obs()).expect("chunk");
+        assert_eq!(chunk.actions.len(), 5);
+        assert_eq!(
+            chunk.actions.last().map(Vec::as_slice),
+            Some(&[0.0, 0.9, -0.9, 0.0, 0.7, 0.0][..])
+        );
+        match robot.run_policy("grasp", obs()) {
+            Err(CapabilityError::InvalidArgument(m)) => {
+                assert!(m.contains("\"grasp\"") && m.contains("reach"), "{m}");
+            }
+            other => panic!("{other:?}"),
         }
     }
 }
