@@ -26,6 +26,7 @@ pub mod config;
 pub mod convert;
 pub mod db;
 pub mod executor;
+pub mod grants;
 pub mod http;
 pub mod monitor;
 pub mod planner;
