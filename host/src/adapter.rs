@@ -56,8 +56,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
-use wasmtime::component::{HasSelf, Linker};
-use wasmtime::{Engine, Store, StoreLimitsBuilder};
+use wasmtime::{Engine, Store};
 
 use crate::bindings::adapter::{VlmAdapter, VlmAdapterPre};
 use crate::caps::{Detached, LogLine, PluginState};
@@ -65,8 +64,9 @@ use crate::http::{
     AuthScheme, Credential, DEFAULT_CONNECT_TIMEOUT, DEFAULT_MAX_RESPONSE_BYTES, HttpEvent,
     HttpPolicy,
 };
-use crate::plugin::{LoadReport, LoadedPlugin, MEMORY_LIMIT, PluginKind};
+use crate::plugin::{LoadReport, LoadedPlugin, PluginKind};
 use crate::runtime::Runtime;
+use crate::sandbox::{self, CallSpec, Limits};
 
 /// The adapter interface's types, as the host sees them.
 pub use crate::bindings::adapter::exports::momastage::platform::adapter as contract;
@@ -284,6 +284,7 @@ pub struct Adapter {
     name: String,
     info: AdapterInfo,
     engine: Engine,
+    limits: Limits,
     pre: VlmAdapterPre<PluginState>,
     settings: Vec<(String, String)>,
     policy: HttpPolicy,
@@ -299,23 +300,6 @@ impl std::fmt::Debug for Adapter {
             .field("settings", &self.settings)
             .finish_non_exhaustive()
     }
-}
-
-/// The linker of the `vlm-adapter` world: WASI with nothing granted,
-/// `wasi:http` through the store's [`HttpPolicy`], log and clock.
-///
-/// # Errors
-/// When the linker cannot be built (a host bug).
-pub fn linker(engine: &Engine) -> Result<Linker<PluginState>> {
-    use crate::bindings::skill::momastage::platform::{clock, errors, log, types};
-    let mut l = Linker::new(engine);
-    wasmtime_wasi::p2::add_to_linker_sync(&mut l)?;
-    wasmtime_wasi_http::p2::add_only_http_to_linker_sync(&mut l)?;
-    types::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut l, |s| s)?;
-    errors::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut l, |s| s)?;
-    log::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut l, |s| s)?;
-    clock::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut l, |s| s)?;
-    Ok(l)
 }
 
 impl Adapter {
@@ -362,7 +346,7 @@ impl Adapter {
             .with_context(|| format!("adapter {name}"))?;
         let engine = runtime.engine().clone();
         let pre = VlmAdapterPre::new(
-            linker(&engine)?
+            sandbox::linker(&engine, &plugin.capabilities)?
                 .instantiate_pre(&plugin.component)
                 .map_err(anyhow::Error::from)
                 .with_context(|| {
@@ -379,6 +363,7 @@ impl Adapter {
                 wants_full_graph: false,
             },
             engine,
+            limits: runtime.limits().clone(),
             pre,
             settings: config.settings(&plugin_name),
             policy,
@@ -414,39 +399,33 @@ impl Adapter {
     }
 
     fn new_store(&self) -> Store<PluginState> {
-        let limits = StoreLimitsBuilder::new()
-            .memory_size(MEMORY_LIMIT)
-            .instances(64)
-            .tables(64)
-            .table_elements(1 << 20)
-            .trap_on_grow_failure(true)
-            .build();
-        let state = PluginState::new(
-            self.info.name.clone(),
+        sandbox::store_on(
+            &self.engine,
+            &self.limits,
+            &self.info.name,
             Arc::new(Detached::default()),
-            limits,
             self.policy.clone(),
-        );
-        let mut store = Store::new(&self.engine, state);
-        store.limiter(|s| &mut s.limits);
-        store
+        )
     }
 
     fn ensure_live(&mut self) -> Result<&mut Live> {
         if self.live.is_none() {
             let name = &self.name;
             let mut store = self.new_store();
-            store.set_epoch_deadline(Runtime::ticks(crate::plugin::DESCRIBE_DEADLINE));
-            let instance = self
-                .pre
-                .instantiate(&mut store)
-                .map_err(anyhow::Error::from)
-                .with_context(|| format!("adapter {name}: cannot instantiate"))?;
+            let instance = self.pre.instantiate(&mut store).map_err(|e| {
+                anyhow!(
+                    "adapter {name}: cannot instantiate: {}",
+                    sandbox::failure(&store, &e)
+                )
+            })?;
             let iface = instance.momastage_platform_adapter();
+            sandbox::begin_call(&mut store, &CallSpec::describe(&self.limits));
             let info = iface
                 .call_describe(&mut store)
-                .map_err(anyhow::Error::from)
-                .with_context(|| format!("adapter {name}: describe trapped"))?;
+                .map_err(|e| anyhow!("adapter {name}: {}", sandbox::failure(&store, &e)))?;
+            let mut configure = CallSpec::describe(&self.limits);
+            configure.label = "configure".to_owned();
+            sandbox::begin_call(&mut store, &configure);
             self.info.accepts_images = info.accepts_images;
             self.info.wants_full_graph = info.wants_full_graph;
             let settings: Vec<Setting> = self
@@ -459,9 +438,9 @@ impl Adapter {
                 .collect();
             iface
                 .call_configure(&mut store, &settings)
-                .map_err(anyhow::Error::from)
-                .with_context(|| format!("adapter {name}: configure trapped"))?
+                .map_err(|e| anyhow!("adapter {name}: {}", sandbox::failure(&store, &e)))?
                 .map_err(|e| anyhow!("adapter {name}: configure failed: {}", describe_error(&e)))?;
+            sandbox::end_call(&mut store);
             let _ = self.policy.log.take();
             store.data_mut().logs.clear();
             self.live = Some(Live { store, instance });
@@ -480,15 +459,19 @@ impl Adapter {
             &mut Store<PluginState>,
         ) -> wasmtime::Result<Result<T, AdapterError>>,
     ) -> Result<Call<T>> {
-        let ticks = Runtime::ticks(self.timeout + DEADLINE_GRACE);
-        let timeout = self.timeout;
+        let spec = CallSpec::deadline(what, self.timeout + DEADLINE_GRACE, &self.limits);
         let name = self.name.clone();
         let log = self.policy.log.clone();
         let live = self.ensure_live()?;
-        live.store.set_epoch_deadline(ticks);
+        sandbox::begin_call(&mut live.store, &spec);
         let start = Instant::now();
         let outcome = call(&live.instance, &mut live.store);
         let latency = start.elapsed();
+        let failure = outcome
+            .as_ref()
+            .err()
+            .map(|e| sandbox::failure(&live.store, e));
+        sandbox::end_call(&mut live.store);
         let logs = std::mem::take(&mut live.store.data_mut().logs);
         let http = log.take();
         match outcome {
@@ -499,16 +482,11 @@ impl Adapter {
                 logs,
                 http,
             }),
-            Err(e) => {
+            Err(_) => {
                 // The instance is in an unknown state: drop it.
                 self.live = None;
-                if e.downcast_ref::<wasmtime::Trap>() == Some(&wasmtime::Trap::Interrupt) {
-                    bail!(
-                        "adapter {name}: {what} did not return within {} ms",
-                        (timeout + DEADLINE_GRACE).as_millis()
-                    );
-                }
-                Err(anyhow::Error::from(e).context(format!("adapter {name}: {what} trapped")))
+                let f = failure.map_or_else(|| format!("{what} failed"), |f| f.message);
+                bail!("adapter {name}: {f}")
             }
         }
     }

@@ -12,13 +12,66 @@
 //! ```
 //!
 //! Then `momastage-host run --adapter local …` plans with that server.
+//!
+//! Plugins are granted capabilities by name (see [`crate::grants`]); the
+//! bundled plugins have built-in grants, everything else gets nothing
+//! until granted here:
+//!
+//! ```toml
+//! [grants.my-skill]                 # the name in the plugin's manifest
+//! allow = ["arm", "gripper", "log"]
+//!
+//! [sandbox]                         # every key optional
+//! bundled-grants = true             # false: no built-in grants at all
+//! fuel = 2_000_000_000              # fuel per call (default: off)
+//! memory-mib = 256                  # linear memory per plugin store
+//! describe-timeout-ms = 5000
+//! pooling = true                    # instantiate from a pool
+//! ```
 
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use serde::Deserialize;
 
 use crate::adapter::{AdapterConfig, AdaptersConfig};
+use crate::grants::{Grants, GrantsConfig};
+use crate::runtime::{PoolSize, RuntimeOptions};
+use crate::sandbox::Limits;
+
+/// The `[sandbox]` table.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct SandboxConfig {
+    /// Keep the built-in grants of the bundled plugins.
+    #[serde(default = "yes")]
+    pub bundled_grants: bool,
+    /// Fuel per call; none: fuel off.
+    pub fuel: Option<u64>,
+    /// Linear memory per plugin store, MiB.
+    pub memory_mib: Option<u64>,
+    /// How long `describe` may take.
+    pub describe_timeout_ms: Option<u64>,
+    /// Instantiate from a pool (default) or on demand.
+    pub pooling: Option<bool>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for SandboxConfig {
+    fn default() -> Self {
+        SandboxConfig {
+            bundled_grants: true,
+            fuel: None,
+            memory_mib: None,
+            describe_timeout_ms: None,
+            pooling: None,
+        }
+    }
+}
 
 /// The whole host configuration.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
@@ -43,6 +96,12 @@ pub struct HostConfig {
     /// ```
     #[serde(default)]
     pub robot: Option<momastage_robot::RobotConfig>,
+    /// Capability grants by plugin name, on top of the built-in ones.
+    #[serde(default)]
+    pub grants: GrantsConfig,
+    /// The sandbox's limits.
+    #[serde(default)]
+    pub sandbox: SandboxConfig,
 }
 
 impl HostConfig {
@@ -77,6 +136,52 @@ impl HostConfig {
         }
     }
 
+    /// What plugins are granted: the built-in grants of the bundled
+    /// plugins (unless `[sandbox] bundled-grants = false`) with every
+    /// `[grants.<name>]` table replacing the entry of its name.
+    #[must_use]
+    pub fn grants(&self) -> Grants {
+        let base = if self.sandbox.bundled_grants {
+            Grants::bundled()
+        } else {
+            Grants::none()
+        };
+        base.with_tables(&self.grants)
+    }
+
+    /// The runtime for this configuration, compiling through `cache_dir`.
+    ///
+    /// # Errors
+    /// A limit out of range (a memory cap of zero or beyond 4 GiB, a zero
+    /// timeout or fuel).
+    pub fn runtime_options(&self, cache_dir: Option<PathBuf>) -> Result<RuntimeOptions> {
+        let s = &self.sandbox;
+        let mut limits = Limits::default();
+        if let Some(mib) = s.memory_mib {
+            if mib == 0 || mib > 4096 {
+                bail!("sandbox.memory-mib = {mib}: must be between 1 and 4096");
+            }
+            limits.memory = usize::try_from(mib << 20).context("sandbox.memory-mib")?;
+        }
+        if let Some(ms) = s.describe_timeout_ms {
+            if ms == 0 {
+                bail!("sandbox.describe-timeout-ms must be above 0");
+            }
+            limits.describe_deadline = Duration::from_millis(ms);
+        }
+        if let Some(f) = s.fuel {
+            if f == 0 {
+                bail!("sandbox.fuel must be above 0 (leave it out to turn fuel off)");
+            }
+            limits.fuel = Some(f);
+        }
+        Ok(RuntimeOptions {
+            cache_dir,
+            limits,
+            pool: (s.pooling != Some(false)).then(PoolSize::default),
+        })
+    }
+
     /// The configuration of adapter `name` (the defaults when it has no
     /// table) and the plugin that serves it.
     #[must_use]
@@ -107,6 +212,57 @@ mod tests {
             HostConfig::parse("[robots]\n", "t.toml").unwrap_err()
         );
         assert!(err.contains("t.toml") && err.contains("robots"), "{err}");
+    }
+
+    #[test]
+    fn grants_and_sandbox_limits_parse() {
+        use crate::grants::Capability;
+        let c = HostConfig::parse(
+            "[grants.my-skill]\nallow = [\"arm\", \"log\"]\n\
+             [grants.momastage-skill-navigate]\nallow = []\n\
+             [sandbox]\nfuel = 1000\nmemory-mib = 64\ndescribe-timeout-ms = 300\npooling = false\n",
+            "t.toml",
+        )
+        .expect("parses");
+        let g = c.grants();
+        let all = Capability::ALL.into_iter().collect();
+        assert_eq!(
+            g.granted("my-skill", &all),
+            [Capability::Arm, Capability::Log].into_iter().collect()
+        );
+        // The table replaced the built-in grant; others keep theirs.
+        assert!(g.granted("momastage-skill-navigate", &all).is_empty());
+        assert!(!g.granted("momastage-skill-arm-actions", &all).is_empty());
+        assert!(g.granted("stranger", &all).is_empty());
+        let o = c.runtime_options(None).expect("valid");
+        assert_eq!(o.limits.fuel, Some(1000));
+        assert_eq!(o.limits.memory, 64 << 20);
+        assert_eq!(o.limits.describe_deadline, Duration::from_millis(300));
+        assert_eq!(o.pool, None);
+
+        let none =
+            HostConfig::parse("[sandbox]\nbundled-grants = false\n", "t.toml").expect("parses");
+        assert!(
+            none.grants()
+                .granted("momastage-skill-arm-actions", &all)
+                .is_empty()
+        );
+        let d = HostConfig::default();
+        assert_eq!(
+            d.runtime_options(None).expect("valid").pool,
+            Some(PoolSize::default())
+        );
+
+        let err = format!(
+            "{:#}",
+            HostConfig::parse("[grants.x]\nallow = [\"laser\"]\n", "t.toml").unwrap_err()
+        );
+        assert!(err.contains("t.toml") && err.contains("laser"), "{err}");
+        let bad = HostConfig::parse("[sandbox]\nmemory-mib = 0\n", "t.toml").expect("parses");
+        assert_eq!(
+            bad.runtime_options(None).unwrap_err().to_string(),
+            "sandbox.memory-mib = 0: must be between 1 and 4096"
+        );
     }
 
     #[test]

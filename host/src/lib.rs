@@ -35,6 +35,7 @@ pub mod prompt;
 pub mod report;
 pub mod robot;
 pub mod runtime;
+pub mod sandbox;
 pub mod scene;
 pub mod session;
 pub mod skills;

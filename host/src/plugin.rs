@@ -8,25 +8,30 @@
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
 use momastage_ssg as ssg;
 use serde::Serialize;
-use wasmtime::component::{Component, HasSelf, Linker};
-use wasmtime::{Store, StoreLimitsBuilder};
+use wasmtime::Store;
+use wasmtime::component::Component;
 
-use crate::bindings::{self, adapter, skill};
+use crate::bindings::{self, adapter, skill, wit};
 use crate::caps::{Detached, PluginState, Robot};
 use crate::convert::node_from_wit;
+use crate::grants::{CapabilitySet, Grants, Manifest};
 use crate::http::HttpPolicy;
 use crate::runtime::Runtime;
+use crate::sandbox::{self, CallSpec};
 use crate::scene::Scene;
 
-/// How long `describe` may take.
-pub const DESCRIBE_DEADLINE: Duration = Duration::from_secs(5);
-/// The linear-memory cap of one plugin store.
-pub const MEMORY_LIMIT: usize = 256 << 20;
+pub use crate::sandbox::{DESCRIBE_DEADLINE, MEMORY_LIMIT};
+
+/// The most nodes one plugin may describe.
+pub const MAX_NODES: usize = 10_000;
+/// The longest text (a name, a description) a plugin may return, bytes.
+pub const MAX_TEXT: usize = 4096;
+/// The longest list inside one node (parameters, conditions), entries.
+pub const MAX_LIST: usize = 1024;
 
 /// Which world a component implements.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -63,11 +68,29 @@ pub struct LoadedPlugin {
     pub info: PluginInfo,
     /// Interfaces the component imports, as the host names them.
     pub imports: Vec<String>,
+    /// The capabilities its linker provides: what it imports, each
+    /// declared in its manifest and granted by the operator.
+    pub capabilities: CapabilitySet,
     /// The nodes it serves (skills only).
     pub nodes: Vec<ssg::SkillNode>,
     /// The compiled form came from the cache.
     pub cached: bool,
     pub component: Component,
+}
+
+impl LoadedPlugin {
+    /// The component's file name without `.wasm`: the key of its scene
+    /// settings.
+    #[must_use]
+    pub fn stem(&self) -> String {
+        stem(&self.file)
+    }
+}
+
+fn stem(file: &Path) -> String {
+    file.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
 }
 
 impl std::fmt::Debug for LoadedPlugin {
@@ -76,6 +99,7 @@ impl std::fmt::Debug for LoadedPlugin {
             .field("file", &self.file)
             .field("kind", &self.kind)
             .field("info", &self.info)
+            .field("capabilities", &self.capabilities)
             .field("nodes", &self.nodes.len())
             .finish_non_exhaustive()
     }
@@ -106,47 +130,42 @@ impl LoadReport {
     }
 }
 
-/// Loads components: holds the linkers for both worlds.
+/// Loads components: compiles them, checks their world, their manifest
+/// and grants, then instantiates each in the sandbox and calls `describe`.
 pub struct Loader<'r> {
     runtime: &'r Runtime,
-    skill_linker: Linker<PluginState>,
-    adapter_linker: Linker<PluginState>,
+    grants: Grants,
     robot: Arc<dyn Robot>,
 }
 
 impl std::fmt::Debug for Loader<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Loader").finish_non_exhaustive()
+        f.debug_struct("Loader")
+            .field("grants", &self.grants)
+            .finish_non_exhaustive()
     }
 }
 
 impl<'r> Loader<'r> {
-    /// A loader on `runtime` whose plugins see no robot while describing.
+    /// A loader on `runtime` with the built-in grants of the bundled
+    /// plugins ([`Grants::bundled`]); its plugins see no robot while
+    /// describing.
     ///
     /// # Errors
-    /// When the linkers cannot be built (a host bug).
+    /// None today; kept fallible for the host's setup to grow.
     pub fn new(runtime: &'r Runtime) -> Result<Loader<'r>> {
-        let engine = runtime.engine();
-        let mut skill_linker = Linker::new(engine);
-        wasmtime_wasi::p2::add_to_linker_sync(&mut skill_linker)?;
-        skill::Skill::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut skill_linker, |s| s)?;
-
-        let mut adapter_linker = Linker::new(engine);
-        wasmtime_wasi::p2::add_to_linker_sync(&mut adapter_linker)?;
-        wasmtime_wasi_http::p2::add_only_http_to_linker_sync(&mut adapter_linker)?;
-        {
-            use skill::momastage::platform::{clock, errors, log, types};
-            types::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut adapter_linker, |s| s)?;
-            errors::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut adapter_linker, |s| s)?;
-            log::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut adapter_linker, |s| s)?;
-            clock::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut adapter_linker, |s| s)?;
-        }
         Ok(Loader {
             runtime,
-            skill_linker,
-            adapter_linker,
+            grants: Grants::bundled(),
             robot: Arc::new(Detached::default()),
         })
+    }
+
+    /// The same loader granting `grants` instead.
+    #[must_use]
+    pub fn with_grants(mut self, grants: Grants) -> Loader<'r> {
+        self.grants = grants;
+        self
     }
 
     /// Load every `*.wasm` file directly in `dir`, in name order.
@@ -221,35 +240,40 @@ impl<'r> Loader<'r> {
         let exports: Vec<String> = ty.exports(engine).map(|(n, _)| n.to_owned()).collect();
         let imports: Vec<String> = ty.imports(engine).map(|(n, _)| n.to_owned()).collect();
         let kind = classify(&exports)?;
-        check_imports(kind, &imports)?;
-        let stem = file
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-
-        let mut store = self.store(&stem);
-        match kind {
+        let manifest = Manifest::for_component(file)?;
+        let granted = self.grants.granted(&manifest.name, &manifest.capabilities);
+        let capabilities = crate::grants::grant(
+            &manifest.name,
+            kind,
+            &manifest.capabilities,
+            &granted,
+            &imports,
+        )?;
+        let stem = stem(file);
+        let linker = sandbox::linker(engine, &capabilities)?;
+        let pre = linker
+            .instantiate_pre(&component)
+            .map_err(|e| anyhow!("cannot link: {}", root_cause(&e)))?;
+        let mut store = sandbox::store(
+            self.runtime,
+            &manifest.name,
+            self.robot.clone(),
+            HttpPolicy::default(),
+        );
+        let limits = self.runtime.limits();
+        let (info, nodes) = match kind {
             PluginKind::Skill => {
-                let pre = skill::SkillPre::new(
-                    self.skill_linker
-                        .instantiate_pre(&component)
-                        .map_err(|e| anyhow!("cannot link: {}", root_cause(&e)))?,
-                )?;
-                let instance = pre
+                let instance = skill::SkillPre::new(pre)?
                     .instantiate(&mut store)
-                    .map_err(|e| anyhow!("cannot instantiate: {}", root_cause(&e)))?;
+                    .map_err(|e| call_error("cannot instantiate: ", &store, &e))?;
                 let ctx = scene_context(scene, &stem);
-                store.set_epoch_deadline(Runtime::ticks(DESCRIBE_DEADLINE));
+                sandbox::begin_call(&mut store, &CallSpec::describe(limits));
                 let described = instance
                     .momastage_platform_skill_plugin()
-                    .call_describe(&mut store, &ctx)
-                    .map_err(|e| trap_reason("describe", &e))?
+                    .call_describe(&mut store, &ctx);
+                let described = finish(&store, described)?
                     .map_err(|msg| anyhow!("describe failed: {}", single_line(&msg)))?;
-                let info = PluginInfo {
-                    name: described.plugin.name,
-                    version: described.plugin.version,
-                    description: described.plugin.description,
-                };
+                check_description(&described)?;
                 let mut nodes = Vec::with_capacity(described.nodes.len());
                 for n in &described.nodes {
                     nodes.push(node_from_wit(n).map_err(|e| anyhow!("invalid metadata: {e}"))?);
@@ -263,68 +287,189 @@ impl<'r> Loader<'r> {
                     };
                     bail!("invalid metadata: {first}{more}");
                 }
-                Ok(LoadedPlugin {
-                    file: file.to_owned(),
-                    kind,
-                    info,
-                    imports: imports.clone(),
+                let p = described.plugin;
+                (
+                    PluginInfo {
+                        name: p.name,
+                        version: p.version,
+                        description: p.description,
+                    },
                     nodes,
-                    cached,
-                    component,
-                })
+                )
             }
             PluginKind::Adapter => {
-                let pre = adapter::VlmAdapterPre::new(
-                    self.adapter_linker
-                        .instantiate_pre(&component)
-                        .map_err(|e| anyhow!("cannot link: {}", root_cause(&e)))?,
-                )?;
-                let instance = pre
+                let instance = adapter::VlmAdapterPre::new(pre)?
                     .instantiate(&mut store)
-                    .map_err(|e| anyhow!("cannot instantiate: {}", root_cause(&e)))?;
-                store.set_epoch_deadline(Runtime::ticks(DESCRIBE_DEADLINE));
-                let info = instance
+                    .map_err(|e| call_error("cannot instantiate: ", &store, &e))?;
+                sandbox::begin_call(&mut store, &CallSpec::describe(limits));
+                let described = instance
                     .momastage_platform_adapter()
-                    .call_describe(&mut store)
-                    .map_err(|e| trap_reason("describe", &e))?;
-                Ok(LoadedPlugin {
-                    file: file.to_owned(),
-                    kind,
-                    info: PluginInfo {
+                    .call_describe(&mut store);
+                let info = finish(&store, described)?;
+                (
+                    PluginInfo {
                         name: info.name,
                         version: info.version,
                         description: info.description,
                     },
-                    imports: imports.clone(),
-                    nodes: Vec::new(),
-                    cached,
-                    component,
-                })
+                    Vec::new(),
+                )
+            }
+        };
+        for (field, text) in [
+            ("name", &info.name),
+            ("version", &info.version),
+            ("description", &info.description),
+        ] {
+            if text.len() > MAX_TEXT {
+                bail!(
+                    "describe returned a {}-byte plugin {field} (at most {MAX_TEXT} bytes)",
+                    text.len()
+                );
+            }
+        }
+        if info.name != manifest.name {
+            bail!(
+                "manifest {}.toml names plugin {} but the component describes itself as {}",
+                stem,
+                manifest.name,
+                single_line(&info.name)
+            );
+        }
+        Ok(LoadedPlugin {
+            file: file.to_owned(),
+            kind,
+            info,
+            imports,
+            capabilities,
+            nodes,
+            cached,
+            component,
+        })
+    }
+}
+
+/// The result of a guest call armed by [`sandbox::begin_call`]: a trap,
+/// an overrun or a limit hit as an error naming what happened.
+fn finish<T>(store: &Store<PluginState>, r: wasmtime::Result<T>) -> Result<T> {
+    match r {
+        Ok(v) => match sandbox::overrun(store) {
+            Some(f) => Err(anyhow!(f.message)),
+            None => Ok(v),
+        },
+        Err(e) => Err(call_error("", store, &e)),
+    }
+}
+
+fn call_error(prefix: &str, store: &Store<PluginState>, e: &wasmtime::Error) -> anyhow::Error {
+    let f = sandbox::failure(store, e);
+    anyhow!("{prefix}{}", f.message)
+}
+
+/// `describe` must not return more than the host will hold: at most
+/// [`MAX_NODES`] nodes, texts of at most [`MAX_TEXT`] bytes and lists of
+/// at most [`MAX_LIST`] entries in each node.
+fn check_description(
+    d: &skill::exports::momastage::platform::skill_plugin::Description,
+) -> Result<()> {
+    if d.nodes.len() > MAX_NODES {
+        bail!(
+            "describe returned {} nodes; a plugin may serve at most {MAX_NODES}",
+            d.nodes.len()
+        );
+    }
+    for n in &d.nodes {
+        check_node(n)?;
+    }
+    Ok(())
+}
+
+fn check_node(n: &wit::SkillNode) -> Result<()> {
+    let shown = if n.id.len() > 60 {
+        let mut cut = 60;
+        while !n.id.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        format!("{}…", &n.id[..cut])
+    } else {
+        n.id.clone()
+    };
+    let text = |field: &str, t: &str| -> Result<()> {
+        if t.len() > MAX_TEXT {
+            bail!(
+                "describe returned a {}-byte {field} for node {shown} (at most {MAX_TEXT} bytes)",
+                t.len()
+            );
+        }
+        Ok(())
+    };
+    let list = |field: &str, len: usize, max: usize| -> Result<()> {
+        if len > max {
+            bail!("describe returned {len} {field} for node {shown} (at most {max})");
+        }
+        Ok(())
+    };
+    let term = |field: &str, t: &wit::Term| match t {
+        wit::Term::Named(s) | wit::Term::Param(s) => text(field, s),
+    };
+    text("id", &n.id)?;
+    text("description", &n.description)?;
+    list("parameters", n.parameters.len(), MAX_LIST)?;
+    for p in &n.parameters {
+        text("parameter name", &p.name)?;
+    }
+    let pre = &n.precondition;
+    match &pre.region {
+        wit::RegionCondition::Any => {}
+        wit::RegionCondition::Equals(t) => term("region", t)?,
+        wit::RegionCondition::OneOf(ts) => {
+            list("regions", ts.len(), MAX_LIST)?;
+            for t in ts {
+                term("region", t)?;
             }
         }
     }
-
-    fn store(&self, plugin: &str) -> Store<PluginState> {
-        let limits = StoreLimitsBuilder::new()
-            .memory_size(MEMORY_LIMIT)
-            .instances(64)
-            .tables(64)
-            .table_elements(1 << 20)
-            .trap_on_grow_failure(true)
-            .build();
-        let state = PluginState::new(
-            plugin.to_owned(),
-            self.robot.clone(),
-            limits,
-            HttpPolicy::default(),
-        );
-        let mut store = Store::new(self.runtime.engine(), state);
-        store.limiter(|s| &mut s.limits);
-        // Instantiation may run guest code (a start function): give it the
-        // describe deadline too, not the default of "already expired".
-        store.set_epoch_deadline(Runtime::ticks(DESCRIBE_DEADLINE));
-        store
+    list("gripper requirements", pre.grippers.len(), MAX_LIST)?;
+    for g in &pre.grippers {
+        text("gripper name", &g.gripper)?;
+        if let wit::GripperCondition::Holding(t) = &g.condition {
+            term("object", t)?;
+        }
     }
+    list("flag requirements", pre.flags.len(), MAX_LIST)?;
+    for f in &pre.flags {
+        text("flag name", &f.flag)?;
+    }
+    list("objects-here terms", pre.objects_here.len(), MAX_LIST)?;
+    for t in &pre.objects_here {
+        term("object", t)?;
+    }
+    let d = &n.delta;
+    if let Some(m) = &d.region {
+        if let Some(f) = &m.from {
+            term("region", f)?;
+        }
+        term("region", &m.to)?;
+    }
+    list("gripper changes", d.grippers.len(), MAX_LIST)?;
+    for g in &d.grippers {
+        text("gripper name", &g.gripper)?;
+        match &g.change {
+            wit::GripperChange::Add(t) | wit::GripperChange::Sub(t) => term("object", t)?,
+            wit::GripperChange::Clear => {}
+        }
+    }
+    list("flag changes", d.flags.len(), MAX_LIST)?;
+    for f in &d.flags {
+        text("flag name", &f.flag)?;
+    }
+    if let Some(succ) = &n.successors {
+        list("successors", succ.len(), MAX_NODES)?;
+        for s in succ {
+            text("successor", s)?;
+        }
+    }
+    Ok(())
 }
 
 fn classify(exports: &[String]) -> Result<PluginKind> {
@@ -354,42 +499,6 @@ fn classify(exports: &[String]) -> Result<PluginKind> {
         bindings::SKILL_EXPORT,
         bindings::ADAPTER_EXPORT
     )
-}
-
-/// The interface names a component of `kind` may import.
-fn import_allowed(kind: PluginKind, name: &str) -> bool {
-    if name.starts_with("wasi:") {
-        // WASI is linked with nothing granted: no files, environment,
-        // arguments or sockets. `wasi:http` only for adapters.
-        return !name.starts_with("wasi:http/") || kind == PluginKind::Adapter;
-    }
-    let Some(rest) = name.strip_prefix("momastage:platform/") else {
-        return false;
-    };
-    let Some((iface, version)) = rest.split_once('@') else {
-        return false;
-    };
-    if version != bindings::CONTRACT_VERSION {
-        return false;
-    }
-    match kind {
-        PluginKind::Skill => {
-            bindings::SKILL_CAPABILITIES.contains(&iface) || iface == "types" || iface == "errors"
-        }
-        PluginKind::Adapter => matches!(iface, "log" | "clock" | "types" | "errors"),
-    }
-}
-
-fn check_imports(kind: PluginKind, imports: &[String]) -> Result<()> {
-    for name in imports {
-        if !import_allowed(kind, name) {
-            bail!(
-                "imports {name}, which a component of the {} world may not import",
-                kind.world()
-            );
-        }
-    }
-    Ok(())
 }
 
 pub(crate) fn scene_context(
@@ -437,35 +546,12 @@ pub(crate) fn scene_context(
     }
 }
 
-/// What ended a call that did not return: a deadline, a limit or a trap.
-fn trap_reason(call: &str, e: &wasmtime::Error) -> anyhow::Error {
-    if let Some(trap) = e.downcast_ref::<wasmtime::Trap>() {
-        if *trap == wasmtime::Trap::Interrupt {
-            return anyhow!(
-                "{call} did not return within {} s",
-                DESCRIBE_DEADLINE.as_secs()
-            );
-        }
-        return anyhow!("{call} trapped: {trap}");
-    }
-    anyhow!("{call} failed: {}", root_cause(e))
-}
-
 fn root_cause(e: &impl std::fmt::Display) -> String {
     single_line(&format!("{e:#}"))
 }
 
 fn single_line(s: &str) -> String {
-    let line = s.split_whitespace().collect::<Vec<_>>().join(" ");
-    if line.len() > 400 {
-        let mut cut = 400;
-        while !line.is_char_boundary(cut) {
-            cut -= 1;
-        }
-        format!("{}…", &line[..cut])
-    } else {
-        line
-    }
+    sandbox::one_line(s)
 }
 
 fn one_line(e: &anyhow::Error) -> String {
@@ -475,35 +561,6 @@ fn one_line(e: &anyhow::Error) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn imports_are_checked_per_world() {
-        assert!(import_allowed(
-            PluginKind::Skill,
-            "momastage:platform/arm@0.1.0"
-        ));
-        assert!(import_allowed(
-            PluginKind::Skill,
-            "wasi:cli/environment@0.2.6"
-        ));
-        assert!(!import_allowed(
-            PluginKind::Skill,
-            "wasi:http/outgoing-handler@0.2.12"
-        ));
-        assert!(import_allowed(
-            PluginKind::Adapter,
-            "wasi:http/outgoing-handler@0.2.12"
-        ));
-        assert!(!import_allowed(
-            PluginKind::Adapter,
-            "momastage:platform/arm@0.1.0"
-        ));
-        assert!(!import_allowed(
-            PluginKind::Skill,
-            "momastage:platform/arm@0.2.0"
-        ));
-        assert!(!import_allowed(PluginKind::Skill, "acme:robot/laser"));
-    }
 
     #[test]
     fn wrong_world_names_the_exports() {

@@ -24,6 +24,8 @@ pub struct PluginRow<'a> {
     pub kind: PluginKind,
     pub cached: bool,
     pub imports: &'a [String],
+    /// The capabilities its linker provides (declared and granted).
+    pub capabilities: &'a crate::grants::CapabilitySet,
     pub nodes: &'a [ssg::SkillNode],
 }
 
@@ -57,6 +59,7 @@ pub fn summarise<'a>(
                 kind: p.kind,
                 cached: p.cached,
                 imports: &p.imports,
+                capabilities: &p.capabilities,
                 nodes: &p.nodes,
             })
             .collect(),

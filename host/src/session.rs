@@ -9,6 +9,7 @@ use anyhow::{Context, Result, bail};
 use momastage_ssg as ssg;
 
 use crate::caps::Robot;
+use crate::grants::Grants;
 use crate::plugin::{LoadReport, Loader};
 use crate::robot::{DriverRobot, WorldHooks};
 use crate::runtime::Runtime;
@@ -137,13 +138,30 @@ pub fn initial_state(robot: &dyn Robot, scene: &Scene) -> ssg::RobotState {
     state
 }
 
-/// Load the plugins in `dir` for `scene`, refusing to go on if any fails
-/// (a run must not start with part of its skills missing).
+/// Load the plugins in `dir` for `scene` with the built-in grants of the
+/// bundled plugins, refusing to go on if any fails (a run must not start
+/// with part of its skills missing).
 ///
 /// # Errors
 /// Any load failure, naming each file.
 pub fn load_plugins(runtime: &Runtime, dir: &Path, scene: &Scene) -> Result<LoadReport> {
-    let report = Loader::new(runtime)?.load_dir(dir, Some(scene))?;
+    load_plugins_granted(runtime, dir, scene, Grants::bundled())
+}
+
+/// [`load_plugins`] granting `grants` (the host configuration's, from
+/// [`crate::config::HostConfig::grants`]).
+///
+/// # Errors
+/// Any load failure, naming each file.
+pub fn load_plugins_granted(
+    runtime: &Runtime,
+    dir: &Path,
+    scene: &Scene,
+    grants: Grants,
+) -> Result<LoadReport> {
+    let report = Loader::new(runtime)?
+        .with_grants(grants)
+        .load_dir(dir, Some(scene))?;
     if !report.failures.is_empty() {
         let lines: Vec<String> = report
             .failures

@@ -1,24 +1,30 @@
 //! Running skill nodes: one store and instance per plugin, calls under the
 //! node's time budget, and a fresh instance after any trap.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Context, Result};
 use momastage_ssg as ssg;
 use serde::Serialize;
-use wasmtime::component::{HasSelf, Linker};
-use wasmtime::{Store, StoreLimitsBuilder, UpdateDeadline};
+use wasmtime::Store;
 
 use crate::bindings::skill;
 use crate::bindings::wit;
-use crate::caps::{CallControl, LogLine, PluginState, Robot};
+use crate::caps::{LogLine, PluginState, Robot};
+use crate::grants::CapabilitySet;
 use crate::http::HttpPolicy;
-use crate::plugin::{LoadedPlugin, MEMORY_LIMIT, PluginKind};
+use crate::plugin::{LoadedPlugin, PluginKind};
 use crate::runtime::Runtime;
+use crate::sandbox::{self, CallFailure, CallSpec};
 use crate::scene::Scene;
+
+/// The longest message an outcome may carry, bytes.
+pub const MAX_MESSAGE: usize = 64 << 10;
+/// The most measurements an outcome may carry.
+pub const MAX_OBSERVED: usize = 1024;
 
 /// How a step ended, in the platform's taxonomy.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -38,6 +44,19 @@ pub struct StepOutcome {
 }
 
 impl StepOutcome {
+    /// A failure of `kind` with `message` and nothing else.
+    #[must_use]
+    pub fn failed(kind: FailureKind, message: String) -> StepOutcome {
+        StepOutcome {
+            failure: Some(kind),
+            message,
+            observed: Vec::new(),
+            logs: Vec::new(),
+            calls: Vec::new(),
+            duration_ms: 0,
+        }
+    }
+
     /// Whether the step succeeded.
     #[must_use]
     pub fn ok(&self) -> bool {
@@ -59,8 +78,11 @@ pub enum FailureKind {
     PrecedingFailed,
     Cancelled,
     Other,
-    /// The component trapped or broke the sandbox's limits.
+    /// The component trapped.
     Trap,
+    /// The component hit a sandbox limit: memory, a table, fuel, or the
+    /// size of what it returned.
+    Limit,
 }
 
 impl FailureKind {
@@ -88,13 +110,211 @@ impl FailureKind {
             FailureKind::Cancelled => "cancelled",
             FailureKind::Other => "other",
             FailureKind::Trap => "trap",
+            FailureKind::Limit => "limit",
         }
     }
 }
 
-struct Instance {
+/// The instance-ready form of a loaded skill plugin: its component
+/// linked with exactly the capabilities it was granted.
+///
+/// # Errors
+/// When the component does not link (a host bug: loading linked it).
+pub fn skill_pre(runtime: &Runtime, plugin: &LoadedPlugin) -> Result<skill::SkillPre<PluginState>> {
+    let linker = sandbox::linker(runtime.engine(), &plugin.capabilities)?;
+    let pre = linker
+        .instantiate_pre(&plugin.component)
+        .map_err(anyhow::Error::from)
+        .with_context(|| format!("linking plugin {}", plugin.info.name))?;
+    skill::SkillPre::new(pre)
+        .map_err(anyhow::Error::from)
+        .with_context(|| format!("linking plugin {}", plugin.info.name))
+}
+
+/// One live instance of a skill component in its sandboxed store.
+pub struct SkillInstance {
     store: Store<PluginState>,
     bindings: skill::Skill,
+    dead: bool,
+}
+
+impl std::fmt::Debug for SkillInstance {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SkillInstance")
+            .field("plugin", &self.store.data().plugin)
+            .finish_non_exhaustive()
+    }
+}
+
+impl SkillInstance {
+    /// Instantiate `pre` for `plugin` over `robot` in a fresh store with
+    /// the runtime's limits.
+    ///
+    /// # Errors
+    /// A failure (trap, limit, overrun) of the instantiation.
+    pub fn new(
+        runtime: &Runtime,
+        pre: &skill::SkillPre<PluginState>,
+        plugin: &str,
+        robot: Arc<dyn Robot>,
+    ) -> Result<SkillInstance, CallFailure> {
+        let mut store = sandbox::store(runtime, plugin, robot, HttpPolicy::default());
+        match pre.instantiate(&mut store) {
+            Ok(bindings) => Ok(SkillInstance {
+                store,
+                bindings,
+                dead: false,
+            }),
+            Err(e) => {
+                let f = sandbox::failure(&store, &e);
+                Err(CallFailure {
+                    kind: f.kind,
+                    message: format!("cannot instantiate: {}", f.message),
+                })
+            }
+        }
+    }
+
+    /// Call `describe` with `scene` under the describe deadline; the nodes
+    /// are not validated here (the loader does that).
+    ///
+    /// # Errors
+    /// A failure of the call, or the component's own refusal (kind
+    /// `other`).
+    pub fn describe(
+        &mut self,
+        scene: &skill::exports::momastage::platform::skill_plugin::SceneContext,
+        limits: &sandbox::Limits,
+    ) -> Result<skill::exports::momastage::platform::skill_plugin::Description, CallFailure> {
+        sandbox::begin_call(&mut self.store, &CallSpec::describe(limits));
+        let r = self
+            .bindings
+            .momastage_platform_skill_plugin()
+            .call_describe(&mut self.store, scene);
+        let r = match r {
+            Err(e) => Err(sandbox::failure(&self.store, &e)),
+            Ok(v) => match sandbox::overrun(&self.store) {
+                Some(f) => Err(f),
+                None => v.map_err(|m| CallFailure {
+                    kind: FailureKind::Other,
+                    message: format!("describe failed: {}", sandbox::one_line(&m)),
+                }),
+            },
+        };
+        sandbox::end_call(&mut self.store);
+        r
+    }
+
+    /// Call `execute` for `node` with `args` under `spec` (its budget,
+    /// wall guard, cancel flag and fuel). Does not make the robot safe:
+    /// the caller does, whatever the outcome. After an outcome whose
+    /// [`StepOutcome::failure`] came from the sandbox (a trap, a limit, an
+    /// interruption) the instance is dead: [`SkillInstance::is_dead`].
+    pub fn execute(
+        &mut self,
+        node: &str,
+        args: &[wit::Argument],
+        spec: &CallSpec,
+        trace: bool,
+    ) -> StepOutcome {
+        sandbox::begin_call(&mut self.store, spec);
+        {
+            let s = self.store.data_mut();
+            s.logs.clear();
+            s.calls.clear();
+            s.trace = trace;
+        }
+        let id = node.to_owned();
+        let result = self
+            .bindings
+            .momastage_platform_skill_plugin()
+            .call_execute(&mut self.store, &id, args);
+        let overrun = sandbox::overrun(&self.store);
+        let failure = result
+            .as_ref()
+            .err()
+            .map(|e| sandbox::failure(&self.store, e));
+        let s = self.store.data_mut();
+        let logs: Vec<String> = s
+            .logs
+            .drain(..)
+            .map(|LogLine { level, message }| format!("{level}: {message}"))
+            .collect();
+        let calls = std::mem::take(&mut s.calls);
+        sandbox::end_call(&mut self.store);
+        let mut out = match (result, failure) {
+            (Err(_), Some(f)) => {
+                self.dead = true;
+                StepOutcome::failed(f.kind, f.message)
+            }
+            (Err(e), None) => {
+                self.dead = true;
+                StepOutcome::failed(FailureKind::Trap, format!("{node} failed: {e}"))
+            }
+            (Ok(r), _) => match overrun {
+                Some(f) => StepOutcome::failed(f.kind, f.message),
+                None => outcome_from_wit(node, r),
+            },
+        };
+        out.logs = logs;
+        out.calls = calls;
+        out
+    }
+
+    /// Whether a call ended in a way that leaves the instance unusable.
+    #[must_use]
+    pub fn is_dead(&self) -> bool {
+        self.dead
+    }
+}
+
+fn outcome_from_wit(node: &str, r: wit::SkillOutcome) -> StepOutcome {
+    let (failure, message, observed) = match r {
+        Ok(report) => (None, report.message, report.observed),
+        Err(f) => (Some(FailureKind::from_wit(f.kind)), f.message, f.observed),
+    };
+    if message.len() > MAX_MESSAGE {
+        return StepOutcome::failed(
+            FailureKind::Limit,
+            format!(
+                "{node} returned a {}-byte message (at most {MAX_MESSAGE} bytes)",
+                message.len()
+            ),
+        );
+    }
+    if observed.len() > MAX_OBSERVED {
+        return StepOutcome::failed(
+            FailureKind::Limit,
+            format!(
+                "{node} returned {} measurements (at most {MAX_OBSERVED})",
+                observed.len()
+            ),
+        );
+    }
+    if let Some(m) = observed
+        .iter()
+        .find(|m| m.name.len() + m.unit.len() > crate::plugin::MAX_TEXT)
+    {
+        return StepOutcome::failed(
+            FailureKind::Limit,
+            format!(
+                "{node} returned a measurement with a {}-byte name and unit (at most {} bytes)",
+                m.name.len() + m.unit.len(),
+                crate::plugin::MAX_TEXT
+            ),
+        );
+    }
+    StepOutcome {
+        failure,
+        message,
+        observed: observed
+            .into_iter()
+            .map(|m| (m.name, m.value, m.unit))
+            .collect(),
+        logs: Vec::new(),
+        calls: Vec::new(),
+        duration_ms: 0,
+    }
 }
 
 struct PluginSlot {
@@ -103,7 +323,7 @@ struct PluginSlot {
     /// settings, as when it was loaded.
     stem: String,
     pre: skill::SkillPre<PluginState>,
-    instance: Option<Instance>,
+    instance: Option<SkillInstance>,
 }
 
 /// Executes nodes through their plugins on one robot.
@@ -126,7 +346,8 @@ impl std::fmt::Debug for SkillRunner<'_> {
 }
 
 impl<'r> SkillRunner<'r> {
-    /// A runner for the loaded skill plugins over `robot`.
+    /// A runner for the loaded skill plugins over `robot`. Each plugin is
+    /// linked with exactly the capabilities it was granted at load.
     ///
     /// # Errors
     /// When a plugin cannot be linked (a host bug: loading already linked it).
@@ -136,25 +357,31 @@ impl<'r> SkillRunner<'r> {
         robot: Arc<dyn Robot>,
         scene: Option<&Scene>,
     ) -> Result<SkillRunner<'r>> {
-        let mut linker: Linker<PluginState> = Linker::new(runtime.engine());
-        wasmtime_wasi::p2::add_to_linker_sync(&mut linker)?;
-        skill::Skill::add_to_linker::<PluginState, HasSelf<PluginState>>(&mut linker, |s| s)?;
         let mut slots = Vec::new();
         let mut owner = HashMap::new();
+        let mut linkers: BTreeMap<CapabilitySet, wasmtime::component::Linker<PluginState>> =
+            BTreeMap::new();
         for p in plugins.iter().filter(|p| p.kind == PluginKind::Skill) {
-            let pre = skill::SkillPre::new(linker.instantiate_pre(&p.component)?)
-                .map_err(anyhow::Error::from)
-                .with_context(|| format!("linking plugin {}", p.info.name))?;
+            let linker = match linkers.entry(p.capabilities.clone()) {
+                std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::btree_map::Entry::Vacant(v) => {
+                    v.insert(sandbox::linker(runtime.engine(), &p.capabilities)?)
+                }
+            };
+            let pre = skill::SkillPre::new(
+                linker
+                    .instantiate_pre(&p.component)
+                    .map_err(anyhow::Error::from)
+                    .with_context(|| format!("linking plugin {}", p.info.name))?,
+            )
+            .map_err(anyhow::Error::from)
+            .with_context(|| format!("linking plugin {}", p.info.name))?;
             for n in &p.nodes {
                 owner.insert(n.id.to_string(), slots.len());
             }
             slots.push(PluginSlot {
                 name: p.info.name.clone(),
-                stem: p
-                    .file
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_default(),
+                stem: p.stem(),
                 pre,
                 instance: None,
             });
@@ -187,43 +414,45 @@ impl<'r> SkillRunner<'r> {
         self.owner.get(node).map(|&i| self.slots[i].name.as_str())
     }
 
-    fn instance(&mut self, slot: usize) -> Result<&mut Instance> {
+    /// Whether the plugin serving `node` has a live instance (one is made
+    /// on first use and after any call that left it dead).
+    #[must_use]
+    pub fn is_live(&self, node: &str) -> bool {
+        self.owner
+            .get(node)
+            .is_some_and(|&i| self.slots[i].instance.is_some())
+    }
+
+    fn instance(&mut self, slot: usize) -> Result<&mut SkillInstance, CallFailure> {
         if self.slots[slot].instance.is_none() {
-            let limits = StoreLimitsBuilder::new()
-                .memory_size(MEMORY_LIMIT)
-                .instances(64)
-                .tables(64)
-                .table_elements(1 << 20)
-                .trap_on_grow_failure(true)
-                .build();
-            let state = PluginState::new(
-                self.slots[slot].name.clone(),
-                self.robot.clone(),
-                limits,
-                HttpPolicy::default(),
-            );
-            let mut store = Store::new(self.runtime.engine(), state);
-            store.limiter(|s| &mut s.limits);
-            store.set_epoch_deadline(Runtime::ticks(Duration::from_secs(5)));
-            let bindings = self.slots[slot].pre.instantiate(&mut store)?;
+            let s = &self.slots[slot];
+            let mut instance =
+                SkillInstance::new(self.runtime, &s.pre, &s.name, self.robot.clone())?;
             // A fresh instance learns its nodes again before it executes.
-            let ctx = crate::plugin::scene_context(self.scene.as_ref(), &self.slots[slot].stem);
-            bindings
-                .momastage_platform_skill_plugin()
-                .call_describe(&mut store, &ctx)?
-                .map_err(|m| anyhow!("describe failed on re-instantiation: {m}"))?;
-            self.slots[slot].instance = Some(Instance { store, bindings });
+            let ctx = crate::plugin::scene_context(self.scene.as_ref(), &s.stem);
+            instance
+                .describe(&ctx, self.runtime.limits())
+                .map_err(|f| CallFailure {
+                    kind: f.kind,
+                    message: format!("on re-instantiation: {}", f.message),
+                })?;
+            self.slots[slot].instance = Some(instance);
         }
         self.slots[slot]
             .instance
             .as_mut()
-            .ok_or_else(|| anyhow!("instance vanished"))
+            .ok_or_else(|| CallFailure {
+                kind: FailureKind::Trap,
+                message: "instance vanished".to_owned(),
+            })
     }
 
     /// Execute one node. The call runs under the node's time budget (robot
-    /// time, through the capabilities) and a wall-clock guard against a
-    /// component that never returns; the robot is made safe afterwards,
-    /// whatever happened.
+    /// time, through the capabilities and the epoch callback), a wall-clock
+    /// guard against a component that never returns, the cancel flag and
+    /// the sandbox's limits; the robot is made safe afterwards, whatever
+    /// happened. A call that traps, overruns or hits a limit discards the
+    /// instance: the next call instantiates afresh.
     pub fn execute(&mut self, node: &ssg::SkillNode, args: &[ssg::Argument]) -> StepOutcome {
         let started = self.robot.now();
         let outcome = self.call(node, args);
@@ -235,54 +464,33 @@ impl<'r> SkillRunner<'r> {
     }
 
     fn call(&mut self, node: &ssg::SkillNode, args: &[ssg::Argument]) -> StepOutcome {
-        let fail = |kind, message: String| StepOutcome {
-            failure: Some(kind),
-            message,
-            observed: Vec::new(),
-            logs: Vec::new(),
-            calls: Vec::new(),
-            duration_ms: 0,
-        };
         let Some(&slot) = self.owner.get(node.id.as_str()) else {
-            return fail(
+            return StepOutcome::failed(
                 FailureKind::Other,
                 format!("no loaded plugin serves {}", node.id),
             );
         };
+        if self.cancel.load(Ordering::SeqCst) {
+            return StepOutcome::failed(
+                FailureKind::Cancelled,
+                format!("{} was not started: the run is cancelled", node.id),
+            );
+        }
         let budget = Duration::from_millis(u64::from(node.time_budget_ms.max(1)));
-        let now = self.robot.now();
-        let cancel = self.cancel.clone();
+        let spec = CallSpec::execute(
+            node.id.as_str(),
+            budget,
+            self.runtime.limits(),
+            self.cancel.clone(),
+        );
         let trace = self.trace;
         let instance = match self.instance(slot) {
             Ok(i) => i,
-            Err(e) => {
+            Err(f) => {
                 self.slots[slot].instance = None;
-                return fail(FailureKind::Trap, format!("cannot instantiate: {e:#}"));
+                return StepOutcome::failed(f.kind, f.message);
             }
         };
-        instance.store.data_mut().control = CallControl {
-            deadline: Some(now + budget),
-            cancel: cancel.clone(),
-        };
-        instance.store.data_mut().logs.clear();
-        instance.store.data_mut().calls.clear();
-        instance.store.data_mut().trace = trace;
-        // The wall-clock guard: generous, since simulated time may run
-        // faster or slower than the wall clock. The engine's epoch ticks
-        // every 10 ms; at each tick the guard also looks at the cancel
-        // flag, so a cancel preempts even a component that never calls a
-        // capability.
-        let wall = budget.max(Duration::from_secs(1)) * 4;
-        let wall_end = Instant::now() + wall;
-        let guard_cancel = cancel.clone();
-        instance.store.epoch_deadline_callback(move |_| {
-            if guard_cancel.load(Ordering::SeqCst) || Instant::now() >= wall_end {
-                Ok(UpdateDeadline::Interrupt)
-            } else {
-                Ok(UpdateDeadline::Continue(1))
-            }
-        });
-        instance.store.set_epoch_deadline(1);
         let wit_args: Vec<wit::Argument> = args
             .iter()
             .map(|a| wit::Argument {
@@ -290,73 +498,12 @@ impl<'r> SkillRunner<'r> {
                 value: a.value.clone(),
             })
             .collect();
-        let t0 = Instant::now();
-        let result = instance
-            .bindings
-            .momastage_platform_skill_plugin()
-            .call_execute(&mut instance.store, &node.id.to_string(), &wit_args);
-        let logs: Vec<String> = instance
-            .store
-            .data_mut()
-            .logs
-            .drain(..)
-            .map(|LogLine { level, message }| format!("{level}: {message}"))
-            .collect();
-        let calls = std::mem::take(&mut instance.store.data_mut().calls);
-        instance.store.data_mut().control = CallControl::default();
-        match result {
-            Ok(Ok(report)) => StepOutcome {
-                failure: None,
-                message: report.message,
-                observed: report
-                    .observed
-                    .into_iter()
-                    .map(|m| (m.name, m.value, m.unit))
-                    .collect(),
-                logs,
-                calls,
-                duration_ms: 0,
-            },
-            Ok(Err(f)) => StepOutcome {
-                failure: Some(FailureKind::from_wit(f.kind)),
-                message: f.message,
-                observed: f
-                    .observed
-                    .into_iter()
-                    .map(|m| (m.name, m.value, m.unit))
-                    .collect(),
-                logs,
-                calls,
-                duration_ms: 0,
-            },
-            Err(e) => {
-                // The instance is dead after a trap: drop it; the next call
-                // instantiates afresh from the pre-linked component.
-                self.slots[slot].instance = None;
-                let interrupted = e
-                    .downcast_ref::<wasmtime::Trap>()
-                    .is_some_and(|t| *t == wasmtime::Trap::Interrupt);
-                let mut out = if interrupted && self.cancel.load(Ordering::SeqCst) {
-                    fail(
-                        FailureKind::Cancelled,
-                        format!("{} was preempted by the cancel", node.id),
-                    )
-                } else if interrupted {
-                    fail(
-                        FailureKind::Timeout,
-                        format!(
-                            "{} did not return within {:.1} s of wall time",
-                            node.id,
-                            t0.elapsed().as_secs_f64()
-                        ),
-                    )
-                } else {
-                    fail(FailureKind::Trap, format!("{} trapped: {e:#}", node.id))
-                };
-                out.logs = logs;
-                out.calls = calls;
-                out
-            }
+        let out = instance.execute(node.id.as_str(), &wit_args, &spec, trace);
+        if instance.is_dead() {
+            // The instance is dead after a trap: drop it; the next call
+            // instantiates afresh from the pre-linked component.
+            self.slots[slot].instance = None;
         }
+        out
     }
 }

@@ -4,11 +4,18 @@
 //! `Host` traits are implemented on it and forward to the robot backend the
 //! host was started with. Blocking calls (`wait`, `sleep`) observe the
 //! current call's deadline and the run's cancel flag, so a skill can never
-//! wait past its time budget inside the host.
+//! wait past its time budget inside the host. Once the run is cancelled
+//! every call that commands, waits or reads returns `cancelled`; only
+//! `arm.halt` and `base.stop` still reach the robot.
+//!
+//! WASI sleeps and clocks follow the same rules, on the robot's clock (see
+//! the `clocks` module).
 
+mod clocks;
 mod detached;
 mod state;
 
+pub(crate) use clocks::shadow_monotonic_clock;
 pub use detached::Detached;
 pub use state::{CallControl, LogLine, PluginState};
 
@@ -75,6 +82,13 @@ pub trait Robot: Send + Sync {
     /// Sleep `d` of robot time, returning early with `timeout` or
     /// `cancelled` as `control` says.
     fn sleep(&self, d: Duration, control: &CallControl) -> Result<(), CapabilityError>;
+
+    /// Whether the clock is virtual: time moves only when someone sleeps
+    /// (the mock robot). A WASI sleep then advances it in one step rather
+    /// than in short wall-clock slices.
+    fn virtual_clock(&self) -> bool {
+        false
+    }
 
     /// Make everything safe: stop the base, hold the arms. Called by the
     /// host after every skill call, trap and cancel. Must not fail.

@@ -5,7 +5,6 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use wasmtime::StoreLimits;
 use wasmtime::component::ResourceTable;
 use wasmtime_wasi::{WasiCtx, WasiCtxView, WasiView};
 use wasmtime_wasi_http::{WasiHttpCtx, WasiHttpCtxView, WasiHttpView};
@@ -15,6 +14,7 @@ use crate::bindings::skill::momastage::platform::{
     arm, base, clock, errors, gripper, log, perception, policy, types,
 };
 use crate::http::HttpPolicy;
+use crate::sandbox::{CallSpec, Interrupt, Limiter};
 
 /// The deadline and cancel flag of the call in progress.
 #[derive(Debug, Clone, Default)]
@@ -84,9 +84,16 @@ pub struct PluginState {
     pub calls: Vec<String>,
     /// Record capability calls in [`PluginState::calls`].
     pub trace: bool,
-    pub limits: StoreLimits,
+    /// The store's resource limiter.
+    pub limiter: Limiter,
+    /// The call in progress (see [`crate::sandbox::begin_call`]).
+    pub call: Option<CallSpec>,
+    /// Why the host interrupted the call, when it did.
+    pub interrupt: Option<Interrupt>,
+    /// Set when a WASI sleep reached the call's deadline.
+    pub overran: Arc<AtomicBool>,
     wasi: WasiCtx,
-    table: ResourceTable,
+    pub(crate) table: ResourceTable,
     http: WasiHttpCtx,
     http_policy: HttpPolicy,
 }
@@ -102,13 +109,15 @@ impl std::fmt::Debug for PluginState {
 
 impl PluginState {
     /// State for `plugin` over `robot`, with WASI denied everything it can
-    /// be denied (no files, environment, arguments, sockets or network) and
-    /// HTTP limited to `http_policy`.
+    /// be denied (no preopened directories, environment, arguments, stdin,
+    /// sockets or name lookups; stdout and stderr discarded), WASI clocks
+    /// on the robot's clock, and HTTP limited to `http_policy` (which only
+    /// matters when the plugin's linker has `wasi:http`).
     #[must_use]
     pub fn new(
         plugin: String,
         robot: Arc<dyn Robot>,
-        limits: StoreLimits,
+        limiter: Limiter,
         http_policy: HttpPolicy,
     ) -> PluginState {
         let wasi = WasiCtx::builder()
@@ -116,6 +125,9 @@ impl PluginState {
             .allow_tcp(false)
             .allow_udp(false)
             .allow_ip_name_lookup(false)
+            .socket_addr_check(|_, _| Box::pin(async { false }))
+            .wall_clock(super::clocks::RobotWallClock(robot.clone()))
+            .monotonic_clock(super::clocks::RobotMonotonicClock(robot.clone()))
             .build();
         PluginState {
             plugin,
@@ -124,7 +136,10 @@ impl PluginState {
             logs: Vec::new(),
             calls: Vec::new(),
             trace: false,
-            limits,
+            limiter,
+            call: None,
+            interrupt: None,
+            overran: Arc::new(AtomicBool::new(false)),
             wasi,
             table: ResourceTable::new(),
             http: WasiHttpCtx::new(),
@@ -229,6 +244,7 @@ impl arm::Host for PluginState {
 
     fn state(&mut self, arm: String) -> Result<arm::ArmState, CapabilityError> {
         self.note(|| format!("arm.state({arm})"));
+        self.guard()?;
         self.robot.arm_state(&arm)
     }
 }
@@ -258,6 +274,7 @@ impl gripper::Host for PluginState {
 
     fn state(&mut self, gripper: String) -> Result<gripper::GripperReading, CapabilityError> {
         self.note(|| format!("gripper.state({gripper})"));
+        self.guard()?;
         self.robot.gripper_state(&gripper)
     }
 }
@@ -276,11 +293,13 @@ impl base::Host for PluginState {
 
     fn odometry(&mut self) -> Result<base::OdometryReading, CapabilityError> {
         self.note(|| "base.odometry()".to_owned());
+        self.guard()?;
         self.robot.base_odometry()
     }
 
     fn region_goal(&mut self, region: String) -> Result<base::Pose2d, CapabilityError> {
         self.note(|| format!("base.region-goal({region})"));
+        self.guard()?;
         self.robot.region_goal(&region)
     }
 }

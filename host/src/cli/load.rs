@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::{Args, ValueEnum};
+use momastage_host::config::HostConfig;
 use momastage_host::plugin::Loader;
 use momastage_host::report;
 use momastage_host::runtime::{CompileCache, Runtime};
@@ -30,6 +31,10 @@ pub struct LoadArgs {
     /// Compile every component afresh, without the compile cache.
     #[arg(long)]
     pub no_cache: bool,
+    /// The host configuration file, for its grants and sandbox limits
+    /// (default: `$MOMASTAGE_CONFIG`, else `momastage.toml` when present).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }
 
 /// Exit code 0 when every component loaded, 1 otherwise.
@@ -39,9 +44,10 @@ pub fn run(args: &LoadArgs) -> Result<ExitCode> {
     } else {
         Some(Scene::load(&args.scene)?)
     };
+    let config = HostConfig::load(args.config.as_deref())?;
     let cache = (!args.no_cache).then(CompileCache::default_dir);
-    let runtime = Runtime::new(cache)?;
-    let loader = Loader::new(&runtime)?;
+    let runtime = Runtime::with_options(config.runtime_options(cache)?)?;
+    let loader = Loader::new(&runtime)?.with_grants(config.grants());
     let loaded = loader.load_dir(&args.dir, scene.as_ref())?;
     let summary = report::summarise(&loaded, scene.as_ref());
     match args.format {

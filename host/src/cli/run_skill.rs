@@ -8,6 +8,7 @@ use std::sync::Arc;
 use anyhow::{Result, bail};
 use clap::Args;
 use momastage_host::caps::Robot;
+use momastage_host::config::HostConfig;
 use momastage_host::monitor::{self, state_text};
 use momastage_host::runtime::{CompileCache, Runtime};
 use momastage_host::scene::{DEFAULT_SCENE, Scene};
@@ -31,6 +32,10 @@ pub struct RunSkillArgs {
     /// The simulation's seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The host configuration file, for its grants and sandbox limits
+    /// (default: `$MOMASTAGE_CONFIG`, else `momastage.toml` when present).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }
 
 /// Collapse runs of identical calls: `base.odometry() ×40`.
@@ -49,8 +54,10 @@ fn collapse(calls: &[String]) -> Vec<String> {
 
 pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
     let scene = Scene::load(&a.scene)?;
-    let runtime = Runtime::new(Some(CompileCache::default_dir()))?;
-    let report = session::load_plugins(&runtime, &a.plugins, &scene)?;
+    let config = HostConfig::load(a.config.as_deref())?;
+    let runtime =
+        Runtime::with_options(config.runtime_options(Some(CompileCache::default_dir()))?)?;
+    let report = session::load_plugins_granted(&runtime, &a.plugins, &scene, config.grants())?;
     let graph = session::graph(&report, &scene)?;
     let Some(node) = graph.node(&a.node).cloned() else {
         let near: Vec<String> = graph

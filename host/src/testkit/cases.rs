@@ -26,6 +26,7 @@ pub enum ExpectedOutcome {
     Cancelled,
     Other,
     Trap,
+    Limit,
 }
 
 impl ExpectedOutcome {
@@ -40,6 +41,7 @@ impl ExpectedOutcome {
             ExpectedOutcome::Cancelled => FailureKind::Cancelled,
             ExpectedOutcome::Other => FailureKind::Other,
             ExpectedOutcome::Trap => FailureKind::Trap,
+            ExpectedOutcome::Limit => FailureKind::Limit,
         })
     }
 }

@@ -9,8 +9,10 @@ use momastage_ssg as ssg;
 
 use super::mock::{MockRobot, RobotSetup};
 use crate::caps::Robot;
+use crate::grants::Grants;
 use crate::plugin::{LoadedPlugin, Loader, PluginInfo, PluginKind};
-use crate::runtime::{CompileCache, Runtime};
+use crate::runtime::{CompileCache, Runtime, RuntimeOptions};
+use crate::sandbox::Limits;
 use crate::scene::{DEFAULT_SCENE, Scene};
 use crate::skills::{FailureKind, SkillRunner, StepOutcome};
 
@@ -239,12 +241,15 @@ enum SceneChoice {
     None,
 }
 
-/// Options for [`Harness`]: the scene and the compile cache.
+/// Options for [`Harness`]: the scene, the compile cache, the grants and
+/// the sandbox's limits.
 #[derive(Debug, Clone)]
 pub struct HarnessBuilder {
     file: PathBuf,
     scene: SceneChoice,
     cache: Option<PathBuf>,
+    grants: Grants,
+    limits: Limits,
 }
 
 impl HarnessBuilder {
@@ -259,6 +264,23 @@ impl HarnessBuilder {
     #[must_use]
     pub fn no_scene(mut self) -> HarnessBuilder {
         self.scene = SceneChoice::None;
+        self
+    }
+
+    /// Grant as `grants` say. By default the harness grants the
+    /// component what its manifest declares: it is the developer's own
+    /// component on a mock robot; a test of a refusal narrows it here.
+    #[must_use]
+    pub fn grants(mut self, grants: Grants) -> HarnessBuilder {
+        self.grants = grants;
+        self
+    }
+
+    /// Run the component under `limits` (shorter deadlines, fuel, a
+    /// smaller memory cap) instead of the host's defaults.
+    #[must_use]
+    pub fn limits(mut self, limits: Limits) -> HarnessBuilder {
+        self.limits = limits;
         self
     }
 
@@ -290,9 +312,14 @@ impl HarnessBuilder {
             SceneChoice::Given(s) => Some(*s),
             SceneChoice::None => None,
         };
-        let runtime = Runtime::new(self.cache)?;
-        let report =
-            Loader::new(&runtime)?.load_files(std::slice::from_ref(&self.file), scene.as_ref());
+        let runtime = Runtime::with_options(RuntimeOptions {
+            cache_dir: self.cache,
+            limits: self.limits,
+            ..RuntimeOptions::default()
+        })?;
+        let report = Loader::new(&runtime)?
+            .with_grants(self.grants)
+            .load_files(std::slice::from_ref(&self.file), scene.as_ref());
         if let Some(f) = report.failures.first() {
             bail!("{}: {}", f.file.display(), f.reason);
         }
@@ -361,6 +388,8 @@ impl Harness {
             file: file.as_ref().to_owned(),
             scene: SceneChoice::Default,
             cache: Some(CompileCache::default_dir()),
+            grants: Grants::as_declared(),
+            limits: Limits::default(),
         }
     }
 

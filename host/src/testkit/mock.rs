@@ -1347,6 +1347,10 @@ impl Robot for MockRobot {
         Ok(())
     }
 
+    fn virtual_clock(&self) -> bool {
+        true
+    }
+
     fn make_safe(&self) {
         let mut w = self.lock();
         w.record("robot.make-safe", None, String::new());

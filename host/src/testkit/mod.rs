@@ -76,8 +76,9 @@
 //! ```
 //!
 //! Failure kinds: `timeout`, `force-limit`, `grasp-missed`, `blocked`,
-//! `preceding-failed`, `cancelled`, `other`, and `trap` for a component
-//! that trapped. Calls are written as the host traces them (what
+//! `preceding-failed`, `cancelled`, `other`, `trap` for a component
+//! that trapped and `limit` for one that hit a sandbox limit (memory,
+//! fuel, an oversized outcome). Calls are written as the host traces them (what
 //! `momastage-host run-skill` and a failing case print), e.g.
 //! `arm.move-joints(left, [0.000, …], speed 0.3)`, `base.odometry()`,
 //! `clock.sleep(50 ms)`.
