@@ -183,9 +183,68 @@ fn build_guests() -> Result<()> {
             let to = out_dir.join(format!("{}.wasm", g.short_name()));
             std::fs::copy(&from, &to)
                 .map_err(|e| format!("cannot copy {} to {}: {e}", from.display(), to.display()))?;
+            write_manifest(g, &to.with_extension("toml"))?;
         }
     }
     Ok(())
+}
+
+/// Write the manifest beside a guest's component from the crate's
+/// `[package.metadata.momastage]`: `capabilities` (the interfaces it
+/// needs) and optionally `name` (the plugin's name, default the package
+/// name). A crate without the table gets no manifest (the host then
+/// refuses the component, unless it fails earlier, like a wrong world).
+fn write_manifest(g: &Guest, to: &Path) -> Result<()> {
+    let manifest = g.dir.join("Cargo.toml");
+    let text = std::fs::read_to_string(&manifest)
+        .map_err(|e| format!("cannot read {}: {e}", manifest.display()))?;
+    let table: toml::Table = text
+        .parse()
+        .map_err(|e| format!("{}: {e}", manifest.display()))?;
+    let meta = table
+        .get("package")
+        .and_then(|p| p.get("metadata"))
+        .and_then(|m| m.get("momastage"));
+    let Some(meta) = meta else {
+        let _ = std::fs::remove_file(to);
+        return Ok(());
+    };
+    let bad = |what: &str| {
+        format!(
+            "{}: [package.metadata.momastage] {what}",
+            manifest.display()
+        )
+    };
+    let capabilities = meta
+        .get("capabilities")
+        .and_then(toml::Value::as_array)
+        .ok_or_else(|| bad("needs capabilities = [\"…\", …]"))?
+        .iter()
+        .map(|c| c.as_str().map(str::to_owned))
+        .collect::<Option<Vec<String>>>()
+        .ok_or_else(|| bad("capabilities must be strings"))?;
+    let name = match meta.get("name") {
+        None => g.package.clone(),
+        Some(n) => n
+            .as_str()
+            .ok_or_else(|| bad("name must be a string"))?
+            .to_owned(),
+    };
+    let rel = manifest
+        .strip_prefix(root())
+        .unwrap_or(&manifest)
+        .display()
+        .to_string();
+    let list: Vec<String> = capabilities
+        .into_iter()
+        .map(|c| toml::Value::String(c).to_string())
+        .collect();
+    let out = format!(
+        "# Written by `cargo xtask build` from {rel}.\nname = {}\ncapabilities = [{}]\n",
+        toml::Value::String(name),
+        list.join(", ")
+    );
+    std::fs::write(to, out).map_err(|e| format!("cannot write {}: {e}", to.display()))
 }
 
 fn build() -> Result<()> {

@@ -25,6 +25,12 @@ momastage-sdk = { workspace = true, features = ["skill"] }
 # Runs the built component (`plugins/__NAME__.wasm`) on a mock robot.
 momastage-harness = { path = "../../../tests/harness" }
 
+# The interfaces the skill imports: `cargo xtask build` writes them into
+# its manifest, `plugins/__NAME__.toml`. Grant them to the plugin in the
+# host configuration: `[grants.momastage-skill-__NAME__] allow = ["gripper"]`.
+[package.metadata.momastage]
+capabilities = ["gripper"]
+
 [lints]
 workspace = true
 "#;
