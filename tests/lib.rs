@@ -48,6 +48,20 @@ pub fn program(name: &str) -> PathBuf {
     must_exist(target.join("test-programs").join(format!("{name}.wasm")))
 }
 
+/// Copy the component `from` and its manifest (`<stem>.toml`, when it has
+/// one) into `dir`, keeping the file names. Returns the copied component.
+#[must_use]
+pub fn copy_component(from: &Path, dir: &Path) -> PathBuf {
+    let to = dir.join(from.file_name().unwrap_or_default());
+    std::fs::copy(from, &to).unwrap_or_else(|e| panic!("cannot copy {}: {e}", from.display()));
+    let manifest = from.with_extension("toml");
+    if manifest.exists() {
+        std::fs::copy(&manifest, to.with_extension("toml"))
+            .unwrap_or_else(|e| panic!("cannot copy {}: {e}", manifest.display()));
+    }
+    to
+}
+
 /// A compile cache shared by the whole suite, so each component is
 /// compiled once per machine rather than once per test (the Python and
 /// JavaScript components take seconds each).

@@ -6,7 +6,7 @@ use std::process::Command;
 use momastage_host::plugin::{LoadReport, Loader, PluginKind};
 use momastage_host::runtime::Runtime;
 use momastage_host::scene::Scene;
-use momastage_tests::{host_binary, plugin, plugins_dir, program, shared_cache};
+use momastage_tests::{copy_component, host_binary, plugin, plugins_dir, program, shared_cache};
 
 fn kitchen() -> Scene {
     Scene::load("cobot-magic-kitchen").expect("the kitchen scene is built in")
@@ -27,10 +27,10 @@ fn node_ids(report: &LoadReport) -> Vec<String> {
 fn mixed_folder() -> tempfile::TempDir {
     let dir = tempfile::tempdir().expect("tempdir");
     for name in ["navigate", "arm-actions"] {
-        std::fs::copy(plugin(name), dir.path().join(format!("{name}.wasm"))).expect("copy");
+        let _ = copy_component(&plugin(name), dir.path());
     }
     for name in ["wrong-world", "invalid-metadata"] {
-        std::fs::copy(program(name), dir.path().join(format!("{name}.wasm"))).expect("copy");
+        let _ = copy_component(&program(name), dir.path());
     }
     // Truncated in the middle: a corrupt component.
     let bytes = std::fs::read(plugin("navigate")).expect("read");
@@ -156,7 +156,7 @@ fn second_load_comes_from_the_compile_cache() {
     let scene = kitchen();
     let dir = tempfile::tempdir().expect("tempdir");
     for name in ["navigate", "arm-actions"] {
-        std::fs::copy(plugin(name), dir.path().join(format!("{name}.wasm"))).expect("copy");
+        let _ = copy_component(&plugin(name), dir.path());
     }
     let first = load(dir.path(), Some(&scene), cache.path());
     assert!(first.plugins.iter().all(|p| !p.cached));
@@ -181,7 +181,7 @@ fn cli_prints_the_table_and_fails_on_broken_components() {
     let cache = shared_cache();
     let two = tempfile::tempdir().expect("tempdir");
     for name in ["navigate", "arm-actions"] {
-        std::fs::copy(plugin(name), two.path().join(format!("{name}.wasm"))).expect("copy");
+        let _ = copy_component(&plugin(name), two.path());
     }
     let out = Command::new(host_binary())
         .args(["load"])

@@ -4,5 +4,6 @@ mod adapters;
 mod harness;
 mod load;
 mod run;
+mod sandbox;
 mod scenes;
 mod scripted;
