@@ -5,5 +5,6 @@ mod harness;
 mod load;
 mod reload;
 mod run;
+mod sandbox;
 mod scenes;
 mod scripted;

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+use momastage_host::config::HostConfig;
 use momastage_host::plugin::Loader;
 use momastage_host::reload::{self, ReloadEvent, Reloader};
 use momastage_host::report;
@@ -39,6 +40,10 @@ pub struct LoadArgs {
     /// the long-running host would swap it in (Ctrl-C to stop).
     #[arg(long)]
     pub watch: bool,
+    /// The host configuration file, for its grants and sandbox limits
+    /// (default: `$MOMASTAGE_CONFIG`, else `momastage.toml` when present).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }
 
 /// Exit code 0 when every component loaded, 1 otherwise.
@@ -48,9 +53,10 @@ pub fn run(args: &LoadArgs) -> Result<ExitCode> {
     } else {
         Some(Scene::load(&args.scene)?)
     };
+    let config = HostConfig::load(args.config.as_deref())?;
     let cache = (!args.no_cache).then(CompileCache::default_dir);
-    let runtime = Runtime::new(cache)?;
-    let loader = Loader::new(&runtime)?;
+    let runtime = Runtime::with_options(config.runtime_options(cache)?)?;
+    let loader = Loader::new(&runtime)?.with_grants(config.grants());
     let loaded = loader.load_dir(&args.dir, scene.as_ref())?;
     let summary = report::summarise(&loaded, scene.as_ref());
     match args.format {
