@@ -370,6 +370,97 @@ fn set_table_picks_need_the_receptacle_open() {
     );
 }
 
+/// `set-table-agnostic` with pick-place's `receptacle-picks =
+/// "per-receptacle"`: the ground truths reach into the fridge and the
+/// drawer with `pick-from-<receptacle>`, which requires it open.
+fn guarded_set_table() -> Scene {
+    let (_, text) = BUILTIN
+        .iter()
+        .find(|(n, _)| *n == "set-table-agnostic")
+        .expect("built-in scene");
+    let text = text
+        .replace(
+            "[plugins.pick-place]\nmode = \"agnostic\"\n",
+            "[plugins.pick-place]\nmode = \"agnostic\"\nreceptacle-picks = \"per-receptacle\"\n",
+        )
+        .replace(
+            "\"pick(object=yogurt)\"",
+            "\"pick-from-fridge(object=yogurt)\"",
+        )
+        .replace(
+            "\"pick(object=spoon)\"",
+            "\"pick-from-kitchen-drawer(object=spoon)\"",
+        )
+        .replace(
+            "\"navigate\" = [\"open-fridge\", \"pick\",",
+            "\"navigate\" = [\"open-fridge\", \"pick\", \"pick-from-fridge\", \"pick-from-kitchen-drawer\",",
+        )
+        .replace(
+            "\"pick\" = [\"navigate\"]\n",
+            "\"pick\" = [\"navigate\"]\n\"pick-from-fridge\" = [\"navigate\"]\n\"pick-from-kitchen-drawer\" = [\"navigate\"]\n",
+        );
+    assert!(
+        text.contains("per-receptacle")
+            && text.contains("\"pick-from-kitchen-drawer\" = [")
+            && text.contains("pick-from-kitchen-drawer(object=spoon)"),
+        "the bundled scene changed shape"
+    );
+    Scene::parse(&text, "set-table-agnostic with per-receptacle picks").expect("scene")
+}
+
+#[test]
+fn agnostic_picks_can_require_the_receptacle_open() {
+    // The bundled agnostic scene keeps one shared pick (7 semantic nodes):
+    // reaching into the closed fridge passes verification there.
+    let shared = builtin("set-table-agnostic");
+    let reach_in =
+        momastage_ssg::parse_plan("navigate(to=fridge)\npick(object=yogurt)").expect("plan");
+    let c0 = shared.initial_state().expect("c0");
+    assert!(graph(&shared).verify(&c0, &reach_in).is_ok());
+
+    let scene = guarded_set_table();
+    let g = graph(&scene);
+    assert_eq!(
+        node(&g, "pick-from-fridge").precondition.to_string(),
+        "at(fridge), free(right), set(fridge-open), here($object)"
+    );
+    assert_eq!(
+        node(&g, "pick-from-kitchen-drawer")
+            .precondition
+            .to_string(),
+        "at(drawer), free(right), set(kitchen-drawer-open), here($object)"
+    );
+    assert_eq!(
+        node(&g, "pick").precondition.to_string(),
+        "in(dining-table | fridge-front | drawer-front), free(right), here($object)"
+    );
+    assert_eq!(
+        node(&g, "regrasp-from-fridge").precondition.to_string(),
+        "at(fridge), free(right), set(fridge-open), here($object)"
+    );
+    // One pick per receptacle more than the shared configuration.
+    assert_eq!(ids(&g, SkillKind::Semantic).len(), 9);
+    check_tasks(&scene, &g);
+    check_lint(&scene, &g);
+
+    // Skipping the open is caught at the pick; the shared pick no longer
+    // reaches inside.
+    let c0 = scene.initial_state().expect("c0");
+    for plan in [
+        "navigate(to=fridge)\npick-from-fridge(object=yogurt)",
+        "navigate(to=fridge)\npick(object=yogurt)",
+        "navigate(to=fridge)\nregrasp-from-fridge(object=yogurt)",
+    ] {
+        let plan = momastage_ssg::parse_plan(plan).expect("plan");
+        let rejection = g.verify(&c0, &plan).expect_err("the fridge is closed");
+        let message = &rejection.conflicts[0].message;
+        assert!(
+            message.contains("fridge-open") || message.contains("fridge"),
+            "{message}"
+        );
+    }
+}
+
 #[test]
 fn every_builtin_scene_loads_every_plugin() {
     for (name, _) in BUILTIN {
@@ -388,16 +479,18 @@ mod execution {
 
     use momastage_host::caps::Robot;
     use momastage_host::runtime::Runtime;
+    use momastage_host::scene::Scene;
     use momastage_host::session::{self, SimSetup};
     use momastage_host::skills::{FailureKind, SkillRunner, StepOutcome};
     use momastage_host::world::{Forced, ObjectLocation};
-    use momastage_ssg::Goal;
+    use momastage_ssg::{Goal, Occupancy, Plan, parse_plan};
 
     use super::{builtin, cache, plugins_dir};
 
     struct Episode {
         outcomes: Vec<(String, StepOutcome)>,
         objects: std::collections::BTreeMap<String, ObjectLocation>,
+        flags: std::collections::BTreeMap<String, bool>,
         region: Option<String>,
     }
 
@@ -411,6 +504,23 @@ mod execution {
         limit: usize,
     ) -> Episode {
         let scene = builtin(scene_name);
+        let plan = scene
+            .task(task)
+            .expect("task")
+            .ground_truth()
+            .expect("ground truth");
+        execute_plan(&scene, &plan, forced, drive_with_base_motion, limit)
+    }
+
+    /// Run `plan` step by step until a step fails.
+    fn execute_plan(
+        scene: &Scene,
+        plan: &Plan,
+        forced: Vec<Forced>,
+        drive_with_base_motion: bool,
+        limit: usize,
+    ) -> Episode {
+        let scene = scene.clone();
         // The runner instantiates the components loading compiled: one engine.
         let runtime = Runtime::new(Some(cache().to_owned())).expect("runtime");
         let report = session::load_plugins(&runtime, &plugins_dir(), &scene).expect("plugins");
@@ -420,11 +530,6 @@ mod execution {
         let robot: Arc<dyn Robot> = sim.robot.clone();
         let mut runner =
             SkillRunner::new(&runtime, &report.plugins, robot, Some(&scene)).expect("runner");
-        let plan = scene
-            .task(task)
-            .expect("task")
-            .ground_truth()
-            .expect("ground truth");
         let mut outcomes = Vec::new();
         for step in plan.iter().take(limit) {
             let id = match (
@@ -449,24 +554,24 @@ mod execution {
         Episode {
             outcomes,
             objects: sim.world.objects(),
+            flags: sim.world.flags(),
             region: sim.world.true_region(),
         }
     }
 
     /// Every step succeeds and the world meets the task's goals.
     fn reaches_goals(scene_name: &str, task: &str, drive_with_base_motion: bool) {
-        let ep = execute(
-            scene_name,
-            task,
-            Vec::new(),
-            drive_with_base_motion,
-            usize::MAX,
-        );
+        reaches_goals_in(&builtin(scene_name), task, drive_with_base_motion);
+    }
+
+    fn reaches_goals_in(scene: &Scene, task: &str, drive_with_base_motion: bool) {
+        let scene_name = &scene.name;
+        let t = scene.task(task).expect("task");
+        let plan = t.ground_truth().expect("ground truth");
+        let ep = execute_plan(scene, &plan, Vec::new(), drive_with_base_motion, usize::MAX);
         for (node, o) in &ep.outcomes {
             assert!(o.ok(), "{scene_name} {task}: {node} failed: {o:?}");
         }
-        let scene = builtin(scene_name);
-        let t = scene.task(task).expect("task");
         assert_eq!(ep.outcomes.len(), t.ground_truth.len());
         for goal in t.goals().expect("goals") {
             match goal {
@@ -484,8 +589,22 @@ mod execution {
                     "{scene_name} {task}: {:?}",
                     ep.objects
                 ),
-                other => {
-                    let _ = other;
+                Goal::Flag(f) => assert_eq!(
+                    ep.flags.get(f.flag.as_str()).copied().unwrap_or(false),
+                    f.value,
+                    "{scene_name} {task}: {}",
+                    f.flag
+                ),
+                Goal::Gripper(g) => {
+                    let held = ep.objects.iter().find_map(|(o, l)| {
+                        (*l == ObjectLocation::Held(g.gripper.to_string())).then_some(o.as_str())
+                    });
+                    match &g.occupancy {
+                        Occupancy::Free => assert_eq!(held, None, "{scene_name} {task}"),
+                        Occupancy::Holding(o) => {
+                            assert_eq!(held, Some(o.as_str()), "{scene_name} {task}");
+                        }
+                    }
                 }
             }
         }
@@ -533,6 +652,12 @@ mod execution {
         reaches_goals("set-table-per-object", "fetch-yogurt", false);
         reaches_goals("prepare-groceries-per-object", "put-milk-away", false);
         reaches_goals("tidy-house-per-object", "tidy-mug", false);
+    }
+
+    /// The per-receptacle agnostic picks run the ground truth to its goals.
+    #[test]
+    fn agnostic_per_receptacle_picks_reach_their_goals() {
+        reaches_goals_in(&super::guarded_set_table(), "fetch-yogurt", false);
     }
 
     #[test]

@@ -10,6 +10,7 @@
 //! | `mode` | `per-object`, `agnostic`, `none` | `per-object` |
 //! | `<gripper>-objects` | comma-separated objects that gripper's policies serve (per-object mode) | every object |
 //! | `grasp-effort` | gripping force asked for, N | 2.0 |
+//! | `receptacle-picks` | `shared` or `per-receptacle` (agnostic mode, see below) | `shared` |
 //!
 //! With several grippers node ids start with `<gripper>-arm-`; with one
 //! they carry no arm prefix.
@@ -21,6 +22,26 @@
 //! | `<g>-arm-pick` (`object`) | semantic | `free(g), here($object)` | `ADD(g, $object)` |
 //! | `<g>-arm-place` (`object`) | semantic | `holding(g, $object)` | `SUB(g, $object)` |
 //! | `<g>-arm-regrasp` (`object`) | action | `free(g), here($object)` | `ADD(g, $object)` |
+//!
+//! ## Receptacles in agnostic mode
+//!
+//! A precondition's flag requirements are literal flags, fixed when the
+//! node is described, so one `pick` that serves every object cannot
+//! require `fridge-open` only when its object is in the fridge. With
+//! `receptacle-picks = "per-receptacle"` the requirement is carried by the
+//! region instead: for each receptacle of the scene (the
+//! `receptacle.<name> = "<region> <reach-region> <flag>"` settings) there
+//! is a pick and a regrasp that reach inside it, and the shared ones keep
+//! out of every receptacle's reach region:
+//!
+//! | node | kind | precondition | delta |
+//! | --- | --- | --- | --- |
+//! | `<g>-arm-pick` (`object`) | semantic | `in(r1 \| r2 …), free(g), here($object)` (every region that is no reach region) | `ADD(g, $object)` |
+//! | `<g>-arm-pick-from-<rec>` (`object`) | semantic | `at(reach), free(g), set(flag), here($object)` | `ADD(g, $object)` |
+//! | `<g>-arm-regrasp` / `<g>-arm-regrasp-from-<rec>` | action | as the picks | `ADD(g, $object)` |
+//!
+//! This costs one semantic node per receptacle; with `shared` (the
+//! default) the agnostic pick has no flag requirement.
 //!
 //! A place puts the object down in the region the robot stands in.
 //!
@@ -91,6 +112,98 @@ struct Served {
     action: Action,
     /// The object of a per-object node; `None` for nodes with a parameter.
     object: Option<String>,
+}
+
+/// A receptacle as the scene settings describe it.
+#[derive(Debug, Clone)]
+struct Receptacle {
+    name: String,
+    reach: String,
+    flag: String,
+}
+
+/// The `receptacle.<name>` settings.
+fn receptacles(scene: &SceneContext) -> Result<Vec<Receptacle>, String> {
+    let mut out = Vec::new();
+    for s in &scene.settings {
+        let Some(name) = s.key.strip_prefix("receptacle.") else {
+            continue;
+        };
+        let parts: Vec<&str> = s.value.split_whitespace().collect();
+        let [_, reach, flag] = parts[..] else {
+            return Err(format!(
+                "{}: {:?} is not \"<region> <reach-region> <flag>\"",
+                s.key, s.value
+            ));
+        };
+        if !scene.regions.iter().any(|r| r.name == reach) {
+            return Err(format!("{}: {reach} is not a region of the scene", s.key));
+        }
+        out.push(Receptacle {
+            name: name.to_owned(),
+            reach: reach.to_owned(),
+            flag: flag.to_owned(),
+        });
+    }
+    Ok(out)
+}
+
+/// Where an object-agnostic pick (or regrasp) may reach.
+#[derive(Debug, Clone)]
+enum Scope {
+    /// Any region.
+    Anywhere,
+    /// Only these regions (none of them inside a receptacle).
+    OneOf(Vec<String>),
+    /// Inside this receptacle, which must be open.
+    Inside(Receptacle),
+}
+
+impl Scope {
+    /// The region and flag parts of the precondition.
+    fn apply(&self, b: node::NodeBuilder) -> node::NodeBuilder {
+        match self {
+            Scope::Anywhere => b,
+            Scope::OneOf(rs) => b.in_one_of(rs.iter().map(String::as_str)),
+            Scope::Inside(r) => b.in_region(r.reach.as_str()).flag(&r.flag, true),
+        }
+    }
+}
+
+/// The object-agnostic picks: id suffix, description words and scope.
+/// Per-object mode has one regrasp that reaches anywhere.
+fn pick_scopes(scene: &SceneContext, mode: &str) -> Result<Vec<(String, String, Scope)>, String> {
+    let per_receptacle = match setting(scene, "receptacle-picks").unwrap_or("shared") {
+        "shared" => false,
+        "per-receptacle" => true,
+        other => {
+            return Err(format!(
+                "receptacle-picks: {other:?} is not shared or per-receptacle"
+            ));
+        }
+    };
+    if mode != "agnostic" || !per_receptacle {
+        return Ok(vec![(String::new(), String::new(), Scope::Anywhere)]);
+    }
+    let recs = receptacles(scene)?;
+    let open: Vec<String> = scene
+        .regions
+        .iter()
+        .map(|r| r.name.clone())
+        .filter(|r| !recs.iter().any(|x| &x.reach == r))
+        .collect();
+    let mut out = Vec::new();
+    if !open.is_empty() {
+        out.push((String::new(), String::new(), Scope::OneOf(open)));
+    }
+    for r in recs {
+        out.push((
+            format!("-from-{}", r.name),
+            format!(" from inside the {}", words(&r.name)),
+            Scope::Inside(r),
+        ));
+    }
+    Ok(out)
 }
 
 #[derive(Default)]
@@ -319,6 +432,7 @@ impl Skill for PickPlace {
             return Ok(Vec::new());
         }
         let mode = setting(scene, "mode").unwrap_or("per-object");
+        let pick_scopes = pick_scopes(scene, mode)?;
         let n = scene.grippers.len();
         let mut nodes = Vec::new();
         for g in &scene.grippers {
@@ -390,22 +504,28 @@ impl Skill for PickPlace {
                     }
                 }
                 "agnostic" => {
-                    let id = format!("{p}pick");
-                    nodes.push(
-                        node::semantic(&id, format!("pick the given object{arm_words}"))
-                            .object_param("object")
-                            .gripper_free(g)
-                            .object_here(node::param("object"))
-                            .adds(g, node::param("object"))
-                            .budget_ms(30_000)
-                            .build(),
-                    );
-                    self.served.push(Served {
-                        id,
-                        gripper: g.clone(),
-                        action: Action::Pick,
-                        object: None,
-                    });
+                    for (id, what, region) in &pick_scopes {
+                        let b = node::semantic(
+                            format!("{p}pick{id}"),
+                            format!("pick the given object{what}{arm_words}"),
+                        )
+                        .object_param("object");
+                        nodes.push(
+                            region
+                                .apply(b)
+                                .gripper_free(g)
+                                .object_here(node::param("object"))
+                                .adds(g, node::param("object"))
+                                .budget_ms(30_000)
+                                .build(),
+                        );
+                        self.served.push(Served {
+                            id: format!("{p}pick{id}"),
+                            gripper: g.clone(),
+                            action: Action::Pick,
+                            object: None,
+                        });
+                    }
                     let id = format!("{p}place");
                     nodes.push(
                         node::semantic(
@@ -432,25 +552,28 @@ impl Skill for PickPlace {
                     ));
                 }
             }
-            let id = format!("{p}regrasp");
-            nodes.push(
-                node::action(
-                    &id,
-                    format!("reopen and grasp the given object again{arm_words}"),
+            for (id, what, region) in &pick_scopes {
+                let b = node::action(
+                    format!("{p}regrasp{id}"),
+                    format!("reopen and grasp the given object again{what}{arm_words}"),
                 )
-                .object_param("object")
-                .gripper_free(g)
-                .object_here(node::param("object"))
-                .adds(g, node::param("object"))
-                .budget_ms(20_000)
-                .build(),
-            );
-            self.served.push(Served {
-                id,
-                gripper: g.clone(),
-                action: Action::Regrasp,
-                object: None,
-            });
+                .object_param("object");
+                nodes.push(
+                    region
+                        .apply(b)
+                        .gripper_free(g)
+                        .object_here(node::param("object"))
+                        .adds(g, node::param("object"))
+                        .budget_ms(20_000)
+                        .build(),
+                );
+                self.served.push(Served {
+                    id: format!("{p}regrasp{id}"),
+                    gripper: g.clone(),
+                    action: Action::Regrasp,
+                    object: None,
+                });
+            }
         }
         Ok(nodes)
     }
