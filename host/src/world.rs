@@ -11,6 +11,12 @@
 //! Before each step the executor tells the world which node runs and what
 //! the node intends ([`SimWorld::begin_step`]); the world uses the intent
 //! only to decide what a closing gripper meets, as physics would.
+//!
+//! An object inside a closed receptacle cannot be grasped: the jaws close
+//! on nothing. Objects start inside the receptacle the scene says
+//! (`inside`); one taken out is no longer inside, and one put down in a
+//! receptacle's reach region (when that differs from the region the
+//! receptacle is opened from) goes inside it.
 
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex, PoisonError};
@@ -84,6 +90,8 @@ struct State {
     objects: BTreeMap<String, ObjectLocation>,
     /// Receptacle flags (a fridge door is open or not).
     flags: BTreeMap<String, bool>,
+    /// Objects inside a receptacle, with the receptacle's flag.
+    inside: BTreeMap<String, String>,
     step: Step,
     rng: SplitMix64,
     forced: Vec<Forced>,
@@ -143,6 +151,15 @@ impl SimWorld {
                     .receptacles
                     .iter()
                     .map(|r| (r.flag.clone(), r.open))
+                    .collect(),
+                inside: scene
+                    .objects
+                    .iter()
+                    .filter_map(|o| {
+                        let rec = o.inside.as_ref()?;
+                        let flag = &scene.receptacles.iter().find(|r| &r.name == rec)?.flag;
+                        Some((o.name.clone(), flag.clone()))
+                    })
                     .collect(),
                 step: Step::default(),
                 rng: SplitMix64(seed),
@@ -386,6 +403,17 @@ impl SimWorld {
         }
     }
 
+    /// The flag of the receptacle whose inside `region` is, for an object
+    /// put down there (not when it slipped and fell).
+    fn receptacle_reached_in(&self, region: Option<&str>, slipped: bool) -> Option<String> {
+        let region = region.filter(|_| !slipped)?;
+        self.scene
+            .receptacles
+            .iter()
+            .find(|r| r.reach_region() == region && r.reach_region() != r.region)
+            .map(|r| r.flag.clone())
+    }
+
     fn width_of(&self, object: &str) -> f64 {
         self.scene
             .objects
@@ -423,6 +451,10 @@ impl WorldHooks for SimWorld {
                         (Some(r), false) => ObjectLocation::Resting(r.clone()),
                         _ => ObjectLocation::Lost,
                     };
+                    match self.receptacle_reached_in(region.as_deref(), st.step.slip) {
+                        Some(flag) => st.inside.insert(o.clone(), flag),
+                        None => st.inside.remove(&o),
+                    };
                     st.objects.insert(o, location);
                     drop(st);
                     self.arm_handle(gripper).clear_object();
@@ -430,8 +462,8 @@ impl WorldHooks for SimWorld {
             }
             None => {
                 // Closing: the intended object is there only if it rests in
-                // the region the robot truly stands in and the grasp does
-                // not miss.
+                // the region the robot truly stands in, is not shut inside a
+                // closed receptacle, and the grasp does not miss.
                 let Some(target) = st.step.adds.get(gripper).cloned() else {
                     return;
                 };
@@ -440,7 +472,12 @@ impl WorldHooks for SimWorld {
                     (&st.objects.get(&target), &region),
                     (Some(ObjectLocation::Resting(r)), Some(now)) if r == now
                 );
-                if width < w && here && !st.step.miss {
+                let shut = st
+                    .inside
+                    .get(&target)
+                    .is_some_and(|f| !st.flags.get(f).copied().unwrap_or(false));
+                if width < w && here && !shut && !st.step.miss {
+                    st.inside.remove(&target);
                     st.objects
                         .insert(target, ObjectLocation::Held(gripper.to_owned()));
                     drop(st);

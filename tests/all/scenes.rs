@@ -654,6 +654,28 @@ mod execution {
         reaches_goals("tidy-house-per-object", "tidy-mug", false);
     }
 
+    /// The world keeps what is in a closed receptacle out of reach: the
+    /// shared agnostic pick, which verification lets reach into the closed
+    /// fridge, closes on nothing.
+    #[test]
+    fn a_pick_inside_a_closed_fridge_closes_on_nothing() {
+        let scene = builtin("set-table-agnostic");
+        let plan = parse_plan("navigate(to=fridge)\npick(object=yogurt)").expect("plan");
+        let ep = execute_plan(&scene, &plan, Vec::new(), false, usize::MAX);
+        let (node, outcome) = ep.outcomes.last().expect("a step ran");
+        assert_eq!(node, "pick");
+        assert_eq!(
+            outcome.failure,
+            Some(FailureKind::GraspMissed),
+            "{outcome:?}"
+        );
+        assert_eq!(
+            ep.objects.get("yogurt"),
+            Some(&ObjectLocation::Resting("fridge".to_owned()))
+        );
+        assert_eq!(ep.flags.get("fridge-open"), Some(&false));
+    }
+
     /// The per-receptacle agnostic picks run the ground truth to its goals.
     #[test]
     fn agnostic_per_receptacle_picks_reach_their_goals() {
