@@ -54,8 +54,8 @@ use anyhow::{Context, Result, bail};
 use serde::Deserialize;
 
 use crate::adapter::{AdapterConfig, AdaptersConfig};
-use crate::policies::PoliciesConfig;
 use crate::grants::{Grants, GrantsConfig};
+use crate::policies::PoliciesConfig;
 use crate::runtime::{PoolSize, RuntimeOptions};
 use crate::sandbox::Limits;
 

@@ -541,8 +541,16 @@ impl crate::executor::Replanner for Planner<'_> {
             node.id, node.delta
         );
         let observation = self.world.map(SimWorld::observation_json);
-        let request =
-            prompt::check_request(&node.id, &question, expected, observation.as_deref(), &[]);
+        // The simulated cameras' frames (adapters that take no images
+        // drop them).
+        let images = self.world.and_then(|w| w.frames().ok()).unwrap_or_default();
+        let request = prompt::check_request(
+            &node.id,
+            &question,
+            expected,
+            observation.as_deref(),
+            &images,
+        );
         let mut attempt = Attempt {
             purpose: "check".to_owned(),
             prompt: format!("{}\n\n{}", request.prompt.system, request.prompt.user),

@@ -16,6 +16,7 @@ use momastage_host::db::{self, Attempt, DbSink, RunDb};
 use momastage_host::executor::{Event, EventSink, ExecOptions, Executor, Reloads, RunEnd};
 use momastage_host::monitor::state_text;
 use momastage_host::planner::{Method, Planner};
+use momastage_host::policies::Policies;
 use momastage_host::reload::{self, Reloader};
 use momastage_host::runtime::{CompileCache, Runtime};
 use momastage_host::scene::{DEFAULT_SCENE, Scene};
@@ -418,13 +419,16 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let graph = Arc::new(session::graph(&report, &s.scene)?);
     let vocabulary = s.scene.vocabulary()?;
     let config = HostConfig::load(a.task.config.as_deref())?;
+    let policies = Policies::from_config(&config.policies)?;
     let (robot, world): (Arc<dyn Robot>, Option<Arc<SimWorld>>) = match &config.robot {
         Some(rc) => {
             if a.noise != "off" || !forced.is_empty() {
                 bail!("--noise and --force apply to the simulated robot only");
             }
             println!("connecting to the real robot (Ctrl-C stops it)");
-            (session::real(&s.scene, rc)?, None)
+            let real = session::real(&s.scene, rc)?;
+            real.set_policies(policies);
+            (real, None)
         }
         None => {
             let sim = session::simulated(
@@ -435,6 +439,7 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
                 },
             )?;
             sim.world.force(forced);
+            sim.robot.set_policies(policies);
             (sim.robot, Some(sim.world))
         }
     };
