@@ -16,6 +16,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use momastage_host::caps::{Detached, Robot};
+use momastage_host::grants::Grants;
 use momastage_host::plugin::Loader;
 use momastage_host::reload::{self, ReloadEvent, Reloader};
 use momastage_host::runtime::{CompileCache, Runtime};
@@ -62,9 +63,17 @@ fn main() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("versioned.wasm");
     std::fs::write(&file, &bytes[0]).unwrap();
+    let manifests: Vec<Vec<u8>> = versions
+        .iter()
+        .map(|p| std::fs::read(p.with_extension("toml")).unwrap())
+        .collect();
+    std::fs::write(file.with_extension("toml"), &manifests[0]).unwrap();
 
     // Warm the cache with both versions, and time the baseline.
-    let loader = Loader::new(&runtime).unwrap();
+    // The test programs are the developer's own: grant what they declare.
+    let loader = Loader::new(&runtime)
+        .unwrap()
+        .with_grants(Grants::as_declared());
     for v in &versions {
         assert!(
             loader
@@ -84,7 +93,9 @@ fn main() {
     let plugins = loader.load_files(std::slice::from_ref(&file), None).plugins;
     let robot: Arc<dyn Robot> = Arc::new(Detached::default());
     let mut runner = SkillRunner::new(&runtime, &plugins, robot, None).unwrap();
-    let reloader = Reloader::new(&runtime, None, &plugins).unwrap();
+    let reloader = Reloader::new(&runtime, None, &plugins)
+        .unwrap()
+        .with_grants(Grants::as_declared());
     let node = ssg::SkillNode::new(
         ssg::SkillId::new("report-version").unwrap(),
         ssg::SkillKind::Action,
@@ -101,6 +112,7 @@ fn main() {
         for i in 1..=ROUNDS {
             let want = if i % 2 == 1 { "version 2" } else { "version 1" };
             let t = Instant::now();
+            std::fs::write(file.with_extension("toml"), &manifests[i % 2]).unwrap();
             replace(&file, &bytes[i % 2]);
             let update = match rx.recv_timeout(Duration::from_secs(10)).expect("a reload") {
                 ReloadEvent::Updated(u) => u,

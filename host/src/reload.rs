@@ -111,6 +111,14 @@ impl<'r> Reloader<'r> {
         })
     }
 
+    /// Load changed files with `grants` (the host configuration's) rather
+    /// than the bundled plugins' built-in grants.
+    #[must_use]
+    pub fn with_grants(mut self, grants: crate::grants::Grants) -> Reloader<'r> {
+        self.loader = self.loader.with_grants(grants);
+        self
+    }
+
     /// The skill plugins served now, by file.
     #[must_use]
     pub fn plugins(&self) -> Vec<LoadedPlugin> {

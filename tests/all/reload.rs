@@ -12,6 +12,7 @@ use momastage_host::caps::Robot;
 use momastage_host::executor::{
     Event, EventSink, ExecOptions, Executor, Reloads, Replanner, RunEnd,
 };
+use momastage_host::grants::Grants;
 use momastage_host::plugin::{LoadedPlugin, Loader};
 use momastage_host::reload::{self, ReloadEvent, Reloader};
 use momastage_host::runtime::Runtime;
@@ -25,17 +26,24 @@ fn runtime() -> Runtime {
     Runtime::new(Some(shared_cache())).expect("runtime")
 }
 
-/// A plugin folder holding version one as `versioned.wasm`.
+/// A plugin folder holding version one as `versioned.wasm`, with its
+/// manifest as `versioned.toml`.
 fn folder() -> (tempfile::TempDir, PathBuf) {
     let dir = tempfile::tempdir().expect("tempdir");
     let file = dir.path().join("versioned.wasm");
-    std::fs::copy(program("versioned-one"), &file).expect("copy version one");
+    install(&file, "versioned-one");
     (dir, file)
+}
+
+/// The test programs are the developer's own: grant what they declare.
+fn grants() -> Grants {
+    Grants::as_declared()
 }
 
 fn load(runtime: &Runtime, file: &Path, scene: &Scene) -> Vec<LoadedPlugin> {
     let report = Loader::new(runtime)
         .expect("loader")
+        .with_grants(grants())
         .load_files(&[file.to_path_buf()], Some(scene));
     assert!(report.failures.is_empty(), "{:?}", report.failures);
     report.plugins
@@ -47,6 +55,14 @@ fn replace(file: &Path, bytes: &[u8]) {
     let tmp = file.with_extension("part");
     std::fs::write(&tmp, bytes).expect("write");
     std::fs::rename(&tmp, file).expect("rename");
+}
+
+/// Put test program `name` in place of `file`: its manifest first, then
+/// the component.
+fn install(file: &Path, name: &str) {
+    let from = program(name);
+    std::fs::copy(from.with_extension("toml"), file.with_extension("toml")).expect("manifest");
+    replace(file, &std::fs::read(&from).expect("read"));
 }
 
 /// What happens at each step boundary of the run, in turn.
@@ -69,7 +85,7 @@ impl Reloads for Scripted<'_> {
         match self.plan.pop_front()? {
             Change::Nothing => None,
             Change::Install(name) => {
-                replace(&self.file, &std::fs::read(program(name)).expect("read"));
+                install(&self.file, name);
                 self.reloader.apply(std::slice::from_ref(&self.file))
             }
             Change::Corrupt => {
@@ -128,7 +144,9 @@ fn a_skill_reloaded_mid_run_serves_the_next_step_and_a_broken_reload_leaves_it_s
     let mut runner =
         SkillRunner::new(&runtime, &plugins, robot.clone(), Some(&scene)).expect("runner");
     let mut reloads = Scripted {
-        reloader: Reloader::new(&runtime, Some(&scene), &plugins).expect("reloader"),
+        reloader: Reloader::new(&runtime, Some(&scene), &plugins)
+            .expect("reloader")
+            .with_grants(grants()),
         file: file.clone(),
         // Step 1 on version one; version two before step 2; a broken
         // file before step 3.
@@ -202,11 +220,13 @@ fn a_reload_that_breaks_the_graph_is_refused_and_a_removed_file_takes_its_nodes(
     let scene = Scene::load("cobot-magic-kitchen").expect("scene");
     let (dir, file) = folder();
     let plugins = load(&runtime, &file, &scene);
-    let mut reloader = Reloader::new(&runtime, Some(&scene), &plugins).expect("reloader");
+    let mut reloader = Reloader::new(&runtime, Some(&scene), &plugins)
+        .expect("reloader")
+        .with_grants(grants());
 
     // A second file serving the same node: refused, nothing changes.
     let twin = dir.path().join("twin.wasm");
-    std::fs::copy(program("versioned-one"), &twin).expect("copy");
+    install(&twin, "versioned-one");
     match reloader.apply(std::slice::from_ref(&twin)) {
         Some(ReloadEvent::Rejected { reason, .. }) => {
             assert!(
@@ -248,7 +268,9 @@ fn the_watcher_turns_file_changes_into_reloads() {
     // Warm the compile cache with version two, as a rebuilt plugin that
     // was loaded before would be.
     load(&runtime, &program("versioned-two"), &scene);
-    let reloader = Reloader::new(&runtime, Some(&scene), &plugins).expect("reloader");
+    let reloader = Reloader::new(&runtime, Some(&scene), &plugins)
+        .expect("reloader")
+        .with_grants(grants());
     let (tx, rx) = std::sync::mpsc::channel();
     let stop = AtomicBool::new(false);
     std::thread::scope(|scope| {

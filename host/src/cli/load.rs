@@ -64,7 +64,13 @@ pub fn run(args: &LoadArgs) -> Result<ExitCode> {
         Format::Json => println!("{}", serde_json::to_string_pretty(&summary)?),
     }
     if args.watch {
-        watch(&runtime, args, scene.as_ref(), &loaded.plugins)?;
+        watch(
+            &runtime,
+            args,
+            scene.as_ref(),
+            &loaded.plugins,
+            config.grants(),
+        )?;
     }
     Ok(if loaded.failures.is_empty() {
         ExitCode::SUCCESS
@@ -79,11 +85,12 @@ fn watch(
     args: &LoadArgs,
     scene: Option<&Scene>,
     plugins: &[momastage_host::plugin::LoadedPlugin],
+    grants: momastage_host::grants::Grants,
 ) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     let on_signal = stop.clone();
     ctrlc::set_handler(move || on_signal.store(true, Ordering::SeqCst))?;
-    let reloader = Reloader::new(runtime, scene, plugins)?;
+    let reloader = Reloader::new(runtime, scene, plugins)?.with_grants(grants);
     let (tx, rx) = std::sync::mpsc::channel();
     println!("watching {} (Ctrl-C to stop)", args.dir.display());
     std::thread::scope(|scope| -> Result<()> {

@@ -215,12 +215,13 @@ fn print_attempts(attempts: &[Attempt]) {
 /// `plan`: propose, verify, repair; print the plan, the trace and the cost.
 pub fn plan(a: &TaskArgs) -> Result<ExitCode> {
     let s = setup(a)?;
-    let runtime = Runtime::new(Some(CompileCache::default_dir()))?;
-    let report = session::load_plugins(&runtime, &a.plugins, &s.scene)?;
+    let config = HostConfig::load(a.config.as_deref())?;
+    let runtime =
+        Runtime::with_options(config.runtime_options(Some(CompileCache::default_dir()))?)?;
+    let report = session::load_plugins_granted(&runtime, &a.plugins, &s.scene, config.grants())?;
     let graph = Arc::new(session::graph(&report, &s.scene)?);
     let vocabulary = s.scene.vocabulary()?;
     let c0 = s.scene.initial_state()?;
-    let config = HostConfig::load(a.config.as_deref())?;
     let mut adapter = start_adapter(&runtime, &report, a, &config)?;
     let mut planner = Planner {
         graph: graph.clone(),
@@ -414,11 +415,13 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let s = setup(&a.task)?;
     let noise = parse_noise(&a.noise)?;
     let forced = parse_forced(&a.forced)?;
-    let runtime = Runtime::new(Some(CompileCache::default_dir()))?;
-    let report = session::load_plugins(&runtime, &a.task.plugins, &s.scene)?;
+    let config = HostConfig::load(a.task.config.as_deref())?;
+    let runtime =
+        Runtime::with_options(config.runtime_options(Some(CompileCache::default_dir()))?)?;
+    let report =
+        session::load_plugins_granted(&runtime, &a.task.plugins, &s.scene, config.grants())?;
     let graph = Arc::new(session::graph(&report, &s.scene)?);
     let vocabulary = s.scene.vocabulary()?;
-    let config = HostConfig::load(a.task.config.as_deref())?;
     let policies = Policies::from_config(&config.policies)?;
     let (robot, world): (Arc<dyn Robot>, Option<Arc<SimWorld>>) = match &config.robot {
         Some(rc) => {
@@ -514,7 +517,8 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let result = std::thread::scope(|scope| -> Result<_> {
         let mut events;
         let reloads: Option<&mut dyn Reloads> = if a.watch {
-            let reloader = Reloader::new(&runtime, Some(&s.scene), &report.plugins)?;
+            let reloader = Reloader::new(&runtime, Some(&s.scene), &report.plugins)?
+                .with_grants(config.grants());
             let (tx, rx) = std::sync::mpsc::channel();
             let dir = a.task.plugins.clone();
             let stop = &stop_watching;
