@@ -259,6 +259,14 @@ fn a_reload_that_breaks_the_graph_is_refused_and_a_removed_file_takes_its_nodes(
     assert!(reloader.plugins().is_empty());
 }
 
+struct StopOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
 #[test]
 fn the_watcher_turns_file_changes_into_reloads() {
     let runtime = runtime();
@@ -277,6 +285,9 @@ fn the_watcher_turns_file_changes_into_reloads() {
         let watched = dir.path().to_path_buf();
         let stop = &stop;
         scope.spawn(move || reload::watch(reloader, &watched, &tx, stop).expect("watch"));
+        // Stop the watcher however this scope ends, so a failed assertion
+        // fails the test instead of leaving the scope waiting for it.
+        let _stop = StopOnDrop(stop);
         // Let the watch be registered before the first change.
         std::thread::sleep(Duration::from_millis(200));
         let next = || {
@@ -285,10 +296,7 @@ fn the_watcher_turns_file_changes_into_reloads() {
         };
 
         let written = Instant::now();
-        replace(
-            &file,
-            &std::fs::read(program("versioned-two")).expect("read"),
-        );
+        install(&file, "versioned-two");
         match next() {
             ReloadEvent::Updated(u) => {
                 assert_eq!(u.changed, std::slice::from_ref(&file));
