@@ -412,12 +412,10 @@ impl Adapter {
         if self.live.is_none() {
             let name = &self.name;
             let mut store = self.new_store();
-            let instance = self.pre.instantiate(&mut store).map_err(|e| {
-                anyhow!(
-                    "adapter {name}: cannot instantiate: {}",
-                    sandbox::failure(&store, &e)
-                )
-            })?;
+            let instance = self
+                .pre
+                .instantiate(&mut store)
+                .map_err(|e| anyhow!("adapter {name}: {}", sandbox::failure(&store, &e)))?;
             let iface = instance.momastage_platform_adapter();
             sandbox::begin_call(&mut store, &CallSpec::describe(&self.limits));
             let info = iface

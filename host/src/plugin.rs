@@ -265,7 +265,7 @@ impl<'r> Loader<'r> {
             PluginKind::Skill => {
                 let instance = skill::SkillPre::new(pre)?
                     .instantiate(&mut store)
-                    .map_err(|e| call_error("cannot instantiate: ", &store, &e))?;
+                    .map_err(|e| call_error(&store, &e))?;
                 let ctx = scene_context(scene, &stem);
                 sandbox::begin_call(&mut store, &CallSpec::describe(limits));
                 let described = instance
@@ -300,7 +300,7 @@ impl<'r> Loader<'r> {
             PluginKind::Adapter => {
                 let instance = adapter::VlmAdapterPre::new(pre)?
                     .instantiate(&mut store)
-                    .map_err(|e| call_error("cannot instantiate: ", &store, &e))?;
+                    .map_err(|e| call_error(&store, &e))?;
                 sandbox::begin_call(&mut store, &CallSpec::describe(limits));
                 let described = instance
                     .momastage_platform_adapter()
@@ -357,13 +357,12 @@ fn finish<T>(store: &Store<PluginState>, r: wasmtime::Result<T>) -> Result<T> {
             Some(f) => Err(anyhow!(f.message)),
             None => Ok(v),
         },
-        Err(e) => Err(call_error("", store, &e)),
+        Err(e) => Err(call_error(store, &e)),
     }
 }
 
-fn call_error(prefix: &str, store: &Store<PluginState>, e: &wasmtime::Error) -> anyhow::Error {
-    let f = sandbox::failure(store, e);
-    anyhow!("{prefix}{}", f.message)
+fn call_error(store: &Store<PluginState>, e: &wasmtime::Error) -> anyhow::Error {
+    anyhow!(sandbox::failure(store, e).message)
 }
 
 /// `describe` must not return more than the host will hold: at most

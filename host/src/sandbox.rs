@@ -284,7 +284,7 @@ pub fn store_on(
     let state = PluginState::new(plugin.to_owned(), robot, Limiter::new(limits), http);
     let mut store = Store::new(engine, state);
     store.limiter(|s| &mut s.limiter);
-    begin_call(&mut store, &CallSpec::describe(limits));
+    begin_call(&mut store, &CallSpec::instantiation(limits));
     store
 }
 
@@ -330,6 +330,16 @@ impl CallSpec {
             budget_name: "deadline",
             cancel: Arc::new(AtomicBool::new(false)),
             fuel: limits.fuel,
+        }
+    }
+
+    /// Instantiation, which may run guest code (start functions): the
+    /// describe deadline.
+    #[must_use]
+    pub fn instantiation(limits: &Limits) -> CallSpec {
+        CallSpec {
+            label: "instantiation".to_owned(),
+            ..CallSpec::describe(limits)
         }
     }
 

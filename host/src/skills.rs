@@ -165,13 +165,7 @@ impl SkillInstance {
                 bindings,
                 dead: false,
             }),
-            Err(e) => {
-                let f = sandbox::failure(&store, &e);
-                Err(CallFailure {
-                    kind: f.kind,
-                    message: format!("cannot instantiate: {}", f.message),
-                })
-            }
+            Err(e) => Err(sandbox::failure(&store, &e)),
         }
     }
 

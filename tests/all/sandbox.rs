@@ -178,6 +178,24 @@ fn a_describe_returning_too_much_is_refused() {
 }
 
 #[test]
+fn a_component_larger_than_the_memory_limit_does_not_instantiate() {
+    let rt = runtime_with(
+        Limits {
+            memory: 1 << 20,
+            ..quick()
+        },
+        None,
+    );
+    let dir = folder(&["one-call"], &[]);
+    let report = load(&rt, dir.path(), grants());
+    let r = reason(&report, "one-call.wasm");
+    assert!(
+        r.starts_with("instantiation exceeded the memory limit of 1 MiB (asked for "),
+        "{r}"
+    );
+}
+
+#[test]
 fn a_slow_describe_within_its_deadline_loads() {
     let dir = folder(&["slow-describe"], &[]);
     let mut scene = kitchen();
