@@ -27,6 +27,9 @@ use wasmtime::{Config, Engine, InstanceAllocationStrategy, PoolingAllocationConf
 
 use crate::sandbox::Limits;
 
+/// Bytes of each memory slot kept resident between instances.
+const KEEP_RESIDENT: usize = 1 << 20;
+
 /// How often the epoch advances; call deadlines are counted in ticks.
 pub const EPOCH_TICK: Duration = Duration::from_millis(10);
 
@@ -109,7 +112,14 @@ fn engine_config(limits: &Limits, pool: Option<PoolSize>) -> Config {
             .max_tables_per_component(limits.tables.try_into().unwrap_or(u32::MAX))
             // The Python component's instance records are the largest.
             .max_component_instance_size(4 << 20)
-            .max_core_instance_size(4 << 20);
+            .max_core_instance_size(4 << 20)
+            // Reset the pages a guest dirtied in place (found with Linux's
+            // PAGEMAP_SCAN where the kernel has it) rather than hand them
+            // back to the kernel: the next instance in the slot does not
+            // fault them in again.
+            .linear_memory_keep_resident(KEEP_RESIDENT)
+            .table_keep_resident(KEEP_RESIDENT / 8)
+            .pagemap_scan(wasmtime::Enabled::Auto);
         config.allocation_strategy(InstanceAllocationStrategy::Pooling(p));
     }
     config
