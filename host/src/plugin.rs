@@ -1,5 +1,9 @@
-//! Loading plugin components: compile (through the cache), check the world
-//! and the imports, instantiate, call `describe`, validate the metadata.
+//! Loading plugin components: compile (through the cache), check the
+//! world, read the manifest beside the component and decide with the
+//! operator's grants what its linker provides ([`crate::grants`]),
+//! instantiate it in the sandbox ([`crate::sandbox`]), call `describe`
+//! under the describe deadline, bound and validate the metadata, and check
+//! that the component describes itself under its manifest's name.
 //!
 //! Every component in a folder is loaded on its own: one that fails gives
 //! one [`LoadFailure`] naming the file and the reason, and the others still
