@@ -1,5 +1,9 @@
-//! Loading plugin components: compile (through the cache), check the world
-//! and the imports, instantiate, call `describe`, validate the metadata.
+//! Loading plugin components: compile (through the cache), check the
+//! world, read the manifest beside the component and decide with the
+//! operator's grants what its linker provides ([`crate::grants`]),
+//! instantiate it in the sandbox ([`crate::sandbox`]), call `describe`
+//! under the describe deadline, bound and validate the metadata, and check
+//! that the component describes itself under its manifest's name.
 //!
 //! Every component in a folder is loaded on its own: one that fails gives
 //! one [`LoadFailure`] naming the file and the reason, and the others still
@@ -265,7 +269,7 @@ impl<'r> Loader<'r> {
             PluginKind::Skill => {
                 let instance = skill::SkillPre::new(pre)?
                     .instantiate(&mut store)
-                    .map_err(|e| call_error("cannot instantiate: ", &store, &e))?;
+                    .map_err(|e| call_error(&store, &e))?;
                 let ctx = scene_context(scene, &stem);
                 sandbox::begin_call(&mut store, &CallSpec::describe(limits));
                 let described = instance
@@ -300,7 +304,7 @@ impl<'r> Loader<'r> {
             PluginKind::Adapter => {
                 let instance = adapter::VlmAdapterPre::new(pre)?
                     .instantiate(&mut store)
-                    .map_err(|e| call_error("cannot instantiate: ", &store, &e))?;
+                    .map_err(|e| call_error(&store, &e))?;
                 sandbox::begin_call(&mut store, &CallSpec::describe(limits));
                 let described = instance
                     .momastage_platform_adapter()
@@ -357,13 +361,12 @@ fn finish<T>(store: &Store<PluginState>, r: wasmtime::Result<T>) -> Result<T> {
             Some(f) => Err(anyhow!(f.message)),
             None => Ok(v),
         },
-        Err(e) => Err(call_error("", store, &e)),
+        Err(e) => Err(call_error(store, &e)),
     }
 }
 
-fn call_error(prefix: &str, store: &Store<PluginState>, e: &wasmtime::Error) -> anyhow::Error {
-    let f = sandbox::failure(store, e);
-    anyhow!("{prefix}{}", f.message)
+fn call_error(store: &Store<PluginState>, e: &wasmtime::Error) -> anyhow::Error {
+    anyhow!(sandbox::failure(store, e).message)
 }
 
 /// `describe` must not return more than the host will hold: at most
