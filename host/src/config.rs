@@ -45,6 +45,7 @@
 //! memory-mib = 256                  # linear memory per plugin store
 //! describe-timeout-ms = 5000
 //! pooling = true                    # instantiate from a pool
+//! cache-mib = 2048                  # compile cache budget (LRU)
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -56,7 +57,7 @@ use serde::Deserialize;
 use crate::adapter::{AdapterConfig, AdaptersConfig};
 use crate::grants::{Grants, GrantsConfig};
 use crate::policies::PoliciesConfig;
-use crate::runtime::{PoolSize, RuntimeOptions};
+use crate::runtime::{CompileCache, PoolSize, RuntimeOptions};
 use crate::sandbox::Limits;
 
 /// The `[sandbox]` table.
@@ -74,6 +75,9 @@ pub struct SandboxConfig {
     pub describe_timeout_ms: Option<u64>,
     /// Instantiate from a pool (default) or on demand.
     pub pooling: Option<bool>,
+    /// The compile cache's budget, MiB: least recently used entries go
+    /// beyond it.
+    pub cache_mib: Option<u64>,
 }
 
 fn yes() -> bool {
@@ -88,6 +92,7 @@ impl Default for SandboxConfig {
             memory_mib: None,
             describe_timeout_ms: None,
             pooling: None,
+            cache_mib: None,
         }
     }
 }
@@ -197,8 +202,18 @@ impl HostConfig {
             }
             limits.fuel = Some(f);
         }
+        let cache_budget = match s.cache_mib {
+            Some(0) => {
+                bail!("sandbox.cache-mib must be above 0 (run without a cache dir to turn it off)")
+            }
+            Some(mib) => mib
+                .checked_mul(1 << 20)
+                .context("sandbox.cache-mib is too large")?,
+            None => CompileCache::DEFAULT_BUDGET,
+        };
         Ok(RuntimeOptions {
             cache_dir,
+            cache_budget,
             limits,
             pool: (s.pooling != Some(false)).then(PoolSize::default),
         })

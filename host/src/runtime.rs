@@ -21,7 +21,6 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
-use sha2::{Digest, Sha256};
 use wasmtime::component::Component;
 use wasmtime::{Config, Engine, InstanceAllocationStrategy, PoolingAllocationConfig};
 
@@ -63,6 +62,8 @@ impl Default for PoolSize {
 pub struct RuntimeOptions {
     /// The compile cache's folder; `None` compiles every time.
     pub cache_dir: Option<PathBuf>,
+    /// The compile cache's budget in bytes (see [`CompileCache`]).
+    pub cache_budget: u64,
     /// The limits of every store and call.
     pub limits: Limits,
     /// Instantiate from a pool of this size; `None` on demand.
@@ -73,6 +74,7 @@ impl Default for RuntimeOptions {
     fn default() -> Self {
         RuntimeOptions {
             cache_dir: None,
+            cache_budget: CompileCache::DEFAULT_BUDGET,
             limits: Limits::default(),
             pool: Some(PoolSize::default()),
         }
@@ -159,7 +161,9 @@ impl Runtime {
             None => (on_demand(&limits)?, false),
         };
         let ticker = Ticker::start(engine.clone()).context("starting the epoch thread")?;
-        let cache = options.cache_dir.map(|dir| CompileCache::new(dir, &engine));
+        let cache = options
+            .cache_dir
+            .map(|dir| CompileCache::new(dir, &engine).with_budget(options.cache_budget));
         Ok(Runtime {
             engine,
             cache,
@@ -248,26 +252,42 @@ impl Ticker {
     }
 }
 
-/// Compiled components on disk, keyed by the SHA-256 of the component
-/// bytes and a SHA-256 of the engine's compatibility hash (wasmtime
-/// version, target, and every setting that affects compiled code: fuel,
-/// epoch interruption, optimisation level, memory reservation, …), so a
-/// change to either compiles afresh. The instance allocator does not
-/// affect code and shares entries.
+/// Compiled components on disk.
+///
+/// An entry is keyed by the BLAKE3 digest of the component's bytes and a
+/// digest of the engine's compatibility hash (wasmtime version, target,
+/// and every setting that affects compiled code: fuel, epoch interruption,
+/// optimisation level, memory reservation, …), so a change to either
+/// compiles afresh. The instance allocator does not affect code and shares
+/// entries.
+///
+/// Entries are mapped, not read: the compiled code and the linear-memory
+/// images (a Python component's pre-initialised heap) come straight from
+/// the page cache, which is what makes a warm load of an 18 MB component
+/// take milliseconds. That is sound because an entry's file is never
+/// written in place: it is written to a temporary name and renamed over,
+/// so a live mapping keeps the old inode; and removal only unlinks.
+///
+/// The folder is bounded: after each new entry the least recently used
+/// entries (by modification time, which a hit refreshes) are removed
+/// until the folder is within its budget ([`CompileCache::DEFAULT_BUDGET`]
+/// unless [`CompileCache::with_budget`] says otherwise). The entry just
+/// written is never removed.
 #[derive(Debug, Clone)]
 pub struct CompileCache {
     dir: PathBuf,
     engine_key: String,
+    budget: u64,
 }
 
-/// A [`Hasher`] feeding SHA-256, so that keys are stable across builds of
+/// A [`Hasher`] feeding BLAKE3, so that keys are stable across builds of
 /// the host (unlike `DefaultHasher`).
-struct ShaHasher(Sha256);
+struct Blake3Hasher(blake3::Hasher);
 
-impl Hasher for ShaHasher {
+impl Hasher for Blake3Hasher {
     fn finish(&self) -> u64 {
-        let d = self.0.clone().finalize();
-        u64::from_le_bytes(d[..8].try_into().unwrap_or_default())
+        let d = self.0.finalize();
+        u64::from_le_bytes(d.as_bytes()[..8].try_into().unwrap_or_default())
     }
 
     fn write(&mut self, bytes: &[u8]) {
@@ -275,23 +295,38 @@ impl Hasher for ShaHasher {
     }
 }
 
+/// The file extension of cache entries.
+const ENTRY_EXT: &str = "cwasm";
+
 impl CompileCache {
+    /// The default budget of the cache folder: 2 GiB, room for the bundled
+    /// plugins (about 150 MB compiled) many times over.
+    pub const DEFAULT_BUDGET: u64 = 2 << 30;
+
     /// A cache in `dir` for `engine`.
     #[must_use]
     pub fn new(dir: PathBuf, engine: &Engine) -> CompileCache {
         CompileCache {
             dir,
             engine_key: engine_key(engine),
+            budget: Self::DEFAULT_BUDGET,
         }
+    }
+
+    /// The same cache, keeping at most `bytes` of entries.
+    #[must_use]
+    pub fn with_budget(mut self, bytes: u64) -> CompileCache {
+        self.budget = bytes;
+        self
     }
 
     /// The file a component with `bytes` is cached in.
     #[must_use]
     pub fn path_for(&self, bytes: &[u8]) -> PathBuf {
-        let digest = Sha256::digest(bytes);
+        let digest = blake3::hash(bytes);
         self.dir.join(format!(
-            "{}-{}.cwasm",
-            hex::encode(&digest[..16]),
+            "{}-{}.{ENTRY_EXT}",
+            hex::encode(&digest.as_bytes()[..16]),
             self.engine_key
         ))
     }
@@ -318,17 +353,17 @@ impl CompileCache {
 
     fn get_or_compile(&self, engine: &Engine, bytes: &[u8]) -> Result<(Component, bool)> {
         let path = self.path_for(bytes);
-        if let Ok(cached) = std::fs::read(&path) {
-            // Read into memory rather than mapping the file, so that a cache
-            // entry replaced or truncated while the host runs cannot pull
-            // code out from under a live component.
-            // SAFETY: the bytes were written by `store` below from
+        if path.is_file() {
+            // SAFETY: the entry was written by `store` below from
             // `Component::serialize` of this engine configuration (the name
-            // carries the engine's compatibility hash) into a cache directory
-            // only this user writes; wasmtime checks the header and version.
+            // carries the engine's compatibility hash) into a cache folder
+            // only this user writes, and entries are replaced by rename,
+            // never rewritten in place (see the type's docs), so the mapping
+            // stays valid; wasmtime checks the header and version.
             #[allow(unsafe_code, reason = "loading our own precompiled artifact")]
-            let loaded = unsafe { Component::deserialize(engine, &cached) };
+            let loaded = unsafe { Component::deserialize_file(engine, &path) };
             if let Ok(c) = loaded {
+                touch(&path);
                 return Ok((c, true));
             }
             // A stale or damaged entry: fall through and replace it.
@@ -336,7 +371,9 @@ impl CompileCache {
         }
         let component = Component::new(engine, bytes)?;
         // The cache is an optimisation: failing to write it is not an error.
-        let _ = self.store(&path, &component);
+        if self.store(&path, &component).is_ok() {
+            let _ = self.prune(&path);
+        }
         Ok((component, false))
     }
 
@@ -350,13 +387,58 @@ impl CompileCache {
         std::fs::rename(&tmp, path)?;
         Ok(())
     }
+
+    /// Remove the least recently used entries until the folder is within
+    /// budget, sparing `keep`. Returns how many were removed.
+    fn prune(&self, keep: &Path) -> std::io::Result<usize> {
+        let mut entries = Vec::new();
+        let mut total = 0u64;
+        for e in std::fs::read_dir(&self.dir)? {
+            let e = e?;
+            let p = e.path();
+            if p.extension().and_then(|x| x.to_str()) != Some(ENTRY_EXT) {
+                continue;
+            }
+            let Ok(meta) = e.metadata() else { continue };
+            total += meta.len();
+            let used = meta.modified().unwrap_or(std::time::SystemTime::UNIX_EPOCH);
+            entries.push((used, meta.len(), p));
+        }
+        if total <= self.budget {
+            return Ok(0);
+        }
+        entries.sort();
+        let mut removed = 0;
+        for (_, len, p) in entries {
+            if total <= self.budget {
+                break;
+            }
+            if p == keep {
+                continue;
+            }
+            // Unlinking leaves any live mapping of the entry intact.
+            if std::fs::remove_file(&p).is_ok() {
+                total -= len;
+                removed += 1;
+            }
+        }
+        Ok(removed)
+    }
+}
+
+/// Mark a cache entry as just used (its modification time: the content is
+/// never changed in place).
+fn touch(path: &Path) {
+    if let Ok(f) = std::fs::File::options().append(true).open(path) {
+        let _ = f.set_modified(std::time::SystemTime::now());
+    }
 }
 
 /// The engine's part of cache keys.
 fn engine_key(engine: &Engine) -> String {
-    let mut h = ShaHasher(Sha256::new());
+    let mut h = Blake3Hasher(blake3::Hasher::new());
     engine.precompile_compatibility_hash().hash(&mut h);
-    hex::encode(&h.0.finalize()[..8])
+    hex::encode(&h.0.finalize().as_bytes()[..8])
 }
 
 #[cfg(test)]
@@ -372,8 +454,80 @@ mod tests {
                 ..Limits::default()
             },
             pool,
+            ..RuntimeOptions::default()
         })
         .unwrap()
+    }
+
+    /// `n` distinct smallest components: custom sections make them differ.
+    fn components(n: u8) -> Vec<Vec<u8>> {
+        (0..n)
+            .map(|i| {
+                let mut b = b"\0asm\x0d\0\x01\0".to_vec();
+                // A custom section (id 0): size, name length, name "x", one byte.
+                b.extend_from_slice(&[0, 3, 1, b'x', i]);
+                b
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_damaged_entry_is_replaced_not_trusted() {
+        let dir = tempfile::tempdir().unwrap();
+        let rt = runtime(None, None, dir.path());
+        let bytes = &components(1)[0];
+        assert!(!rt.compile(bytes).unwrap().1);
+        let cache = rt.cache.as_ref().unwrap();
+        let entry = cache.path_for(bytes);
+        // Truncated entry (a crash mid-write by some other tool, say).
+        let whole = std::fs::read(&entry).unwrap();
+        std::fs::write(&entry, &whole[..whole.len() / 2]).unwrap();
+        assert!(!rt.compile(bytes).unwrap().1, "compiled afresh");
+        assert_eq!(std::fs::read(&entry).unwrap(), whole, "entry rewritten");
+        assert!(rt.compile(bytes).unwrap().1);
+        // Garbage.
+        std::fs::write(&entry, b"not a compiled component").unwrap();
+        assert!(!rt.compile(bytes).unwrap().1);
+    }
+
+    #[test]
+    fn the_cache_keeps_within_its_budget_dropping_the_least_recently_used() {
+        let dir = tempfile::tempdir().unwrap();
+        let rt = runtime(None, None, dir.path());
+        let all = components(4);
+        assert!(!rt.compile(&all[0]).unwrap().1);
+        let one = std::fs::metadata(rt.cache.as_ref().unwrap().path_for(&all[0]))
+            .unwrap()
+            .len();
+        // Room for two entries and a half.
+        let cache = rt.cache.clone().unwrap().with_budget(one * 5 / 2);
+        let engine = rt.engine();
+        let age = |bytes: &[u8], secs: u64| {
+            let f = std::fs::File::options()
+                .append(true)
+                .open(cache.path_for(bytes))
+                .unwrap();
+            f.set_modified(std::time::SystemTime::now() - Duration::from_secs(secs))
+                .unwrap();
+        };
+        assert!(!cache.get_or_compile(engine, &all[1]).unwrap().1);
+        age(&all[0], 300);
+        age(&all[1], 200);
+        // A hit refreshes entry 0: entry 1 is now the least recently used.
+        assert!(cache.get_or_compile(engine, &all[0]).unwrap().1);
+        assert!(!cache.get_or_compile(engine, &all[2]).unwrap().1);
+        let present = |b: &[u8]| cache.path_for(b).exists();
+        assert!(present(&all[0]) && present(&all[2]));
+        assert!(!present(&all[1]), "the least recently used entry went");
+        // Even a budget below one entry keeps the one just written.
+        let tiny = cache.clone().with_budget(1);
+        assert!(!tiny.get_or_compile(engine, &all[3]).unwrap().1);
+        assert!(present(&all[3]));
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+        // Other files in the folder are not the cache's to remove.
+        std::fs::write(dir.path().join("notes.txt"), vec![0u8; 4096]).unwrap();
+        assert!(!tiny.get_or_compile(engine, &all[0]).unwrap().1);
+        assert!(dir.path().join("notes.txt").exists());
     }
 
     #[test]

@@ -38,6 +38,7 @@ fn runtime_with(limits: Limits, pool: Option<PoolSize>) -> Runtime {
         cache_dir: Some(shared_cache()),
         limits,
         pool,
+        ..RuntimeOptions::default()
     })
     .expect("runtime")
 }
