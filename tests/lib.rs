@@ -9,10 +9,13 @@ pub mod server;
 
 use std::path::{Path, PathBuf};
 
-/// The repository root.
+/// The repository root: the parent of `CARGO_MANIFEST_DIR` as `cargo test`
+/// sets it when running, else as compiled in (a test binary may be reused
+/// from a target directory another checkout shares).
 #[must_use]
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from(".."))

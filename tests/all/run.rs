@@ -190,6 +190,10 @@ fn a_robot_table_in_the_configuration_drives_the_real_robot_and_names_a_missing_
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("connecting to the robot"), "{stderr}");
     assert!(stderr.contains("momastage-none0"), "{stderr}");
+    // The operating system's reason once, not once per error that wraps it.
+    let reason = stderr.rsplit(": ").next().unwrap_or_default().trim();
+    assert!(!reason.is_empty(), "{stderr}");
+    assert_eq!(stderr.matches(reason).count(), 1, "{stderr}");
     // Simulation-only options are refused on the real robot.
     let out = run(
         &db,

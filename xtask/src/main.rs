@@ -43,8 +43,14 @@ fn main() -> ExitCode {
     }
 }
 
+/// The workspace root. `cargo xtask` runs us with `CARGO_MANIFEST_DIR` set
+/// to this checkout's `xtask/`; the path compiled in is only the fallback,
+/// since a binary built in one checkout may be reused from a shared target
+/// directory by another.
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+    let manifest = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from);
+    manifest
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from("."))

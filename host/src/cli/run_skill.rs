@@ -10,6 +10,7 @@ use clap::Args;
 use momastage_host::caps::Robot;
 use momastage_host::config::HostConfig;
 use momastage_host::monitor::{self, state_text};
+use momastage_host::policies::Policies;
 use momastage_host::runtime::{CompileCache, Runtime};
 use momastage_host::scene::{DEFAULT_SCENE, Scene};
 use momastage_host::session::{self, SimSetup};
@@ -81,6 +82,8 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
             ..SimSetup::default()
         },
     )?;
+    sim.robot
+        .set_policies(Policies::from_config(&config.policies)?);
     let robot: Arc<dyn Robot> = sim.robot.clone();
     let before = session::initial_state(robot.as_ref(), &scene);
     println!("state before: {}", state_text(&before));
