@@ -45,7 +45,8 @@ use wasmtime_wasi::{WasiCtx, WasiCtxView, WasiView};
 const NODE: &str = "read-left-gripper";
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
+    std::env::var_os("CARGO_MANIFEST_DIR")
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
         .parent()
         .unwrap()
         .to_path_buf()
