@@ -261,12 +261,18 @@ impl Ticker {
 /// compiles afresh. The instance allocator does not affect code and shares
 /// entries.
 ///
-/// Entries are mapped, not read: the compiled code and the linear-memory
-/// images (a Python component's pre-initialised heap) come straight from
-/// the page cache, which is what makes a warm load of an 18 MB component
-/// take milliseconds. That is sound because an entry's file is never
-/// written in place: it is written to a temporary name and renamed over,
-/// so a live mapping keeps the old inode; and removal only unlinks.
+/// A hit is copied, inside the kernel, into a sealed anonymous in-memory
+/// file (Linux `memfd`) and mapped from there: the compiled code and the
+/// linear-memory images (a Python component's pre-initialised heap) are
+/// then used in place, without the parse-and-copy of deserialising from a
+/// buffer, which is what makes a warm load of the 18 MB Python component
+/// take a few tens of milliseconds rather than a hundred. Mapping the
+/// entry itself would be faster still, but another process writing the
+/// entry in place (an editor, a `cp` over it, a damaged disk) would then
+/// pull code out from under the live component and crash the host with
+/// `SIGBUS`; the sealed copy cannot be changed by anyone. Elsewhere the
+/// entry is read into memory and deserialised from there. Entries are
+/// written to a temporary name and renamed over, never in place.
 ///
 /// The folder is bounded: after each new entry the least recently used
 /// entries (by modification time, which a hit refreshes) are removed
@@ -354,15 +360,7 @@ impl CompileCache {
     fn get_or_compile(&self, engine: &Engine, bytes: &[u8]) -> Result<(Component, bool)> {
         let path = self.path_for(bytes);
         if path.is_file() {
-            // SAFETY: the entry was written by `store` below from
-            // `Component::serialize` of this engine configuration (the name
-            // carries the engine's compatibility hash) into a cache folder
-            // only this user writes, and entries are replaced by rename,
-            // never rewritten in place (see the type's docs), so the mapping
-            // stays valid; wasmtime checks the header and version.
-            #[allow(unsafe_code, reason = "loading our own precompiled artifact")]
-            let loaded = unsafe { Component::deserialize_file(engine, &path) };
-            if let Ok(c) = loaded {
+            if let Some(c) = load_entry(engine, &path) {
                 touch(&path);
                 return Ok((c, true));
             }
@@ -423,6 +421,85 @@ impl CompileCache {
             }
         }
         Ok(removed)
+    }
+}
+
+/// The component in cache entry `path`, or `None` when it cannot be loaded
+/// (damaged, truncated, for another engine).
+fn load_entry(engine: &Engine, path: &Path) -> Option<Component> {
+    #[cfg(target_os = "linux")]
+    if let Ok(copy) = sealed::copy(path) {
+        // SAFETY: the bytes are an entry `CompileCache::store` wrote from
+        // `Component::serialize` of this engine configuration (the name
+        // carries the engine's compatibility hash) into a folder only this
+        // user writes; wasmtime checks the header and version. The mapped
+        // file is our sealed private copy, which nothing can change.
+        #[allow(unsafe_code, reason = "loading our own precompiled artifact")]
+        let loaded = unsafe { Component::deserialize_file(engine, copy.path()) };
+        if let Ok(c) = loaded {
+            return Some(c);
+        }
+        // Fall back to reading (no `/proc`, say); a damaged entry fails
+        // there too.
+    }
+    let bytes = std::fs::read(path).ok()?;
+    // SAFETY: as above; the bytes are copied into memory wasmtime owns.
+    #[allow(unsafe_code, reason = "loading our own precompiled artifact")]
+    let loaded = unsafe { Component::deserialize(engine, &bytes) };
+    loaded.ok()
+}
+
+/// Sealed in-memory copies of cache entries.
+#[cfg(target_os = "linux")]
+mod sealed {
+    use std::fs::File;
+    use std::io;
+    use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+    use std::path::{Path, PathBuf};
+
+    /// A copy of a file in an anonymous memory file, sealed against any
+    /// change, and the path wasmtime can open it by while this lives.
+    #[derive(Debug)]
+    pub(super) struct Copy {
+        file: File,
+        path: PathBuf,
+    }
+
+    impl Copy {
+        pub(super) fn path(&self) -> &Path {
+            &self.path
+        }
+    }
+
+    pub(super) fn copy(from: &Path) -> io::Result<Copy> {
+        let mut src = File::open(from)?;
+        // SAFETY: a static NUL-terminated name and flags; on success the
+        // descriptor is new and owned by the `OwnedFd` below alone.
+        #[allow(unsafe_code, reason = "memfd_create has no safe wrapper in std")]
+        let fd = unsafe {
+            libc::memfd_create(
+                c"momastage-component".as_ptr(),
+                libc::MFD_CLOEXEC | libc::MFD_ALLOW_SEALING,
+            )
+        };
+        if fd < 0 {
+            return Err(io::Error::last_os_error());
+        }
+        // SAFETY: `fd` was just returned by memfd_create and is not owned
+        // elsewhere.
+        #[allow(unsafe_code, reason = "taking ownership of a new descriptor")]
+        let mut file = File::from(unsafe { OwnedFd::from_raw_fd(fd) });
+        // In the kernel (sendfile), no copy through user space.
+        io::copy(&mut src, &mut file)?;
+        let seals =
+            libc::F_SEAL_SEAL | libc::F_SEAL_SHRINK | libc::F_SEAL_GROW | libc::F_SEAL_WRITE;
+        // SAFETY: fcntl on a descriptor we own, with integer arguments.
+        #[allow(unsafe_code, reason = "fcntl has no safe wrapper in std")]
+        if unsafe { libc::fcntl(file.as_raw_fd(), libc::F_ADD_SEALS, seals) } != 0 {
+            return Err(io::Error::last_os_error());
+        }
+        let path = PathBuf::from(format!("/proc/self/fd/{}", file.as_raw_fd()));
+        Ok(Copy { file, path })
     }
 }
 
@@ -488,6 +565,30 @@ mod tests {
         // Garbage.
         std::fs::write(&entry, b"not a compiled component").unwrap();
         assert!(!rt.compile(bytes).unwrap().1);
+    }
+
+    #[test]
+    fn an_entry_changed_in_place_does_not_touch_a_component_loaded_from_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let rt = runtime(None, None, dir.path());
+        let bytes = &components(1)[0];
+        let (_, cached) = rt.compile(bytes).unwrap();
+        assert!(!cached);
+        let (live, cached) = rt.compile(bytes).unwrap();
+        assert!(cached);
+        let entry = rt.cache.as_ref().unwrap().path_for(bytes);
+        let whole = std::fs::read(&entry).unwrap();
+        // Another process truncates the entry in place: a component mapped
+        // from the entry itself would now fault (SIGBUS) reading its code.
+        std::fs::File::options()
+            .write(true)
+            .open(&entry)
+            .unwrap()
+            .set_len(0)
+            .unwrap();
+        assert_eq!(live.serialize().unwrap(), whole, "code intact");
+        std::fs::write(&entry, b"garbage").unwrap();
+        assert_eq!(live.serialize().unwrap(), whole);
     }
 
     #[test]
