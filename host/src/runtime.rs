@@ -461,7 +461,8 @@ mod sealed {
     /// change, and the path wasmtime can open it by while this lives.
     #[derive(Debug)]
     pub(super) struct Copy {
-        file: File,
+        /// Holds the descriptor `path` names open.
+        _open: File,
         path: PathBuf,
     }
 
@@ -499,7 +500,7 @@ mod sealed {
             return Err(io::Error::last_os_error());
         }
         let path = PathBuf::from(format!("/proc/self/fd/{}", file.as_raw_fd()));
-        Ok(Copy { file, path })
+        Ok(Copy { _open: file, path })
     }
 }
 
