@@ -246,6 +246,16 @@ pub fn find<'a>(report: &'a LoadReport, plugin: &str) -> Option<&'a LoadedPlugin
         .or_else(|| adapters().find(|p| p.file.file_stem().is_some_and(|s| s == plugin)))
 }
 
+/// How an adapter is run, whichever version of its component.
+struct Setup {
+    name: String,
+    engine: Engine,
+    limits: Limits,
+    settings: Vec<(String, String)>,
+    policy: HttpPolicy,
+    timeout: Duration,
+}
+
 /// What an adapter says about itself.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -344,9 +354,25 @@ impl Adapter {
         let policy = config
             .policy(name, &plugin_name, env)
             .with_context(|| format!("adapter {name}"))?;
-        let engine = runtime.engine().clone();
+        Adapter::on(
+            plugin,
+            Setup {
+                name: name.to_owned(),
+                engine: runtime.engine().clone(),
+                limits: runtime.limits().clone(),
+                settings: config.settings(&plugin_name),
+                policy,
+                timeout: config.timeout(),
+            },
+        )
+    }
+
+    /// An adapter set up as `setup` says on `plugin`: linked,
+    /// instantiated, described and configured.
+    fn on(plugin: &LoadedPlugin, setup: Setup) -> Result<Adapter> {
+        let name = &setup.name;
         let pre = VlmAdapterPre::new(
-            sandbox::linker(&engine, &plugin.capabilities)?
+            sandbox::linker(&setup.engine, &plugin.capabilities)?
                 .instantiate_pre(&plugin.component)
                 .map_err(anyhow::Error::from)
                 .with_context(|| {
@@ -354,24 +380,51 @@ impl Adapter {
                 })?,
         )?;
         let mut adapter = Adapter {
-            name: name.to_owned(),
             info: AdapterInfo {
-                name: plugin_name.clone(),
+                name: plugin.info.name.clone(),
                 version: plugin.info.version.clone(),
                 description: plugin.info.description.clone(),
                 accepts_images: false,
                 wants_full_graph: false,
             },
-            engine,
-            limits: runtime.limits().clone(),
             pre,
-            settings: config.settings(&plugin_name),
-            policy,
-            timeout: config.timeout(),
             live: None,
+            name: setup.name,
+            engine: setup.engine,
+            limits: setup.limits,
+            settings: setup.settings,
+            policy: setup.policy,
+            timeout: setup.timeout,
         };
         adapter.ensure_live()?;
         Ok(adapter)
+    }
+
+    /// Restart on `plugin` when it is a new version of this adapter's
+    /// component (the same plugin name): link it, instantiate it, and run
+    /// `describe` and `configure` with the same settings and HTTP policy;
+    /// only when all of that succeeds does it replace the running version.
+    /// Returns `false`, changing nothing, for another plugin.
+    ///
+    /// # Errors
+    /// Why the new version cannot start; the old one keeps serving.
+    pub fn replace(&mut self, plugin: &LoadedPlugin) -> Result<bool> {
+        if plugin.kind != PluginKind::Adapter || plugin.info.name != self.info.name {
+            return Ok(false);
+        }
+        let next = Adapter::on(
+            plugin,
+            Setup {
+                name: self.name.clone(),
+                engine: self.engine.clone(),
+                limits: self.limits.clone(),
+                settings: self.settings.clone(),
+                policy: self.policy.clone(),
+                timeout: self.timeout,
+            },
+        )?;
+        *self = next;
+        Ok(true)
     }
 
     /// The configured name.

@@ -41,6 +41,18 @@ pub trait Replanner {
         let _ = graph;
     }
 
+    /// A new version of an adapter component (after a reload): restart the
+    /// adapter this planner uses on it when it is that adapter. Returns
+    /// whether it was swapped in (`false`: a different adapter, left
+    /// alone).
+    ///
+    /// # Errors
+    /// Why the new version could not start; the old one keeps serving.
+    fn set_adapter(&mut self, plugin: &crate::plugin::LoadedPlugin) -> Result<bool, String> {
+        let _ = plugin;
+        Ok(false)
+    }
+
     /// A semantic check: does the scene show `expected` after `node`?
     /// Returns the verdict and an explanation.
     ///
@@ -125,6 +137,16 @@ pub enum Event {
         removed: Vec<String>,
         added_nodes: Vec<String>,
         removed_nodes: Vec<String>,
+        /// From the first file event to the swap, milliseconds.
+        latency_ms: Option<f64>,
+    },
+    /// A new version of the adapter the run plans with was swapped in
+    /// before step `index + 1`: the next plan or repair request goes to it.
+    AdapterReloaded {
+        index: usize,
+        file: String,
+        plugin: String,
+        version: String,
         /// From the first file event to the swap, milliseconds.
         latency_ms: Option<f64>,
     },
@@ -321,13 +343,16 @@ impl Executor<'_, '_> {
                         latency_ms: u.since.map(|t| t.elapsed().as_secs_f64() * 1e3),
                     });
                     changed = true;
+                    swap_adapters(index, &u.adapters, u.since, planner, sink);
                 }
                 ReloadEvent::Rejected { files, reason } => sink.event(&Event::ReloadRejected {
                     index,
                     files: names(&files),
                     reason,
                 }),
-                ReloadEvent::Deferred { .. } => {}
+                ReloadEvent::Adapters { plugins } => {
+                    swap_adapters(index, &plugins, None, planner, sink);
+                }
             }
         }
         changed
@@ -669,6 +694,34 @@ impl Executor<'_, '_> {
             replans,
             semantic_checks: checks,
             final_state: state,
+        }
+    }
+}
+
+/// Offer reloaded adapter components to the planner; report the one it
+/// swapped in, or why it refused one.
+fn swap_adapters(
+    index: usize,
+    plugins: &[crate::plugin::LoadedPlugin],
+    since: Option<std::time::Instant>,
+    planner: &mut dyn Replanner,
+    sink: &mut dyn EventSink,
+) {
+    for p in plugins {
+        match planner.set_adapter(p) {
+            Ok(true) => sink.event(&Event::AdapterReloaded {
+                index,
+                file: p.file.display().to_string(),
+                plugin: p.info.name.clone(),
+                version: p.info.version.clone(),
+                latency_ms: since.map(|t| t.elapsed().as_secs_f64() * 1e3),
+            }),
+            Ok(false) => {}
+            Err(reason) => sink.event(&Event::ReloadRejected {
+                index,
+                files: vec![p.file.display().to_string()],
+                reason,
+            }),
         }
     }
 }

@@ -76,6 +76,15 @@ pub trait Model {
     /// # Errors
     /// As [`Adapter::check`].
     fn check(&mut self, request: &CheckRequest) -> anyhow::Result<Call<Verdict>>;
+    /// Restart on `plugin`, a new version of this model's component;
+    /// `false` when `plugin` is another model's (left alone).
+    ///
+    /// # Errors
+    /// As [`Adapter::replace`]: the old version keeps serving.
+    fn replace(&mut self, plugin: &crate::plugin::LoadedPlugin) -> anyhow::Result<bool> {
+        let _ = plugin;
+        Ok(false)
+    }
 }
 
 impl Model for Adapter {
@@ -87,6 +96,9 @@ impl Model for Adapter {
     }
     fn check(&mut self, request: &CheckRequest) -> anyhow::Result<Call<Verdict>> {
         Adapter::check(self, request)
+    }
+    fn replace(&mut self, plugin: &crate::plugin::LoadedPlugin) -> anyhow::Result<bool> {
+        Adapter::replace(self, plugin)
     }
 }
 
@@ -509,6 +521,12 @@ impl Planner<'_> {
 impl crate::executor::Replanner for Planner<'_> {
     fn set_graph(&mut self, graph: std::sync::Arc<ssg::SkillGraph>) {
         self.graph = graph;
+    }
+
+    fn set_adapter(&mut self, plugin: &crate::plugin::LoadedPlugin) -> Result<bool, String> {
+        self.adapter
+            .replace(plugin)
+            .map_err(|e| crate::report::error_chain(&e))
     }
 
     fn replan(

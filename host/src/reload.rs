@@ -18,8 +18,14 @@
 //! the new one; the rest of the plan is re-verified against the new graph
 //! and replanned when it no longer holds.
 //!
-//! Adapter components are not swapped during a run: a changed adapter
-//! file is validated and reported, and takes effect on the next run.
+//! A changed adapter component is loaded and validated the same way and
+//! carried in the event ([`Update::adapters`], or
+//! [`ReloadEvent::Adapters`] when no skill changed). The executor hands it
+//! to the planner between steps: the adapter the run plans with is
+//! restarted on the new version (`describe` and `configure` again), so
+//! the next plan or repair request goes to it; if the new version fails to
+//! start the old one keeps serving. Other adapters are not in use and are
+//! left alone.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -55,6 +61,8 @@ pub struct Update {
     /// Nodes that are new, and nodes no longer served.
     pub added_nodes: Vec<String>,
     pub removed_nodes: Vec<String>,
+    /// Adapter components loaded anew in the same batch.
+    pub adapters: Vec<LoadedPlugin>,
     /// When the first file event of the batch arrived (for latency).
     pub since: Option<Instant>,
 }
@@ -67,8 +75,9 @@ pub enum ReloadEvent {
     /// The files changed but the new version was refused; the old one
     /// keeps serving.
     Rejected { files: Vec<PathBuf>, reason: String },
-    /// Only adapters changed: they take effect on the next run.
-    Deferred { files: Vec<PathBuf> },
+    /// Only adapters changed: the new versions, validated, for the planner
+    /// to swap in.
+    Adapters { plugins: Vec<LoadedPlugin> },
 }
 
 /// The skill plugins being served, and how to reload them.
@@ -147,7 +156,7 @@ impl<'r> Reloader<'r> {
         let mut next = self.current.clone();
         let mut changed = Vec::new();
         let mut removed = Vec::new();
-        let mut deferred = Vec::new();
+        let mut adapters = Vec::new();
         let reject = |files: &BTreeSet<PathBuf>, reason: String| {
             Some(ReloadEvent::Rejected {
                 files: files.iter().cloned().collect(),
@@ -173,12 +182,12 @@ impl<'r> Reloader<'r> {
                         next.insert(path.clone(), p);
                         changed.push(path.clone());
                     }
-                    PluginKind::Adapter => deferred.push(path.clone()),
+                    PluginKind::Adapter => adapters.push(p),
                 }
             }
         }
         if changed.is_empty() && removed.is_empty() {
-            return (!deferred.is_empty()).then_some(ReloadEvent::Deferred { files: deferred });
+            return (!adapters.is_empty()).then_some(ReloadEvent::Adapters { plugins: adapters });
         }
         // Node ids stay unique across plugins.
         let mut owner: BTreeMap<&str, &Path> = BTreeMap::new();
@@ -214,6 +223,7 @@ impl<'r> Reloader<'r> {
             removed,
             added_nodes: after.difference(&before).cloned().collect(),
             removed_nodes: before.difference(&after).cloned().collect(),
+            adapters,
             since: None,
         };
         self.current = next;

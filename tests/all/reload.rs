@@ -1,6 +1,7 @@
 //! Hot reload of skills: a new version swapped in between steps of a run,
 //! a broken one refused while the old keeps serving, a removed file's
-//! nodes gone, and the folder watcher turning file changes into reloads.
+//! nodes gone, and the folder watcher turning file changes into reloads;
+//! and of the adapter a run plans with.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -330,4 +331,144 @@ fn the_watcher_turns_file_changes_into_reloads() {
         }
         stop.store(true, std::sync::atomic::Ordering::SeqCst);
     });
+}
+
+/// Reloads of the adapter's file at chosen step boundaries.
+struct AdapterChanges<'r> {
+    reloader: Reloader<'r>,
+    file: PathBuf,
+    plan: VecDeque<Option<&'static [u8]>>,
+    fresh: Vec<u8>,
+}
+
+impl Reloads for AdapterChanges<'_> {
+    fn poll(&mut self) -> Option<ReloadEvent> {
+        let bytes = self.plan.pop_front()??;
+        // An empty script entry stands for "a fresh build of the adapter".
+        let bytes = if bytes.is_empty() {
+            self.fresh.as_slice()
+        } else {
+            bytes
+        };
+        replace(&self.file, bytes);
+        self.reloader.apply(std::slice::from_ref(&self.file))
+    }
+}
+
+#[test]
+fn an_adapter_changed_mid_run_answers_the_next_replan_and_a_broken_one_leaves_it_serving() {
+    let runtime = runtime();
+    let scene = Scene::load("cobot-magic-kitchen").expect("scene");
+    let dir = tempfile::tempdir().expect("tempdir");
+    for name in ["navigate", "arm-actions", "pick-place", "offline"] {
+        let _ = momastage_tests::copy_component(&momastage_tests::plugin(name), dir.path());
+    }
+    let offline = dir.path().join("offline.wasm");
+    let report = session::load_plugins(&runtime, dir.path(), &scene).expect("load");
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    let graph = Arc::new(session::graph(&report, &scene).expect("graph"));
+    let vocabulary = scene.vocabulary().expect("vocabulary");
+    let task = scene.task("easy-plate-to-cupboard").expect("task");
+    let goals = task.goals().expect("goals");
+    let loaded = report
+        .plugins
+        .iter()
+        .find(|p| p.file == offline)
+        .expect("the offline adapter");
+    let mut adapter = momastage_host::adapter::Adapter::start(
+        &runtime,
+        loaded,
+        "offline",
+        &momastage_host::adapter::AdapterConfig::default(),
+    )
+    .expect("adapter");
+    let sim = session::simulated(&scene, &SimSetup::default()).expect("simulated robot");
+    // The first pick closes on nothing: the run must replan.
+    sim.world
+        .force(vec![momastage_host::world::Forced::GraspMiss { step: 0 }]);
+    let mut planner = momastage_host::planner::Planner {
+        graph: graph.clone(),
+        vocabulary: &vocabulary,
+        adapter: &mut adapter,
+        method: momastage_host::planner::Method::Momastage,
+        max_attempts: 3,
+        instruction: task.instruction.clone(),
+        ground_truth: None,
+        world: Some(&sim.world),
+        log: Vec::new(),
+    };
+
+    // Another adapter's component is not the one this run plans with.
+    let other = load(
+        &runtime,
+        &momastage_tests::copy_component(&momastage_tests::plugin("openai-compatible"), dir.path()),
+        &scene,
+    );
+    assert_eq!(planner.set_adapter(&other[0]), Ok(false));
+
+    let robot: Arc<dyn Robot> = sim.robot.clone();
+    let c0 = session::initial_state(robot.as_ref(), &scene);
+    let mut runner =
+        SkillRunner::new(&runtime, &report.plugins, robot.clone(), Some(&scene)).expect("runner");
+    let fresh = std::fs::read(&offline).expect("read");
+    let mut reloads = AdapterChanges {
+        reloader: Reloader::new(&runtime, Some(&scene), &report.plugins).expect("reloader"),
+        file: offline.clone(),
+        // A new build before step 1; a broken file before step 3.
+        plan: VecDeque::from([Some(&b""[..]), None, Some(&b"\0asm, half written"[..])]),
+        fresh,
+    };
+    let plan = task.ground_truth().expect("ground truth").0;
+    let mut events = Events::default();
+    let result = Executor {
+        runner: &mut runner,
+        graph,
+        scene: &scene,
+        robot: robot.as_ref(),
+        world: Some(&sim.world),
+        options: ExecOptions::default(),
+        reloads: Some(&mut reloads),
+    }
+    .run(&c0, plan, &goals, &mut planner, &mut events);
+    assert_eq!(result.end, RunEnd::Succeeded, "{:?}", events.0);
+
+    let kinds: Vec<&str> = events
+        .0
+        .iter()
+        .filter_map(|e| match e {
+            Event::AdapterReloaded { index, file, .. } => {
+                assert_eq!(*index, 0);
+                assert!(file.ends_with("offline.wasm"), "{file}");
+                Some("adapter-reloaded")
+            }
+            Event::Deviation { .. } => Some("deviation"),
+            Event::Replanned { .. } => Some("replanned"),
+            Event::ReloadRejected { files, reason, .. } => {
+                assert!(files[0].ends_with("offline.wasm"), "{files:?}");
+                assert!(reason.contains("offline.wasm"), "{reason}");
+                Some("rejected")
+            }
+            _ => None,
+        })
+        .collect();
+    // The new version is in before the pick; the deviation's replan is
+    // its answer; the broken file later is refused and the run goes on.
+    assert_eq!(
+        kinds,
+        ["adapter-reloaded", "deviation", "replanned", "rejected"],
+        "{:?}",
+        events.0
+    );
+    assert!(
+        planner
+            .log
+            .iter()
+            .any(|a| a.purpose == "replan" && a.verdict.starts_with("accepted")),
+        "{:?}",
+        planner
+            .log
+            .iter()
+            .map(|a| (&a.purpose, &a.verdict))
+            .collect::<Vec<_>>()
+    );
 }

@@ -119,9 +119,14 @@ fn watch(
                 ReloadEvent::Rejected { reason, .. } => {
                     println!("refused, the old version keeps serving: {reason}");
                 }
-                ReloadEvent::Deferred { files } => println!(
-                    "adapter changed (takes effect on the next run): {}",
-                    list(files.iter().map(|p| p.display().to_string()))
+                ReloadEvent::Adapters { plugins } => println!(
+                    "new adapter version, valid: {}",
+                    list(plugins.iter().map(|p| format!(
+                        "{} {} ({})",
+                        p.info.name,
+                        p.info.version,
+                        p.file.display()
+                    )))
                 ),
             }
         }

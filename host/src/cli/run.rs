@@ -78,8 +78,9 @@ pub struct RunArgs {
     /// Deviations recovered before giving up.
     #[arg(long, default_value_t = 6)]
     pub max_recoveries: usize,
-    /// Watch the plugin folder and swap in changed skills between steps
-    /// (a broken new version is refused and the old one keeps serving).
+    /// Watch the plugin folder and swap in changed skills (and the adapter)
+    /// between steps (a broken new version is refused and the old one
+    /// keeps serving).
     #[arg(long)]
     pub watch: bool,
 }
@@ -366,6 +367,19 @@ impl EventSink for LiveSink<'_> {
                     what.join("; ")
                 );
             }
+            Event::AdapterReloaded {
+                plugin,
+                version,
+                file,
+                latency_ms,
+                ..
+            } => {
+                let after = latency_ms.map(|l| format!(" ({l:.0} ms after the change)"));
+                println!(
+                    "  ~ adapter reloaded{}: {plugin} {version} from {file}; the next plan request goes to it",
+                    after.unwrap_or_default()
+                );
+            }
             Event::ReloadRejected { files, reason, .. } => {
                 println!(
                     "  ! reload of {} refused, the old version keeps serving: {reason}",
@@ -527,7 +541,10 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
                     eprintln!("warning: no hot reload: {e:#}");
                 }
             });
-            println!("watching {} for changed skills", a.task.plugins.display());
+            println!(
+                "watching {} for changed skills and adapters",
+                a.task.plugins.display()
+            );
             events = rx;
             Some(&mut events)
         } else {
