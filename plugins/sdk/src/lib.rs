@@ -92,6 +92,8 @@ mod adapter;
 pub use adapter::VlmAdapter;
 
 #[cfg(feature = "adapter")]
+pub mod chat;
+#[cfg(feature = "adapter")]
 pub mod http;
 #[cfg(feature = "adapter")]
 pub mod media;

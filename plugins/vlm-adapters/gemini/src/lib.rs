@@ -25,45 +25,25 @@
 //! `totalTokenCount`. A blocked prompt or candidate is `refused`.
 
 use momastage_sdk::caps::log::{Level, log};
-use momastage_sdk::http::Request;
+use momastage_sdk::chat::{Chat, ChatApi, Reply, Wanted, count, count_opt, malformed};
 use momastage_sdk::prelude::*;
 use momastage_sdk::reply;
 use momastage_sdk::settings::ModelSettings;
-use momastage_sdk::types::{Image, Malformed, Prompt, Setting, VocabularyEntry};
+use momastage_sdk::types::{Image, Prompt};
 use serde_json::{Value, json};
 
 /// Google's endpoint, used when `endpoint` is not set.
 const DEFAULT_ENDPOINT: &str = "https://generativelanguage.googleapis.com/v1beta";
 
-#[derive(Default)]
-struct Gemini {
-    settings: Option<ModelSettings>,
-}
-
-enum Wanted<'a> {
-    Plan(&'a [VocabularyEntry]),
-    Verdict,
-}
-
-fn malformed(reason: impl Into<String>, reply: &str) -> AdapterError {
-    AdapterError::MalformedReply(Malformed {
-        reason: reason.into(),
-        reply: momastage_sdk::http::prefix(reply, reply::MAX_REPLY_IN_ERROR),
-    })
-}
-
-fn count(v: &Value) -> u32 {
-    v.as_u64().and_then(|n| u32::try_from(n).ok()).unwrap_or(0)
-}
+/// Gemini's `generateContent` API.
+struct Gemini;
 
 /// Token usage from `usageMetadata`.
 fn usage(envelope: &Value) -> Usage {
     let u = &envelope["usageMetadata"];
     let prompt_tokens = count(&u["promptTokenCount"]);
     let completion_tokens = count(&u["candidatesTokenCount"]);
-    let reasoning_tokens = u["thoughtsTokenCount"]
-        .as_u64()
-        .and_then(|n| u32::try_from(n).ok());
+    let reasoning_tokens = count_opt(&u["thoughtsTokenCount"]);
     let total = count(&u["totalTokenCount"]);
     Usage {
         prompt_tokens,
@@ -79,18 +59,18 @@ fn usage(envelope: &Value) -> Usage {
     }
 }
 
-impl Gemini {
-    fn settings(&self) -> Result<&ModelSettings, AdapterError> {
-        self.settings.as_ref().ok_or_else(|| {
-            AdapterError::NotConfigured("configure was not called with a model".into())
-        })
+impl ChatApi for Gemini {
+    const DEFAULT_ENDPOINT: Option<&'static str> = Some(DEFAULT_ENDPOINT);
+
+    fn url(s: &ModelSettings) -> String {
+        format!("{}/models/{}:generateContent", s.endpoint, s.model)
     }
 
     fn body(
         s: &ModelSettings,
         prompt: &Prompt,
         images: &[Image],
-        wanted: &Wanted<'_>,
+        wanted: Wanted<'_>,
     ) -> Result<Value, AdapterError> {
         let mut parts = vec![json!({ "text": prompt.user })];
         for image in images {
@@ -128,48 +108,20 @@ impl Gemini {
         Ok(body)
     }
 
-    fn call(&self, body: &Value) -> Result<(String, Usage, String), AdapterError> {
-        let s = self.settings()?;
-        let url = format!("{}/models/{}:generateContent", s.endpoint, s.model);
-        let request = Request::post(url)
-            .header("accept", "application/json")
-            .json(body)
-            .timeout_ms(s.timeout_ms)
-            .max_response_bytes(s.max_response_bytes);
-        let headers: Vec<String> = request
-            .headers()
-            .iter()
-            .map(|(k, v)| format!("{k}: {v}"))
-            .collect();
-        log(
-            Level::Debug,
-            &format!("POST {} headers [{}]", request.url(), headers.join(", ")),
-        );
-        let response = request.send()?.error_for_status()?;
-        let text = response.text();
-        let envelope: Value = serde_json::from_str(&text).map_err(|e| {
-            malformed(
-                if e.is_eof() {
-                    format!("the response is truncated JSON at byte {}", text.len())
-                } else {
-                    format!("the response is not JSON: {e}")
-                },
-                &text,
-            )
-        })?;
+    fn reply(s: &ModelSettings, envelope: &Value, text: &str) -> Result<Reply, AdapterError> {
         if let Some(reason) = envelope["promptFeedback"]["blockReason"].as_str() {
             return Err(AdapterError::Refused(format!(
                 "the prompt was blocked: {reason}"
             )));
         }
-        let usage = usage(&envelope);
+        let usage = usage(envelope);
         let model = envelope["modelVersion"]
             .as_str()
             .unwrap_or(&s.model)
             .to_owned();
         let candidate = &envelope["candidates"][0];
         if candidate.is_null() {
-            return Err(malformed("the response has no candidates", &text));
+            return Err(malformed("the response has no candidates", text));
         }
         let finish = candidate["finishReason"].as_str().unwrap_or("");
         if matches!(
@@ -181,7 +133,7 @@ impl Gemini {
             )));
         }
         let Some(parts) = candidate["content"]["parts"].as_array() else {
-            return Err(malformed("the candidate has no content parts", &text));
+            return Err(malformed("the candidate has no content parts", text));
         };
         let content: String = parts
             .iter()
@@ -194,55 +146,12 @@ impl Gemini {
                 "the reply stopped at max-tokens; it may be truncated",
             );
         }
-        Ok((content, usage, model))
-    }
-}
-
-impl VlmAdapter for Gemini {
-    fn accepts_images(&self) -> bool {
-        true
-    }
-
-    fn configure(&mut self, settings: &[Setting]) -> Result<(), AdapterError> {
-        self.settings = Some(ModelSettings::from_settings(
-            settings,
-            Some(DEFAULT_ENDPOINT),
-        )?);
-        Ok(())
-    }
-
-    fn plan(&mut self, request: &PlanRequest) -> Result<Proposal, AdapterError> {
-        let body = Self::body(
-            self.settings()?,
-            &request.prompt,
-            &request.images,
-            &Wanted::Plan(&request.vocabulary),
-        )?;
-        let (reply_text, usage, model) = self.call(&body)?;
-        let steps = reply::parse_plan(&reply_text)?;
-        Ok(Proposal {
-            steps,
+        Ok(Reply {
+            text: content,
             usage,
-            reply: reply_text,
             model,
         })
     }
-
-    fn check(&mut self, request: &CheckRequest) -> Result<Verdict, AdapterError> {
-        let body = Self::body(
-            self.settings()?,
-            &request.prompt,
-            &request.images,
-            &Wanted::Verdict,
-        )?;
-        let (reply_text, usage, _model) = self.call(&body)?;
-        let (holds, explanation) = reply::parse_verdict(&reply_text)?;
-        Ok(Verdict {
-            holds,
-            explanation,
-            usage,
-        })
-    }
 }
 
-momastage_sdk::export_adapter!(Gemini);
+momastage_sdk::export_adapter!(Chat<Gemini>);

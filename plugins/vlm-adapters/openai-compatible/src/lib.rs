@@ -32,28 +32,19 @@
 //! the host adds the credential after the request has left the component.
 
 use momastage_sdk::caps::log::{Level, log};
-use momastage_sdk::http::Request;
+use momastage_sdk::chat::{Chat, ChatApi, Reply, Wanted, count, count_opt, malformed};
 use momastage_sdk::prelude::*;
 use momastage_sdk::reply;
 use momastage_sdk::settings::ModelSettings;
-use momastage_sdk::types::{Image, Malformed, Prompt, Setting};
+use momastage_sdk::types::{Image, Prompt};
 use serde_json::{Value, json};
 
-#[derive(Default)]
-struct OpenAiCompatible {
-    settings: Option<ModelSettings>,
-}
+/// The OpenAI Chat Completions API.
+struct OpenAiCompatible;
 
-enum Wanted<'a> {
-    Plan(&'a [momastage_sdk::types::VocabularyEntry]),
-    Verdict,
-}
-
-impl OpenAiCompatible {
-    fn settings(&self) -> Result<&ModelSettings, AdapterError> {
-        self.settings.as_ref().ok_or_else(|| {
-            AdapterError::NotConfigured("configure was not called with endpoint and model".into())
-        })
+impl ChatApi for OpenAiCompatible {
+    fn url(s: &ModelSettings) -> String {
+        format!("{}/chat/completions", s.endpoint)
     }
 
     /// The request body for `prompt` and `images`.
@@ -61,7 +52,7 @@ impl OpenAiCompatible {
         s: &ModelSettings,
         prompt: &Prompt,
         images: &[Image],
-        wanted: &Wanted<'_>,
+        wanted: Wanted<'_>,
     ) -> Result<Value, AdapterError> {
         let user = if images.is_empty() {
             json!(prompt.user)
@@ -104,32 +95,12 @@ impl OpenAiCompatible {
         Ok(body)
     }
 
-    /// Send `body` and return the reply text, the usage and the model name.
-    fn call(&self, body: &Value) -> Result<(String, Usage, String), AdapterError> {
-        let s = self.settings()?;
-        let request = Request::post(format!("{}/chat/completions", s.endpoint))
-            .header("accept", "application/json")
-            .json(body)
-            .timeout_ms(s.timeout_ms)
-            .max_response_bytes(s.max_response_bytes);
-        log_request(&request);
-        let response = request.send()?.error_for_status()?;
-        let text = response.text();
-        let envelope: Value = serde_json::from_str(&text).map_err(|e| {
-            malformed(
-                if e.is_eof() {
-                    format!("the response is truncated JSON at byte {}", text.len())
-                } else {
-                    format!("the response is not JSON: {e}")
-                },
-                &text,
-            )
-        })?;
-        let usage = usage(&envelope);
+    fn reply(s: &ModelSettings, envelope: &Value, text: &str) -> Result<Reply, AdapterError> {
+        let usage = usage(envelope);
         let model = envelope["model"].as_str().unwrap_or(&s.model).to_owned();
         let choice = &envelope["choices"][0];
         if choice.is_null() {
-            return Err(malformed("the response has no choices", &text));
+            return Err(malformed("the response has no choices", text));
         }
         let message = &choice["message"];
         if let Some(refusal) = message["refusal"].as_str() {
@@ -145,7 +116,7 @@ impl OpenAiCompatible {
                 .filter_map(|p| p["text"].as_str())
                 .collect::<Vec<_>>()
                 .join(""),
-            _ => return Err(malformed("the reply has no message content", &text)),
+            _ => return Err(malformed("the reply has no message content", text)),
         };
         if choice["finish_reason"].as_str() == Some("length") {
             log(
@@ -153,31 +124,12 @@ impl OpenAiCompatible {
                 "the reply stopped at max-tokens; it may be truncated",
             );
         }
-        Ok((content, usage, model))
+        Ok(Reply {
+            text: content,
+            usage,
+            model,
+        })
     }
-}
-
-fn log_request(request: &Request) {
-    let headers: Vec<String> = request
-        .headers()
-        .iter()
-        .map(|(k, v)| format!("{k}: {v}"))
-        .collect();
-    log(
-        Level::Debug,
-        &format!("POST {} headers [{}]", request.url(), headers.join(", ")),
-    );
-}
-
-fn malformed(reason: impl Into<String>, reply: &str) -> AdapterError {
-    AdapterError::MalformedReply(Malformed {
-        reason: reason.into(),
-        reply: momastage_sdk::http::prefix(reply, reply::MAX_REPLY_IN_ERROR),
-    })
-}
-
-fn count(v: &Value) -> u32 {
-    v.as_u64().and_then(|n| u32::try_from(n).ok()).unwrap_or(0)
 }
 
 /// Token usage from a Chat Completions response.
@@ -189,9 +141,7 @@ fn usage(envelope: &Value) -> Usage {
     Usage {
         prompt_tokens,
         completion_tokens,
-        reasoning_tokens: u["completion_tokens_details"]["reasoning_tokens"]
-            .as_u64()
-            .and_then(|n| u32::try_from(n).ok()),
+        reasoning_tokens: count_opt(&u["completion_tokens_details"]["reasoning_tokens"]),
         total_tokens: if total == 0 {
             prompt_tokens.saturating_add(completion_tokens)
         } else {
@@ -200,48 +150,4 @@ fn usage(envelope: &Value) -> Usage {
     }
 }
 
-impl VlmAdapter for OpenAiCompatible {
-    fn accepts_images(&self) -> bool {
-        true
-    }
-
-    fn configure(&mut self, settings: &[Setting]) -> Result<(), AdapterError> {
-        self.settings = Some(ModelSettings::from_settings(settings, None)?);
-        Ok(())
-    }
-
-    fn plan(&mut self, request: &PlanRequest) -> Result<Proposal, AdapterError> {
-        let body = Self::body(
-            self.settings()?,
-            &request.prompt,
-            &request.images,
-            &Wanted::Plan(&request.vocabulary),
-        )?;
-        let (reply_text, usage, model) = self.call(&body)?;
-        let steps = reply::parse_plan(&reply_text)?;
-        Ok(Proposal {
-            steps,
-            usage,
-            reply: reply_text,
-            model,
-        })
-    }
-
-    fn check(&mut self, request: &CheckRequest) -> Result<Verdict, AdapterError> {
-        let body = Self::body(
-            self.settings()?,
-            &request.prompt,
-            &request.images,
-            &Wanted::Verdict,
-        )?;
-        let (reply_text, usage, _model) = self.call(&body)?;
-        let (holds, explanation) = reply::parse_verdict(&reply_text)?;
-        Ok(Verdict {
-            holds,
-            explanation,
-            usage,
-        })
-    }
-}
-
-momastage_sdk::export_adapter!(OpenAiCompatible);
+momastage_sdk::export_adapter!(Chat<OpenAiCompatible>);
