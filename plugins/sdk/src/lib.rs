@@ -86,6 +86,9 @@ pub mod node;
 #[cfg(feature = "skill")]
 pub mod caps;
 
+#[cfg(feature = "skill")]
+pub mod drive;
+
 #[cfg(feature = "adapter")]
 mod adapter;
 #[cfg(feature = "adapter")]

@@ -34,24 +34,10 @@
 //! `timeout`; a tripped bumper or e-stop reported by the base keeps its
 //! capability kind.
 
+use momastage_sdk::drive;
 use momastage_sdk::prelude::*;
 use momastage_sdk::types::SkillNode;
 
-/// Controller period.
-const PERIOD_MS: u32 = 50;
-/// Position tolerance, metres.
-const POS_TOL: f64 = 0.05;
-/// Heading tolerance, radians.
-const YAW_TOL: f64 = 0.05;
-/// Speed limits the skill asks for (the driver enforces its own).
-const MAX_LINEAR: f64 = 0.5;
-const MAX_ANGULAR: f64 = 1.0;
-/// Slowest forward speed while driving to a goal, m/s.
-const MIN_LINEAR: f64 = 0.08;
-/// No progress for this long means blocked.
-const STALL_MS: u64 = 3_000;
-/// Progress smaller than this does not count, metres or radians.
-const STALL_EPS: f64 = 0.01;
 /// The in-place turn of the rotate actions, radians (30°).
 const TURN: f64 = std::f64::consts::FRAC_PI_6;
 /// How far `back-off` reverses and `creep-forward` advances, metres.
@@ -74,149 +60,6 @@ struct BaseMotion {
     regions: Vec<String>,
 }
 
-fn wrap(a: f64) -> f64 {
-    let mut a = a % std::f64::consts::TAU;
-    if a > std::f64::consts::PI {
-        a -= std::f64::consts::TAU;
-    } else if a < -std::f64::consts::PI {
-        a += std::f64::consts::TAU;
-    }
-    a
-}
-
-/// Stops the base when dropped, whatever way `execute` ends.
-struct StopOnDrop;
-
-impl Drop for StopOnDrop {
-    fn drop(&mut self) {
-        let _ = base::stop();
-    }
-}
-
-/// Tracks progress toward a target; `Err(blocked)` after a stall.
-struct Progress {
-    best: f64,
-    since: u64,
-}
-
-impl Progress {
-    fn new() -> Self {
-        Progress {
-            best: f64::INFINITY,
-            since: clock::now_ms(),
-        }
-    }
-
-    fn update(&mut self, remaining: f64) -> Result<(), Failure> {
-        let now = clock::now_ms();
-        if remaining < self.best - STALL_EPS {
-            self.best = remaining;
-            self.since = now;
-            Ok(())
-        } else if now.saturating_sub(self.since) > STALL_MS {
-            Err(Failure::new(
-                FailureKind::Blocked,
-                format!(
-                    "no progress for {} s, {remaining:.2} from the target",
-                    STALL_MS / 1000
-                ),
-            ))
-        } else {
-            Ok(())
-        }
-    }
-}
-
-fn drive_to(goal: &base::Pose2d) -> Result<base::OdometryReading, Failure> {
-    let _stop = StopOnDrop;
-    let mut progress = Progress::new();
-    // Once in position only the heading is corrected: turning on the spot
-    // moves the odometry centre a little, and chasing that would oscillate
-    // at the tolerance's edge.
-    let mut in_position = false;
-    loop {
-        let odom = base::odometry()?;
-        let p = &odom.pose;
-        let (dx, dy) = (goal.x - p.x, goal.y - p.y);
-        let dist = dx.hypot(dy);
-        let was_in_position = in_position;
-        if dist <= POS_TOL {
-            in_position = true;
-        } else if dist > 3.0 * POS_TOL {
-            in_position = false;
-        }
-        if in_position != was_in_position {
-            // Each phase measures progress in its own terms: the heading
-            // error left after a long drive can be larger than the last
-            // distance error, and must not count as a stall while it
-            // shrinks.
-            progress = Progress::new();
-        }
-        let (linear, angular, remaining) = if in_position {
-            let yaw = wrap(goal.theta - p.theta);
-            if yaw.abs() <= YAW_TOL {
-                base::stop()?;
-                return Ok(odom);
-            }
-            (0.0, (2.0 * yaw).clamp(-MAX_ANGULAR, MAX_ANGULAR), yaw.abs())
-        } else {
-            let bearing = wrap(dy.atan2(dx) - p.theta);
-            // Turn in place when off the bearing, then drive: driving while
-            // turning hard orbits a goal that lies inside the turn.
-            let linear = if bearing.abs() > 0.3 {
-                0.0
-            } else {
-                (0.8 * dist).clamp(MIN_LINEAR, MAX_LINEAR) * bearing.cos()
-            };
-            (
-                linear,
-                (2.0 * bearing).clamp(-MAX_ANGULAR, MAX_ANGULAR),
-                dist + bearing.abs(),
-            )
-        };
-        progress.update(remaining)?;
-        base::set_velocity(linear, angular)?;
-        clock::sleep(PERIOD_MS)?;
-    }
-}
-
-fn turn(angle: f64) -> Result<base::OdometryReading, Failure> {
-    let _stop = StopOnDrop;
-    let start = base::odometry()?.pose.theta;
-    let mut progress = Progress::new();
-    loop {
-        let odom = base::odometry()?;
-        let turned = wrap(odom.pose.theta - start);
-        let left = angle - turned;
-        if left.abs() <= YAW_TOL {
-            base::stop()?;
-            return Ok(odom);
-        }
-        progress.update(left.abs())?;
-        base::set_velocity(0.0, (2.0 * left).clamp(-0.6, 0.6))?;
-        clock::sleep(PERIOD_MS)?;
-    }
-}
-
-fn straight(distance: f64) -> Result<base::OdometryReading, Failure> {
-    let _stop = StopOnDrop;
-    let start = base::odometry()?.pose;
-    let mut progress = Progress::new();
-    loop {
-        let odom = base::odometry()?;
-        let done = (odom.pose.x - start.x).hypot(odom.pose.y - start.y);
-        let left = distance.abs() - done;
-        if left <= POS_TOL / 2.0 {
-            base::stop()?;
-            return Ok(odom);
-        }
-        progress.update(left)?;
-        let speed = (0.8 * left).clamp(0.05, 0.2).copysign(distance);
-        base::set_velocity(speed, 0.0)?;
-        clock::sleep(PERIOD_MS)?;
-    }
-}
-
 fn report(message: String, odom: &base::OdometryReading) -> Outcome {
     Ok(Success::new(message)
         .observed("base-x", odom.pose.x, "m")
@@ -230,7 +73,7 @@ fn go_to_region(region: &str) -> Outcome {
         "driving to the {region} goal ({:.2}, {:.2})",
         goal.x, goal.y
     ));
-    let odom = drive_to(&goal)?;
+    let odom = drive::to_pose(&goal)?;
     report(
         format!("arrived at the {}", region.replace('-', " ")),
         &odom,
@@ -345,11 +188,11 @@ impl Skill for BaseMotion {
         };
         match motion {
             Motion::Turn(a) => {
-                let odom = turn(a)?;
+                let odom = drive::turn(a)?;
                 report(format!("turned {:.0} degrees", a.to_degrees()), &odom)
             }
             Motion::Straight(d) => {
-                let odom = straight(d)?;
+                let odom = drive::straight(d)?;
                 report(format!("moved {d:.2} m"), &odom)
             }
             Motion::Region(r) => go_to_region(&r),

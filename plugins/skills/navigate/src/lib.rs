@@ -14,24 +14,8 @@
 //! while turning to the goal heading) is `blocked`; one that runs out of
 //! its time budget reports `timeout`.
 
+use momastage_sdk::drive;
 use momastage_sdk::prelude::*;
-use momastage_sdk::types::CapabilityError;
-
-/// Controller period.
-const PERIOD_MS: u32 = 50;
-/// Position tolerance, metres.
-const POS_TOL: f64 = 0.05;
-/// Heading tolerance, radians.
-const YAW_TOL: f64 = 0.05;
-/// Speed limits the skill asks for (the driver enforces its own).
-const MAX_LINEAR: f64 = 0.5;
-const MAX_ANGULAR: f64 = 1.0;
-/// Slowest forward speed while driving to a goal, m/s.
-const MIN_LINEAR: f64 = 0.08;
-/// No progress for this long means blocked.
-const STALL_MS: u64 = 3_000;
-/// Progress smaller than this does not count, metres or radians.
-const STALL_EPS: f64 = 0.01;
 
 #[derive(Default)]
 struct Navigate {
@@ -60,108 +44,6 @@ fn parse_routes(text: &str, regions: &[String]) -> Result<Vec<(String, String)>,
         routes.push((a.to_owned(), b.to_owned()));
     }
     Ok(routes)
-}
-
-fn wrap(a: f64) -> f64 {
-    let mut a = a % std::f64::consts::TAU;
-    if a > std::f64::consts::PI {
-        a -= std::f64::consts::TAU;
-    } else if a < -std::f64::consts::PI {
-        a += std::f64::consts::TAU;
-    }
-    a
-}
-
-/// Stops the base when dropped, whatever way `execute` ends.
-struct StopOnDrop;
-
-impl Drop for StopOnDrop {
-    fn drop(&mut self) {
-        let _ = base::stop();
-    }
-}
-
-/// Tracks progress in one phase of a drive; `Err` after a stall.
-struct Progress {
-    best: f64,
-    since: u64,
-}
-
-impl Progress {
-    fn new() -> Self {
-        Progress {
-            best: f64::INFINITY,
-            since: clock::now_ms(),
-        }
-    }
-
-    fn update(&mut self, remaining: f64, dist: f64) -> Result<(), CapabilityError> {
-        let now = clock::now_ms();
-        if remaining < self.best - STALL_EPS {
-            self.best = remaining;
-            self.since = now;
-            Ok(())
-        } else if now.saturating_sub(self.since) > STALL_MS {
-            Err(CapabilityError::Refused(format!(
-                "no progress for {} s, {dist:.2} m from the goal",
-                STALL_MS / 1000
-            )))
-        } else {
-            Ok(())
-        }
-    }
-}
-
-fn drive_to(goal: base::Pose2d) -> Result<base::OdometryReading, CapabilityError> {
-    let _stop = StopOnDrop;
-    let mut progress = Progress::new();
-    // Once in position only the heading is corrected, until the base has
-    // drifted well outside the tolerance: turning on the spot moves the
-    // odometry centre a little, and going back to driving at the edge of
-    // the tolerance would turn toward a goal that lies beside the base.
-    let mut in_position = false;
-    loop {
-        let odom = base::odometry()?;
-        let p = odom.pose;
-        let (dx, dy) = (goal.x - p.x, goal.y - p.y);
-        let dist = dx.hypot(dy);
-        let was_in_position = in_position;
-        if dist <= POS_TOL {
-            in_position = true;
-        } else if dist > 3.0 * POS_TOL {
-            in_position = false;
-        }
-        if in_position != was_in_position {
-            // Each phase measures progress in its own terms: the heading
-            // error after a long drive can exceed the last distance error.
-            progress = Progress::new();
-        }
-        let (linear, angular, remaining) = if in_position {
-            let yaw = wrap(goal.theta - p.theta);
-            if yaw.abs() <= YAW_TOL {
-                base::stop()?;
-                return Ok(odom);
-            }
-            (0.0, (2.0 * yaw).clamp(-MAX_ANGULAR, MAX_ANGULAR), yaw.abs())
-        } else {
-            let bearing = wrap(dy.atan2(dx) - p.theta);
-            // Turn in place when off the bearing, then drive: driving while
-            // turning hard orbits a goal that lies inside the turn.
-            let linear = if bearing.abs() > 0.3 {
-                0.0
-            } else {
-                (0.8 * dist).clamp(MIN_LINEAR, MAX_LINEAR) * bearing.cos()
-            };
-            (
-                linear,
-                (2.0 * bearing).clamp(-MAX_ANGULAR, MAX_ANGULAR),
-                dist + bearing.abs(),
-            )
-        };
-        progress.update(remaining, dist)?;
-        base::set_velocity(linear, angular)?;
-        clock::sleep(PERIOD_MS)?;
-    }
 }
 
 impl Skill for Navigate {
@@ -211,14 +93,11 @@ impl Skill for Navigate {
             "{node}: driving to ({:.2}, {:.2})",
             goal.x, goal.y
         ));
-        match drive_to(goal) {
-            Ok(odom) => Ok(Success::new(format!("arrived at the {to}"))
-                .observed("base-x", odom.pose.x, "m")
-                .observed("base-y", odom.pose.y, "m")
-                .observed("base-theta", odom.pose.theta, "rad")),
-            Err(CapabilityError::Refused(m)) => Err(Failure::new(FailureKind::Blocked, m)),
-            Err(e) => Err(e.into()),
-        }
+        let odom = drive::to_pose(&goal)?;
+        Ok(Success::new(format!("arrived at the {to}"))
+            .observed("base-x", odom.pose.x, "m")
+            .observed("base-y", odom.pose.y, "m")
+            .observed("base-theta", odom.pose.theta, "rad"))
     }
 }
 
