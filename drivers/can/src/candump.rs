@@ -197,7 +197,7 @@ impl<T: CanTransport> Recorder<T> {
             frame: *frame,
         };
         if let Err(e) = lock(&self.writer).write(&entry) {
-            log::warn!("recorder {}: {e}", self.interface);
+            tracing::warn!(interface = %self.interface, error = %e, "recorder: writing the log failed");
         }
     }
 }

@@ -176,7 +176,7 @@ impl VirtualClock {
     /// Move time forward to `target` (no-op if it is past), running every job due on the way.
     pub fn advance_to(&self, target: Duration) {
         if IN_ADVANCE.with(Cell::get) {
-            log::warn!("virtual clock: a scheduled job tried to sleep; ignored");
+            tracing::warn!("virtual clock: a scheduled job tried to sleep; ignored");
             return;
         }
         let _serial = self

@@ -190,10 +190,11 @@ impl Runtime {
             Kind::Real(clock) => {
                 let clock = *clock;
                 if options.timing.spin_margin > options.timing.effective_spin_margin() {
-                    log::warn!(
-                        "task {name}: spin margin {:?} cut to {:?}",
-                        options.timing.spin_margin,
-                        options.timing.effective_spin_margin()
+                    tracing::warn!(
+                        task = name,
+                        requested = ?options.timing.spin_margin,
+                        used = ?options.timing.effective_spin_margin(),
+                        "spin margin cut"
                     );
                 }
                 let runner = Runner {
@@ -236,18 +237,20 @@ fn prepare_thread(name: &str, timing: &TickTiming) -> Scheduling {
     if timing.fine_timer_slack
         && let Err(e) = sys::set_timer_slack(1)
     {
-        log::debug!("task {name}: timer slack unchanged: {e}");
+        tracing::debug!(task = name, error = %e, "timer slack unchanged");
     }
     let scheduling = match timing.realtime {
         Some(priority) => match sys::set_fifo(priority) {
             Ok(()) => {
-                log::info!("task {name}: SCHED_FIFO priority {priority}");
+                tracing::info!(task = name, priority, "running with SCHED_FIFO priority");
                 Scheduling::Realtime { priority }
             }
             Err(reason) => {
-                log::warn!(
-                    "task {name}: real-time priority {priority} refused ({reason}); \
-                     running on the normal scheduler"
+                tracing::warn!(
+                    task = name,
+                    priority,
+                    reason = %reason,
+                    "real-time priority refused; running on the normal scheduler"
                 );
                 Scheduling::Fallback { priority, reason }
             }
@@ -261,9 +264,9 @@ fn prepare_thread(name: &str, timing: &TickTiming) -> Scheduling {
         && let Some(slice) = timing.fair_slice
     {
         match sys::set_fair_slice(slice) {
-            Ok(Some(got)) => log::debug!("task {name}: scheduler slice {got:?}"),
-            Ok(None) => log::debug!("task {name}: scheduler slice request ignored"),
-            Err(e) => log::debug!("task {name}: scheduler slice unchanged: {e}"),
+            Ok(Some(got)) => tracing::debug!(task = name, slice = ?got, "scheduler slice set"),
+            Ok(None) => tracing::debug!(task = name, "scheduler slice request ignored"),
+            Err(e) => tracing::debug!(task = name, error = %e, "scheduler slice unchanged"),
         }
     }
     scheduling
@@ -297,7 +300,7 @@ impl<T: BusTask> Runner<T> {
                     return None;
                 }
                 Err(e) => {
-                    log::warn!("{}: receive failed: {e}", self.bus.name());
+                    tracing::warn!(interface = %self.bus.name(), error = %e, "receive failed");
                     break;
                 }
             }
@@ -319,7 +322,7 @@ impl<T: BusTask> Runner<T> {
                 return false;
             }
             Err(e) => {
-                log::warn!("{}: receive failed: {e}", self.bus.name());
+                tracing::warn!(interface = %self.bus.name(), error = %e, "receive failed");
                 std::thread::sleep(wait);
             }
         }
@@ -413,7 +416,7 @@ impl Drop for TaskHandle {
             && t.thread().id() != std::thread::current().id()
             && t.join().is_err()
         {
-            log::error!("task {} panicked", self.name);
+            tracing::error!(task = %self.name, "task thread panicked");
         }
     }
 }

@@ -101,6 +101,7 @@ impl Default for RobotConfig {
 }
 
 /// Options for [`crate::Robot::simulated`].
+#[cfg(feature = "sim")]
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SimOptions {
     /// The simulation (clock, seed, devices, bus faults).

@@ -4,11 +4,15 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use momastage_can::{CanTransport, Runtime};
+use momastage_piper::protocol::ArmStatus;
 use momastage_piper::{ArmClient, ArmConfig, ArmState, EndPose, Health};
+#[cfg(feature = "sim")]
 use momastage_sim::CobotMagic;
 use momastage_tracer::{BaseClient, BaseConfig, BaseState, Pose2, Twist};
 
-use crate::config::{ArmProfile, BaseProfile, RobotConfig, SafetyConfig, SimOptions, Transport};
+#[cfg(feature = "sim")]
+use crate::config::SimOptions;
+use crate::config::{ArmProfile, BaseProfile, RobotConfig, SafetyConfig, Transport};
 use crate::error::{Result, RobotError};
 
 /// How long blocking gripper calls wait for the fingers to settle.
@@ -21,6 +25,10 @@ pub struct Arm {
 }
 
 impl Arm {
+    /// The home joint configuration, rad: every joint at its zero, the Piper's retracted
+    /// (folded) pose.
+    pub const HOME: [f64; 6] = [0.0; 6];
+
     /// The arm's name (`left`, `right`).
     #[must_use]
     pub fn name(&self) -> &str {
@@ -99,6 +107,46 @@ impl Arm {
     #[must_use]
     pub fn is_fresh(&self) -> bool {
         self.client.health() == Health::Fresh
+    }
+
+    /// The active alarms in the latest feedback, named as in [`Arm::alarms_of`].
+    #[must_use]
+    pub fn alarms(&self) -> Vec<String> {
+        Self::alarms_of(&self.client.state())
+    }
+
+    /// The active alarms in `state`, named for skills and logs:
+    ///
+    /// | name | when |
+    /// |---|---|
+    /// | `arm-collision` | the arm status is `Collision` |
+    /// | `status-<status>` | any other abnormal arm status, lowercase (`status-emergencystop`) |
+    /// | `joint-N-over-limit` | joint N (1..=6) reports it is past its angle limit |
+    /// | `joint-N-collision` | joint N's driver tripped collision protection |
+    ///
+    /// Every collision alarm contains `collision`. Nothing is reported for the arm status
+    /// or joint limits before the first status frame.
+    #[must_use]
+    pub fn alarms_of(state: &ArmState) -> Vec<String> {
+        let mut alarms = Vec::new();
+        if let Some(st) = &state.status {
+            match st.arm_status {
+                ArmStatus::Normal => {}
+                ArmStatus::Collision => alarms.push("arm-collision".to_owned()),
+                other => alarms.push(format!("status-{other:?}").to_lowercase()),
+            }
+            for j in 1..=6u8 {
+                if st.errors.joint_over_limit(j) {
+                    alarms.push(format!("joint-{j}-over-limit"));
+                }
+            }
+        }
+        for (i, m) in state.motors.iter().enumerate() {
+            if m.status.collision_protection() {
+                alarms.push(format!("joint-{}-collision", i + 1));
+            }
+        }
+        alarms
     }
 
     /// The driver underneath, for what this API does not cover (MIT, queries).
@@ -327,6 +375,7 @@ impl Robot {
     ///
     /// # Errors
     /// Start or bring-up failures.
+    #[cfg(feature = "sim")]
     pub fn simulated(opts: SimOptions) -> Result<(Self, CobotMagic)> {
         let sim = CobotMagic::new(opts.sim)?;
         let rt = sim.runtime().clone();
@@ -388,11 +437,11 @@ impl Robot {
     /// Errors are logged; every part is tried.
     pub fn safe_stop(&self) {
         if let Err(e) = self.base.stop() {
-            log::error!("safe stop: base: {e}");
+            tracing::error!(error = %e, "safe stop: stopping the base failed");
         }
         for a in &self.arms {
             if let Err(e) = a.hold() {
-                log::error!("safe stop: arm {}: {e}", a.name());
+                tracing::error!(arm = a.name(), error = %e, "safe stop: holding the arm failed");
             }
         }
     }
@@ -403,7 +452,7 @@ impl Drop for Robot {
         // The base client stops itself when its last handle goes; stopping here as well
         // covers a skill still holding a Base clone.
         if let Err(e) = self.base.stop() {
-            log::error!("robot drop: base stop: {e}");
+            tracing::error!(error = %e, "robot drop: stopping the base failed");
         }
     }
 }
@@ -431,6 +480,7 @@ fn open_socketcan(iface: &str) -> Result<Arc<dyn CanTransport>> {
 mod tests {
     use super::*;
 
+    #[cfg(feature = "sim")]
     #[test]
     fn safety_config_reads_from_toml_and_reaches_the_drivers() {
         let text = r#"
@@ -484,6 +534,73 @@ mod tests {
     }
 
     #[test]
+    fn alarms_name_the_arm_status_joint_limits_and_collisions() {
+        use momastage_piper::protocol::{
+            ArmErrorBits, ArmStatusFrame, CtrlMode, MotionStatus, MoveMode, TeachStatus,
+        };
+        let frame = |arm_status, errors| ArmStatusFrame {
+            ctrl_mode: CtrlMode::CanCommand,
+            arm_status,
+            mode_feed: MoveMode::J,
+            teach_status: TeachStatus::Off,
+            motion_status: MotionStatus::Reached,
+            trajectory_point: 0,
+            errors,
+        };
+        let mut s = ArmState::default();
+        assert!(Arm::alarms_of(&s).is_empty(), "no status frame yet");
+        s.status = Some(frame(ArmStatus::Normal, ArmErrorBits::default()));
+        assert!(Arm::alarms_of(&s).is_empty());
+
+        let over = ArmErrorBits::default()
+            .with_over_limit(1, true)
+            .with_over_limit(6, true)
+            .with_comm_error(3, true);
+        s.status = Some(frame(ArmStatus::Collision, over));
+        s.motors[2].status = s.motors[2].status.with(4, true);
+        assert_eq!(
+            Arm::alarms_of(&s),
+            [
+                "arm-collision",
+                "joint-1-over-limit",
+                "joint-6-over-limit",
+                "joint-3-collision"
+            ]
+        );
+
+        s.motors[2].status = s.motors[2].status.with(4, false);
+        s.status = Some(frame(ArmStatus::EmergencyStop, ArmErrorBits::default()));
+        assert_eq!(Arm::alarms_of(&s), ["status-emergencystop"]);
+        s.status = Some(frame(ArmStatus::Unknown(0x42), ArmErrorBits::default()));
+        assert_eq!(Arm::alarms_of(&s), ["status-unknown(66)"]);
+    }
+
+    #[cfg(feature = "sim")]
+    #[test]
+    fn alarms_report_faults_of_the_simulated_arm() {
+        use momastage_sim::PiperFault;
+        let (robot, sim) = Robot::simulated(SimOptions::default()).unwrap();
+        let arm = robot.arm("left").unwrap();
+        robot.sleep(Duration::from_millis(30));
+        assert!(arm.alarms().is_empty(), "{:?}", arm.alarms());
+        sim.left_arm().inject(PiperFault::Collision { joint: 2 });
+        robot.sleep(Duration::from_millis(30));
+        assert_eq!(arm.alarms(), ["arm-collision", "joint-2-collision"]);
+        sim.left_arm().clear_faults();
+        sim.left_arm().inject(PiperFault::OverLimit { joint: 4 });
+        robot.sleep(Duration::from_millis(30));
+        assert_eq!(
+            arm.alarms(),
+            ["status-targetoverlimit", "joint-4-over-limit"]
+        );
+    }
+
+    #[test]
+    fn home_is_the_retracted_zero_pose() {
+        assert_eq!(Arm::HOME, [0.0; 6]);
+    }
+
+    #[test]
     fn handles_can_be_shared_across_threads() {
         fn send_sync<T: Send + Sync>() {}
         send_sync::<Robot>();
@@ -498,6 +615,7 @@ mod tests {
         assert!(Robot::connect(&RobotConfig::cobot_magic_socketcan()).is_err());
     }
 
+    #[cfg(feature = "sim")]
     #[test]
     fn safe_stop_stops_the_base_and_holds_the_arms() {
         let (robot, sim) = Robot::simulated(SimOptions::default()).unwrap();

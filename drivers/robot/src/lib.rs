@@ -2,12 +2,13 @@
 //!
 //! Three small handle types over the drivers — [`Arm`], [`Gripper`], [`Base`] — and a
 //! [`Robot`] that owns one of each per embodiment part, built from a [`RobotConfig`] for a
-//! real Cobot Magic (SocketCAN interfaces) or a simulated one ([`Robot::simulated`]).
-//! Limits in [`SafetyConfig`] are enforced by the drivers underneath, whatever a skill asks.
+//! real Cobot Magic (SocketCAN interfaces) or a simulated one ([`Robot::simulated`],
+//! feature `sim`). Limits in [`SafetyConfig`] are enforced by the drivers underneath,
+//! whatever a skill asks.
 //!
 //! | handle | commands | readings | units |
 //! |---|---|---|---|
-//! | [`Arm`] | `move_joints`, `move_pose`, `emergency_stop`, `resume`, `wait_joints` | `joints`, `end_pose`, `state`, `is_fresh` | rad, m |
+//! | [`Arm`] | `move_joints`, `move_pose`, `emergency_stop`, `resume`, `wait_joints` | `joints`, `end_pose`, `state`, `alarms`, `is_fresh` | rad, m |
 //! | [`Gripper`] | `open`, `close`, `set` | `reading` (width, effort) | m, N·m |
 //! | [`Base`] | `set_velocity` (repeat ≥ every 300 ms), `stop` | `pose`, `twist`, `state` | m/s, rad/s, m, rad |
 //!
@@ -21,9 +22,21 @@
 //!   it). [`Arm::emergency_stop`] halts it; [`Robot::safe_stop`] stops the base and
 //!   freezes both arms where they are.
 //!
+//! Failures are [`RobotError`]s; [`RobotError::kind`] sorts them into an [`ErrorKind`]
+//! (refused by a limit, timed out, unavailable, other fault) without naming the drivers'
+//! own error types. [`Arm::HOME`] is the arm's retracted pose.
+//!
+//! ## Cargo features
+//!
+//! | feature | default | enables |
+//! |---|---|---|
+//! | `socketcan` | on | real CAN interfaces through SocketCAN (Linux); without it [`Robot::connect`] fails with [`RobotError::Transport`] |
+//! | `sim` | on | `Robot::simulated`, `SimOptions` and `RobotError::Sim`, on the simulated Cobot Magic of `momastage-sim`; turn it off for a hardware-only build that does not carry the simulator |
+//!
 //! ## Example: simulated Cobot Magic, faster than real time
 //!
 //! ```
+//! # #[cfg(feature = "sim")] {
 //! use std::time::Duration;
 //! use momastage_robot::{Robot, SimOptions};
 //!
@@ -47,6 +60,7 @@
 //! robot.sleep(Duration::from_millis(500));
 //! let (est, truth) = (base.pose(), sim.base().true_pose());
 //! assert!((est.x - truth.x).abs() < 0.01);
+//! # }
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
@@ -54,9 +68,11 @@ mod config;
 mod error;
 mod handles;
 
-pub use config::{ArmProfile, BaseProfile, RobotConfig, SafetyConfig, SimOptions, Transport};
-pub use error::{Result, RobotError};
+#[cfg(feature = "sim")]
+pub use config::SimOptions;
+pub use config::{ArmProfile, BaseProfile, RobotConfig, SafetyConfig, Transport};
+pub use error::{ErrorKind, Result, RobotError};
 pub use handles::{Arm, Base, Gripper, GripperReading, Robot};
 
 pub use momastage_piper::{ArmLimits, ArmState, EndPose, Health, LimitPolicy};
-pub use momastage_tracer::{BaseLimits, BaseState, Pose2, Twist};
+pub use momastage_tracer::{BaseLimits, BaseState, Pose2, Twist, wrap_angle};

@@ -639,7 +639,7 @@ impl SimPiperHandle {
     /// Inject a fault (it stays until cleared; a reset `0x150 02` also clears collision and
     /// over-limit).
     pub fn inject(&self, fault: PiperFault) {
-        log::info!("sim piper: injecting {fault:?}");
+        tracing::info!(?fault, "sim piper: injecting a fault");
         let mut s = self.lock();
         if let PiperFault::MotorNotEnabled { joint } = fault {
             let i = usize::from(joint.clamp(1, 6) - 1);
@@ -734,7 +734,9 @@ impl BusTask for PiperTask {
                 Ok(f) => {
                     let _ = bus.send(&f);
                 }
-                Err(e) => log::debug!("sim piper: cannot encode {fb:?}: {e}"),
+                Err(e) => {
+                    tracing::debug!(feedback = ?fb, error = %e, "sim piper: cannot encode feedback")
+                }
             }
         }
         Some(now + FAST_PERIOD)

@@ -9,7 +9,7 @@ use momastage_tracer::protocol::{
     BaseErrorBits, Bms, Codec, Command, ControlMode, Feedback, Light, LightMode, MotorHighSpeed,
     MotorLowSpeed, ProtocolOptions, SystemState, VehicleState,
 };
-use momastage_tracer::{DEFAULT_TRACK_WIDTH, Pose2};
+use momastage_tracer::{DEFAULT_TRACK_WIDTH, Pose2, wrap_angle};
 
 /// Feedback period: 20 ms.
 pub const PERIOD: Duration = Duration::from_millis(20);
@@ -172,7 +172,7 @@ impl TracerSim {
         if stale && !self.timed_out && self.last_cmd.is_some() {
             self.timed_out = true;
             self.timeouts += 1;
-            log::info!("sim tracer: no motion command for 500 ms, stopping");
+            tracing::info!("sim tracer: no motion command for 500 ms, stopping");
         }
         let blocked = stale
             || self.latched
@@ -194,7 +194,7 @@ impl TracerSim {
         let mid = self.pose.theta + self.w * dt / 2.0;
         self.pose.x += self.v * dt * mid.cos();
         self.pose.y += self.v * dt * mid.sin();
-        self.pose.theta = wrap(self.pose.theta + self.w * dt);
+        self.pose.theta = wrap_angle(self.pose.theta + self.w * dt);
         let half = self.cfg.track_width / 2.0;
         let mut dl = (self.v - self.w * half) * dt;
         let mut dr = (self.v + self.w * half) * dt;
@@ -298,15 +298,6 @@ impl TracerSim {
     }
 }
 
-fn wrap(a: f64) -> f64 {
-    let a = a.rem_euclid(std::f64::consts::TAU);
-    if a > std::f64::consts::PI {
-        a - std::f64::consts::TAU
-    } else {
-        a
-    }
-}
-
 /// Shared handle to the simulated base for world models and tests.
 #[derive(Clone)]
 pub struct SimTracerHandle {
@@ -344,7 +335,7 @@ impl SimTracerHandle {
 
     /// Inject a fault.
     pub fn inject(&self, fault: TracerFault) {
-        log::info!("sim tracer: injecting {fault:?}");
+        tracing::info!(?fault, "sim tracer: injecting a fault");
         self.lock().faults.push(fault);
     }
 

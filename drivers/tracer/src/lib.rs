@@ -5,6 +5,8 @@
 //! * [`BaseClient`]: enters CAN command mode, streams the motion command from its own task,
 //!   ramps within [`BaseLimits`], integrates odometry into a [`Pose2`], clears faults, and
 //!   stops the base on every path that ends.
+//! * [`wrap_angle`]: the heading normalisation to (−π, π] that odometry and the simulated
+//!   base share.
 //!
 //! ## Units and frames
 //!
@@ -81,5 +83,5 @@ pub mod protocol;
 
 pub use client::{
     BaseClient, BaseConfig, BaseError, BaseLimits, BaseState, DEFAULT_TRACK_WIDTH, LimitPolicy,
-    OdometrySource, Pose2, Result, StopReason, Twist,
+    OdometrySource, Pose2, Result, StopReason, Twist, wrap_angle,
 };

@@ -101,9 +101,9 @@ pub fn enforce(
         max,
     };
     if value.is_nan() || policy == LimitPolicy::Refuse {
-        log::warn!("arm {arm}: refused {violation}");
+        tracing::warn!(arm, %violation, "limit violation refused");
         return Err(violation);
     }
-    log::warn!("arm {arm}: clamped {violation}");
+    tracing::warn!(arm, %violation, "limit violation clamped");
     Ok(value.clamp(min, max))
 }

@@ -244,14 +244,14 @@ impl BusTask for RxTask {
                 sh.state.frames += 1;
                 sh.state.last_feedback = Some(now);
                 if sh.silent_logged {
-                    log::info!("arm {}: feedback is back", self.name);
+                    tracing::info!(arm = %self.name, "feedback is back");
                     sh.silent_logged = false;
                 }
                 self.apply(fb, now, &mut sh);
             }
             Err(e) => {
                 sh.state.dropped += 1;
-                log::debug!("arm {}: dropped {frame}: {e}", self.name);
+                tracing::debug!(arm = %self.name, %frame, error = %e, "dropped an undecodable frame");
             }
         }
     }
@@ -263,10 +263,10 @@ impl BusTask for RxTask {
             .last_feedback
             .is_some_and(|t| now.saturating_sub(t) > self.timeout);
         if silent && !sh.silent_logged {
-            log::warn!(
-                "arm {}: no feedback for more than {:?}",
-                self.name,
-                self.timeout
+            tracing::warn!(
+                arm = %self.name,
+                timeout = ?self.timeout,
+                "arm fell silent: no feedback within the watchdog timeout"
             );
             sh.silent_logged = true;
         }
@@ -458,11 +458,11 @@ impl ArmClient {
             self.rt.sleep(self.config.enable_retry);
             let missing = lock(&self.shared).state.disabled_joints_after(before);
             if missing.is_empty() {
-                log::info!("arm {}: all joints enabled", self.name);
+                tracing::info!(arm = %self.name, "all joints enabled");
                 return Ok(());
             }
             if self.rt.now() >= deadline {
-                log::error!("arm {}: joints {missing:?} did not enable", self.name);
+                tracing::error!(arm = %self.name, ?missing, "joints did not enable");
                 return Err(ArmError::NotEnabled {
                     arm: self.name.clone(),
                     missing,
@@ -477,7 +477,7 @@ impl ArmClient {
     /// # Errors
     /// Transport errors.
     pub fn disable(&self) -> Result<()> {
-        log::warn!("arm {}: disabling all motors", self.name);
+        tracing::warn!(arm = %self.name, "disabling all motors");
         self.send_raw(&Command::MotorEnable {
             motor: MotorSelect::All,
             enable: false,
@@ -796,7 +796,7 @@ impl ArmClient {
     /// # Errors
     /// Transport errors.
     pub fn emergency_stop(&self) -> Result<()> {
-        log::warn!("arm {}: emergency stop", self.name);
+        tracing::warn!(arm = %self.name, "emergency stop");
         self.send_raw(&Command::MotionCtrl1(MotionCtrl1::estop(
             EmergencyStop::Stop,
         )))
@@ -809,7 +809,7 @@ impl ArmClient {
     /// # Errors
     /// As [`ArmClient::bring_up`].
     pub fn resume(&self) -> Result<()> {
-        log::warn!("arm {}: resume/reset (motors may lose power)", self.name);
+        tracing::warn!(arm = %self.name, "resume/reset (motors may lose power)");
         self.send_raw(&Command::MotionCtrl1(MotionCtrl1::estop(
             EmergencyStop::Resume,
         )))?;

@@ -131,19 +131,19 @@ impl BusTask for StreamTask {
             Ok(()) => {
                 self.shared.sent.fetch_add(1, Ordering::Relaxed);
                 if self.failing {
-                    log::info!("arm {}: joint stream sending again", self.name);
+                    tracing::info!(arm = %self.name, "joint stream sending again");
                     self.failing = false;
                 }
             }
             Err(BatchError::Closed) => {
                 self.shared.errors.fetch_add(1, Ordering::Relaxed);
-                log::error!("arm {}: joint stream ends: transport closed", self.name);
+                tracing::error!(arm = %self.name, "joint stream ends: transport closed");
                 return None;
             }
             Err(BatchError::Failed(e)) => {
                 self.shared.errors.fetch_add(1, Ordering::Relaxed);
                 if !self.failing {
-                    log::error!("arm {}: joint stream: {e}", self.name);
+                    tracing::error!(arm = %self.name, error = %e, "joint stream send failed");
                     self.failing = true;
                 }
             }

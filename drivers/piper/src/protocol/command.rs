@@ -19,6 +19,8 @@ const SET_MARK: u8 = 0xAE;
 /// "Leave unchanged" in 16-bit limit fields (firmware ≥ V1.5-2).
 const UNCHANGED: u16 = 0x7FFF;
 /// The largest gripper effort the protocol carries, N·m (0x159 B4-5: 0..5000 × 0.001).
+/// The field is a u16, but AGILEX_CAN.md gives 0..5000 as its range, so the encoder refuses
+/// a larger effort and the decoder refuses a frame that carries one.
 pub const GRIPPER_EFFORT_MAX_NM: f64 = 5.0;
 /// 0x47A level byte the SDK's message class defaults to; presumably "unchanged", which no
 /// source confirms (AGILEX_CAN.md tags it `?`).
@@ -94,7 +96,9 @@ impl ModeCtrl {
 pub struct GripperCtrl {
     /// Opening between the fingers, m (0.001 mm steps, i32).
     pub stroke: f64,
-    /// Gripping effort, N·m (0.001 N·m steps, 0..=5; the vendor docs write "N/m").
+    /// Gripping effort, N·m (0.001 N·m steps, 0..=[`GRIPPER_EFFORT_MAX_NM`]; the vendor docs
+    /// write "N/m"). Outside that range encoding and decoding both fail with
+    /// [`ProtocolError::OutOfRange`] on `gripper.effort`.
     pub effort: f64,
     /// B6.
     pub code: GripperCode,
@@ -185,7 +189,9 @@ pub struct JointConfig {
     /// Take the current position as zero (B1 = 0xAE).
     pub set_zero: bool,
     /// New max acceleration, rad/s² (B2 = 0xAE marks it valid); `None` leaves it unchanged.
-    /// Its unit is [`super::ProtocolOptions::joint_accel_set_unit`].
+    /// Its unit is [`super::ProtocolOptions::joint_accel_set_unit`]. `None` is sent as
+    /// B2 = 0x00, B3-4 = 0x7FFF; a frame with B2 = 0x00 (whatever B3-4 hold) or with B3-4 =
+    /// 0x7FFF ("unchanged", firmware ≥ V1.5-2) decodes to `None`.
     pub max_accel: Option<f64>,
     /// Clear the joint's error (B5 = 0xAE).
     pub clear_error: bool,
@@ -201,7 +207,8 @@ pub struct ParamQueryCmd {
     /// B2: switch the periodic 0x481-0x486 feedback; `None` = no change. Which byte means
     /// "on" is [`super::ProtocolOptions::feedback_switch`].
     pub periodic_end_vel_acc: Option<bool>,
-    /// B3-4: end load, when set (B3 = 0xAE).
+    /// B3-4: end load, when set (B3 = 0xAE). `None` is sent as B3 = 0x00, B4 = 0x03 (the
+    /// SDK's default); without B3 = 0xAE the decoder ignores B4.
     pub load: Option<Load>,
 }
 
@@ -314,7 +321,8 @@ pub enum Command {
     CrashProtection([u8; 6]),
     /// 0x47D (firmware ≥ V1.5-2).
     GripperTeachParams(super::GripperTeachParams),
-    /// 0x4AF: ask for the firmware string; the reply comes as several 0x4AF frames.
+    /// 0x4AF `01 00 …`: ask for the firmware string; the reply comes as several 0x4AF
+    /// frames. Decoding takes only B0 = 0x01 as this request.
     FirmwareQuery,
 }
 
@@ -365,6 +373,44 @@ fn motor_1_6(m: u8, field: &'static str) -> ProtocolResult<u8> {
 
 fn mark(flag: bool) -> u8 {
     if flag { SET_MARK } else { 0 }
+}
+
+/// The 0x159 effort if it is within 0..=[`GRIPPER_EFFORT_MAX_NM`]; shared by the encoder and
+/// the decoder so both accept exactly the same efforts.
+fn gripper_effort(effort: f64) -> ProtocolResult<f64> {
+    if (0.0..=GRIPPER_EFFORT_MAX_NM).contains(&effort) {
+        Ok(effort)
+    } else {
+        Err(ProtocolError::OutOfRange {
+            field: "gripper.effort",
+            value: effort,
+        })
+    }
+}
+
+/// 0x151 B2 if it is 0..=100 %; shared by the encoder and the decoder.
+fn speed_percent(speed: u8) -> ProtocolResult<u8> {
+    if speed <= 100 {
+        Ok(speed)
+    } else {
+        Err(ProtocolError::OutOfRange {
+            field: "speed_percent",
+            value: f64::from(speed),
+        })
+    }
+}
+
+/// A 0x47A level if it is 0..=8 or [`COLLISION_LEVEL_UNCHANGED`]; shared by the encoder and
+/// the decoder.
+fn collision_level(level: u8) -> ProtocolResult<u8> {
+    if level <= 8 || level == COLLISION_LEVEL_UNCHANGED {
+        Ok(level)
+    } else {
+        Err(ProtocolError::OutOfRange {
+            field: "collision_level",
+            value: f64::from(level),
+        })
+    }
 }
 
 fn unmark(b: u8, field: &'static str) -> ProtocolResult<bool> {
@@ -430,15 +476,9 @@ impl Codec {
                 put_u16(&mut d, 6, m.crc16);
             }
             Command::ModeCtrl(m) => {
-                if m.speed_percent > 100 {
-                    return Err(ProtocolError::OutOfRange {
-                        field: "speed_percent",
-                        value: f64::from(m.speed_percent),
-                    });
-                }
                 d[0] = m.ctrl_mode.to_byte();
                 d[1] = m.move_mode.to_byte();
-                d[2] = m.speed_percent;
+                d[2] = speed_percent(m.speed_percent)?;
                 d[3] = m.mit_mode.to_byte();
                 d[4] = m.residence_time;
                 d[5] = m.installation.to_byte();
@@ -461,14 +501,9 @@ impl Codec {
             }
             Command::CircleUpdate(p) => d[0] = p.to_byte(),
             Command::GripperCtrl(g) => {
-                if !(0.0..=GRIPPER_EFFORT_MAX_NM).contains(&g.effort) {
-                    return Err(ProtocolError::OutOfRange {
-                        field: "gripper.effort",
-                        value: g.effort,
-                    });
-                }
+                let effort = gripper_effort(g.effort)?;
                 put_i32(&mut d, 0, to_steps(g.stroke, UM_PER_M, "gripper.stroke")?);
-                put_u16(&mut d, 4, to_steps(g.effort, MILLI, "gripper.effort")?);
+                put_u16(&mut d, 4, to_steps(effort, MILLI, "gripper.effort")?);
                 d[6] = g.code.to_byte();
                 d[7] = mark(g.set_zero);
             }
@@ -567,13 +602,7 @@ impl Codec {
             }
             Command::CrashProtection(levels) => {
                 for (i, l) in levels.iter().enumerate() {
-                    if *l > 8 && *l != COLLISION_LEVEL_UNCHANGED {
-                        return Err(ProtocolError::OutOfRange {
-                            field: "collision_level",
-                            value: f64::from(*l),
-                        });
-                    }
-                    d[i] = *l;
+                    d[i] = collision_level(*l)?;
                 }
             }
             Command::GripperTeachParams(p) => d = p.encode()?,
@@ -585,9 +614,18 @@ impl Codec {
     /// Decode a host → arm frame (used by the simulated arm, by log tools, and for frames a
     /// leader arm emits).
     ///
+    /// The decoder accepts exactly the frames [`Codec::encode_command`] can produce, up to the
+    /// bytes the protocol ignores: a decoded command re-encodes to the same identifier and the
+    /// same bytes, except that reserved bytes come back as 0x00 and two spellings come back
+    /// as the encoder writes them: a 0x475 acceleration "unchanged" (B2 = 0x00 with any
+    /// B3-4, or B3-4 = 0x7FFF) as B2 = 0x00, B3-4 = 0x7FFF, and a 0x477 B4 without
+    /// B3 = 0xAE as 0x03.
+    ///
     /// # Errors
     /// [`ProtocolError::UnknownId`] for identifiers that are not commands, `ShortFrame`,
-    /// `InvalidValue` or `Checksum` for malformed payloads.
+    /// `InvalidValue` or `Checksum` for malformed payloads, and `OutOfRange` for a value the
+    /// encoder would refuse (a speed above 100 %, a gripper effort above 5 N·m), with the
+    /// same field name and value the encoder reports.
     pub fn decode_command(&self, frame: &Frame) -> ProtocolResult<Command> {
         let Some(id) = frame.standard_id() else {
             return Err(ProtocolError::UnknownId(frame.id().raw()));
@@ -615,16 +653,10 @@ impl Codec {
             }
             ids::MODE_CTRL => {
                 let d = need(frame, id, 4)?;
-                if d[2] > 100 {
-                    return Err(ProtocolError::InvalidValue {
-                        field: "speed_percent",
-                        raw: d[2].into(),
-                    });
-                }
                 Command::ModeCtrl(ModeCtrl {
                     ctrl_mode: CtrlMode::from_byte(d[0]),
                     move_mode: MoveMode::from_byte(d[1]),
-                    speed_percent: d[2],
+                    speed_percent: speed_percent(d[2])?,
                     mit_mode: MitMode::from_byte(d[3]),
                     residence_time: d[4],
                     installation: InstallPosition::from_byte(d[5]),
@@ -669,7 +701,7 @@ impl Codec {
                 let d = need(frame, id, 7)?;
                 Command::GripperCtrl(GripperCtrl {
                     stroke: from_steps(be_i32(d, 0), UM_PER_M),
-                    effort: from_steps(be_u16(d, 4), MILLI),
+                    effort: gripper_effort(from_steps(be_u16(d, 4), MILLI))?,
                     code: GripperCode::from_byte(d[6]),
                     set_zero: unmark(d[7], "gripper.set_zero")?,
                 })
@@ -801,15 +833,8 @@ impl Codec {
             ids::CRASH_PROTECTION => {
                 let d = need(frame, id, 6)?;
                 let mut levels = [0u8; 6];
-                levels.copy_from_slice(&d[..6]);
-                if let Some(bad) = levels
-                    .iter()
-                    .find(|l| **l > 8 && **l != COLLISION_LEVEL_UNCHANGED)
-                {
-                    return Err(ProtocolError::InvalidValue {
-                        field: "collision_level",
-                        raw: (*bad).into(),
-                    });
+                for (l, b) in levels.iter_mut().zip(&d[..6]) {
+                    *l = collision_level(*b)?;
                 }
                 Command::CrashProtection(levels)
             }
@@ -817,7 +842,18 @@ impl Codec {
                 let d = need(frame, id, 3)?;
                 Command::GripperTeachParams(super::GripperTeachParams::decode(d))
             }
-            ids::FIRMWARE => Command::FirmwareQuery,
+            ids::FIRMWARE => {
+                // The request is `01 00 …`; any other first byte (a firmware reply chunk, for
+                // one) is not a request.
+                let d = need(frame, id, 1)?;
+                if d[0] != 0x01 {
+                    return Err(ProtocolError::InvalidValue {
+                        field: "firmware_query",
+                        raw: d[0].into(),
+                    });
+                }
+                Command::FirmwareQuery
+            }
             _ => return Err(ProtocolError::UnknownId(id.into())),
         };
         Ok(cmd)

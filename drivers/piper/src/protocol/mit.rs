@@ -75,10 +75,12 @@ pub(crate) fn quantize(
     Ok(q)
 }
 
-/// The inverse of [`quantize`].
+/// The inverse of [`quantize`]. The result is kept within `min..=max`: for some ranges the
+/// top code would otherwise come back one rounding error above `max`, which [`quantize`]
+/// refuses. (`max`/`min` rather than `clamp`, which panics on a range from bad options.)
 pub(crate) fn dequantize(q: u16, (min, max): (f64, f64), bits: u32) -> f64 {
     let steps = f64::from((1u32 << bits) - 1);
-    f64::from(q) * (max - min) / steps + min
+    (f64::from(q) * (max - min) / steps + min).max(min).min(max)
 }
 
 pub(crate) fn check_nibble(d: &[u8; 8]) -> u8 {

@@ -87,8 +87,11 @@ pub enum ProtocolError {
         /// Bytes needed.
         need: usize,
     },
-    /// A value cannot be represented in its field (too large, negative where unsigned, NaN).
-    #[error("{field} = {value} is outside what the frame can carry")]
+    /// A value is outside the range of its field: it does not fit the wire format (too
+    /// large, negative where unsigned, NaN), or it is beyond the range AGILEX_CAN.md gives
+    /// for the field (a gripper effort above 5 N·m). Encoding refuses such a value, and
+    /// decoding refuses a frame that carries one, with the same field name and value.
+    #[error("{field} = {value} is outside the range of its field")]
     OutOfRange {
         /// Field name.
         field: &'static str,

@@ -5,6 +5,7 @@
 
 use momastage_can::{CanId, Frame};
 use proptest::prelude::*;
+use proptest::test_runner::TestCaseError;
 
 use super::*;
 
@@ -37,6 +38,72 @@ fn golden_fb_with(c: Codec, fb: Feedback, id: u16, bytes: [u8; 8]) -> Feedback {
 
 fn close(a: f64, b: f64) {
     assert!((a - b).abs() < 1e-9, "{a} != {b}");
+}
+
+/// The bytes a command frame the decoder accepts must re-encode to (AGILEX_CAN.md A.0,
+/// A.1): its own bytes, except that the reserved bytes after the last field of the layout
+/// are 0x00, and that the fields the protocol ignores are written as the encoder writes them.
+fn reencoded_bytes(cmd: &Command, f: &Frame) -> [u8; 8] {
+    let mut d = *f.data8();
+    let used = match cmd {
+        Command::MotionCtrl1(_)
+        | Command::EndPoseXY { .. }
+        | Command::EndPoseZRx { .. }
+        | Command::EndPoseRyRz { .. }
+        | Command::JointCtrl { .. }
+        | Command::GripperCtrl(_)
+        | Command::JointMit(_)
+        | Command::SetEndVelAcc(_) => 8,
+        Command::SetMotorLimits(_) => 7,
+        Command::ModeCtrl(_) | Command::JointConfig(_) | Command::CrashProtection(_) => 6,
+        Command::ParamQuery(_) => 5,
+        Command::MasterSlaveConfig(_) => 4,
+        Command::MasterArmHome(_) | Command::GripperTeachParams(_) => 3,
+        Command::MotorEnable { .. }
+        | Command::QueryMotorLimits { .. }
+        | Command::LegacyResponse { .. } => 2,
+        Command::CircleUpdate(_) | Command::FirmwareQuery => 1,
+    };
+    d[used..].fill(0);
+    match cmd {
+        // 0x475 B3-4 count only with B2 = 0xAE, and 0x7FFF there means "unchanged" as well;
+        // the encoder writes "unchanged" as B2 = 0x00, B3-4 = 0x7FFF.
+        Command::JointConfig(_) if d[2] != 0xAE || d[3..5] == [0x7F, 0xFF] => {
+            d[2..5].copy_from_slice(&[0x00, 0x7F, 0xFF]);
+        }
+        // 0x477 B4 counts only with B3 = 0xAE; the encoder writes the SDK's default 0x03.
+        Command::ParamQuery(_) if d[3] != 0xAE => d[4] = 0x03,
+        _ => {}
+    }
+    d
+}
+
+/// A frame `decode_command` accepts encodes again without error, to the same identifier and
+/// the bytes [`reencoded_bytes`] gives, and that frame decodes to the same command. So every
+/// value the encoder refuses is refused by the decoder too.
+fn check_command_frame(c: &Codec, f: &Frame) -> Result<(), TestCaseError> {
+    let Ok(cmd) = c.decode_command(f) else {
+        return Ok(());
+    };
+    let encoded = c.encode_command(&cmd);
+    prop_assert!(
+        encoded.is_ok(),
+        "{:?} decodes to {:?}, which does not encode: {:?}",
+        f,
+        cmd,
+        encoded
+    );
+    let e = encoded.unwrap();
+    prop_assert_eq!(e.standard_id(), f.standard_id(), "{:?}", cmd);
+    prop_assert_eq!(
+        e.data8(),
+        &reencoded_bytes(&cmd, f),
+        "{:?} from {:?}",
+        cmd,
+        f
+    );
+    prop_assert_eq!(c.decode_command(&e), Ok(cmd));
+    Ok(())
 }
 
 // ---- commands ------------------------------------------------------------------------
@@ -193,6 +260,64 @@ fn x159_gripper_ctrl() {
         0x159,
         [0, 0, 0, 0, 0, 0, 0x00, 0xAE],
     );
+}
+
+#[test]
+fn x159_gripper_effort_edge() {
+    // 70 mm = 70 000 µm = 0x00011170; 5 N·m = 5000 × 0.001 N·m = 0x1388, the top of the
+    // documented 0..5000.
+    let at_max = GripperCtrl {
+        stroke: 0.07,
+        effort: 5.0,
+        code: GripperCode::Enable,
+        set_zero: false,
+    };
+    let back = golden_cmd(
+        Command::GripperCtrl(at_max),
+        0x159,
+        [0x00, 0x01, 0x11, 0x70, 0x13, 0x88, 0x01, 0x00],
+    );
+    assert_eq!(back, Command::GripperCtrl(at_max));
+    let c = Codec::default();
+    // One step above the range (0x1389 = 5.001 N·m), 0x1400 = 5.12 N·m and the largest u16
+    // (65.535 N·m) are refused by the encoder and, in a frame, by the decoder, as a command
+    // and as a leader arm's frame, all with the same error.
+    for (hi, lo, effort) in [
+        (0x13, 0x89, 5.001),
+        (0x14, 0x00, 5.12),
+        (0xFF, 0xFF, 65.535),
+    ] {
+        let err = ProtocolError::OutOfRange {
+            field: "gripper.effort",
+            value: effort,
+        };
+        let f = Frame::standard8(0x159, [0x00, 0x01, 0x11, 0x70, hi, lo, 0x01, 0x00]);
+        assert_eq!(c.decode_command(&f), Err(err.clone()), "{f:?}");
+        assert_eq!(c.decode_feedback(&f).err(), Some(err.clone()), "{f:?}");
+        let cmd = Command::GripperCtrl(GripperCtrl { effort, ..at_max });
+        assert_eq!(c.encode_command(&cmd).err(), Some(err), "{cmd:?}");
+    }
+    assert_eq!(
+        c.decode_command(&Frame::standard8(
+            0x159,
+            [0, 0, 0, 0, 0x13, 0x89, 0x01, 0x00]
+        ))
+        .unwrap_err()
+        .to_string(),
+        "gripper.effort = 5.001 is outside the range of its field"
+    );
+    // Negative efforts cannot be sent (the field is unsigned).
+    let cmd = Command::GripperCtrl(GripperCtrl {
+        effort: -0.001,
+        ..at_max
+    });
+    assert!(matches!(
+        c.encode_command(&cmd),
+        Err(ProtocolError::OutOfRange {
+            field: "gripper.effort",
+            ..
+        })
+    ));
 }
 
 #[test]
@@ -458,6 +583,23 @@ fn x47d_gripper_teach_params() {
 #[test]
 fn x4af_firmware_query() {
     golden_cmd(Command::FirmwareQuery, 0x4AF, [0x01, 0, 0, 0, 0, 0, 0, 0]);
+    let c = Codec::default();
+    // A firmware reply chunk on the same identifier is not a request.
+    assert_eq!(
+        c.decode_command(&Frame::standard8(0x4AF, *b"S-V1.6-5")),
+        Err(ProtocolError::InvalidValue {
+            field: "firmware_query",
+            raw: 0x53
+        })
+    );
+    assert_eq!(
+        c.decode_command(&Frame::standard_short(0x4AF, [0; 8], 0)),
+        Err(ProtocolError::ShortFrame {
+            id: 0x4AF,
+            len: 0,
+            need: 1
+        })
+    );
 }
 
 #[test]
@@ -474,6 +616,118 @@ fn control_offset_moves_0x15x() {
     let f = c.encode_command(&cmd).unwrap();
     assert_eq!(f.standard_id(), Some(0x165));
     assert_eq!(c.decode_command(&f).unwrap(), cmd);
+}
+
+#[test]
+fn range_refusals_agree() {
+    // A value the encoder refuses is refused by the decoder with the same error.
+    let c = Codec::default();
+    let cases = [
+        (
+            Command::ModeCtrl(ModeCtrl::can_command(MoveMode::J, 101)),
+            Frame::standard8(0x151, [0x01, 0x01, 101, 0x00, 0, 0, 0, 0]),
+            ProtocolError::OutOfRange {
+                field: "speed_percent",
+                value: 101.0,
+            },
+        ),
+        (
+            Command::CrashProtection([1, 1, 9, 1, 1, 1]),
+            Frame::standard8(0x47A, [1, 1, 9, 1, 1, 1, 0, 0]),
+            ProtocolError::OutOfRange {
+                field: "collision_level",
+                value: 9.0,
+            },
+        ),
+        (
+            Command::GripperCtrl(GripperCtrl {
+                stroke: 0.0,
+                effort: 5.12,
+                code: GripperCode::Enable,
+                set_zero: false,
+            }),
+            Frame::standard8(0x159, [0, 0, 0, 0, 0x14, 0x00, 0x01, 0x00]),
+            ProtocolError::OutOfRange {
+                field: "gripper.effort",
+                value: 5.12,
+            },
+        ),
+    ];
+    for (cmd, frame, err) in cases {
+        assert_eq!(c.encode_command(&cmd), Err(err.clone()), "{cmd:?}");
+        assert_eq!(c.decode_command(&frame), Err(err), "{frame:?}");
+    }
+}
+
+#[test]
+fn ignored_fields_reencode_as_the_encoder_writes_them() {
+    let c = Codec::default();
+    let unchanged = Command::JointConfig(JointConfig {
+        motor: MotorSelect::Joint(3),
+        set_zero: false,
+        max_accel: None,
+        clear_error: false,
+    });
+    // 0x475 "acceleration unchanged", spelled three ways: the SDK's B2 = 0 with B3-4 = 0,
+    // B2 = 0 with anything in B3-4, and B2 = 0xAE with 0x7FFF. All re-encode as the first
+    // golden frame of `x475_joint_config` does.
+    for d in [
+        [0x03, 0x00, 0x00, 0x00, 0x00, 0x00, 0, 0],
+        [0x03, 0x00, 0x00, 0x12, 0x34, 0x00, 0, 0],
+        [0x03, 0x00, 0xAE, 0x7F, 0xFF, 0x00, 0, 0],
+    ] {
+        let f = Frame::standard8(0x475, d);
+        assert_eq!(c.decode_command(&f), Ok(unchanged), "{d:02x?}");
+        check_command_frame(&c, &f).unwrap();
+    }
+    assert_eq!(
+        c.encode_command(&unchanged).unwrap().data(),
+        &[0x03, 0x00, 0x00, 0x7F, 0xFF, 0x00, 0, 0]
+    );
+    // 0x477 B4 without B3 = 0xAE is not a load.
+    let f = Frame::standard8(0x477, [0x01, 0x00, 0x00, 0x00, 0x02, 0, 0, 0]);
+    assert_eq!(
+        c.decode_command(&f),
+        Ok(Command::ParamQuery(ParamQueryCmd::query(
+            ParamQuery::EndVelAcc
+        )))
+    );
+    check_command_frame(&c, &f).unwrap();
+    // Reserved bytes are ignored and come back as 0x00.
+    let f = Frame::standard8(0x471, [0x07, 0x02, 0x55, 0x55, 0x55, 0x55, 0x55, 0x55]);
+    check_command_frame(&c, &f).unwrap();
+    assert_eq!(
+        c.encode_command(&c.decode_command(&f).unwrap())
+            .unwrap()
+            .data(),
+        &[0x07, 0x02, 0, 0, 0, 0, 0, 0]
+    );
+}
+
+#[test]
+fn every_mit_code_survives_decoding() {
+    // Each code of each field decodes to a value that quantises back to the same code, also
+    // for a torque limit whose top code would otherwise decode one rounding error above it.
+    for limit in [8.0, 18.0, 47.955_191_745_681_99] {
+        let r = MitRanges::with_torque_limit(limit);
+        for (range, bits) in [
+            (r.position, 16),
+            (r.velocity, 12),
+            (r.kp, 12),
+            (r.kd, 12),
+            (r.torque, 8),
+        ] {
+            let top = u16::try_from((1u32 << bits) - 1).unwrap();
+            for q in 0..=top {
+                let x = mit::dequantize(q, range, bits);
+                assert_eq!(
+                    mit::quantize(x, range, bits, "field"),
+                    Ok(q),
+                    "{range:?} {bits} bits, code {q}: {x}"
+                );
+            }
+        }
+    }
 }
 
 // ---- feedback ------------------------------------------------------------------------
@@ -902,7 +1156,59 @@ fn unrepresentable_values_are_refused() {
     }
 }
 
+/// Command identifiers before the control-id offset.
+fn command_ids() -> Vec<u16> {
+    (0x150..=0x15F)
+        .chain([
+            0x191, 0x470, 0x471, 0x472, 0x474, 0x475, 0x476, 0x477, 0x479, 0x47A, 0x47D, 0x4AF,
+        ])
+        .collect()
+}
+
+/// A payload byte: most often one that the layouts give a meaning (flags, the 0xAE marker,
+/// halves of 0x7FFF, the 5000 effort limit), otherwise any byte.
+fn wire_byte() -> impl Strategy<Value = u8> {
+    prop_oneof![
+        1 => any::<u8>(),
+        3 => prop::sample::select(vec![
+            0x00u8, 0x01, 0x02, 0x03, 0x07, 0x13, 0x88, 0x89, 0x7F, 0xAE, 0xFF,
+        ]),
+    ]
+}
+
+/// A codec under options that change how command frames are laid out or read.
+fn any_codec() -> impl Strategy<Value = Codec> {
+    (
+        prop::sample::select(vec![IdOffset::None, IdOffset::Plus10, IdOffset::Plus20]),
+        prop_oneof![Just(8.0), Just(18.0), 0.5f64..50.0],
+        any::<bool>(),
+        any::<bool>(),
+    )
+        .prop_map(
+            |(control_id_offset, mit_torque_limit_nm, milli, enable_01)| {
+                Codec::new(ProtocolOptions {
+                    control_id_offset,
+                    mit_torque_limit_nm,
+                    joint_accel_set_unit: if milli {
+                        AccelUnit::MilliRadPerS2
+                    } else {
+                        AccelUnit::CentiRadPerS2
+                    },
+                    feedback_switch: if enable_01 {
+                        FeedbackSwitchEncoding::EnableIs01
+                    } else {
+                        FeedbackSwitchEncoding::EnableIs02
+                    },
+                    ..ProtocolOptions::default()
+                })
+            },
+        )
+}
+
 proptest! {
+    /// Any frame on any identifier: decoding never panics; a decoded feedback frame encodes
+    /// again and decodes to the same value; a decoded command frame re-encodes to the same
+    /// bytes (see `check_command_frame`).
     #[test]
     fn decoders_never_panic_and_are_stable(
         id in 0x100u16..0x500,
@@ -915,10 +1221,25 @@ proptest! {
             let again = c.decode_feedback(&c.encode_feedback(&fb).unwrap()).unwrap();
             prop_assert_eq!(again, fb);
         }
-        if let Ok(cmd) = c.decode_command(&f) {
-            let again = c.decode_command(&c.encode_command(&cmd).unwrap()).unwrap();
-            prop_assert_eq!(again, cmd);
+        check_command_frame(&c, &f)?;
+    }
+
+    /// Frames on the command identifiers only, with bytes biased towards the values the
+    /// layouts single out, under varied options.
+    #[test]
+    fn command_frames_reencode_to_the_same_bytes(
+        c in any_codec(),
+        base in prop::sample::select(command_ids()),
+        len in prop_oneof![3 => Just(8u8), 1 => 0u8..8],
+        mut bytes in prop::array::uniform8(wire_byte()),
+        fix_mit_check in any::<bool>(),
+    ) {
+        let is_control = (0x150..=0x15F).contains(&base);
+        let id = if is_control { base + c.options().control_id_offset.add() } else { base };
+        if base >= 0x15A && is_control && fix_mit_check {
+            bytes[7] = (bytes[7] & 0xF0) | mit::check_nibble(&bytes);
         }
+        check_command_frame(&c, &Frame::standard_short(id, bytes, len))?;
     }
 
     #[test]

@@ -125,8 +125,30 @@ pub struct Pose2 {
     pub x: f64,
     /// m.
     pub y: f64,
-    /// rad, wrapped to (−π, π].
+    /// rad, wrapped to (−π, π] by [`wrap_angle`].
     pub theta: f64,
+}
+
+/// `a` (rad) wrapped into (−π, π], the range of [`Pose2::theta`].
+///
+/// ```
+/// use std::f64::consts::PI;
+/// use momastage_tracer::wrap_angle;
+///
+/// assert_eq!(wrap_angle(-PI), PI);
+/// assert!((wrap_angle(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+/// ```
+#[must_use]
+pub fn wrap_angle(a: f64) -> f64 {
+    // `%` keeps the sign of `a`, so small negative headings stay exact instead of
+    // round-tripping through 2π.
+    let mut a = a % std::f64::consts::TAU;
+    if a > std::f64::consts::PI {
+        a -= std::f64::consts::TAU;
+    } else if a <= -std::f64::consts::PI {
+        a += std::f64::consts::TAU;
+    }
+    a
 }
 
 /// Body velocity: m/s forward, rad/s counter-clockwise.
@@ -263,16 +285,6 @@ fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
-fn wrap(a: f64) -> f64 {
-    let mut a = a % std::f64::consts::TAU;
-    if a > std::f64::consts::PI {
-        a -= std::f64::consts::TAU;
-    } else if a <= -std::f64::consts::PI {
-        a += std::f64::consts::TAU;
-    }
-    a
-}
-
 fn step_toward(current: f64, target: f64, max_step: f64) -> f64 {
     if (target - current).abs() <= max_step {
         target
@@ -292,7 +304,7 @@ struct StreamTask {
 impl StreamTask {
     fn force_stop(&self, sh: &mut Shared, reason: StopReason) {
         if sh.state.target != Twist::default() || sh.state.commanded != Twist::default() {
-            log::warn!("base {}: stopping ({reason:?})", self.name);
+            tracing::warn!(base = %self.name, ?reason, "stopping the base");
         }
         sh.state.target = Twist::default();
         sh.state.last_stop = Some(reason);
@@ -320,7 +332,7 @@ impl StreamTask {
                     let mid = p.theta + dth / 2.0;
                     p.x += ds * mid.cos();
                     p.y += ds * mid.sin();
-                    p.theta = wrap(p.theta + dth);
+                    p.theta = wrap_angle(p.theta + dth);
                 }
                 sh.odo_ref = Some((*left, *right));
             }
@@ -331,7 +343,7 @@ impl StreamTask {
                     let mid = p.theta + angular * dt / 2.0;
                     p.x += linear * dt * mid.cos();
                     p.y += linear * dt * mid.sin();
-                    p.theta = wrap(p.theta + angular * dt);
+                    p.theta = wrap_angle(p.theta + angular * dt);
                 }
                 sh.last_motion_at = Some(now);
             }
@@ -348,7 +360,7 @@ impl BusTask for StreamTask {
             Ok(fb) => fb,
             Err(e) => {
                 sh.state.dropped += 1;
-                log::debug!("base {}: dropped {frame}: {e}", self.name);
+                tracing::debug!(base = %self.name, %frame, error = %e, "dropped an undecodable frame");
                 return;
             }
         };
@@ -427,7 +439,7 @@ impl BusTask for StreamTask {
         sh.state.commands_sent += 1;
         drop(sh);
         if !self.send_motion(bus, next) {
-            log::error!("base {}: sending the motion command failed", self.name);
+            tracing::error!(base = %self.name, "sending the motion command failed");
             let mut sh = lock(&self.shared);
             self.force_stop(&mut sh, StopReason::TransportError);
         }
@@ -442,7 +454,7 @@ impl BusTask for StreamTask {
             sh.state.last_stop.get_or_insert(StopReason::Dropped);
         }
         if !self.send_motion(bus, Twist::default()) {
-            log::error!("base {}: could not send the final stop", self.name);
+            tracing::error!(base = %self.name, "could not send the final stop");
         }
     }
 }
@@ -554,7 +566,7 @@ impl BaseClient {
             return Ok(v);
         }
         if v.is_nan() || self.config.limits.policy == LimitPolicy::Refuse {
-            log::warn!("base {}: refused {what} = {v} (limit ±{max})", self.name);
+            tracing::warn!(base = %self.name, what, requested = v, max, "limit violation refused");
             return Err(BaseError::Limit {
                 base: self.name.clone(),
                 what,
@@ -562,7 +574,7 @@ impl BaseClient {
                 max,
             });
         }
-        log::warn!("base {}: clamped {what} = {v} to ±{max}", self.name);
+        tracing::warn!(base = %self.name, what, requested = v, max, "limit violation clamped");
         Ok(v.clamp(-max, max))
     }
 
@@ -681,7 +693,7 @@ impl BaseClient {
             linear: 0.0,
             angular: 0.0,
         }) {
-            log::error!("base {}: final stop failed: {e}", self.name);
+            tracing::error!(base = %self.name, error = %e, "final stop failed");
         }
         if let Some(t) = self.task.take() {
             // In real time this joins the thread after its `stop` sent zero again; on a
