@@ -4,7 +4,8 @@
 //! Names become small integers, preconditions (explicit and implied by the
 //! delta) and deltas become short runs of [`Op`]s in one shared pool, and
 //! adjacency is a sorted successor pool. Nothing here builds a string; the
-//! error path in `verify` turns indices back into names.
+//! error path in `verify` turns indices back into names. The records of
+//! the verification fast path are built from this form in `replay`.
 
 use rustc_hash::FxHashMap;
 
@@ -12,7 +13,6 @@ use crate::error::{Error, Result};
 use crate::node::{
     GripperChange, GripperCondition, ParameterKind, RegionCondition, SkillKind, SkillNode, Term,
 };
-use crate::replay::Fast;
 
 /// "No value": a free gripper, an object with no known place, the robot in
 /// no known region, an unbound argument.
@@ -153,8 +153,6 @@ pub(crate) struct Compiled {
     pub params: Vec<ParameterKind>,
     pub param_names: Vec<String>,
     pub succ: Vec<u32>,
-    /// The nodes compiled for the verification fast path, by node index.
-    pub fast: Vec<Fast>,
 }
 
 impl Compiled {
@@ -305,11 +303,6 @@ impl Compiled {
             self.params.push(p.kind);
             self.param_names.push(p.name.clone());
         }
-        self.fast.push(Fast::new(
-            n.kind,
-            &self.ops[ops_start..ops_start + checks],
-            &self.ops[ops_start + checks..],
-        ));
         let mut inline_ops = [Op::Present(NONE); INLINE_OPS];
         if checks + effects <= INLINE_OPS {
             inline_ops[..checks + effects].copy_from_slice(&self.ops[ops_start..]);
@@ -341,9 +334,6 @@ impl Compiled {
                 if s.len() <= INLINE_SUCC {
                     n.inline_succ[..s.len()].copy_from_slice(&s);
                 }
-            }
-            if let Some(f) = self.fast.get_mut(i) {
-                f.set_successors(&s);
             }
             self.succ.extend(s);
         }

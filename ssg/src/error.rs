@@ -1,6 +1,13 @@
-//! The crate's error type.
+//! The crate's error type, and [`NoPathReason`], which says why a search
+//! found no plan.
+//!
+//! Low in the crate's module order, since nearly every module may fail
+//! with it: it depends only on `finding`, the metadata findings that
+//! [`Error::InvalidMetadata`] carries.
 
-use crate::validate::Finding;
+use serde::{Deserialize, Serialize};
+
+use crate::finding::Finding;
 
 /// Everything that can go wrong in this crate outside a verification verdict.
 ///
@@ -55,13 +62,35 @@ pub enum Error {
     #[error("no path: {reason} ({expanded} states expanded)")]
     NoPath {
         /// Why.
-        reason: crate::search::NoPathReason,
+        reason: NoPathReason,
         /// How many states were expanded.
         expanded: usize,
     },
     /// The tokenizer could not be loaded.
     #[error("tokenizer: {0}")]
     Tokenizer(String),
+}
+
+/// Why a search found no plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NoPathReason {
+    /// Every reachable state was explored: there is no plan at all.
+    Exhausted,
+    /// No plan within the depth bound (a longer one may exist).
+    DepthLimit,
+    /// The expansion bound was hit first.
+    ExpansionLimit,
+}
+
+impl std::fmt::Display for NoPathReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            NoPathReason::Exhausted => "no plan exists from this state",
+            NoPathReason::DepthLimit => "no plan within the depth bound",
+            NoPathReason::ExpansionLimit => "the expansion bound was reached",
+        })
+    }
 }
 
 /// The crate's result type.

@@ -1,5 +1,5 @@
 //! The Skill-State Graph `G = (V, E, P, Δ)`: nodes, edges (declared or
-//! derived), statistics and lint findings.
+//! derived) and statistics.
 //!
 //! # Edges and action skills
 //!
@@ -14,8 +14,6 @@
 //! (see [`crate::verify`]); a step next to an action step is judged by its
 //! precondition alone, which is the derivation test on the actual state.
 
-use std::fmt;
-
 use petgraph::graph::{DiGraph, NodeIndex};
 use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
@@ -23,10 +21,11 @@ use serde::{Deserialize, Serialize};
 use crate::compile::Compiled;
 use crate::derive::derives;
 use crate::error::{Error, Result};
+use crate::finding::{Finding, FindingKind};
 use crate::id::SkillId;
 use crate::node::{SkillKind, SkillNode};
-use crate::state::RobotState;
-use crate::validate::{Finding, FindingKind, validate_nodes};
+use crate::replay::Fast;
+use crate::validate::validate_nodes;
 use crate::vocab::SceneVocabulary;
 
 /// A directed edge between two nodes.
@@ -77,44 +76,6 @@ pub struct GraphStats {
     pub declared_edges: usize,
     /// Edges that were derived.
     pub derived_edges: usize,
-}
-
-/// What a [`Lint`] reports. Lints are advice, not errors.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-#[non_exhaustive]
-pub enum LintKind {
-    /// A declared edge that no state allows: after the source runs, the
-    /// target's precondition can never hold.
-    EdgeNeverTaken,
-    /// No state at all satisfies the node's precondition (with what its
-    /// delta implies).
-    UnsatisfiablePrecondition,
-    /// No plan from the initial states ever runs the node.
-    Unreachable,
-    /// Reachability was not decided: the state space exceeded the bound.
-    ReachabilityIncomplete,
-}
-
-/// One lint finding.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub struct Lint {
-    /// The kind of finding.
-    pub kind: LintKind,
-    /// The node concerned (the source, for edges).
-    pub node: SkillId,
-    /// The edge's target, for edge findings.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub to: Option<SkillId>,
-    /// The finding in words.
-    pub message: String,
-}
-
-impl fmt::Display for Lint {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.message)
-    }
 }
 
 /// Builds a [`SkillGraph`].
@@ -177,6 +138,8 @@ pub struct SkillGraph {
     vocabulary: Option<SceneVocabulary>,
     scene_edges: Option<Vec<Edge>>,
     pub(crate) compiled: Compiled,
+    /// The verification fast path's records, by node index.
+    pub(crate) fast: Vec<Fast>,
 }
 
 impl SkillGraph {
@@ -286,6 +249,7 @@ impl SkillGraph {
                 .map(|s| s.into_iter().map(|e| e.0).collect())
                 .collect(),
         );
+        let fast = Fast::table(&compiled);
         Ok(SkillGraph {
             nodes,
             index,
@@ -293,6 +257,7 @@ impl SkillGraph {
             vocabulary,
             scene_edges,
             compiled,
+            fast,
         })
     }
 
@@ -384,86 +349,6 @@ impl SkillGraph {
             }
         }
         s
-    }
-
-    /// Lint findings: declared edges derivation shows can never be taken,
-    /// nodes whose precondition no state satisfies, and — when the graph
-    /// has a vocabulary — nodes no plan from the scene's initial states
-    /// (starting in each region, every gripper free, objects at their
-    /// initial regions) ever runs.
-    #[must_use]
-    pub fn lint(&self) -> Vec<Lint> {
-        let initial: Vec<RobotState> = match &self.vocabulary {
-            Some(v) if !v.regions.is_empty() => v
-                .regions
-                .iter()
-                .map(|r| v.initial_state(Some(r.id.clone())))
-                .collect(),
-            _ => Vec::new(),
-        };
-        self.lint_from(&initial, 200_000)
-    }
-
-    /// [`lint`](Self::lint) with explicit initial states; reachability
-    /// explores at most `max_states` states (skipped with no states).
-    #[must_use]
-    pub fn lint_from(&self, initial: &[RobotState], max_states: usize) -> Vec<Lint> {
-        let mut out = Vec::new();
-        for e in self.graph.raw_edges() {
-            if e.weight != EdgeOrigin::Declared {
-                continue;
-            }
-            let (a, b) = (e.source().index() as u32, e.target().index() as u32);
-            if !derives(&self.compiled, a, Some(b)) {
-                let (from, to) = (&self.nodes[a as usize].id, &self.nodes[b as usize].id);
-                out.push(Lint {
-                    kind: LintKind::EdgeNeverTaken,
-                    node: from.clone(),
-                    to: Some(to.clone()),
-                    message: format!(
-                        "declared edge {from} -> {to} can never be taken: after {from} the precondition of {to} cannot hold"
-                    ),
-                });
-            }
-        }
-        let mut satisfiable = vec![true; self.nodes.len()];
-        for (i, n) in self.nodes.iter().enumerate() {
-            if !derives(&self.compiled, i as u32, None) {
-                satisfiable[i] = false;
-                out.push(Lint {
-                    kind: LintKind::UnsatisfiablePrecondition,
-                    node: n.id.clone(),
-                    to: None,
-                    message: format!("no state satisfies the precondition of {}", n.id),
-                });
-            }
-        }
-        let Some(first) = self.nodes.first() else {
-            return out;
-        };
-        if !initial.is_empty() {
-            match crate::search::reachable_nodes(self, initial, max_states) {
-                Some(reached) => {
-                    for (i, n) in self.nodes.iter().enumerate() {
-                        if !reached[i] && satisfiable[i] {
-                            out.push(Lint {
-                                kind: LintKind::Unreachable,
-                                node: n.id.clone(),
-                                to: None,
-                                message: format!("no plan from the initial states runs {}", n.id),
-                            });
-                        }
-                    }
-                }
-                None => out.push(Lint {
-                    kind: LintKind::ReachabilityIncomplete,
-                    node: first.id.clone(),
-                    to: None,
-                    message: format!("reachability not decided: more than {max_states} states"),
-                }),
-            }
-        }
-        out
     }
 
     /// The index of a node.

@@ -1,35 +1,23 @@
-//! Newtype names: regions, objects, grippers, flags, skill ids.
+//! Newtype names: regions, objects, grippers, flags, skill ids, and the
+//! rule every name follows.
 //!
 //! Every name is lower-case kebab-case ASCII (`dining-table`, `blue-plate`):
 //! letters and digits, single `-` between words, 1 to 64 characters. The
 //! constructors refuse anything else, and so does deserialisation.
+//!
+//! This module holds the types and the rule; their checked constructors
+//! (`new`, `TryFrom`, `FromStr`) are in `name`. The split keeps the types
+//! below the error type, which they are part of (`Error::InvalidMetadata`
+//! carries findings that name skills), while the constructors fail with
+//! it (`Error::InvalidName`).
 
 use std::borrow::Borrow;
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
-
 /// The longest name the contract allows.
 pub const MAX_NAME_LEN: usize = 64;
-
-/// Checks that `name` is a valid kebab-case name.
-///
-/// # Errors
-/// [`Error::InvalidName`] saying what is wrong; `what` names the kind of
-/// name in the message.
-pub fn check_name(what: &'static str, name: &str) -> Result<()> {
-    let reason = name_problem(name);
-    match reason {
-        None => Ok(()),
-        Some(reason) => Err(Error::InvalidName {
-            what,
-            name: name.chars().take(80).collect(),
-            reason,
-        }),
-    }
-}
 
 /// Why `name` is not a valid kebab-case name, or `None` when it is.
 pub(crate) fn name_problem(name: &str) -> Option<&'static str> {
@@ -64,15 +52,12 @@ macro_rules! name_type {
         pub struct $name(String);
 
         impl $name {
-            /// Makes the name after checking its form.
-            ///
-            /// # Errors
-            /// [`Error::InvalidName`] when the text is not lower-case
-            /// kebab-case ASCII of at most 64 characters.
-            pub fn new(name: impl Into<String>) -> Result<Self> {
-                let name = name.into();
-                check_name($what, &name)?;
-                Ok(Self(name))
+            /// What the name names, in messages: `region`, `object`, …
+            pub(crate) const WHAT: &'static str = $what;
+
+            /// Wraps text whose form has been checked.
+            pub(crate) fn checked(name: String) -> Self {
+                Self(name)
             }
 
             /// The name as text.
@@ -112,27 +97,6 @@ macro_rules! name_type {
             }
         }
 
-        impl TryFrom<String> for $name {
-            type Error = Error;
-            fn try_from(s: String) -> Result<Self> {
-                Self::new(s)
-            }
-        }
-
-        impl TryFrom<&str> for $name {
-            type Error = Error;
-            fn try_from(s: &str) -> Result<Self> {
-                Self::new(s)
-            }
-        }
-
-        impl std::str::FromStr for $name {
-            type Err = Error;
-            fn from_str(s: &str) -> Result<Self> {
-                Self::new(s)
-            }
-        }
-
         impl From<$name> for String {
             fn from(n: $name) -> String {
                 n.0
@@ -166,56 +130,3 @@ name_type!(
     SkillId,
     "skill"
 );
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn accepts_kebab_case() {
-        for ok in [
-            "a",
-            "dining-table",
-            "left-arm-pick-blue-plate",
-            "r2d2",
-            "x-1-y",
-        ] {
-            assert!(RegionId::new(ok).is_ok(), "{ok}");
-        }
-        assert!(SkillId::new("a".repeat(64)).is_ok());
-    }
-
-    #[test]
-    fn refuses_malformed() {
-        for bad in [
-            "",
-            "-a",
-            "a-",
-            "a--b",
-            "Dining",
-            "a_b",
-            "a b",
-            "é",
-            &"a".repeat(65),
-        ] {
-            assert!(ObjectId::new(bad).is_err(), "{bad:?}");
-        }
-    }
-
-    #[test]
-    fn error_names_the_problem() {
-        let e = GripperId::new("Left").err().map(|e| e.to_string());
-        assert_eq!(
-            e.as_deref(),
-            Some("invalid gripper name \"Left\": has upper-case letters")
-        );
-    }
-
-    #[test]
-    fn serde_validates() {
-        let ok: std::result::Result<FlagId, _> = serde_json::from_str("\"fridge-open\"");
-        assert!(ok.is_ok());
-        let bad: std::result::Result<FlagId, _> = serde_json::from_str("\"Fridge\"");
-        assert!(bad.is_err());
-    }
-}

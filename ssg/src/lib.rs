@@ -106,11 +106,18 @@
 //! - Text forms: [`parse_plan`], `Precondition::from_str`,
 //!   `Delta::from_str` (notation in [`text`]).
 
+// The modules form a dependency order, each using only modules before it:
+// id, finding, error, name, state, node, vocab, plan, text, validate,
+// compile, replay, derive, graph, verify, search, lint, topology, render,
+// tokens. `cargo xtask deps` rejects a cycle.
 mod compile;
 mod derive;
 mod error;
+mod finding;
 mod graph;
 mod id;
+mod lint;
+mod name;
 mod node;
 mod plan;
 mod render;
@@ -124,9 +131,12 @@ mod validate;
 pub mod verify;
 mod vocab;
 
-pub use error::{Error, Result};
-pub use graph::{Edge, EdgeOrigin, GraphBuilder, GraphStats, Lint, LintKind, SkillGraph};
-pub use id::{FlagId, GripperId, MAX_NAME_LEN, ObjectId, RegionId, SkillId, check_name};
+pub use error::{Error, NoPathReason, Result};
+pub use finding::{Finding, FindingKind};
+pub use graph::{Edge, EdgeOrigin, GraphBuilder, GraphStats, SkillGraph};
+pub use id::{FlagId, GripperId, MAX_NAME_LEN, ObjectId, RegionId, SkillId};
+pub use lint::{Lint, LintKind};
+pub use name::check_name;
 pub use node::{
     Delta, FlagRequirement, GripperChange, GripperCondition, GripperDelta, GripperRequirement,
     Parameter, ParameterKind, Precondition, RegionCondition, RegionMove, SkillKind, SkillNode,
@@ -134,14 +144,14 @@ pub use node::{
 };
 pub use plan::{Argument, Goal, Plan, PlanStep};
 pub use render::{DocumentEdge, GraphDocument};
-pub use search::{NoPathReason, SearchOptions};
+pub use search::SearchOptions;
 pub use state::{FlagValue, GripperState, Occupancy, Placement, RobotState};
 pub use text::parse_plan;
 #[cfg(feature = "tokenizer")]
 pub use tokens::count_tokens;
 pub use tokens::{Encoding, PromptSizes, approx_tokens};
 pub use topology::Topology;
-pub use validate::{Finding, FindingKind, MAX_DESCRIPTION_LEN, validate_node, validate_nodes};
+pub use validate::{MAX_DESCRIPTION_LEN, validate_node, validate_nodes};
 pub use verify::{
     Conflict, ConflictKind, Rejection, ResolvedPlan, Verified, VerifyMode, VerifyOptions,
 };

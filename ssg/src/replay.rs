@@ -67,8 +67,22 @@ pub(crate) struct Fast {
 }
 
 impl Fast {
+    /// The records of every node of `c`, by node index; `c` has its
+    /// adjacency installed.
+    pub(crate) fn table(c: &Compiled) -> Vec<Fast> {
+        c.nodes
+            .iter()
+            .map(|n| {
+                let mut f = Fast::new(n.kind, c.checks(n), c.effects(n));
+                let s = n.succ_start as usize;
+                f.set_successors(&c.succ[s..s + n.succ_len as usize]);
+                f
+            })
+            .collect()
+    }
+
     /// Compiles a node from its checks and effects.
-    pub(crate) fn new(kind: SkillKind, checks: &[Op], effects: &[Op]) -> Fast {
+    fn new(kind: SkillKind, checks: &[Op], effects: &[Op]) -> Fast {
         let mut f = Fast {
             lo: [ANY.0; LANES],
             span: [ANY.1; LANES],
@@ -94,7 +108,7 @@ impl Fast {
     }
 
     /// Sets the successors (sorted).
-    pub(crate) fn set_successors(&mut self, succ: &[u32]) {
+    fn set_successors(&mut self, succ: &[u32]) {
         self.succ = [NONE; FAST_SUCC];
         let k = succ.len().min(FAST_SUCC);
         self.succ[..k].copy_from_slice(&succ[..k]);
@@ -360,11 +374,13 @@ pub(crate) struct RStep {
 
 /// Replays `steps` from `hot` up to the first step that fails, which is
 /// returned; `hot` and `prev` are then as they were just before it.
+/// `fast` is [`Fast::table`] of `c`.
 ///
 /// Per step: the edge from the previous semantic step, then every check,
 /// then the delta, as the general loop in `verify` does.
 pub(crate) fn replay(
     c: &Compiled,
+    fast: &[Fast],
     steps: &[RStep],
     args: &[u32],
     hot: &mut Hot,
@@ -381,16 +397,16 @@ pub(crate) fn replay(
     let failed = loop {
         let rest = &steps[i..];
         i += if check_edges {
-            run::<true>(c, rest, &mut hot.places, &mut r)
+            run::<true>(c, fast, rest, &mut hot.places, &mut r)
         } else {
-            run::<false>(c, rest, &mut hot.places, &mut r)
+            run::<false>(c, fast, rest, &mut hot.places, &mut r)
         };
         let Some(st) = steps.get(i) else {
             break None;
         };
         // `run` stops at a step that fails and at a generic node.
         let ix = st.node;
-        let f = match c.fast.get(ix as usize) {
+        let f = match fast.get(ix as usize) {
             Some(f) if f.bits & GENERIC != 0 => f,
             _ => break Some(i),
         };
@@ -433,11 +449,11 @@ struct Regs {
 #[inline(never)]
 fn run<const EDGES: bool>(
     c: &Compiled,
+    fast: &[Fast],
     steps: &[RStep],
     places: &mut [u32],
     r: &mut Regs,
 ) -> usize {
-    let fast = &c.fast[..];
     let mut s = r.slots;
     let (mut flags, mut known) = (r.flags, r.known);
     // The previous step: its node, its bits (0 when there is none) and its

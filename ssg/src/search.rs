@@ -15,7 +15,7 @@ use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
 
 use crate::compile::{ABSENT, CState, Extra, NONE, View};
-use crate::error::{Error, Result};
+use crate::error::{Error, NoPathReason, Result};
 use crate::graph::SkillGraph;
 use crate::id::SkillId;
 use crate::node::{ParameterKind, SkillKind};
@@ -24,28 +24,6 @@ use crate::state::{Occupancy, RobotState};
 
 /// The most grounded actions a search may consider.
 const MAX_GROUNDED: usize = 1_000_000;
-
-/// Why a search found no plan.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum NoPathReason {
-    /// Every reachable state was explored: there is no plan at all.
-    Exhausted,
-    /// No plan within the depth bound (a longer one may exist).
-    DepthLimit,
-    /// The expansion bound was hit first.
-    ExpansionLimit,
-}
-
-impl std::fmt::Display for NoPathReason {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            NoPathReason::Exhausted => "no plan exists from this state",
-            NoPathReason::DepthLimit => "no plan within the depth bound",
-            NoPathReason::ExpansionLimit => "the expansion bound was reached",
-        })
-    }
-}
 
 /// Bounds and vocabulary of a search.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]

@@ -71,7 +71,7 @@ pub struct PromptSizes {
 /// # Errors
 /// [`crate::Error::Tokenizer`] if the encoding cannot be loaded.
 #[cfg(feature = "tokenizer")]
-pub fn count_tokens(text: &str, encoding: Encoding) -> crate::Result<usize> {
+pub fn count_tokens(text: &str, encoding: Encoding) -> crate::error::Result<usize> {
     use std::sync::OnceLock;
     static O200K: OnceLock<Option<tiktoken_rs::CoreBPE>> = OnceLock::new();
     static CL100K: OnceLock<Option<tiktoken_rs::CoreBPE>> = OnceLock::new();
@@ -81,7 +81,7 @@ pub fn count_tokens(text: &str, encoding: Encoding) -> crate::Result<usize> {
     };
     bpe.as_ref()
         .map(|b| b.encode_ordinary(text).len())
-        .ok_or_else(|| crate::Error::Tokenizer(format!("cannot load {encoding:?}")))
+        .ok_or_else(|| crate::error::Error::Tokenizer(format!("cannot load {encoding:?}")))
 }
 
 impl SkillGraph {
@@ -105,7 +105,7 @@ impl SkillGraph {
         &self,
         topology: &Topology,
         encoding: Encoding,
-    ) -> crate::Result<PromptSizes> {
+    ) -> crate::error::Result<PromptSizes> {
         Ok(PromptSizes {
             topology: count_tokens(&self.render_topology(topology), encoding)?,
             full: count_tokens(&self.render_full(), encoding)?,

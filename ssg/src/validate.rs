@@ -1,11 +1,9 @@
 //! Metadata validation: what the host checks when plugins load.
 
 use std::collections::HashSet;
-use std::fmt;
 
-use serde::{Deserialize, Serialize};
-
-use crate::id::{SkillId, name_problem};
+use crate::finding::{Finding, FindingKind};
+use crate::id::name_problem;
 use crate::node::{
     GripperChange, GripperCondition, ParameterKind, RegionCondition, SkillNode, Term,
 };
@@ -13,52 +11,6 @@ use crate::vocab::SceneVocabulary;
 
 /// The longest description the contract allows.
 pub const MAX_DESCRIPTION_LEN: usize = 200;
-
-/// What kind of problem a [`Finding`] reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-#[non_exhaustive]
-pub enum FindingKind {
-    /// Two nodes share an id.
-    DuplicateId,
-    /// A name is not kebab-case (terms, parameter names).
-    MalformedName,
-    /// A description has a newline or is longer than 200 characters.
-    BadDescription,
-    /// A parameter is declared twice.
-    DuplicateParameter,
-    /// A `Param` term names no declared parameter.
-    UndeclaredParameter,
-    /// A `Param` term names a parameter of the wrong kind.
-    ParameterKind,
-    /// The node contradicts itself (a delta its own precondition rules out,
-    /// two demands on one gripper that cannot both hold, …).
-    Contradiction,
-    /// A name the scene vocabulary does not know.
-    UnknownName,
-    /// A declared successor that is no node.
-    UnknownSuccessor,
-}
-
-/// One problem in node metadata, naming the node and the field.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub struct Finding {
-    /// The node.
-    pub node: SkillId,
-    /// The field, as a path such as `precondition.grippers[0].condition`.
-    pub field: String,
-    /// The kind of problem.
-    pub kind: FindingKind,
-    /// What is wrong, in words.
-    pub message: String,
-}
-
-impl fmt::Display for Finding {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} {}: {}", self.node, self.field, self.message)
-    }
-}
 
 /// Validates a set of nodes together: every per-node check of
 /// [`validate_node`], plus duplicate ids and unknown successors.
@@ -439,7 +391,7 @@ fn cut(s: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::id::{GripperId, RegionId};
+    use crate::id::{GripperId, RegionId, SkillId};
     use crate::node::{Delta, Precondition, SkillKind};
 
     fn gid(s: &str) -> GripperId {

@@ -558,7 +558,7 @@ impl SkillGraph {
         regions: &mut Extra,
     ) -> Result<(CState, StateCtx), String> {
         s.validate().map_err(|e| match e {
-            crate::Error::InvalidState(m) => m,
+            crate::error::Error::InvalidState(m) => m,
             other => other.to_string(),
         })?;
         let c = &self.compiled;
@@ -733,7 +733,15 @@ impl SkillGraph {
         if first_only && !options.trace {
             let words = cs.flags.len();
             let mut hot = Hot::load(&mut cs);
-            let failed = replay(c, &plan.steps, &plan.args, &mut hot, &mut prev, check_edges);
+            let failed = replay(
+                c,
+                &self.fast,
+                &plan.steps,
+                &plan.args,
+                &mut hot,
+                &mut prev,
+                check_edges,
+            );
             hot.store(&mut cs, words);
             match failed {
                 None => {
@@ -1079,10 +1087,10 @@ impl SkillGraph {
         s: &RobotState,
         objects: &mut Extra,
         regions: &mut Extra,
-    ) -> crate::Result<(CState, SearchCtx)> {
+    ) -> crate::error::Result<(CState, SearchCtx)> {
         let (cs, ctx) = self
             .compile_state(s, objects, regions)
-            .map_err(crate::Error::InvalidState)?;
+            .map_err(crate::error::Error::InvalidState)?;
         Ok((cs, SearchCtx(ctx)))
     }
 
