@@ -4,15 +4,18 @@
 //! | command | what it does |
 //! | --- | --- |
 //! | `build` | adds the `wasm32-wasip2` target if missing, builds every guest component into `plugins/` (bundled skills and adapters) and `target/test-programs/` (host test fixtures), builds the Python and JavaScript skill examples into `plugins/` (installing componentize-py and jco under `target/tools/` when missing), builds the host |
-//! | `test` | `cargo fmt --check`, clippy (`-D warnings`) on native and guest crates, `build`, then every test, the tests of skill crates that have their own, and every skill's `cases.toml` through `momastage-host test` |
+//! | `test` | `cargo fmt --check`, `deps`, clippy (`-D warnings`) on native and guest crates, `build`, then every test, the tests of skill crates that have their own, and every skill's `cases.toml` through `momastage-host test` |
 //! | `new-skill <name>` | scaffolds a Rust skill crate in `plugins/skills/<name>` with a test through `momastage-harness` |
 //! | `demo` | `build`, then the main job on the embedded default: load the bundled plugins, then run a medium kitchen task on the simulated Cobot Magic with the offline planner and outcome noise on |
 //! | `vendor-wit` | copies the WASI WIT packages the contract depends on into `wit/deps/` from the pinned wasmtime-wasi-http crate |
+//! | `deps` | checks the dependency rules between workspace packages (normal and build dependencies; dev-dependencies are exempt) and that no native crate has a cycle between its top-level modules; prints each broken rule and cycle, fails if there is one |
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
+mod deps;
 mod foreign;
+mod modules;
 mod scaffold;
 
 const TARGET: &str = "wasm32-wasip2";
@@ -29,8 +32,9 @@ fn main() -> ExitCode {
         Some("demo") => demo(&args[1..]),
         Some("vendor-wit") => vendor_wit(),
         Some("new-skill") => scaffold::new_skill(&args[1..]),
+        Some("deps") => deps::run(),
         _ => {
-            eprintln!("usage: cargo xtask <build|test|demo|vendor-wit|new-skill <name>>");
+            eprintln!("usage: cargo xtask <build|test|demo|vendor-wit|deps|new-skill <name>>");
             return ExitCode::from(2);
         }
     };
@@ -261,6 +265,7 @@ fn build() -> Result<()> {
 
 fn test() -> Result<()> {
     run(cargo().args(["fmt", "--all", "--check"]))?;
+    deps::run()?;
     run(cargo().args(["clippy", "--all-targets", "--", "-D", "warnings"]))?;
     ensure_target()?;
     for (group, _) in groups()? {
