@@ -105,7 +105,7 @@ pub struct LoggedRun {
 /// When the database has no run (a test failure).
 #[must_use]
 pub fn newest_run(db: &Path) -> LoggedRun {
-    let db = momastage_host::db::RunDb::open(db).expect("open run db");
+    let db = momastage_core::db::RunDb::open(db).expect("open run db");
     let newest = db.runs().expect("runs").into_iter().next().expect("a run");
     let (row, events, attempts) = db.show(newest.id).expect("show").expect("run exists");
     LoggedRun {
@@ -126,7 +126,7 @@ pub fn events_so_far(db: &Path) -> usize {
     if !db.exists() {
         return 0;
     }
-    momastage_host::db::RunDb::open(db)
+    momastage_core::db::RunDb::open(db)
         .ok()
         .and_then(|d| {
             let newest = d.runs().ok()?.into_iter().next()?;

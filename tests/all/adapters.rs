@@ -5,14 +5,14 @@
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use momastage_host::adapter::contract::{AdapterError, GraphForm, PlanRequest, Proposal};
-use momastage_host::adapter::{self, Adapter, AdapterConfig, Call};
-use momastage_host::bindings::wit;
-use momastage_host::http::HttpOutcome;
-use momastage_host::plugin::{LoadReport, Loader};
-use momastage_host::prompt::{self, PlanContext};
-use momastage_host::runtime::Runtime;
-use momastage_host::scene::Scene;
+use momastage_core::prompt::{self, PlanContext};
+use momastage_runtime::adapter::contract::{AdapterError, GraphForm, PlanRequest, Proposal};
+use momastage_runtime::adapter::{self, Adapter, AdapterConfig, Call};
+use momastage_runtime::bindings::wit;
+use momastage_runtime::engine::Runtime;
+use momastage_runtime::http::HttpOutcome;
+use momastage_runtime::plugin::{LoadReport, Loader};
+use momastage_scene::Scene;
 use momastage_ssg as ssg;
 use momastage_tests::server::{Reply, Server};
 use momastage_tests::{plugin, plugins_dir};

@@ -3,9 +3,9 @@
 use std::path::Path;
 use std::process::Command;
 
-use momastage_host::plugin::{LoadReport, Loader, PluginKind};
-use momastage_host::runtime::Runtime;
-use momastage_host::scene::Scene;
+use momastage_runtime::engine::Runtime;
+use momastage_runtime::plugin::{LoadReport, Loader, PluginKind};
+use momastage_scene::Scene;
 use momastage_tests::{copy_component, host_binary, plugin, plugins_dir, program, shared_cache};
 
 fn kitchen() -> Scene {

@@ -8,3 +8,4 @@ mod run;
 mod sandbox;
 mod scenes;
 mod scripted;
+mod session;

@@ -9,17 +9,18 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
-use momastage_host::caps::Robot;
-use momastage_host::executor::{
+use momastage_backend::setup::{self, SimSetup};
+use momastage_core::executor::{
     Event, EventSink, ExecOptions, Executor, Reloads, Replanner, RunEnd,
 };
-use momastage_host::grants::Grants;
-use momastage_host::plugin::{LoadedPlugin, Loader};
-use momastage_host::reload::{self, ReloadEvent, Reloader};
-use momastage_host::runtime::Runtime;
-use momastage_host::scene::Scene;
-use momastage_host::session::{self, SimSetup};
-use momastage_host::skills::SkillRunner;
+use momastage_core::session;
+use momastage_runtime::caps::Robot;
+use momastage_runtime::engine::Runtime;
+use momastage_runtime::grants::Grants;
+use momastage_runtime::plugin::{LoadedPlugin, Loader};
+use momastage_runtime::reload::{self, ReloadEvent, Reloader};
+use momastage_runtime::skills::SkillRunner;
+use momastage_scene::Scene;
 use momastage_ssg as ssg;
 use momastage_tests::{program, shared_cache};
 
@@ -139,7 +140,7 @@ fn a_skill_reloaded_mid_run_serves_the_next_step_and_a_broken_reload_leaves_it_s
             .build()
             .expect("graph"),
     );
-    let sim = session::simulated(&scene, &SimSetup::default()).expect("simulated robot");
+    let sim = setup::simulated(&scene, &SimSetup::default()).expect("simulated robot");
     let robot: Arc<dyn Robot> = sim.robot.clone();
     let c0 = session::initial_state(robot.as_ref(), &scene);
     let mut runner =
@@ -166,7 +167,7 @@ fn a_skill_reloaded_mid_run_serves_the_next_step_and_a_broken_reload_leaves_it_s
         graph,
         scene: &scene,
         robot: robot.as_ref(),
-        world: Some(&sim.world),
+        world: Some(&*sim.world),
         options: ExecOptions::default(),
         reloads: Some(&mut reloads),
     }
@@ -375,26 +376,28 @@ fn an_adapter_changed_mid_run_answers_the_next_replan_and_a_broken_one_leaves_it
         .iter()
         .find(|p| p.file == offline)
         .expect("the offline adapter");
-    let mut adapter = momastage_host::adapter::Adapter::start(
+    let mut adapter = momastage_runtime::adapter::Adapter::start(
         &runtime,
         loaded,
         "offline",
-        &momastage_host::adapter::AdapterConfig::default(),
+        &momastage_runtime::adapter::AdapterConfig::default(),
     )
     .expect("adapter");
-    let sim = session::simulated(&scene, &SimSetup::default()).expect("simulated robot");
+    let sim = setup::simulated(&scene, &SimSetup::default()).expect("simulated robot");
     // The first pick closes on nothing: the run must replan.
     sim.world
-        .force(vec![momastage_host::world::Forced::GraspMiss { step: 0 }]);
-    let mut planner = momastage_host::planner::Planner {
+        .force(vec![momastage_backend::world::Forced::GraspMiss {
+            step: 0,
+        }]);
+    let mut planner = momastage_core::planner::Planner {
         graph: graph.clone(),
         vocabulary: &vocabulary,
         adapter: &mut adapter,
-        method: momastage_host::planner::Method::Momastage,
+        method: momastage_core::planner::Method::Momastage,
         max_attempts: 3,
         instruction: task.instruction.clone(),
         ground_truth: None,
-        world: Some(&sim.world),
+        world: Some(&*sim.world),
         log: Vec::new(),
     };
 
@@ -425,7 +428,7 @@ fn an_adapter_changed_mid_run_answers_the_next_replan_and_a_broken_one_leaves_it
         graph,
         scene: &scene,
         robot: robot.as_ref(),
-        world: Some(&sim.world),
+        world: Some(&*sim.world),
         options: ExecOptions::default(),
         reloads: Some(&mut reloads),
     }

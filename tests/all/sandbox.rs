@@ -9,14 +9,14 @@ use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use momastage_host::caps::{CallControl, CapabilityError, Robot};
-use momastage_host::grants::{Capability, Grants};
-use momastage_host::plugin::{LoadReport, LoadedPlugin, Loader};
-use momastage_host::runtime::{PoolSize, Runtime, RuntimeOptions};
-use momastage_host::sandbox::Limits;
-use momastage_host::scene::Scene;
-use momastage_host::skills::{FailureKind, SkillRunner, StepOutcome};
-use momastage_host::testkit::{MockRobot, RobotSetup};
+use momastage_harness::{MockRobot, RobotSetup};
+use momastage_runtime::caps::{CallControl, CapabilityError, Robot};
+use momastage_runtime::engine::{PoolSize, Runtime, RuntimeOptions};
+use momastage_runtime::grants::{Capability, Grants};
+use momastage_runtime::plugin::{LoadReport, LoadedPlugin, Loader};
+use momastage_runtime::sandbox::Limits;
+use momastage_runtime::skills::{FailureKind, SkillRunner, StepOutcome};
+use momastage_scene::Scene;
 use momastage_ssg as ssg;
 use momastage_tests::{copy_component, plugin, program, shared_cache};
 
@@ -450,7 +450,7 @@ impl Robot for Tripwire {
     fn move_pose(
         &self,
         arm: &str,
-        target: momastage_host::bindings::skill::momastage::platform::arm::Pose,
+        target: momastage_runtime::bindings::skill::momastage::platform::arm::Pose,
         speed: f64,
     ) -> Result<(), CapabilityError> {
         self.inner.move_pose(arm, target, speed)
@@ -463,8 +463,10 @@ impl Robot for Tripwire {
         arm: &str,
         timeout: Duration,
         control: &CallControl,
-    ) -> Result<momastage_host::bindings::skill::momastage::platform::arm::ArmState, CapabilityError>
-    {
+    ) -> Result<
+        momastage_runtime::bindings::skill::momastage::platform::arm::ArmState,
+        CapabilityError,
+    > {
         self.inner.arm_wait(arm, timeout, control)
     }
     fn arm_halt(&self, arm: &str) -> Result<(), CapabilityError> {
@@ -473,8 +475,10 @@ impl Robot for Tripwire {
     fn arm_state(
         &self,
         arm: &str,
-    ) -> Result<momastage_host::bindings::skill::momastage::platform::arm::ArmState, CapabilityError>
-    {
+    ) -> Result<
+        momastage_runtime::bindings::skill::momastage::platform::arm::ArmState,
+        CapabilityError,
+    > {
         self.inner.arm_state(arm)
     }
     fn grippers(&self) -> Vec<String> {
@@ -489,7 +493,7 @@ impl Robot for Tripwire {
         timeout: Duration,
         control: &CallControl,
     ) -> Result<
-        momastage_host::bindings::skill::momastage::platform::gripper::GripperReading,
+        momastage_runtime::bindings::skill::momastage::platform::gripper::GripperReading,
         CapabilityError,
     > {
         self.inner.gripper_wait(g, timeout, control)
@@ -498,7 +502,7 @@ impl Robot for Tripwire {
         &self,
         g: &str,
     ) -> Result<
-        momastage_host::bindings::skill::momastage::platform::gripper::GripperReading,
+        momastage_runtime::bindings::skill::momastage::platform::gripper::GripperReading,
         CapabilityError,
     > {
         self.inner.gripper_state(g)
@@ -521,7 +525,7 @@ impl Robot for Tripwire {
     fn base_odometry(
         &self,
     ) -> Result<
-        momastage_host::bindings::skill::momastage::platform::base::OdometryReading,
+        momastage_runtime::bindings::skill::momastage::platform::base::OdometryReading,
         CapabilityError,
     > {
         self.inner.base_odometry()
@@ -529,8 +533,10 @@ impl Robot for Tripwire {
     fn region_goal(
         &self,
         region: &str,
-    ) -> Result<momastage_host::bindings::skill::momastage::platform::base::Pose2d, CapabilityError>
-    {
+    ) -> Result<
+        momastage_runtime::bindings::skill::momastage::platform::base::Pose2d,
+        CapabilityError,
+    > {
         self.inner.region_goal(region)
     }
     fn cameras(&self) -> Vec<String> {
@@ -539,15 +545,15 @@ impl Robot for Tripwire {
     fn capture(
         &self,
         camera: &str,
-    ) -> Result<momastage_host::bindings::wit::Image, CapabilityError> {
+    ) -> Result<momastage_runtime::bindings::wit::Image, CapabilityError> {
         self.inner.capture(camera)
     }
     fn run_policy(
         &self,
         name: &str,
-        obs: momastage_host::bindings::skill::momastage::platform::policy::Observation,
+        obs: momastage_runtime::bindings::skill::momastage::platform::policy::Observation,
     ) -> Result<
-        momastage_host::bindings::skill::momastage::platform::policy::ActionChunk,
+        momastage_runtime::bindings::skill::momastage::platform::policy::ActionChunk,
         CapabilityError,
     > {
         self.inner.run_policy(name, obs)

@@ -5,9 +5,9 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use momastage_host::plugin::{LoadReport, Loader};
-use momastage_host::runtime::Runtime;
-use momastage_host::scene::{BUILTIN, Scene, Tier};
+use momastage_runtime::engine::Runtime;
+use momastage_runtime::plugin::{LoadReport, Loader};
+use momastage_scene::{BUILTIN, Scene, Tier};
 use momastage_ssg::{GraphStats, LintKind, SkillGraph, SkillKind, SkillNode};
 use momastage_tests::plugins_dir;
 
@@ -477,12 +477,13 @@ mod execution {
 
     use std::sync::Arc;
 
-    use momastage_host::caps::Robot;
-    use momastage_host::runtime::Runtime;
-    use momastage_host::scene::Scene;
-    use momastage_host::session::{self, SimSetup};
-    use momastage_host::skills::{FailureKind, SkillRunner, StepOutcome};
-    use momastage_host::world::{Forced, ObjectLocation};
+    use momastage_backend::setup::{self, SimSetup};
+    use momastage_backend::world::{Forced, ObjectLocation};
+    use momastage_core::session;
+    use momastage_runtime::caps::Robot;
+    use momastage_runtime::engine::Runtime;
+    use momastage_runtime::skills::{FailureKind, SkillRunner, StepOutcome};
+    use momastage_scene::Scene;
     use momastage_ssg::{Goal, Occupancy, Plan, parse_plan};
 
     use super::{builtin, cache, plugins_dir};
@@ -525,7 +526,7 @@ mod execution {
         let runtime = Runtime::new(Some(cache().to_owned())).expect("runtime");
         let report = session::load_plugins(&runtime, &plugins_dir(), &scene).expect("plugins");
         let graph = session::graph(&report, &scene).expect("graph");
-        let sim = session::simulated(&scene, &SimSetup::default()).expect("simulated robot");
+        let sim = setup::simulated(&scene, &SimSetup::default()).expect("simulated robot");
         sim.world.force(forced);
         let robot: Arc<dyn Robot> = sim.robot.clone();
         let mut runner =

@@ -2,7 +2,7 @@
 //! server on the robot's network, reached over plain HTTP, or a scripted
 //! policy for simulation.
 //!
-//! Policies are named in the host configuration (see [`crate::config`]):
+//! Policies are named in the host configuration (see [`momastage_host::config`]):
 //!
 //! ```toml
 //! [policies.act-pick]              # a policy server (ACT, a VLA, …)
@@ -58,9 +58,9 @@ use std::time::Duration;
 use anyhow::{Result, bail};
 use serde::Deserialize;
 
-use crate::bindings::skill::momastage::platform::policy;
-use crate::bindings::wit;
-use crate::caps::CapabilityError;
+use momastage_runtime::bindings::skill::momastage::platform::policy;
+use momastage_runtime::bindings::wit;
+use momastage_runtime::caps::CapabilityError;
 
 /// Default wait for a policy server's reply.
 pub const DEFAULT_TIMEOUT_MS: u64 = 5_000;
@@ -808,24 +808,6 @@ mod tests {
         ] {
             assert!(toml::from_str::<PoliciesConfig>(text).is_err(), "{text}");
         }
-    }
-
-    #[test]
-    fn the_host_configuration_carries_policy_tables() {
-        let c = crate::config::HostConfig::parse(
-            "[policies.reach]\nkind = \"scripted\"\ntarget = [0.5]\n\
-             [policies.act]\nkind = \"http\"\nendpoint = \"http://10.0.0.2:8000/act\"\n",
-            "t.toml",
-        )
-        .expect("parses");
-        let p = Policies::from_config(&c.policies).expect("valid");
-        assert_eq!(p.names(), ["act", "reach"]);
-        let err = format!(
-            "{:#}",
-            crate::config::HostConfig::parse("[policies.act]\nkind = \"telepathy\"\n", "t.toml")
-                .unwrap_err()
-        );
-        assert!(err.contains("t.toml") && err.contains("telepathy"), "{err}");
     }
 
     #[test]

@@ -20,10 +20,10 @@
 use std::collections::BTreeMap;
 
 use anyhow::{Context, Result, bail};
+use serde::Serialize;
 
-use crate::bindings::wit;
-use crate::scene::{Pose2d, Scene};
-use crate::world::ObjectLocation;
+use momastage_runtime::bindings::wit;
+use momastage_scene::{Pose2d, Scene};
 
 /// Size of the head camera frame, pixels.
 pub const HEAD_SIZE: (u32, u32) = (320, 240);
@@ -47,6 +47,18 @@ pub const OBJECT_PX: i32 = 8;
 pub const ROBOT_RADIUS: f64 = 0.3;
 /// Margin around the regions in the head frame, pixels.
 const MARGIN: f64 = 6.0;
+
+/// Where an object physically is.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObjectLocation {
+    /// Resting in a region.
+    Resting(String),
+    /// Between the fingers of a gripper.
+    Held(String),
+    /// Fell out of the workspace: nothing can reach it.
+    Lost,
+}
 
 /// An RGB8 frame, row-major.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -15,10 +15,10 @@ use std::time::Duration;
 
 use momastage_robot as drv;
 
-use crate::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
-use crate::caps::{CallControl, CapabilityError, Robot};
 use crate::policies::Policies;
-use crate::scene::Scene;
+use momastage_runtime::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
+use momastage_runtime::caps::{CallControl, CapabilityError, Robot};
+use momastage_scene::Scene;
 
 /// How often blocking waits look at the feedback.
 const POLL: Duration = Duration::from_millis(10);
@@ -28,8 +28,6 @@ const JOINT_TOL: f64 = 2e-3;
 const STILL_SPEED: f64 = 1e-3;
 /// Below this change per poll the jaws are still, m.
 const JAW_STILL: f64 = 2e-5;
-/// The home (retracted) joint configuration of a Piper, rad.
-pub const HOME: [f64; 6] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
 
 /// Lets the simulated world react to what the robot is told to do.
 pub trait WorldHooks: Send + Sync {
@@ -168,24 +166,7 @@ impl DriverRobot {
                     .zip(s.joints.iter())
                     .any(|(t, q)| (t - q).abs() > JOINT_TOL)
             });
-        let mut alarms = Vec::new();
-        if let Some(st) = &s.status {
-            if st.arm_status == momastage_piper::protocol::ArmStatus::Collision {
-                alarms.push("arm-collision".to_owned());
-            } else if st.arm_status != momastage_piper::protocol::ArmStatus::Normal {
-                alarms.push(format!("status-{:?}", st.arm_status).to_lowercase());
-            }
-            for j in 0..6u8 {
-                if st.errors.joint_over_limit(j) {
-                    alarms.push(format!("joint-{}-over-limit", j + 1));
-                }
-            }
-        }
-        for (i, m) in s.motors.iter().enumerate() {
-            if m.status.collision_protection() {
-                alarms.push(format!("joint-{}-collision", i + 1));
-            }
-        }
+        let alarms = drv::Arm::alarms_of(&s);
         arm::ArmState {
             positions: s.joints.to_vec(),
             velocities,
@@ -227,18 +208,11 @@ impl DriverRobot {
 }
 
 fn arm_err(e: drv::RobotError) -> CapabilityError {
-    use momastage_piper::ArmError;
-    match &e {
-        drv::RobotError::Arm(ArmError::Limit { .. })
-        | drv::RobotError::Base(momastage_tracer::BaseError::Limit { .. }) => {
-            CapabilityError::Refused(e.to_string())
-        }
-        drv::RobotError::Arm(ArmError::Timeout { .. })
-        | drv::RobotError::Base(momastage_tracer::BaseError::Timeout { .. }) => {
-            CapabilityError::Unavailable(e.to_string())
-        }
-        drv::RobotError::Arm(ArmError::Transport { .. })
-        | drv::RobotError::Base(momastage_tracer::BaseError::Transport { .. }) => {
+    match e.kind() {
+        drv::ErrorKind::Refused => CapabilityError::Refused(e.to_string()),
+        // A driver timeout is the device not answering, not the caller's deadline running
+        // out (that is `CapabilityError::Timeout`, from the waits here).
+        drv::ErrorKind::Timeout | drv::ErrorKind::Unavailable => {
             CapabilityError::Unavailable(e.to_string())
         }
         _ => CapabilityError::Fault(e.to_string()),
@@ -319,7 +293,7 @@ impl Robot for DriverRobot {
     }
 
     fn move_home(&self, arm: &str, speed: f64) -> Result<(), CapabilityError> {
-        self.move_joints(arm, &HOME, speed)
+        self.move_joints(arm, &drv::Arm::HOME, speed)
     }
 
     fn arm_wait(
@@ -514,114 +488,6 @@ impl Robot for DriverRobot {
         self.robot.safe_stop();
         for n in self.robot.arm_names() {
             self.set_target(&n, None);
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::session::{SimSetup, simulated};
-
-    fn scene() -> Scene {
-        Scene::load("set-table-per-object").expect("built-in scene")
-    }
-
-    fn decode(image: &types::Image) -> (u32, u32, Vec<u8>) {
-        assert_eq!(image.encoding, types::ImageEncoding::Png);
-        let decoder = png::Decoder::new(std::io::Cursor::new(&image.data[..]));
-        let mut reader = decoder.read_info().expect("png header");
-        let mut buf = vec![0; reader.output_buffer_size().expect("size")];
-        let info = reader.next_frame(&mut buf).expect("png frame");
-        buf.truncate(info.buffer_size());
-        (info.width, info.height, buf)
-    }
-
-    #[test]
-    fn the_simulated_robot_has_rendered_cameras() {
-        let scene = scene();
-        let sim = simulated(&scene, &SimSetup::default()).expect("simulated robot");
-        let robot = &sim.robot;
-        assert_eq!(robot.cameras(), ["head", "right-wrist"]);
-        let head = robot.capture("head").expect("head frame");
-        assert_eq!(head.camera, "head");
-        assert_eq!((head.width, head.height), crate::render::HEAD_SIZE);
-        let (w, h, pixels) = decode(&head);
-        assert_eq!((w, h), crate::render::HEAD_SIZE);
-        // The robot marker is where the simulator says the base is.
-        let layout = crate::render::Layout::new(&scene, w, h).expect("layout");
-        let pose = sim.world.true_pose();
-        let (x, y) = layout.to_pixel(pose.x, pose.y);
-        let i = (y as usize * w as usize + x as usize) * 3;
-        let centre = [pixels[i], pixels[i + 1], pixels[i + 2]];
-        assert!(
-            centre == crate::render::ROBOT || centre == crate::render::NOSE,
-            "{centre:?} at the robot's pose"
-        );
-        // The same state gives the same frame; the wrist sees open jaws.
-        assert_eq!(robot.capture("head").expect("again").data, head.data);
-        let wrist = robot.capture("right-wrist").expect("wrist frame");
-        assert_eq!(
-            (wrist.width, wrist.height),
-            crate::render::WRIST_SIZE,
-            "{}",
-            wrist.camera
-        );
-        match robot.capture("left-wrist") {
-            Err(CapabilityError::InvalidArgument(m)) => {
-                assert!(
-                    m.contains("\"left-wrist\"") && m.contains("head, right-wrist"),
-                    "{m}"
-                );
-            }
-            other => panic!("{other:?}"),
-        }
-    }
-
-    #[test]
-    fn without_a_simulated_world_there_are_no_cameras() {
-        let scene = scene();
-        let (drivers, _sim) = drv::Robot::simulated(drv::SimOptions::default()).expect("drivers");
-        let robot = DriverRobot::new(drivers, &scene, None);
-        assert!(robot.cameras().is_empty());
-        match robot.capture("head") {
-            Err(CapabilityError::InvalidArgument(m)) => {
-                assert!(m.contains("\"head\"") && m.contains("no cameras"), "{m}");
-            }
-            other => panic!("{other:?}"),
-        }
-    }
-
-    #[test]
-    fn skills_reach_the_configured_policies() {
-        let scene = scene();
-        let sim = simulated(&scene, &SimSetup::default()).expect("simulated robot");
-        let robot = &sim.robot;
-        let obs = || policy::Observation {
-            instruction: "reach".to_owned(),
-            images: Vec::new(),
-            proprio: robot.arm_state("right").expect("arm").positions,
-        };
-        match robot.run_policy("reach", obs()) {
-            Err(CapabilityError::InvalidArgument(m)) => assert!(m.contains("\"reach\""), "{m}"),
-            other => panic!("{other:?}"),
-        }
-        let config: crate::policies::PoliciesConfig = toml::from_str(
-            "[reach]\nkind = \"scripted\"\ntarget = [0.0, 0.9, -0.9, 0.0, 0.7, 0.0]\nsteps = 5\n",
-        )
-        .expect("config");
-        robot.set_policies(crate::policies::Policies::from_config(&config).expect("valid"));
-        let chunk = robot.run_policy("reach", obs()).expect("chunk");
-        assert_eq!(chunk.actions.len(), 5);
-        assert_eq!(
-            chunk.actions.last().map(Vec::as_slice),
-            Some(&[0.0, 0.9, -0.9, 0.0, 0.7, 0.0][..])
-        );
-        match robot.run_policy("grasp", obs()) {
-            Err(CapabilityError::InvalidArgument(m)) => {
-                assert!(m.contains("\"grasp\"") && m.contains("reach"), "{m}");
-            }
-            other => panic!("{other:?}"),
         }
     }
 }

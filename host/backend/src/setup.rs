@@ -93,4 +93,3 @@ pub fn real(scene: &Scene, config: &momastage_robot::RobotConfig) -> Result<Arc<
     }
     Ok(Arc::new(DriverRobot::new(drivers, scene, None)))
 }
-

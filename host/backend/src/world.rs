@@ -25,22 +25,13 @@ use momastage_sim::{CobotMagic, PiperFault, TracerFault};
 use momastage_ssg as ssg;
 use serde::{Deserialize, Serialize};
 
-use crate::bindings::wit;
 use crate::render;
 use crate::robot::WorldHooks;
-use crate::scene::{Pose2d, Scene};
+use momastage_core::observe::SceneObserver;
+use momastage_runtime::bindings::wit;
+use momastage_scene::{Pose2d, Scene};
 
-/// Where an object physically is.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ObjectLocation {
-    /// Resting in a region.
-    Resting(String),
-    /// Between the fingers of a gripper.
-    Held(String),
-    /// Fell out of the workspace: nothing can reach it.
-    Lost,
-}
+pub use crate::render::ObjectLocation;
 
 /// Probabilities of each kind of trouble, per step of that skill type.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -113,7 +104,7 @@ pub enum Forced {
 /// The simulated world.
 pub struct SimWorld {
     scene: Scene,
-    sim: Arc<CobotMagic>,
+    pub(crate) sim: Arc<CobotMagic>,
     noise: Noise,
     state: Mutex<State>,
 }
@@ -424,6 +415,26 @@ impl SimWorld {
     }
 }
 
+impl SceneObserver for SimWorld {
+    fn begin_step(&self, node: &ssg::SkillNode, args: &[ssg::Argument]) {
+        SimWorld::begin_step(self, node, args);
+    }
+
+    fn end_step(&self, succeeded: bool) {
+        SimWorld::end_step(self, succeeded);
+    }
+
+    fn observation(&self) -> Option<String> {
+        Some(self.observation_json())
+    }
+
+    fn frames(&self) -> Vec<wit::Image> {
+        // A frame that cannot be rendered leaves the check to the
+        // structured observation.
+        SimWorld::frames(self).unwrap_or_default()
+    }
+}
+
 impl WorldHooks for SimWorld {
     fn cameras(&self) -> Vec<String> {
         self.camera_names()
@@ -541,92 +552,6 @@ impl SplitMix64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::caps::Robot as _;
-    use crate::session::{SimSetup, simulated};
-
-    fn node(id: &str, delta: ssg::Delta) -> ssg::SkillNode {
-        ssg::SkillNode::new(
-            ssg::SkillId::new(id).expect("id"),
-            ssg::SkillKind::Semantic,
-            id,
-        )
-        .with_delta(delta)
-    }
-
-    fn right() -> ssg::GripperId {
-        ssg::GripperId::new("right").expect("gripper")
-    }
-
-    #[test]
-    fn a_closed_receptacle_keeps_what_is_inside_out_of_reach() {
-        let scene = Scene::load("set-table-per-object").expect("built-in scene");
-        let sim = simulated(&scene, &SimSetup::default()).expect("simulated robot");
-        let (world, robot) = (&sim.world, &sim.robot);
-        let stand_at = |region: &str| {
-            let g = scene
-                .regions
-                .iter()
-                .find(|r| r.name == region)
-                .expect("region")
-                .goal;
-            world.sim.base().set_true_pose(momastage_robot::Pose2 {
-                x: g.x,
-                y: g.y,
-                theta: g.theta,
-            });
-        };
-        let grasp = || {
-            let pick = node(
-                "pick-yogurt",
-                ssg::Delta::default().add(right(), ssg::Term::named("yogurt")),
-            );
-            world.begin_step(&pick, &[]);
-            robot.gripper_command("right", 0.0, 2.0).expect("close");
-            let held = world.objects()["yogurt"] == ObjectLocation::Held("right".to_owned());
-            world.end_step(held);
-            held
-        };
-        let release = || {
-            robot.gripper_command("right", 0.07, 1.0).expect("open");
-        };
-        let fridge = |open: bool| {
-            let step = node(
-                if open { "open-fridge" } else { "close-fridge" },
-                ssg::Delta::default().flag(ssg::FlagId::new("fridge-open").expect("flag"), open),
-            );
-            world.begin_step(&step, &[]);
-            world.end_step(true);
-        };
-        stand_at("fridge");
-        assert!(!grasp(), "grasped through the closed door");
-        release();
-        assert_eq!(
-            world.objects()["yogurt"],
-            ObjectLocation::Resting("fridge".to_owned())
-        );
-        fridge(true);
-        assert!(grasp());
-        // Put back into the fridge, it is inside again.
-        release();
-        fridge(false);
-        assert!(!grasp());
-        release();
-        fridge(true);
-        assert!(grasp());
-        fridge(false);
-        // Put down on the table, it is out of the fridge for good.
-        stand_at("dining-table");
-        release();
-        assert_eq!(
-            world.objects()["yogurt"],
-            ObjectLocation::Resting("dining-table".to_owned())
-        );
-        assert!(
-            grasp(),
-            "the closed fridge does not hold the yogurt on the table"
-        );
-    }
-
     #[test]
     fn splitmix_is_deterministic_and_uniformish() {
         let mut a = SplitMix64(7);

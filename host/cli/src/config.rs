@@ -31,7 +31,7 @@
 //! steps = 10                        # ... in this many actions (default 10)
 //! period-ms = 50                    # default 50
 //! # or: actions = [[…], …]          # a fixed chunk
-//! Plugins are granted capabilities by name (see [`crate::grants`]); the
+//! Plugins are granted capabilities by name (see [`momastage_runtime::grants`]); the
 //! bundled plugins have built-in grants, everything else gets nothing
 //! until granted here:
 //!
@@ -54,11 +54,12 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use serde::Deserialize;
 
-use crate::adapter::{AdapterConfig, AdaptersConfig};
-use crate::grants::{Grants, GrantsConfig};
-use crate::policies::PoliciesConfig;
-use crate::runtime::{CompileCache, PoolSize, RuntimeOptions};
-use crate::sandbox::Limits;
+use momastage_backend::policies::PoliciesConfig;
+use momastage_core::session::{Session, SessionBuilder};
+use momastage_runtime::adapter::{AdapterConfig, AdaptersConfig};
+use momastage_runtime::engine::{CompileCache, PoolSize, Runtime, RuntimeOptions};
+use momastage_runtime::grants::{Grants, GrantsConfig};
+use momastage_runtime::sandbox::Limits;
 
 /// The `[sandbox]` table.
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
@@ -227,6 +228,29 @@ impl HostConfig {
         let plugin = cfg.plugin_name(name).to_owned();
         (cfg, plugin)
     }
+
+    /// The engine with this configuration's settings, compiling through
+    /// the default compile cache unless `cache` is false.
+    ///
+    /// # Errors
+    /// Invalid sandbox settings, or an engine that does not start.
+    pub fn runtime(&self, cache: bool) -> Result<Runtime> {
+        Runtime::with_options(self.runtime_options(cache.then(CompileCache::default_dir))?)
+    }
+
+    /// A session builder with this configuration's engine settings,
+    /// grants and the adapter `adapter` (a table of `[adapters]`, or an
+    /// adapter plugin by name).
+    ///
+    /// # Errors
+    /// Invalid sandbox settings.
+    pub fn session(&self, adapter: &str) -> Result<SessionBuilder> {
+        let (cfg, plugin) = self.adapter(adapter);
+        Ok(Session::builder()
+            .runtime(self.runtime_options(Some(CompileCache::default_dir()))?)
+            .grants(self.grants())
+            .adapter(adapter, plugin, cfg))
+    }
 }
 
 #[cfg(test)]
@@ -253,7 +277,7 @@ mod tests {
 
     #[test]
     fn grants_and_sandbox_limits_parse() {
-        use crate::grants::Capability;
+        use momastage_runtime::grants::Capability;
         let c = HostConfig::parse(
             "[grants.my-skill]\nallow = [\"arm\", \"log\"]\n\
              [grants.momastage-skill-navigate]\nallow = []\n\
@@ -322,5 +346,22 @@ mod tests {
                 .robot
                 .is_none()
         );
+    }
+
+    #[test]
+    fn the_host_configuration_carries_policy_tables() {
+        let c = HostConfig::parse(
+            "[policies.reach]\nkind = \"scripted\"\ntarget = [0.5]\n\
+             [policies.act]\nkind = \"http\"\nendpoint = \"http://10.0.0.2:8000/act\"\n",
+            "t.toml",
+        )
+        .expect("parses");
+        let p = momastage_backend::policies::Policies::from_config(&c.policies).expect("valid");
+        assert_eq!(p.names(), ["act", "reach"]);
+        let err = format!(
+            "{:#}",
+            HostConfig::parse("[policies.act]\nkind = \"telepathy\"\n", "t.toml").unwrap_err()
+        );
+        assert!(err.contains("t.toml") && err.contains("telepathy"), "{err}");
     }
 }

@@ -5,12 +5,22 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod cli;
+mod config;
+mod logging;
+mod report;
 
 /// MoMaStage: skill-state-graph guided planning and closed-loop execution
 /// for mobile manipulators, with skills as sandboxed WebAssembly components.
 #[derive(Debug, Parser)]
 #[command(name = "momastage-host", version, about)]
 struct Args {
+    /// Log level of the host's and the drivers' diagnostics on standard
+    /// error: error, warn, info, debug or trace (`RUST_LOG` overrides it).
+    #[arg(long, global = true, default_value = "warn", value_parser = ["error", "warn", "info", "debug", "trace", "off"])]
+    log: String,
+    /// Log lines as text or as JSON objects, one per line.
+    #[arg(long, global = true, value_enum, default_value_t = logging::LogFormat::Text)]
+    log_format: logging::LogFormat,
     #[command(subcommand)]
     command: Command,
 }
@@ -24,30 +34,31 @@ enum Command {
     /// Run a case file against one component on a mock robot.
     Test(cli::test::TestArgs),
     /// Plan a task: propose, verify, repair; print the plan and its cost.
-    Plan(cli::run::TaskArgs),
+    Plan(cli::task::TaskArgs),
     /// Plan and execute a task in the closed loop on the simulated robot.
     Run(cli::run::RunArgs),
     /// List the recorded runs.
-    Runs(cli::run::RunsArgs),
+    Runs(cli::runs::RunsArgs),
     /// Print one recorded run.
-    Show(cli::run::ShowArgs),
+    Show(cli::show::ShowArgs),
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    logging::init(&args.log, args.log_format);
     let result = match args.command {
         Command::Load(a) => cli::load::run(&a),
         Command::RunSkill(a) => cli::run_skill::run(&a),
-        Command::Plan(a) => cli::run::plan(&a),
+        Command::Plan(a) => cli::plan::run(&a),
         Command::Run(a) => cli::run::run(&a),
-        Command::Runs(a) => cli::run::runs(&a),
-        Command::Show(a) => cli::run::show(&a),
+        Command::Runs(a) => cli::runs::run(&a),
+        Command::Show(a) => cli::show::run(&a),
         Command::Test(a) => cli::test::run(&a),
     };
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {}", momastage_host::report::error_chain(&e));
+            eprintln!("error: {}", report::error_chain(&e));
             ExitCode::FAILURE
         }
     }

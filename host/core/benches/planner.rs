@@ -15,14 +15,14 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use momastage_host::adapter::contract::{
+use momastage_core::planner::{Method, Model, Planner};
+use momastage_core::session;
+use momastage_runtime::adapter::contract::{
     CheckRequest, PlanRequest, PlanStep, Proposal, Usage, Verdict,
 };
-use momastage_host::adapter::{self, Adapter, AdapterConfig, AdapterInfo, Call};
-use momastage_host::planner::{Method, Model, Planner};
-use momastage_host::runtime::{CompileCache, Runtime};
-use momastage_host::scene::Scene;
-use momastage_host::session;
+use momastage_runtime::adapter::{self, Adapter, AdapterConfig, AdapterInfo, Call};
+use momastage_runtime::engine::{CompileCache, Runtime};
+use momastage_scene::Scene;
 use momastage_ssg as ssg;
 
 fn info(wants_full_graph: bool) -> AdapterInfo {

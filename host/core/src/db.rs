@@ -361,17 +361,10 @@ impl RunDb {
     }
 }
 
-/// The status word for a run end.
+/// The status word for a run end, as the `runs` table stores it.
 #[must_use]
 pub fn status_of(end: &RunEnd) -> &'static str {
-    match end {
-        RunEnd::Succeeded => "succeeded",
-        RunEnd::ForceLimit(_) => "force-limit",
-        RunEnd::Unrecoverable(_) => "unrecoverable",
-        RunEnd::GaveUp(_) => "gave-up",
-        RunEnd::Cancelled => "cancelled",
-        RunEnd::Failed(_) => "failed",
-    }
+    end.status()
 }
 
 /// Records events of one run; a write failure stops the robot's run at

@@ -10,8 +10,8 @@
 use momastage_ssg as ssg;
 use serde::Serialize;
 
-use crate::caps::Robot;
-use crate::scene::Scene;
+use momastage_runtime::caps::Robot;
+use momastage_scene::Scene;
 
 /// A closed gripper wider than this holds something, metres.
 pub const OCCUPIED_WIDTH: f64 = 0.004;

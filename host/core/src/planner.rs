@@ -8,14 +8,16 @@
 use momastage_ssg as ssg;
 use serde::Serialize;
 
-use crate::adapter::contract::{CheckRequest, GraphForm, PlanRequest, Proposal, Verdict};
-use crate::adapter::{Adapter, AdapterInfo, Call, describe_error};
 use crate::db::Attempt;
+use crate::observe::SceneObserver;
 use crate::prompt::{self, PlanContext, RejectedProposal};
-use crate::world::SimWorld;
+use momastage_runtime::adapter::contract::{
+    CheckRequest, GraphForm, PlanRequest, Proposal, Verdict,
+};
+use momastage_runtime::adapter::{Adapter, AdapterInfo, Call, describe_error};
 
 /// The planning strategies, for the evaluation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
     /// Task-relevant topology only, SSG verification, repair from the
@@ -38,6 +40,16 @@ pub enum Method {
 }
 
 impl Method {
+    /// Every method, in the order the evaluation reports them.
+    pub const ALL: [Method; 6] = [
+        Method::Momastage,
+        Method::MomastageFull,
+        Method::VlmDirect,
+        Method::Deco,
+        Method::Sayplan,
+        Method::Gt,
+    ];
+
     /// The method's name.
     #[must_use]
     pub fn as_str(self) -> &'static str {
@@ -81,7 +93,10 @@ pub trait Model {
     ///
     /// # Errors
     /// As [`Adapter::replace`]: the old version keeps serving.
-    fn replace(&mut self, plugin: &crate::plugin::LoadedPlugin) -> anyhow::Result<bool> {
+    fn replace(
+        &mut self,
+        plugin: &momastage_runtime::plugin::LoadedPlugin,
+    ) -> anyhow::Result<bool> {
         let _ = plugin;
         Ok(false)
     }
@@ -97,7 +112,10 @@ impl Model for Adapter {
     fn check(&mut self, request: &CheckRequest) -> anyhow::Result<Call<Verdict>> {
         Adapter::check(self, request)
     }
-    fn replace(&mut self, plugin: &crate::plugin::LoadedPlugin) -> anyhow::Result<bool> {
+    fn replace(
+        &mut self,
+        plugin: &momastage_runtime::plugin::LoadedPlugin,
+    ) -> anyhow::Result<bool> {
         Adapter::replace(self, plugin)
     }
 }
@@ -141,7 +159,7 @@ pub struct Planner<'p> {
     /// The task's ground-truth sequence (for [`Method::Gt`]).
     pub ground_truth: Option<Vec<ssg::PlanStep>>,
     /// The simulator's structured observation for scene checks.
-    pub world: Option<&'p SimWorld>,
+    pub world: Option<&'p dyn SceneObserver>,
     /// Attempts made through [`crate::executor::Replanner`], drained by the
     /// caller into the run log.
     pub log: Vec<Attempt>,
@@ -152,6 +170,26 @@ impl std::fmt::Debug for Planner<'_> {
         f.debug_struct("Planner")
             .field("method", &self.method)
             .finish_non_exhaustive()
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Method, String> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Method::ALL.iter().map(|m| m.as_str()).collect();
+                format!("unknown method {s:?} (methods: {})", names.join(", "))
+            })
     }
 }
 
@@ -523,10 +561,13 @@ impl crate::executor::Replanner for Planner<'_> {
         self.graph = graph;
     }
 
-    fn set_adapter(&mut self, plugin: &crate::plugin::LoadedPlugin) -> Result<bool, String> {
+    fn set_adapter(
+        &mut self,
+        plugin: &momastage_runtime::plugin::LoadedPlugin,
+    ) -> Result<bool, String> {
         self.adapter
             .replace(plugin)
-            .map_err(|e| crate::report::error_chain(&e))
+            .map_err(|e| momastage_runtime::error_chain(&e))
     }
 
     fn replan(
@@ -558,10 +599,10 @@ impl crate::executor::Replanner for Planner<'_> {
             "Does the scene show what {} should have achieved ({})?",
             node.id, node.delta
         );
-        let observation = self.world.map(SimWorld::observation_json);
+        let observation = self.world.and_then(SceneObserver::observation);
         // The simulated cameras' frames (adapters that take no images
         // drop them).
-        let images = self.world.and_then(|w| w.frames().ok()).unwrap_or_default();
+        let images = self.world.map(SceneObserver::frames).unwrap_or_default();
         let request = prompt::check_request(
             &node.id,
             &question,
@@ -601,3 +642,6 @@ impl crate::executor::Replanner for Planner<'_> {
         result
     }
 }
+
+#[cfg(test)]
+mod tests;

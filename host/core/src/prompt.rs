@@ -11,12 +11,12 @@ use std::fmt::Write as _;
 
 use momastage_ssg as ssg;
 
-use crate::adapter::contract::{
+use momastage_runtime::adapter::contract::{
     CheckRequest, Conflict, Edge, GraphForm, PlanRequest, PlanStep, Prompt, Rejected,
     VocabularyEntry,
 };
-use crate::bindings::adapter::exports::momastage::platform::adapter::Goal;
-use crate::bindings::wit;
+use momastage_runtime::bindings::adapter::exports::momastage::platform::adapter::Goal;
+use momastage_runtime::bindings::wit;
 
 /// The system prompt of a planning request.
 pub const PLAN_SYSTEM: &str = "You are the task planner of a mobile manipulator. \
@@ -329,7 +329,7 @@ fn occupancy(o: &ssg::Occupancy) -> wit::Occupancy {
 }
 
 /// An SSG node in the contract's form (the inverse of
-/// [`crate::convert::node_from_wit`]).
+/// [`momastage_runtime::convert::node_from_wit`]).
 #[must_use]
 pub fn node_to_wit(n: &ssg::SkillNode) -> wit::SkillNode {
     let p = &n.precondition;
@@ -599,7 +599,7 @@ mod tests {
         let back: Vec<ssg::SkillNode> = full
             .nodes
             .iter()
-            .map(|n| crate::convert::node_from_wit(n).unwrap())
+            .map(|n| momastage_runtime::convert::node_from_wit(n).unwrap())
             .collect();
         assert_eq!(back, g.nodes());
     }

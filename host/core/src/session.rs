@@ -1,105 +1,28 @@
-//! Putting a session together: the scene, the robot (the simulated Cobot
-//! Magic with its world, or the real one), the loaded plugins, the graph
-//! and the skill runner.
+//! Putting a session together: the loaded plugins, the graph over their
+//! nodes, and the initial state read from the robot.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
+use momastage_runtime::adapter::{self, Adapter, AdapterConfig};
+use momastage_runtime::engine::{CompileCache, RuntimeOptions};
+use momastage_runtime::reload::{self, Reloader};
+use momastage_runtime::skills::SkillRunner;
+use momastage_scene::DEFAULT_SCENE;
 use momastage_ssg as ssg;
 
-use crate::caps::Robot;
-use crate::grants::Grants;
-use crate::plugin::{LoadReport, Loader};
-use crate::robot::{DriverRobot, WorldHooks};
-use crate::runtime::Runtime;
-use crate::scene::Scene;
-use crate::world::{Noise, SimWorld};
+use crate::db::{DbSink, RunDb};
+use crate::executor::{Event, EventSink, ExecOptions, Executor, Reloads, RunReport};
+use crate::observe::SceneObserver;
+use crate::planner::{Method, Planned, Planner};
 
-/// Options for a simulated robot.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SimSetup {
-    pub seed: u64,
-    pub noise: Noise,
-}
-
-impl Default for SimSetup {
-    fn default() -> Self {
-        SimSetup {
-            seed: 0,
-            noise: Noise::OFF,
-        }
-    }
-}
-
-/// A simulated Cobot Magic placed at the scene's start, with its world.
-pub struct SimRobot {
-    pub robot: Arc<DriverRobot>,
-    pub world: Arc<SimWorld>,
-}
-
-impl std::fmt::Debug for SimRobot {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SimRobot").finish_non_exhaustive()
-    }
-}
-
-/// Start the simulated robot for `scene` on a virtual clock (faster than
-/// real time), with the base standing at the start region's goal pose.
-///
-/// # Errors
-/// When the simulation or the drivers do not come up.
-pub fn simulated(scene: &Scene, setup: &SimSetup) -> Result<SimRobot> {
-    let mut opts = momastage_robot::SimOptions::default();
-    opts.sim.seed = setup.seed;
-    let (drivers, sim) =
-        momastage_robot::Robot::simulated(opts).context("starting the simulated Cobot Magic")?;
-    let sim = Arc::new(sim);
-    if let Some(start) = scene
-        .embodiment
-        .start_region
-        .as_ref()
-        .and_then(|s| scene.regions.iter().find(|r| &r.name == s))
-    {
-        let pose = momastage_robot::Pose2 {
-            x: start.goal.x,
-            y: start.goal.y,
-            theta: start.goal.theta,
-        };
-        sim.base().set_true_pose(pose);
-        drivers.base().reset_odometry(pose);
-    }
-    let world = Arc::new(SimWorld::new(scene, sim.clone(), setup.noise, setup.seed));
-    let hooks: Arc<dyn WorldHooks> = world.clone();
-    let robot = Arc::new(DriverRobot::new(drivers, scene, Some(hooks)));
-    // Let the odometry settle on the reset pose.
-    robot.drivers().sleep(std::time::Duration::from_millis(100));
-    Ok(SimRobot { robot, world })
-}
-
-/// Connect to the real robot described by `config` (SocketCAN), in real
-/// time, with odometry reset to the scene's start pose: the operator
-/// places the robot there before the run.
-///
-/// # Errors
-/// An interface that cannot be opened (named in the error), or a failed
-/// bring-up; nothing has moved then.
-pub fn real(scene: &Scene, config: &momastage_robot::RobotConfig) -> Result<Arc<DriverRobot>> {
-    let drivers = momastage_robot::Robot::connect(config).context("connecting to the robot")?;
-    if let Some(start) = scene
-        .embodiment
-        .start_region
-        .as_ref()
-        .and_then(|s| scene.regions.iter().find(|r| &r.name == s))
-    {
-        drivers.base().reset_odometry(momastage_robot::Pose2 {
-            x: start.goal.x,
-            y: start.goal.y,
-            theta: start.goal.theta,
-        });
-    }
-    Ok(Arc::new(DriverRobot::new(drivers, scene, None)))
-}
+use momastage_runtime::caps::Robot;
+use momastage_runtime::engine::Runtime;
+use momastage_runtime::grants::Grants;
+use momastage_runtime::plugin::{LoadReport, Loader};
+use momastage_scene::Scene;
 
 /// The initial symbolic state: read from proprioception (region from
 /// odometry, grippers from width and effort), with the scene's object
@@ -149,7 +72,7 @@ pub fn load_plugins(runtime: &Runtime, dir: &Path, scene: &Scene) -> Result<Load
 }
 
 /// [`load_plugins`] granting `grants` (the host configuration's, from
-/// [`crate::config::HostConfig::grants`]).
+/// [`momastage_host::config::HostConfig::grants`]).
 ///
 /// # Errors
 /// Any load failure, naming each file.
@@ -182,4 +105,623 @@ pub fn graph(report: &LoadReport, scene: &Scene) -> Result<ssg::SkillGraph> {
         .graph_builder(report.nodes())?
         .build()
         .context("building the skill-state graph")
+}
+
+/// A robot backend for a session: the robot the capabilities drive and,
+/// in simulation, the world that follows its steps.
+pub struct Backend {
+    pub robot: Arc<dyn Robot>,
+    pub world: Option<Arc<dyn SceneObserver>>,
+}
+
+impl std::fmt::Debug for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Backend")
+            .field("simulated", &self.world.is_some())
+            .finish_non_exhaustive()
+    }
+}
+
+type BackendFactory = Box<dyn FnOnce(&Scene) -> Result<Backend>>;
+
+/// Opens a [`Session`]: every part has a default but the robot, which
+/// only [`Session::start_run`] needs (planning alone runs without one).
+#[must_use = "a builder does nothing until `open`"]
+pub struct SessionBuilder {
+    scene: Option<Scene>,
+    scene_name: String,
+    plugins: PathBuf,
+    runtime: RuntimeOptions,
+    grants: Grants,
+    adapter: (String, String, AdapterConfig),
+    backend: Option<BackendFactory>,
+    run_log: Option<PathBuf>,
+}
+
+impl std::fmt::Debug for SessionBuilder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SessionBuilder")
+            .field("scene", &self.scene_name)
+            .field("plugins", &self.plugins)
+            .field("adapter", &self.adapter.0)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Default for SessionBuilder {
+    fn default() -> Self {
+        SessionBuilder {
+            scene: None,
+            scene_name: DEFAULT_SCENE.to_owned(),
+            plugins: PathBuf::from("plugins"),
+            runtime: RuntimeOptions {
+                cache_dir: Some(CompileCache::default_dir()),
+                ..RuntimeOptions::default()
+            },
+            grants: Grants::bundled(),
+            adapter: ("offline".into(), "offline".into(), AdapterConfig::default()),
+            backend: None,
+            run_log: None,
+        }
+    }
+}
+
+impl SessionBuilder {
+    /// A built-in scene name or a scene file (default: the kitchen).
+    pub fn scene(mut self, name: impl Into<String>) -> Self {
+        self.scene_name = name.into();
+        self.scene = None;
+        self
+    }
+
+    /// A scene already loaded.
+    pub fn scene_loaded(mut self, scene: Scene) -> Self {
+        self.scene_name.clone_from(&scene.name);
+        self.scene = Some(scene);
+        self
+    }
+
+    /// The plugin folder (default: `plugins`).
+    pub fn plugins(mut self, dir: impl Into<PathBuf>) -> Self {
+        self.plugins = dir.into();
+        self
+    }
+
+    /// Engine settings: the compile cache, sandbox limits, the pool.
+    pub fn runtime(mut self, options: RuntimeOptions) -> Self {
+        self.runtime = options;
+        self
+    }
+
+    /// What each plugin is granted (default: the bundled plugins' grants).
+    pub fn grants(mut self, grants: Grants) -> Self {
+        self.grants = grants;
+        self
+    }
+
+    /// The adapter that plans: `name` as the run log and errors call it,
+    /// `plugin` the adapter component's name, `config` its settings.
+    pub fn adapter(
+        mut self,
+        name: impl Into<String>,
+        plugin: impl Into<String>,
+        config: AdapterConfig,
+    ) -> Self {
+        self.adapter = (name.into(), plugin.into(), config);
+        self
+    }
+
+    /// The robot, started once the plugins have loaded and the graph
+    /// builds (so nothing connects to a robot for a session that cannot
+    /// run).
+    pub fn robot(mut self, start: impl FnOnce(&Scene) -> Result<Backend> + 'static) -> Self {
+        self.backend = Some(Box::new(start));
+        self
+    }
+
+    /// Record runs in the run log at `path`.
+    pub fn run_log(mut self, path: impl Into<PathBuf>) -> Self {
+        self.run_log = Some(path.into());
+        self
+    }
+
+    /// Load the scene, start the engine, load the plugins (refusing to go
+    /// on if any fails), build the graph, then start the robot.
+    ///
+    /// # Errors
+    /// The first step that fails, naming what it was loading.
+    pub fn open(self) -> Result<Session> {
+        let scene = match self.scene {
+            Some(s) => s,
+            None => Scene::load(&self.scene_name)?,
+        };
+        let runtime = Runtime::with_options(self.runtime)?;
+        let report = load_plugins_granted(&runtime, &self.plugins, &scene, self.grants.clone())?;
+        let graph = Arc::new(graph(&report, &scene)?);
+        let vocabulary = scene.vocabulary()?;
+        let backend = match self.backend {
+            Some(start) => Some(start(&scene)?),
+            None => None,
+        };
+        let run_log = self.run_log.as_deref().map(RunDb::open).transpose()?;
+        Ok(Session {
+            runtime,
+            scene,
+            plugins_dir: self.plugins,
+            plugins: report,
+            graph,
+            vocabulary,
+            grants: self.grants,
+            adapter: self.adapter,
+            backend,
+            run_log,
+        })
+    }
+}
+
+/// A task to plan and run: the instruction and, for a scene's task, its
+/// structured goals and ground-truth sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Task {
+    pub instruction: String,
+    /// The scene's task id, or `None` for a free instruction.
+    pub id: Option<String>,
+    pub goals: Vec<ssg::Goal>,
+    pub ground_truth: Option<Vec<ssg::PlanStep>>,
+}
+
+impl Task {
+    /// The task `id` of `scene`.
+    ///
+    /// # Errors
+    /// No such task (the error lists the scene's tasks), or goals or a
+    /// ground truth that do not parse.
+    pub fn from_scene(scene: &Scene, id: &str) -> Result<Task> {
+        let Some(task) = scene.task(id) else {
+            let ids: Vec<&str> = scene.tasks().iter().map(|t| t.id.as_str()).collect();
+            bail!(
+                "scene {} has no task {id:?}; its tasks: {}",
+                scene.name,
+                ids.join(", ")
+            );
+        };
+        Ok(Task {
+            instruction: task.instruction.clone(),
+            id: Some(task.id.clone()),
+            goals: task.goals()?,
+            ground_truth: Some(task.ground_truth()?.0),
+        })
+    }
+
+    /// A free instruction, with no structured goals.
+    #[must_use]
+    pub fn instruction(text: impl Into<String>) -> Task {
+        Task {
+            instruction: text.into(),
+            id: None,
+            goals: Vec::new(),
+            ground_truth: None,
+        }
+    }
+}
+
+/// How a run plans and recovers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOptions {
+    pub method: Method,
+    /// Proposals verified per planning round before giving up.
+    pub max_attempts: usize,
+    /// Deviations recovered before giving up.
+    pub max_recoveries: usize,
+    /// Watch the plugin folder and swap changed skills and the adapter in
+    /// between steps.
+    pub watch: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            method: Method::Momastage,
+            max_attempts: 3,
+            max_recoveries: ExecOptions::default().max_recoveries,
+            watch: false,
+        }
+    }
+}
+
+/// The scene, the loaded plugins and their graph, the robot and the
+/// adapter configuration: everything a run needs, opened once by
+/// [`Session::builder`].
+pub struct Session {
+    runtime: Runtime,
+    scene: Scene,
+    plugins_dir: PathBuf,
+    plugins: LoadReport,
+    graph: Arc<ssg::SkillGraph>,
+    vocabulary: ssg::SceneVocabulary,
+    grants: Grants,
+    adapter: (String, String, AdapterConfig),
+    backend: Option<Backend>,
+    run_log: Option<RunDb>,
+}
+
+impl std::fmt::Debug for Session {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Session")
+            .field("scene", &self.scene.name)
+            .field("plugins", &self.plugins_dir)
+            .field("adapter", &self.adapter.0)
+            .field("backend", &self.backend)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Session {
+    /// A builder with the embedded defaults: the kitchen scene, the
+    /// `plugins` folder, the offline adapter, the bundled grants.
+    pub fn builder() -> SessionBuilder {
+        SessionBuilder::default()
+    }
+
+    #[must_use]
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    #[must_use]
+    pub fn runtime(&self) -> &Runtime {
+        &self.runtime
+    }
+
+    #[must_use]
+    pub fn plugins(&self) -> &LoadReport {
+        &self.plugins
+    }
+
+    #[must_use]
+    pub fn graph(&self) -> &Arc<ssg::SkillGraph> {
+        &self.graph
+    }
+
+    /// The robot, when the session has one.
+    #[must_use]
+    pub fn robot(&self) -> Option<&Arc<dyn Robot>> {
+        self.backend.as_ref().map(|b| &b.robot)
+    }
+
+    /// The simulated world following the robot, in simulation.
+    #[must_use]
+    pub fn world(&self) -> Option<&Arc<dyn SceneObserver>> {
+        self.backend.as_ref().and_then(|b| b.world.as_ref())
+    }
+
+    /// The run log, when the session records runs.
+    #[must_use]
+    pub fn run_log(&self) -> Option<&RunDb> {
+        self.run_log.as_ref()
+    }
+
+    /// The scene's task `id`.
+    ///
+    /// # Errors
+    /// As [`Task::from_scene`].
+    pub fn task(&self, id: &str) -> Result<Task> {
+        Task::from_scene(&self.scene, id)
+    }
+
+    fn start_adapter(&self) -> Result<Adapter> {
+        let (name, plugin, config) = &self.adapter;
+        let loaded = adapter::find(&self.plugins, plugin).ok_or_else(|| {
+            anyhow!(
+                "adapter {name:?}: no adapter plugin named {plugin:?} in {}",
+                self.plugins_dir.display()
+            )
+        })?;
+        Adapter::start(&self.runtime, loaded, name, config)
+    }
+
+    /// Plan `task` from the scene's initial state without a robot:
+    /// propose, verify, repair.
+    ///
+    /// # Errors
+    /// The adapter does not start, or the scene's initial state does not
+    /// build. A round that finds no plan is not an error: its
+    /// [`Planned::plan`] is `None`.
+    pub fn plan(&self, task: &Task, method: Method, max_attempts: usize) -> Result<PlanOutcome> {
+        let c0 = self.scene.initial_state()?;
+        let mut adapter = self.start_adapter()?;
+        let mut planner = Planner {
+            graph: self.graph.clone(),
+            vocabulary: &self.vocabulary,
+            adapter: &mut adapter,
+            method,
+            max_attempts,
+            instruction: task.instruction.clone(),
+            ground_truth: task.ground_truth.clone(),
+            world: None,
+            log: Vec::new(),
+        };
+        let planned = planner.plan_task(&c0, &task.goals);
+        Ok(PlanOutcome {
+            initial: c0,
+            planned,
+        })
+    }
+
+    /// Start a run of `task` on the session's robot: the initial state is
+    /// read from proprioception, the adapter started, and the run
+    /// recorded in the run log (if any). Nothing moves until
+    /// [`Run::execute`].
+    ///
+    /// # Errors
+    /// The session has no robot, the adapter does not start, or the run
+    /// log cannot be written.
+    pub fn start_run(&self, task: &Task, options: RunOptions) -> Result<Run<'_>> {
+        let Some(backend) = &self.backend else {
+            bail!("this session has no robot: open it with `SessionBuilder::robot`");
+        };
+        let c0 = initial_state(backend.robot.as_ref(), &self.scene);
+        let log = match &self.run_log {
+            Some(db) => {
+                let id = db.start_run(
+                    &self.scene.name,
+                    task.id.as_deref(),
+                    &task.instruction,
+                    options.method.as_str(),
+                )?;
+                db.snapshot(id, "initial (observed)", &c0)?;
+                Some((db, id))
+            }
+            None => None,
+        };
+        let adapter = self.start_adapter()?;
+        let runner = SkillRunner::new(
+            &self.runtime,
+            &self.plugins.plugins,
+            backend.robot.clone(),
+            Some(&self.scene),
+        )?;
+        Ok(Run {
+            session: self,
+            backend,
+            task: task.clone(),
+            options,
+            initial: c0,
+            adapter,
+            runner,
+            log,
+            planned: None,
+        })
+    }
+}
+
+/// What [`Session::plan`] found, and from where.
+#[derive(Debug, Clone)]
+pub struct PlanOutcome {
+    pub initial: ssg::RobotState,
+    pub planned: Planned,
+}
+
+/// Cancels a run from any thread: the running skill is preempted at its
+/// next capability call or within one epoch tick, and the run ends
+/// [`RunEnd::Cancelled`](crate::executor::RunEnd::Cancelled).
+#[derive(Debug, Clone)]
+pub struct CancelHandle(Arc<AtomicBool>);
+
+impl CancelHandle {
+    /// Cancel; returns whether the run had been cancelled already.
+    pub fn cancel(&self) -> bool {
+        self.0.swap(true, Ordering::SeqCst)
+    }
+
+    #[must_use]
+    pub fn is_cancelled(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// One run of a task: [`Run::plan`] proposes, verifies and repairs,
+/// [`Run::execute`] runs the plan in the closed loop, each step's events
+/// going to an [`EventSink`] (and the run log) before the run acts on
+/// them.
+pub struct Run<'s> {
+    session: &'s Session,
+    backend: &'s Backend,
+    task: Task,
+    options: RunOptions,
+    initial: ssg::RobotState,
+    adapter: Adapter,
+    runner: SkillRunner<'s>,
+    log: Option<(&'s RunDb, i64)>,
+    planned: Option<Planned>,
+}
+
+impl std::fmt::Debug for Run<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Run")
+            .field("task", &self.task.id)
+            .field("method", &self.options.method)
+            .field("log", &self.log.map(|(_, id)| id))
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'s> Run<'s> {
+    /// The run's id in the run log, if the session records runs.
+    #[must_use]
+    pub fn id(&self) -> Option<i64> {
+        self.log.map(|(_, id)| id)
+    }
+
+    /// The state observed before anything moved.
+    #[must_use]
+    pub fn initial_state(&self) -> &ssg::RobotState {
+        &self.initial
+    }
+
+    #[must_use]
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    /// Cancels this run from another thread (a signal handler, a stop
+    /// button).
+    #[must_use]
+    pub fn cancel_handle(&self) -> CancelHandle {
+        CancelHandle(self.runner.cancel_flag())
+    }
+
+    fn planner(&mut self) -> Planner<'_> {
+        Planner {
+            graph: self.session.graph.clone(),
+            vocabulary: &self.session.vocabulary,
+            adapter: &mut self.adapter,
+            method: self.options.method,
+            max_attempts: self.options.max_attempts,
+            instruction: self.task.instruction.clone(),
+            ground_truth: self.task.ground_truth.clone(),
+            world: self.backend.world.as_deref(),
+            log: Vec::new(),
+        }
+    }
+
+    /// Propose, verify and repair a plan from the observed initial state;
+    /// every attempt goes to the run log. When no plan is found the run
+    /// ends here (`no-plan` in the log) and nothing moves.
+    ///
+    /// # Errors
+    /// The run log cannot be written.
+    pub fn plan(&mut self) -> Result<&Planned> {
+        let initial = self.initial.clone();
+        let goals = self.task.goals.clone();
+        let planned = self.planner().plan_task(&initial, &goals);
+        if let Some((db, id)) = self.log {
+            for at in &planned.attempts {
+                db.attempt(id, at)?;
+            }
+            if planned.plan.is_none() {
+                db.end_run(id, "no-plan", &planned.attempts)?;
+            }
+        }
+        Ok(self.planned.insert(planned))
+    }
+
+    /// Execute the plan [`Run::plan`] found, in the closed loop for the
+    /// closed-loop methods and open loop for the others, sending every
+    /// event to `sink` (after the run log). The robot is made safe when
+    /// the run ends, however it ends.
+    ///
+    /// # Errors
+    /// No plan was found (or [`Run::plan`] was not called), the plugin
+    /// watcher cannot start, or the run log cannot be written.
+    pub fn execute(mut self, sink: &mut dyn EventSink) -> Result<RunReport> {
+        let Some(plan) = self.planned.as_ref().and_then(|p| p.plan.clone()) else {
+            bail!("no plan to execute: plan first, and only a found plan runs");
+        };
+        let options = {
+            let o = ExecOptions {
+                max_recoveries: self.options.max_recoveries,
+                ..ExecOptions::default()
+            };
+            if self.options.method.closed_loop() {
+                o
+            } else {
+                o.open_loop()
+            }
+        };
+        let session = self.session;
+        let backend = self.backend;
+        let log = self.log;
+        let mut logged = LoggedSink {
+            log: log.map(|(db, run)| DbSink {
+                db,
+                run,
+                error: None,
+            }),
+            sink,
+        };
+        let stop_watching = AtomicBool::new(false);
+        let initial = self.initial.clone();
+        let goals = self.task.goals.clone();
+        let watch = self.options.watch;
+        let (result, attempts) = std::thread::scope(|scope| -> Result<_> {
+            let mut events;
+            let reloads: Option<&mut dyn Reloads> = if watch {
+                let reloader = Reloader::new(
+                    &session.runtime,
+                    Some(&session.scene),
+                    &session.plugins.plugins,
+                )?
+                .with_grants(session.grants.clone());
+                let (tx, rx) = std::sync::mpsc::channel();
+                let dir = session.plugins_dir.clone();
+                let stop = &stop_watching;
+                scope.spawn(move || {
+                    if let Err(e) = reload::watch(reloader, &dir, &tx, stop) {
+                        eprintln!("warning: no hot reload: {e:#}");
+                    }
+                });
+                events = rx;
+                Some(&mut events)
+            } else {
+                None
+            };
+            let mut planner = Planner {
+                graph: session.graph.clone(),
+                vocabulary: &session.vocabulary,
+                adapter: &mut self.adapter,
+                method: self.options.method,
+                max_attempts: self.options.max_attempts,
+                instruction: self.task.instruction.clone(),
+                ground_truth: self.task.ground_truth.clone(),
+                world: backend.world.as_deref(),
+                log: Vec::new(),
+            };
+            let mut exec = Executor {
+                runner: &mut self.runner,
+                graph: session.graph.clone(),
+                scene: &session.scene,
+                robot: backend.robot.as_ref(),
+                world: backend.world.as_deref(),
+                options,
+                reloads,
+            };
+            let result = exec.run(&initial, plan, &goals, &mut planner, &mut logged);
+            stop_watching.store(true, Ordering::SeqCst);
+            Ok((result, std::mem::take(&mut planner.log)))
+        })?;
+        backend.robot.make_safe();
+        if let Some((db, id)) = log {
+            for at in &attempts {
+                db.attempt(id, at)?;
+            }
+            if let Some(e) = logged.log.as_ref().and_then(|l| l.error.as_ref()) {
+                eprintln!("warning: the run log could not be written completely: {e}");
+            }
+            db.end_run(id, crate::db::status_of(&result.end), &result)?;
+        }
+        Ok(result)
+    }
+}
+
+/// Sends each event to the run log first, then to the caller's sink.
+struct LoggedSink<'a> {
+    log: Option<DbSink<'a>>,
+    sink: &'a mut dyn EventSink,
+}
+
+impl EventSink for LoggedSink<'_> {
+    fn event(&mut self, event: &Event) {
+        if let Some(log) = &mut self.log {
+            log.event(event);
+        }
+        self.sink.event(event);
+    }
+}
+
+impl EventSink for std::sync::mpsc::Sender<Event> {
+    fn event(&mut self, event: &Event) {
+        // A receiver that hung up no longer watches; the run goes on.
+        let _ = self.send(event.clone());
+    }
 }

@@ -15,12 +15,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use momastage_host::caps::{Detached, Robot};
-use momastage_host::grants::Grants;
-use momastage_host::plugin::Loader;
-use momastage_host::reload::{self, ReloadEvent, Reloader};
-use momastage_host::runtime::{CompileCache, Runtime};
-use momastage_host::skills::SkillRunner;
+use momastage_runtime::caps::{Detached, Robot};
+use momastage_runtime::engine::{CompileCache, Runtime};
+use momastage_runtime::grants::Grants;
+use momastage_runtime::plugin::Loader;
+use momastage_runtime::reload::{self, ReloadEvent, Reloader};
+use momastage_runtime::skills::SkillRunner;
 use momastage_ssg as ssg;
 
 const ROUNDS: usize = 30;

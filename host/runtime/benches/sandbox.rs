@@ -29,15 +29,15 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use momastage_host::bindings::skill::{
+use momastage_runtime::bindings::skill::{
     self, momastage::platform::errors, momastage::platform::gripper,
 };
-use momastage_host::caps::{CallControl, CapabilityError, Detached, PluginState, Robot};
-use momastage_host::plugin::{LoadedPlugin, Loader};
-use momastage_host::runtime::{Runtime, RuntimeOptions};
-use momastage_host::sandbox::CallSpec;
-use momastage_host::scene::Scene;
-use momastage_host::skills::{SkillInstance, skill_pre};
+use momastage_runtime::caps::{CallControl, CapabilityError, Detached, PluginState, Robot};
+use momastage_runtime::engine::{Runtime, RuntimeOptions};
+use momastage_runtime::plugin::{LoadedPlugin, Loader};
+use momastage_runtime::sandbox::CallSpec;
+use momastage_runtime::skills::{SkillInstance, skill_pre};
+use momastage_scene::Scene;
 use wasmtime::component::{Component, Linker, ResourceTable};
 use wasmtime::{Config, Engine, Store};
 use wasmtime_wasi::{WasiCtx, WasiCtxView, WasiView};
@@ -150,7 +150,7 @@ impl Robot for Still {
     fn cameras(&self) -> Vec<String> {
         Vec::new()
     }
-    fn capture(&self, c: &str) -> Result<momastage_host::bindings::wit::Image, CapabilityError> {
+    fn capture(&self, c: &str) -> Result<momastage_runtime::bindings::wit::Image, CapabilityError> {
         self.0.capture(c)
     }
     fn run_policy(
@@ -189,7 +189,7 @@ impl Sandboxed {
         assert!(runtime.pooling(), "the pool could not be reserved");
         let report = Loader::new(&runtime)
             .unwrap()
-            .with_grants(momastage_host::grants::Grants::as_declared())
+            .with_grants(momastage_runtime::grants::Grants::as_declared())
             .load_files(&[one_call()], None);
         assert!(report.failures.is_empty(), "{:?}", report.failures);
         let plugin: &LoadedPlugin = &report.plugins[0];

@@ -34,15 +34,15 @@
 //! # Use
 //!
 //! ```no_run
-//! use momastage_host::adapter::{Adapter, AdapterConfig};
-//! use momastage_host::{plugin::Loader, runtime::Runtime};
-//! use momastage_host::adapter::contract::PlanRequest;
+//! use momastage_runtime::adapter::{Adapter, AdapterConfig};
+//! use momastage_runtime::{engine::Runtime, plugin::Loader};
+//! use momastage_runtime::adapter::contract::PlanRequest;
 //! # fn main() {}
-//! // `request` comes from `momastage_host::prompt::plan_request`.
+//! // `request` comes from `momastage_core::prompt::plan_request`.
 //! fn plan_once(request: &PlanRequest) -> anyhow::Result<()> {
 //! let runtime = Runtime::new(None)?;
 //! let report = Loader::new(&runtime)?.load_dir("plugins".as_ref(), None)?;
-//! let plugin = momastage_host::adapter::find(&report, "offline").expect("built");
+//! let plugin = momastage_runtime::adapter::find(&report, "offline").expect("built");
 //! let mut adapter = Adapter::start(&runtime, plugin, "offline", &AdapterConfig::default())?;
 //! let call = adapter.plan(request)?;
 //! println!("{:?} in {:?}, {:?} tokens", call.result.is_ok(), call.latency, call.usage);
@@ -60,13 +60,14 @@ use wasmtime::{Engine, Store};
 
 use crate::bindings::adapter::{VlmAdapter, VlmAdapterPre};
 use crate::caps::{Detached, LogLine, PluginState};
+use crate::engine::Runtime;
 use crate::http::{
     AuthScheme, Credential, DEFAULT_CONNECT_TIMEOUT, DEFAULT_MAX_RESPONSE_BYTES, HttpEvent,
     HttpPolicy,
 };
+use crate::limits::{CallSpec, Limits};
 use crate::plugin::{LoadReport, LoadedPlugin, PluginKind};
-use crate::runtime::Runtime;
-use crate::sandbox::{self, CallSpec, Limits};
+use crate::sandbox;
 
 /// The adapter interface's types, as the host sees them.
 pub use crate::bindings::adapter::exports::momastage::platform::adapter as contract;

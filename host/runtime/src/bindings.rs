@@ -7,7 +7,7 @@
 /// The `skill` world.
 pub mod skill {
     wasmtime::component::bindgen!({
-        path: "../wit",
+        path: "../../wit",
         world: "momastage:platform/skill",
     });
 }
@@ -15,7 +15,7 @@ pub mod skill {
 /// The `vlm-adapter` world.
 pub mod adapter {
     wasmtime::component::bindgen!({
-        path: "../wit",
+        path: "../../wit",
         world: "momastage:platform/vlm-adapter",
         require_store_data_send: true,
         with: {

@@ -24,7 +24,7 @@ use anyhow::{Context, Result};
 use wasmtime::component::Component;
 use wasmtime::{Config, Engine, InstanceAllocationStrategy, PoolingAllocationConfig};
 
-use crate::sandbox::Limits;
+use crate::limits::Limits;
 
 /// Bytes of each memory slot kept resident between instances.
 const KEEP_RESIDENT: usize = 1 << 20;
@@ -153,7 +153,7 @@ impl Runtime {
                 Err(e) => {
                     eprintln!(
                         "warning: cannot reserve the instance pool ({}); instantiating on demand",
-                        crate::sandbox::one_line(&format!("{e:#}"))
+                        crate::limits::one_line(&format!("{e:#}"))
                     );
                     (on_demand(&limits)?, false)
                 }

@@ -57,7 +57,7 @@ use anyhow::{Context, Result, anyhow};
 use serde::{Deserialize, Serialize};
 
 use crate::bindings;
-use crate::plugin::PluginKind;
+use crate::world::PluginKind;
 
 /// An interface a plugin may be granted.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]

@@ -20,7 +20,7 @@
 //!
 //! ```
 //! use std::time::Duration;
-//! use momastage_host::http::{AuthScheme, Credential, HttpPolicy};
+//! use momastage_runtime::http::{AuthScheme, Credential, HttpPolicy};
 //!
 //! let endpoint: http::Uri = "http://127.0.0.1:8080/v1".parse().unwrap();
 //! let policy = HttpPolicy::allowing(["127.0.0.1:8080"])

@@ -1,9 +1,10 @@
 //! Loading plugin components: compile (through the cache), check the
-//! world, read the manifest beside the component and decide with the
-//! operator's grants what its linker provides ([`crate::grants`]),
-//! instantiate it in the sandbox ([`crate::sandbox`]), call `describe`
-//! under the describe deadline, bound and validate the metadata, and check
-//! that the component describes itself under its manifest's name.
+//! world ([`crate::world`]), read the manifest beside the component and
+//! decide with the operator's grants what its linker provides
+//! ([`crate::grants`]), instantiate it in the sandbox
+//! ([`crate::sandbox`]), call `describe` under the describe deadline,
+//! bound and validate the metadata, and check that the component
+//! describes itself under its manifest's name.
 //!
 //! Every component in a folder is loaded on its own: one that fails gives
 //! one [`LoadFailure`] naming the file and the reason, and the others still
@@ -19,16 +20,19 @@ use serde::Serialize;
 use wasmtime::Store;
 use wasmtime::component::Component;
 
-use crate::bindings::{self, adapter, skill, wit};
+use crate::bindings::{adapter, skill, wit};
 use crate::caps::{Detached, PluginState, Robot};
 use crate::convert::node_from_wit;
+use crate::engine::Runtime;
 use crate::grants::{CapabilitySet, Grants, Manifest};
 use crate::http::HttpPolicy;
-use crate::runtime::Runtime;
-use crate::sandbox::{self, CallSpec};
-use crate::scene::Scene;
+use crate::limits::CallSpec;
+use crate::sandbox;
+use crate::world::classify;
+use momastage_scene::Scene;
 
-pub use crate::sandbox::{DESCRIBE_DEADLINE, MEMORY_LIMIT};
+pub use crate::limits::{DESCRIBE_DEADLINE, MEMORY_LIMIT};
+pub use crate::world::PluginKind;
 
 /// The most nodes one plugin may describe.
 pub const MAX_NODES: usize = 10_000;
@@ -36,25 +40,6 @@ pub const MAX_NODES: usize = 10_000;
 pub const MAX_TEXT: usize = 4096;
 /// The longest list inside one node (parameters, conditions), entries.
 pub const MAX_LIST: usize = 1024;
-
-/// Which world a component implements.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PluginKind {
-    Skill,
-    Adapter,
-}
-
-impl PluginKind {
-    /// The world's name.
-    #[must_use]
-    pub fn world(self) -> &'static str {
-        match self {
-            PluginKind::Skill => "skill",
-            PluginKind::Adapter => "vlm-adapter",
-        }
-    }
-}
 
 /// What a plugin says about itself.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -475,35 +460,6 @@ fn check_node(n: &wit::SkillNode) -> Result<()> {
     Ok(())
 }
 
-fn classify(exports: &[String]) -> Result<PluginKind> {
-    if exports.iter().any(|e| e == bindings::SKILL_EXPORT) {
-        return Ok(PluginKind::Skill);
-    }
-    if exports.iter().any(|e| e == bindings::ADAPTER_EXPORT) {
-        return Ok(PluginKind::Adapter);
-    }
-    let other_version = exports.iter().find(|e| {
-        e.starts_with("momastage:platform/skill-plugin@")
-            || e.starts_with("momastage:platform/adapter@")
-    });
-    if let Some(e) = other_version {
-        bail!(
-            "built for another contract version: exports {e}, this host implements momastage:platform@{}",
-            bindings::CONTRACT_VERSION
-        );
-    }
-    let shown = if exports.is_empty() {
-        "nothing".to_owned()
-    } else {
-        exports.join(", ")
-    };
-    bail!(
-        "wrong world: exports {shown}; a skill exports {} and an adapter {}",
-        bindings::SKILL_EXPORT,
-        bindings::ADAPTER_EXPORT
-    )
-}
-
 pub(crate) fn scene_context(
     scene: Option<&Scene>,
     plugin: &str,
@@ -559,20 +515,4 @@ fn single_line(s: &str) -> String {
 
 fn one_line(e: &anyhow::Error) -> String {
     single_line(&format!("{e:#}"))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn wrong_world_names_the_exports() {
-        let err = classify(&["wasi:cli/run@0.2.6".to_owned()]).unwrap_err();
-        assert_eq!(
-            err.to_string(),
-            "wrong world: exports wasi:cli/run@0.2.6; a skill exports momastage:platform/skill-plugin@0.1.0 and an adapter momastage:platform/adapter@0.1.0"
-        );
-        let err = classify(&["momastage:platform/skill-plugin@0.9.0".to_owned()]).unwrap_err();
-        assert!(err.to_string().contains("another contract version"));
-    }
 }

@@ -13,7 +13,7 @@
 //! watches the folder (`notify`), debounces bursts of file events (a copy
 //! or a build writes a file in several steps), applies the batch and sends
 //! each outcome as a [`ReloadEvent`]. The executor picks events up between
-//! steps ([`crate::executor::Reloads`]), so a skill that is running when
+//! steps (`momastage_core::executor::Reloads`), so a skill that is running when
 //! its file changes finishes on the old version and the next step uses
 //! the new one; the rest of the plan is re-verified against the new graph
 //! and replanned when it no longer holds.
@@ -38,34 +38,16 @@ use anyhow::{Context, Result};
 use momastage_ssg as ssg;
 use notify::Watcher as _;
 
+use crate::engine::Runtime;
 use crate::plugin::{LoadedPlugin, Loader, PluginKind};
-use crate::runtime::Runtime;
-use crate::scene::Scene;
+use momastage_scene::Scene;
+
+pub use crate::update::Update;
 
 /// Quiet time after the last file event before a batch is applied.
 pub const DEBOUNCE: Duration = Duration::from_millis(40);
 /// The longest a burst of events may delay a batch.
 pub const MAX_BATCH_DELAY: Duration = Duration::from_millis(300);
-
-/// A validated new plugin set, ready to swap in.
-#[derive(Debug, Clone)]
-pub struct Update {
-    /// Every skill plugin now served.
-    pub plugins: Vec<LoadedPlugin>,
-    /// The graph over their nodes.
-    pub graph: Arc<ssg::SkillGraph>,
-    /// Files loaded anew (changed or added).
-    pub changed: Vec<PathBuf>,
-    /// Files whose plugin is gone.
-    pub removed: Vec<PathBuf>,
-    /// Nodes that are new, and nodes no longer served.
-    pub added_nodes: Vec<String>,
-    pub removed_nodes: Vec<String>,
-    /// Adapter components loaded anew in the same batch.
-    pub adapters: Vec<LoadedPlugin>,
-    /// When the first file event of the batch arrived (for latency).
-    pub since: Option<Instant>,
-}
 
 /// What the watcher reports.
 #[derive(Debug, Clone)]

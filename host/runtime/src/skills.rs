@@ -15,12 +15,16 @@ use wasmtime::Store;
 use crate::bindings::skill;
 use crate::bindings::wit;
 use crate::caps::{LogLine, PluginState, Robot};
+use crate::engine::Runtime;
 use crate::grants::CapabilitySet;
 use crate::http::HttpPolicy;
+use crate::limits::{CallFailure, CallSpec, Limits};
 use crate::plugin::{LoadedPlugin, PluginKind};
-use crate::runtime::Runtime;
-use crate::sandbox::{self, CallFailure, CallSpec};
-use crate::scene::Scene;
+use crate::sandbox;
+use crate::update::Update;
+use momastage_scene::Scene;
+
+pub use crate::limits::FailureKind;
 
 /// The longest message an outcome may carry, bytes.
 pub const MAX_MESSAGE: usize = 64 << 10;
@@ -62,57 +66,6 @@ impl StepOutcome {
     #[must_use]
     pub fn ok(&self) -> bool {
         self.failure.is_none()
-    }
-}
-
-/// Why a step failed.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum FailureKind {
-    /// TLE.
-    Timeout,
-    /// FLE.
-    ForceLimit,
-    GraspMissed,
-    Blocked,
-    /// PTF.
-    PrecedingFailed,
-    Cancelled,
-    Other,
-    /// The component trapped.
-    Trap,
-    /// The component hit a sandbox limit: memory, a table, fuel, or the
-    /// size of what it returned.
-    Limit,
-}
-
-impl FailureKind {
-    fn from_wit(k: wit::FailureKind) -> FailureKind {
-        match k {
-            wit::FailureKind::Timeout => FailureKind::Timeout,
-            wit::FailureKind::ForceLimit => FailureKind::ForceLimit,
-            wit::FailureKind::GraspMissed => FailureKind::GraspMissed,
-            wit::FailureKind::Blocked => FailureKind::Blocked,
-            wit::FailureKind::PrecedingFailed => FailureKind::PrecedingFailed,
-            wit::FailureKind::Cancelled => FailureKind::Cancelled,
-            wit::FailureKind::Other => FailureKind::Other,
-        }
-    }
-
-    /// The short name used in logs and the run database.
-    #[must_use]
-    pub fn as_str(self) -> &'static str {
-        match self {
-            FailureKind::Timeout => "timeout",
-            FailureKind::ForceLimit => "force-limit",
-            FailureKind::GraspMissed => "grasp-missed",
-            FailureKind::Blocked => "blocked",
-            FailureKind::PrecedingFailed => "preceding-failed",
-            FailureKind::Cancelled => "cancelled",
-            FailureKind::Other => "other",
-            FailureKind::Trap => "trap",
-            FailureKind::Limit => "limit",
-        }
     }
 }
 
@@ -179,7 +132,7 @@ impl SkillInstance {
     pub fn describe(
         &mut self,
         scene: &skill::exports::momastage::platform::skill_plugin::SceneContext,
-        limits: &sandbox::Limits,
+        limits: &Limits,
     ) -> Result<skill::exports::momastage::platform::skill_plugin::Description, CallFailure> {
         sandbox::begin_call(&mut self.store, &CallSpec::describe(limits));
         let r = self
@@ -192,7 +145,7 @@ impl SkillInstance {
                 Some(f) => Err(f),
                 None => v.map_err(|m| CallFailure {
                     kind: FailureKind::Other,
-                    message: format!("describe failed: {}", sandbox::one_line(&m)),
+                    message: format!("describe failed: {}", crate::limits::one_line(&m)),
                 }),
             },
         };
@@ -413,7 +366,7 @@ impl<'r> SkillRunner<'r> {
     ///
     /// # Errors
     /// When a new component cannot be linked; the runner is unchanged then.
-    pub fn apply(&mut self, update: &crate::reload::Update) -> Result<()> {
+    pub fn apply(&mut self, update: &Update) -> Result<()> {
         let skills: Vec<&LoadedPlugin> = update
             .plugins
             .iter()

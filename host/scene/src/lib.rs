@@ -99,42 +99,46 @@
 use std::collections::{BTreeMap, HashSet};
 use std::path::Path;
 
-use anyhow::{Context, Result, anyhow, bail};
 use momastage_ssg::{
     self as ssg, FlagId, GripperId, ObjectId, Occupancy, RegionId, RobotState, SceneVocabulary,
     SkillId,
 };
 use serde::Deserialize;
 
+mod error;
+
+use error::{At as _, bail, rule};
+pub use error::{Error, Result};
+
 /// The scenes embedded in the binary, by name.
 pub const BUILTIN: &[(&str, &str)] = &[
     (
         "cobot-magic-kitchen",
-        include_str!("../../scenes/cobot-magic-kitchen.toml"),
+        include_str!("../../../scenes/cobot-magic-kitchen.toml"),
     ),
     (
         "tidy-house-per-object",
-        include_str!("../../scenes/tidy-house-per-object.toml"),
+        include_str!("../../../scenes/tidy-house-per-object.toml"),
     ),
     (
         "tidy-house-agnostic",
-        include_str!("../../scenes/tidy-house-agnostic.toml"),
+        include_str!("../../../scenes/tidy-house-agnostic.toml"),
     ),
     (
         "prepare-groceries-per-object",
-        include_str!("../../scenes/prepare-groceries-per-object.toml"),
+        include_str!("../../../scenes/prepare-groceries-per-object.toml"),
     ),
     (
         "prepare-groceries-agnostic",
-        include_str!("../../scenes/prepare-groceries-agnostic.toml"),
+        include_str!("../../../scenes/prepare-groceries-agnostic.toml"),
     ),
     (
         "set-table-per-object",
-        include_str!("../../scenes/set-table-per-object.toml"),
+        include_str!("../../../scenes/set-table-per-object.toml"),
     ),
     (
         "set-table-agnostic",
-        include_str!("../../scenes/set-table-agnostic.toml"),
+        include_str!("../../../scenes/set-table-agnostic.toml"),
     ),
 ];
 
@@ -397,10 +401,7 @@ impl Task {
         self.goals
             .iter()
             .enumerate()
-            .map(|(i, g)| {
-                g.to_goal()
-                    .with_context(|| format!("task {}: goals[{i}]", self.id))
-            })
+            .map(|(i, g)| g.to_goal().at(|| format!("task {}: goals[{i}]", self.id)))
             .collect()
     }
 
@@ -412,12 +413,12 @@ impl Task {
         let mut plan = ssg::Plan::default();
         for (i, text) in self.ground_truth.iter().enumerate() {
             let step = ssg::parse_plan(text)
-                .map_err(|e| anyhow!("{e}"))
+                .map_err(Error::from)
                 .and_then(|p| match p.0.as_slice() {
                     [one] => Ok(one.clone()),
-                    _ => Err(anyhow!("{text:?} is not exactly one step")),
+                    _ => Err(rule!("{text:?} is not exactly one step")),
                 })
-                .with_context(|| format!("task {}: ground-truth[{i}]", self.id))?;
+                .at(|| format!("task {}: ground-truth[{i}]", self.id))?;
             plan.push(step);
         }
         Ok(plan)
@@ -439,11 +440,14 @@ impl Scene {
     /// A TOML error with its line, or the first validation problem, naming
     /// the field.
     pub fn parse(text: &str, origin: &str) -> Result<Scene> {
-        let mut scene: Scene =
-            toml::from_str(text).with_context(|| format!("scene {origin}: not a valid scene"))?;
-        scene
-            .validate()
-            .with_context(|| format!("scene {origin}: invalid"))?;
+        let mut scene: Scene = toml::from_str(text).map_err(|e| Error::Syntax {
+            origin: origin.to_owned(),
+            source: Box::new(e),
+        })?;
+        scene.validate().map_err(|e| Error::Invalid {
+            origin: origin.to_owned(),
+            source: Box::new(e),
+        })?;
         for r in &scene.receptacles {
             if !scene.flags.contains(&r.flag) {
                 scene.flags.push(r.flag.clone());
@@ -463,15 +467,17 @@ impl Scene {
         }
         let path = Path::new(name_or_path);
         if path.exists() {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("reading scene {}", path.display()))?;
+            let text = std::fs::read_to_string(path).map_err(|e| Error::Read {
+                path: path.to_owned(),
+                source: e,
+            })?;
             return Scene::parse(&text, &path.display().to_string());
         }
         let known: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
-        bail!(
-            "no scene named {name_or_path:?}: not a built-in scene ({}) and no such file",
-            known.join(", ")
-        )
+        Err(Error::Unknown {
+            name: name_or_path.to_owned(),
+            known: known.join(", "),
+        })
     }
 
     #[allow(
@@ -485,8 +491,7 @@ impl Scene {
         }
         let mut grippers = HashSet::new();
         for (i, g) in self.embodiment.grippers.iter().enumerate() {
-            momastage_ssg::check_name("gripper", g)
-                .with_context(|| format!("embodiment.grippers[{i}]"))?;
+            momastage_ssg::check_name("gripper", g).at(|| format!("embodiment.grippers[{i}]"))?;
             if !grippers.insert(g.as_str()) {
                 bail!("embodiment.grippers[{i}]: gripper {g} is listed twice");
             }
@@ -498,8 +503,7 @@ impl Scene {
         }
         let mut regions = HashSet::new();
         for (i, r) in self.regions.iter().enumerate() {
-            momastage_ssg::check_name("region", &r.name)
-                .with_context(|| format!("regions[{i}].name"))?;
+            momastage_ssg::check_name("region", &r.name).at(|| format!("regions[{i}].name"))?;
             if !regions.insert(r.name.as_str()) {
                 bail!("regions[{i}]: region {} is defined twice", r.name);
             }
@@ -554,7 +558,7 @@ impl Scene {
         }
         let mut flags: HashSet<&str> = HashSet::new();
         for (i, f) in self.flags.iter().enumerate() {
-            momastage_ssg::check_name("flag", f).with_context(|| format!("flags[{i}]"))?;
+            momastage_ssg::check_name("flag", f).at(|| format!("flags[{i}]"))?;
             if !flags.insert(f.as_str()) {
                 bail!("flags[{i}]: flag {f} is listed twice");
             }
@@ -563,7 +567,7 @@ impl Scene {
         for (i, r) in self.receptacles.iter().enumerate() {
             let at = |field: &str| format!("receptacles[{i}] ({}).{field}", r.name);
             momastage_ssg::check_name("receptacle", &r.name)
-                .with_context(|| format!("receptacles[{i}].name"))?;
+                .at(|| format!("receptacles[{i}].name"))?;
             if !receptacles.insert(r.name.as_str()) {
                 bail!("receptacles[{i}]: receptacle {} is defined twice", r.name);
             }
@@ -581,7 +585,7 @@ impl Scene {
                     r.reach_region()
                 );
             }
-            momastage_ssg::check_name("flag", &r.flag).with_context(|| at("flag"))?;
+            momastage_ssg::check_name("flag", &r.flag).at(|| at("flag"))?;
             if self.receptacles[..i].iter().any(|o| o.flag == r.flag) {
                 bail!(
                     "{}: flag {} belongs to another receptacle",
@@ -592,8 +596,7 @@ impl Scene {
         }
         let mut objects = HashSet::new();
         for (i, o) in self.objects.iter().enumerate() {
-            momastage_ssg::check_name("object", &o.name)
-                .with_context(|| format!("objects[{i}].name"))?;
+            momastage_ssg::check_name("object", &o.name).at(|| format!("objects[{i}].name"))?;
             if !objects.insert(o.name.as_str()) {
                 bail!("objects[{i}]: object {} is defined twice", o.name);
             }
@@ -654,18 +657,16 @@ impl Scene {
         }
         if let Some(edges) = &self.edges {
             for (from, to) in edges {
-                momastage_ssg::check_name("skill", from)
-                    .with_context(|| format!("edges.{from}"))?;
+                momastage_ssg::check_name("skill", from).at(|| format!("edges.{from}"))?;
                 for (j, t) in to.iter().enumerate() {
-                    momastage_ssg::check_name("skill", t)
-                        .with_context(|| format!("edges.{from}[{j}]"))?;
+                    momastage_ssg::check_name("skill", t).at(|| format!("edges.{from}[{j}]"))?;
                 }
             }
         }
         let mut tasks = HashSet::new();
         for (i, t) in self.tasks.iter().enumerate() {
             let at = |field: &str| format!("tasks[{i}] ({}).{field}", t.id);
-            momastage_ssg::check_name("task", &t.id).with_context(|| format!("tasks[{i}].id"))?;
+            momastage_ssg::check_name("task", &t.id).at(|| format!("tasks[{i}].id"))?;
             if !tasks.insert(t.id.as_str()) {
                 bail!("tasks[{i}]: task {} is defined twice", t.id);
             }
@@ -677,15 +678,15 @@ impl Scene {
             }
             for (j, g) in t.goals.iter().enumerate() {
                 let field = at(&format!("goals[{j}]"));
-                let goal = g.to_goal().with_context(|| field.clone())?;
-                self.check_goal(&goal).with_context(|| field.clone())?;
+                let goal = g.to_goal().at(|| field.clone())?;
+                self.check_goal(&goal).at(|| field.clone())?;
             }
             if t.ground_truth.is_empty() {
                 bail!("{}: the ground truth is empty", at("ground-truth"));
             }
             t.ground_truth()
-                .map_err(|e| anyhow!("{}", e.root_cause()))
-                .with_context(|| at("ground-truth"))?;
+                .map_err(|e| rule!("{}", e.root()))
+                .at(|| at("ground-truth"))?;
         }
         Ok(())
     }
@@ -695,14 +696,14 @@ impl Scene {
             if self.regions.iter().any(|x| x.name == r.as_str()) {
                 Ok(())
             } else {
-                Err(anyhow!("region {r} is not a region of the scene"))
+                Err(rule!("region {r} is not a region of the scene"))
             }
         };
         let object = |o: &ObjectId| {
             if self.objects.iter().any(|x| x.name == o.as_str()) {
                 Ok(())
             } else {
-                Err(anyhow!("object {o} is not an object of the scene"))
+                Err(rule!("object {o} is not an object of the scene"))
             }
         };
         match goal {
@@ -732,7 +733,7 @@ impl Scene {
                 if known {
                     Ok(())
                 } else {
-                    Err(anyhow!("flag {} is not a flag of the scene", f.flag))
+                    Err(rule!("flag {} is not a flag of the scene", f.flag))
                 }
             }
         }
@@ -980,7 +981,9 @@ width = 0.05
     fn err(extra: &str) -> String {
         format!(
             "{:#}",
-            Scene::parse(&format!("{BASE}{extra}"), "t.toml").expect_err("invalid")
+            anyhow::Error::from(
+                Scene::parse(&format!("{BASE}{extra}"), "t.toml").expect_err("invalid")
+            )
         )
     }
 
@@ -998,17 +1001,25 @@ goal = { x = 0.5, y = 0.5 }
 name = "cup"
 region = "nowhere"
 "#;
-        let e = format!("{:#}", Scene::parse(text, "t.toml").expect_err("invalid"));
+        let e = format!(
+            "{:#}",
+            anyhow::Error::from(Scene::parse(text, "t.toml").expect_err("invalid"))
+        );
         assert!(e.contains("objects[0] (cup): region nowhere"), "{e}");
 
         let e = format!(
             "{:#}",
-            Scene::parse("name = \"s\"\n[embodiment]\ngrippers = []\n", "t.toml")
-                .expect_err("no grippers")
+            anyhow::Error::from(
+                Scene::parse("name = \"s\"\n[embodiment]\ngrippers = []\n", "t.toml")
+                    .expect_err("no grippers")
+            )
         );
         assert!(e.contains("at least one gripper"), "{e}");
 
-        let e = format!("{:#}", Scene::load("no-such-scene").expect_err("unknown"));
+        let e = format!(
+            "{:#}",
+            anyhow::Error::from(Scene::load("no-such-scene").expect_err("unknown"))
+        );
         assert!(e.contains("cobot-magic-kitchen"), "{e}");
     }
 

@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::Deserialize;
 
-use super::harness::{Harness, Run, Step, collapse, matches};
-use super::mock::{BaseCommand, MockRobot, RobotSetup};
-use crate::scene::{DEFAULT_SCENE, Scene};
-use crate::skills::FailureKind;
+use crate::harness::{Harness, Run, Step, collapse, matches};
+use crate::mock::{BaseCommand, MockRobot, RobotSetup};
+use momastage_runtime::skills::FailureKind;
+use momastage_scene::{DEFAULT_SCENE, Scene};
 
 /// What a case expects of the outcome: `success`, or a failure kind.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]

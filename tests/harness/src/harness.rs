@@ -7,14 +7,14 @@ use std::sync::Arc;
 use anyhow::{Result, anyhow, bail};
 use momastage_ssg as ssg;
 
-use super::mock::{MockRobot, RobotSetup};
-use crate::caps::Robot;
-use crate::grants::Grants;
-use crate::plugin::{LoadedPlugin, Loader, PluginInfo, PluginKind};
-use crate::runtime::{CompileCache, Runtime, RuntimeOptions};
-use crate::sandbox::Limits;
-use crate::scene::{DEFAULT_SCENE, Scene};
-use crate::skills::{FailureKind, SkillRunner, StepOutcome};
+use crate::mock::{MockRobot, RobotSetup};
+use momastage_runtime::caps::Robot;
+use momastage_runtime::engine::{CompileCache, Runtime, RuntimeOptions};
+use momastage_runtime::grants::Grants;
+use momastage_runtime::plugin::{LoadedPlugin, Loader, PluginInfo, PluginKind};
+use momastage_runtime::sandbox::Limits;
+use momastage_runtime::skills::{FailureKind, SkillRunner, StepOutcome};
+use momastage_scene::{DEFAULT_SCENE, Scene};
 
 /// One call of a node: its id, its arguments and, optionally, a time
 /// budget that replaces the node's own.
@@ -345,8 +345,8 @@ impl HarnessBuilder {
 /// loader, linker and capability implementations over a [`MockRobot`].
 ///
 /// ```no_run
-/// use momastage_host::testkit::{Harness, RobotSetup};
-/// use momastage_host::skills::FailureKind;
+/// use momastage_harness::{Harness, RobotSetup};
+/// use momastage_runtime::skills::FailureKind;
 ///
 /// # fn main() -> anyhow::Result<()> {
 /// let h = Harness::load("plugins/arm-actions.wasm")?;

@@ -7,9 +7,9 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
-use crate::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
-use crate::caps::{CallControl, CapabilityError, Robot};
-use crate::scene::Scene;
+use momastage_runtime::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
+use momastage_runtime::caps::{CallControl, CapabilityError, Robot};
+use momastage_scene::Scene;
 
 /// How long a velocity command holds without being re-sent (the `base`
 /// interface's contract).
@@ -741,9 +741,9 @@ fn speed_ok(speed: f64) -> Result<(), CapabilityError> {
 /// Clones share the same robot: keep one to inspect it after a run.
 ///
 /// ```
-/// use momastage_host::testkit::{GripperSetup, MockRobot, RobotSetup};
-/// use momastage_host::caps::Robot;
-/// use momastage_host::scene::Scene;
+/// use momastage_harness::{GripperSetup, MockRobot, RobotSetup};
+/// use momastage_runtime::caps::Robot;
+/// use momastage_scene::Scene;
 ///
 /// let scene = Scene::load("cobot-magic-kitchen").unwrap();
 /// let mut setup = RobotSetup::default();

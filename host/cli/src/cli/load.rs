@@ -9,12 +9,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use momastage_host::config::HostConfig;
-use momastage_host::plugin::Loader;
-use momastage_host::reload::{self, ReloadEvent, Reloader};
-use momastage_host::report;
-use momastage_host::runtime::{CompileCache, Runtime};
-use momastage_host::scene::{DEFAULT_SCENE, Scene};
+use crate::config::HostConfig;
+use crate::report;
+use momastage_runtime::engine::Runtime;
+use momastage_runtime::plugin::Loader;
+use momastage_runtime::reload::{self, ReloadEvent, Reloader};
+use momastage_scene::{DEFAULT_SCENE, Scene};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum Format {
@@ -54,8 +54,7 @@ pub fn run(args: &LoadArgs) -> Result<ExitCode> {
         Some(Scene::load(&args.scene)?)
     };
     let config = HostConfig::load(args.config.as_deref())?;
-    let cache = (!args.no_cache).then(CompileCache::default_dir);
-    let runtime = Runtime::with_options(config.runtime_options(cache)?)?;
+    let runtime = config.runtime(!args.no_cache)?;
     let loader = Loader::new(&runtime)?.with_grants(config.grants());
     let loaded = loader.load_dir(&args.dir, scene.as_ref())?;
     let summary = report::summarise(&loaded, scene.as_ref());
@@ -84,8 +83,8 @@ fn watch(
     runtime: &Runtime,
     args: &LoadArgs,
     scene: Option<&Scene>,
-    plugins: &[momastage_host::plugin::LoadedPlugin],
-    grants: momastage_host::grants::Grants,
+    plugins: &[momastage_runtime::plugin::LoadedPlugin],
+    grants: momastage_runtime::grants::Grants,
 ) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     let on_signal = stop.clone();

@@ -1,6 +1,10 @@
 //! One module per subcommand.
 
 pub mod load;
+pub mod plan;
 pub mod run;
 pub mod run_skill;
+pub mod runs;
+pub mod show;
+pub mod task;
 pub mod test;

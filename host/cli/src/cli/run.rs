@@ -1,61 +1,26 @@
-//! `momastage-host plan` and `momastage-host run`: plan a task, verify it,
-//! and (for `run`) execute it in the closed loop on the simulated robot,
-//! with a live view and everything recorded in the run database.
+//! `momastage-host run`: plan a task, verify it and execute it in the
+//! closed loop on the robot (the simulated Cobot Magic unless the
+//! configuration names a real one), with a live view and everything
+//! recorded in the run database.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
-use momastage_host::adapter::{self, Adapter};
-use momastage_host::caps::Robot;
-use momastage_host::config::HostConfig;
-use momastage_host::db::{self, Attempt, DbSink, RunDb};
-use momastage_host::executor::{Event, EventSink, ExecOptions, Executor, Reloads, RunEnd};
-use momastage_host::monitor::state_text;
-use momastage_host::planner::{Method, Planner};
-use momastage_host::policies::Policies;
-use momastage_host::reload::{self, Reloader};
-use momastage_host::runtime::{CompileCache, Runtime};
-use momastage_host::scene::{DEFAULT_SCENE, Scene};
-use momastage_host::session::{self, SimSetup};
-use momastage_host::skills::SkillRunner;
-use momastage_host::world::{Forced, Noise, SimWorld};
-use momastage_ssg as ssg;
+use momastage_backend::policies::Policies;
+use momastage_backend::setup::{self, SimSetup};
+use momastage_backend::world::{Forced, Noise};
+use momastage_core::db::{self, RunDb};
+use momastage_core::executor::{Event, EventSink, RunEnd};
+use momastage_core::monitor::state_text;
+use momastage_core::session::{Backend, CancelHandle, RunOptions};
+use momastage_runtime::caps::Robot;
+use momastage_scene::Scene;
 
-/// What `plan` and `run` share.
-#[derive(Debug, Args)]
-pub struct TaskArgs {
-    /// A built-in scene name or a scene file.
-    #[arg(long, default_value = DEFAULT_SCENE)]
-    pub scene: String,
-    /// A task of the scene, by id.
-    #[arg(long, conflicts_with = "instruction")]
-    pub task: Option<String>,
-    /// A free instruction instead of a task (needs an adapter that reads
-    /// language; the offline planner reads simple patterns only).
-    #[arg(long)]
-    pub instruction: Option<String>,
-    /// The planning strategy.
-    #[arg(long, value_enum, default_value_t = Method::Momastage)]
-    pub method: Method,
-    /// The adapter that plans: a table of the configuration's `[adapters]`
-    /// or, without one, an adapter plugin by name.
-    #[arg(long, default_value = "offline")]
-    pub adapter: String,
-    /// The host configuration file (default: `$MOMASTAGE_CONFIG`, else
-    /// `momastage.toml` when present).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// The plugin folder.
-    #[arg(long, default_value = "plugins")]
-    pub plugins: PathBuf,
-    /// Proposals verified per planning round before giving up.
-    #[arg(long, default_value_t = 3)]
-    pub max_attempts: usize,
-}
+use super::task::{TaskArgs, plan_heading, print_attempts, print_plan, task_of};
+use crate::config::HostConfig;
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -124,164 +89,13 @@ fn parse_forced(items: &[String]) -> Result<Vec<Forced>> {
         .collect()
 }
 
-fn start_adapter(
-    runtime: &Runtime,
-    report: &momastage_host::plugin::LoadReport,
-    a: &TaskArgs,
-    config: &HostConfig,
-) -> Result<Adapter> {
-    let (cfg, plugin) = config.adapter(&a.adapter);
-    let loaded = adapter::find(report, &plugin).ok_or_else(|| {
-        anyhow!(
-            "adapter {:?}: no adapter plugin named {plugin:?} in {}",
-            a.adapter,
-            a.plugins.display()
-        )
-    })?;
-    Adapter::start(runtime, loaded, &a.adapter, &cfg)
-}
-
-struct Setup {
-    scene: Scene,
-    instruction: String,
-    task_id: Option<String>,
-    goals: Vec<ssg::Goal>,
-    ground_truth: Option<Vec<ssg::PlanStep>>,
-}
-
-fn setup(a: &TaskArgs) -> Result<Setup> {
-    let scene = Scene::load(&a.scene)?;
-    let (instruction, task_id, goals, gt) = match (&a.task, &a.instruction) {
-        (Some(id), _) => {
-            let Some(task) = scene.task(id) else {
-                let ids: Vec<&str> = scene.tasks().iter().map(|t| t.id.as_str()).collect();
-                bail!(
-                    "scene {} has no task {id:?}; its tasks: {}",
-                    scene.name,
-                    ids.join(", ")
-                );
-            };
-            (
-                task.instruction.clone(),
-                Some(task.id.clone()),
-                task.goals()?,
-                Some(task.ground_truth()?.0),
-            )
-        }
-        (None, Some(i)) => (i.clone(), None, Vec::new(), None),
-        (None, None) => bail!("give --task <id> or --instruction <text>"),
-    };
-    Ok(Setup {
-        scene,
-        instruction,
-        task_id,
-        goals,
-        ground_truth: gt,
-    })
-}
-
-fn print_plan(steps: &[ssg::PlanStep], trace: &[ssg::RobotState]) {
-    for (i, s) in steps.iter().enumerate() {
-        match trace.get(i + 1) {
-            Some(c) => println!("  {:>2}. {:<44} -> {}", i + 1, s.to_string(), state_text(c)),
-            None => println!("  {:>2}. {s}", i + 1),
-        }
-    }
-}
-
-fn plan_heading(verified: bool) -> &'static str {
-    if verified {
-        "verified plan"
-    } else {
-        "plan (not verified: this method runs it open loop)"
-    }
-}
-
-fn print_attempts(attempts: &[Attempt]) {
-    for (i, a) in attempts.iter().enumerate() {
-        let tokens = match (a.prompt_tokens, a.completion_tokens) {
-            (Some(p), Some(c)) => format!(", {p}+{c} tokens"),
-            _ => String::new(),
-        };
-        println!(
-            "  attempt {} ({}, {:.1} ms{tokens}): {}",
-            i + 1,
-            a.purpose,
-            a.latency_ms,
-            a.verdict
-        );
-    }
-}
-
-/// `plan`: propose, verify, repair; print the plan, the trace and the cost.
-pub fn plan(a: &TaskArgs) -> Result<ExitCode> {
-    let s = setup(a)?;
-    let config = HostConfig::load(a.config.as_deref())?;
-    let runtime =
-        Runtime::with_options(config.runtime_options(Some(CompileCache::default_dir()))?)?;
-    let report = session::load_plugins_granted(&runtime, &a.plugins, &s.scene, config.grants())?;
-    let graph = Arc::new(session::graph(&report, &s.scene)?);
-    let vocabulary = s.scene.vocabulary()?;
-    let c0 = s.scene.initial_state()?;
-    let mut adapter = start_adapter(&runtime, &report, a, &config)?;
-    let mut planner = Planner {
-        graph: graph.clone(),
-        vocabulary: &vocabulary,
-        adapter: &mut adapter,
-        method: a.method,
-        max_attempts: a.max_attempts,
-        instruction: s.instruction.clone(),
-        ground_truth: s.ground_truth.clone(),
-        world: None,
-        log: Vec::new(),
-    };
-    println!("instruction: {}", s.instruction);
-    println!("from: {}", state_text(&c0));
-    let p = planner.plan_task(&c0, &s.goals);
-    print_attempts(&p.attempts);
-    let tokens: u32 = p
-        .attempts
-        .iter()
-        .map(|x| x.prompt_tokens.unwrap_or(0) + x.completion_tokens.unwrap_or(0))
-        .sum();
-    let latency: f64 = p.attempts.iter().map(|x| x.latency_ms).sum();
-    match p.plan {
-        Some(plan) => {
-            println!("{} ({} steps):", plan_heading(p.verified), plan.len());
-            print_plan(&plan, &p.trace);
-            if let Some(last) = p.trace.last() {
-                let met = s.goals.iter().filter(|g| g.holds(last)).count();
-                println!("goals met at the end: {met} of {}", s.goals.len());
-            }
-            println!(
-                "cost: {} model calls, {tokens} tokens, {latency:.1} ms",
-                p.attempts.len()
-            );
-            Ok(ExitCode::SUCCESS)
-        }
-        None => {
-            println!(
-                "{}",
-                if a.method.closed_loop() {
-                    "no verified plan"
-                } else {
-                    "no plan"
-                }
-            );
-            Ok(ExitCode::FAILURE)
-        }
-    }
-}
-
-/// Prints the live view and records every event before the run goes on.
-struct LiveSink<'a> {
-    db: DbSink<'a>,
+/// Prints the live view (the run log has the event already).
+struct LiveSink {
     total: usize,
 }
 
-impl EventSink for LiveSink<'_> {
+impl EventSink for LiveSink {
     fn event(&mut self, event: &Event) {
-        self.db.event(event);
         match event {
             Event::StepStarted {
                 position,
@@ -407,9 +221,9 @@ fn end_text(end: &RunEnd) -> String {
 /// capability call or within one epoch tick (10 ms), and the run ends
 /// `cancelled` with its log complete. A second Ctrl-C exits at once, the
 /// robot stopped again first.
-fn install_cancel(cancel: Arc<AtomicBool>, robot: Arc<dyn Robot>) {
+fn install_cancel(cancel: CancelHandle, robot: Arc<dyn Robot>) {
     let result = ctrlc::set_handler(move || {
-        let again = cancel.swap(true, Ordering::SeqCst);
+        let again = cancel.cancel();
         robot.make_safe();
         if again {
             eprintln!("\nstopped; exiting now");
@@ -424,154 +238,104 @@ fn install_cancel(cancel: Arc<AtomicBool>, robot: Arc<dyn Robot>) {
     }
 }
 
-/// `run`: plan, verify and execute on the simulated robot.
-pub fn run(a: &RunArgs) -> Result<ExitCode> {
-    let s = setup(&a.task)?;
+/// The robot `run` drives: the real one when the configuration has a
+/// `[robot]` table, else the simulated Cobot Magic with `a`'s seed, noise
+/// and forced outcomes. Either gets the configuration's policies.
+fn backend(
+    a: &RunArgs,
+    config: &HostConfig,
+) -> Result<impl FnOnce(&Scene) -> Result<Backend> + 'static> {
     let noise = parse_noise(&a.noise)?;
     let forced = parse_forced(&a.forced)?;
-    let config = HostConfig::load(a.task.config.as_deref())?;
-    let runtime =
-        Runtime::with_options(config.runtime_options(Some(CompileCache::default_dir()))?)?;
-    let report =
-        session::load_plugins_granted(&runtime, &a.task.plugins, &s.scene, config.grants())?;
-    let graph = Arc::new(session::graph(&report, &s.scene)?);
-    let vocabulary = s.scene.vocabulary()?;
-    let policies = Policies::from_config(&config.policies)?;
-    let (robot, world): (Arc<dyn Robot>, Option<Arc<SimWorld>>) = match &config.robot {
-        Some(rc) => {
-            if a.noise != "off" || !forced.is_empty() {
-                bail!("--noise and --force apply to the simulated robot only");
-            }
-            println!("connecting to the real robot (Ctrl-C stops it)");
-            let real = session::real(&s.scene, rc)?;
-            real.set_policies(policies);
-            (real, None)
-        }
-        None => {
-            let sim = session::simulated(
-                &s.scene,
-                &SimSetup {
-                    seed: a.seed,
-                    noise,
-                },
-            )?;
-            sim.world.force(forced);
-            sim.robot.set_policies(policies);
-            (sim.robot, Some(sim.world))
-        }
-    };
-    let c0 = session::initial_state(robot.as_ref(), &s.scene);
-
-    let db_path = a.db.clone().unwrap_or_else(RunDb::default_path);
-    let db = RunDb::open(&db_path)?;
-    let run = db.start_run(
-        &s.scene.name,
-        s.task_id.as_deref(),
-        &s.instruction,
-        a.task.method.as_str(),
-    )?;
-    db.snapshot(run, "initial (observed)", &c0)?;
-    println!(
-        "run {run} — scene {}, task {}",
-        s.scene.name,
-        s.task_id.as_deref().unwrap_or("(free instruction)")
-    );
-    println!("instruction: {}", s.instruction);
-    println!("observed initial state: {}", state_text(&c0));
-
-    let mut adapter = start_adapter(&runtime, &report, &a.task, &config)?;
-    let mut planner = Planner {
-        graph: graph.clone(),
-        vocabulary: &vocabulary,
-        adapter: &mut adapter,
-        method: a.task.method,
-        max_attempts: a.task.max_attempts,
-        instruction: s.instruction.clone(),
-        ground_truth: s.ground_truth.clone(),
-        world: world.as_deref(),
-        log: Vec::new(),
-    };
-    let p = planner.plan_task(&c0, &s.goals);
-    for at in &p.attempts {
-        db.attempt(run, at)?;
+    let real = config.robot.clone();
+    if real.is_some() && (a.noise != "off" || !forced.is_empty()) {
+        bail!("--noise and --force apply to the simulated robot only");
     }
+    let policies = Policies::from_config(&config.policies)?;
+    let seed = a.seed;
+    Ok(move |scene: &Scene| -> Result<Backend> {
+        match real {
+            Some(rc) => {
+                println!("connecting to the real robot (Ctrl-C stops it)");
+                let real = setup::real(scene, &rc)?;
+                real.set_policies(policies);
+                Ok(Backend {
+                    robot: real,
+                    world: None,
+                })
+            }
+            None => {
+                let sim = setup::simulated(scene, &SimSetup { seed, noise })?;
+                sim.world.force(forced);
+                sim.robot.set_policies(policies);
+                Ok(Backend {
+                    robot: sim.robot,
+                    world: Some(sim.world),
+                })
+            }
+        }
+    })
+}
+
+/// `run`: plan, verify and execute on the simulated robot.
+pub fn run(a: &RunArgs) -> Result<ExitCode> {
+    let scene = Scene::load(&a.task.scene)?;
+    let task = task_of(&a.task, &scene)?;
+    let config = HostConfig::load(a.task.config.as_deref())?;
+    let start = backend(a, &config)?;
+    let session = config
+        .session(&a.task.adapter)?
+        .scene_loaded(scene)
+        .plugins(&a.task.plugins)
+        .robot(start)
+        .run_log(a.db.clone().unwrap_or_else(RunDb::default_path))
+        .open()?;
+    let mut run = session.start_run(
+        &task,
+        RunOptions {
+            method: a.task.method,
+            max_attempts: a.task.max_attempts,
+            max_recoveries: a.max_recoveries,
+            watch: a.watch,
+        },
+    )?;
+    let robot = session
+        .robot()
+        .cloned()
+        .ok_or_else(|| anyhow!("the session has no robot"))?;
+    let id = run.id().unwrap_or_default();
+    println!(
+        "run {id} — scene {}, task {}",
+        session.scene().name,
+        task.id.as_deref().unwrap_or("(free instruction)")
+    );
+    println!("instruction: {}", task.instruction);
+    println!(
+        "observed initial state: {}",
+        state_text(run.initial_state())
+    );
+
+    let p = run.plan()?;
     print_attempts(&p.attempts);
-    let Some(plan) = p.plan else {
-        db.end_run(run, "no-plan", &p.attempts)?;
+    let Some(plan) = &p.plan else {
         println!("no verified plan: nothing moved");
         return Ok(ExitCode::FAILURE);
     };
     println!("{} ({} steps):", plan_heading(p.verified), plan.len());
-    print_plan(&plan, &p.trace);
+    print_plan(plan, &p.trace);
+    let mut sink = LiveSink { total: plan.len() };
 
-    let mut runner = SkillRunner::new(&runtime, &report.plugins, robot.clone(), Some(&s.scene))?;
-    let options = {
-        let o = ExecOptions {
-            max_recoveries: a.max_recoveries,
-            ..ExecOptions::default()
-        };
-        if a.task.method.closed_loop() {
-            o
-        } else {
-            o.open_loop()
-        }
-    };
-    let mut sink = LiveSink {
-        db: DbSink {
-            db: &db,
-            run,
-            error: None,
-        },
-        total: plan.len(),
-    };
-    install_cancel(runner.cancel_flag(), robot.clone());
+    install_cancel(run.cancel_handle(), robot.clone());
+    if a.watch {
+        println!(
+            "watching {} for changed skills and adapters",
+            a.task.plugins.display()
+        );
+    }
     let started = std::time::Instant::now();
     let t_robot = robot.now();
-    let stop_watching = AtomicBool::new(false);
-    let result = std::thread::scope(|scope| -> Result<_> {
-        let mut events;
-        let reloads: Option<&mut dyn Reloads> = if a.watch {
-            let reloader = Reloader::new(&runtime, Some(&s.scene), &report.plugins)?
-                .with_grants(config.grants());
-            let (tx, rx) = std::sync::mpsc::channel();
-            let dir = a.task.plugins.clone();
-            let stop = &stop_watching;
-            scope.spawn(move || {
-                if let Err(e) = reload::watch(reloader, &dir, &tx, stop) {
-                    eprintln!("warning: no hot reload: {e:#}");
-                }
-            });
-            println!(
-                "watching {} for changed skills and adapters",
-                a.task.plugins.display()
-            );
-            events = rx;
-            Some(&mut events)
-        } else {
-            None
-        };
-        let mut exec = Executor {
-            runner: &mut runner,
-            graph: graph.clone(),
-            scene: &s.scene,
-            robot: robot.as_ref(),
-            world: world.as_deref(),
-            options,
-            reloads,
-        };
-        let result = exec.run(&c0, plan, &s.goals, &mut planner, &mut sink);
-        stop_watching.store(true, Ordering::SeqCst);
-        Ok(result)
-    })?;
-    robot.make_safe();
-    for at in planner.log.drain(..) {
-        db.attempt(run, &at)?;
-    }
-    if let Some(e) = &sink.db.error {
-        eprintln!("warning: the run log could not be written completely: {e}");
-    }
+    let result = run.execute(&mut sink)?;
     let status = db::status_of(&result.end);
-    db.end_run(run, status, &result)?;
     let robot_s = robot.now().saturating_sub(t_robot).as_secs_f64();
     println!();
     println!("summary: {status}");
@@ -588,79 +352,21 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         started.elapsed().as_secs_f64()
     );
     println!("  final state: {}", state_text(&result.final_state));
-    let met = s
+    let met = task
         .goals
         .iter()
         .filter(|g| g.holds(&result.final_state))
         .count();
-    println!("  goals met: {met} of {}", s.goals.len());
-    println!(
-        "  run log: {} (momastage-host show {run})",
-        db.path().display()
-    );
+    println!("  goals met: {met} of {}", task.goals.len());
+    if let Some(db) = session.run_log() {
+        println!(
+            "  run log: {} (momastage-host show {id})",
+            db.path().display()
+        );
+    }
     Ok(if result.end == RunEnd::Succeeded {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
     })
-}
-
-#[derive(Debug, Args)]
-pub struct RunsArgs {
-    /// The run database.
-    #[arg(long)]
-    pub db: Option<PathBuf>,
-}
-
-/// `runs`: list the runs, newest first.
-pub fn runs(a: &RunsArgs) -> Result<ExitCode> {
-    let db = RunDb::open(&a.db.clone().unwrap_or_else(RunDb::default_path))?;
-    println!(
-        "{:>5}  {:<14}  {:<20}  {:<30}  METHOD",
-        "RUN", "STATUS", "SCENE", "TASK"
-    );
-    for r in db.runs()? {
-        println!(
-            "{:>5}  {:<14}  {:<20}  {:<30}  {}",
-            r.id,
-            r.status,
-            r.scene,
-            r.task.as_deref().unwrap_or("-"),
-            r.method
-        );
-    }
-    Ok(ExitCode::SUCCESS)
-}
-
-#[derive(Debug, Args)]
-pub struct ShowArgs {
-    /// The run id.
-    pub run: i64,
-    /// The run database.
-    #[arg(long)]
-    pub db: Option<PathBuf>,
-}
-
-/// `show <run>`: one run with its attempts and events.
-pub fn show(a: &ShowArgs) -> Result<ExitCode> {
-    let db = RunDb::open(&a.db.clone().unwrap_or_else(RunDb::default_path))?;
-    let Some((row, events, attempts)) = db.show(a.run)? else {
-        bail!("no run {} in {}", a.run, db.path().display());
-    };
-    println!(
-        "run {}: {} — {} / {}",
-        row.id,
-        row.status,
-        row.scene,
-        row.task.as_deref().unwrap_or("-")
-    );
-    println!("instruction: {}", row.instruction);
-    println!("method: {}", row.method);
-    println!("attempts:");
-    print_attempts(&attempts);
-    println!("events:");
-    for (kind, body) in events {
-        println!("  {kind}: {body}");
-    }
-    Ok(ExitCode::SUCCESS)
 }

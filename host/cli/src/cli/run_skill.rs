@@ -3,19 +3,19 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
 
-use anyhow::{Result, bail};
+use anyhow::{Result, anyhow, bail};
 use clap::Args;
-use momastage_host::caps::Robot;
-use momastage_host::config::HostConfig;
-use momastage_host::monitor::{self, state_text};
-use momastage_host::policies::Policies;
-use momastage_host::runtime::{CompileCache, Runtime};
-use momastage_host::scene::{DEFAULT_SCENE, Scene};
-use momastage_host::session::{self, SimSetup};
-use momastage_host::skills::SkillRunner;
+use momastage_backend::policies::Policies;
+use momastage_backend::setup::{self, SimSetup};
+use momastage_core::monitor::{self, state_text};
+use momastage_core::session::{self, Backend};
+use momastage_harness::collapse;
+use momastage_runtime::skills::SkillRunner;
+use momastage_scene::{DEFAULT_SCENE, Scene};
 use momastage_ssg as ssg;
+
+use crate::config::HostConfig;
 
 #[derive(Debug, Args)]
 pub struct RunSkillArgs {
@@ -39,27 +39,31 @@ pub struct RunSkillArgs {
     pub config: Option<PathBuf>,
 }
 
-/// Collapse runs of identical calls: `base.odometry() ×40`.
-fn collapse(calls: &[String]) -> Vec<String> {
-    let mut out: Vec<(String, usize)> = Vec::new();
-    for c in calls {
-        match out.last_mut() {
-            Some((last, n)) if last == c => *n += 1,
-            _ => out.push((c.clone(), 1)),
-        }
-    }
-    out.into_iter()
-        .map(|(c, n)| if n > 1 { format!("{c} ×{n}") } else { c })
-        .collect()
-}
-
 pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
     let scene = Scene::load(&a.scene)?;
     let config = HostConfig::load(a.config.as_deref())?;
-    let runtime =
-        Runtime::with_options(config.runtime_options(Some(CompileCache::default_dir()))?)?;
-    let report = session::load_plugins_granted(&runtime, &a.plugins, &scene, config.grants())?;
-    let graph = session::graph(&report, &scene)?;
+    let policies = Policies::from_config(&config.policies)?;
+    let seed = a.seed;
+    let session = config
+        .session("offline")?
+        .scene_loaded(scene)
+        .plugins(&a.plugins)
+        .robot(move |scene| {
+            let sim = setup::simulated(
+                scene,
+                &SimSetup {
+                    seed,
+                    ..SimSetup::default()
+                },
+            )?;
+            sim.robot.set_policies(policies);
+            Ok(Backend {
+                robot: sim.robot,
+                world: Some(sim.world),
+            })
+        })
+        .open()?;
+    let (scene, graph) = (session.scene(), session.graph());
     let Some(node) = graph.node(&a.node).cloned() else {
         let near: Vec<String> = graph
             .nearest(&a.node, 3)
@@ -75,17 +79,12 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
         };
         step = step.with_arg(k, v);
     }
-    let sim = session::simulated(
-        &scene,
-        &SimSetup {
-            seed: a.seed,
-            ..SimSetup::default()
-        },
-    )?;
-    sim.robot
-        .set_policies(Policies::from_config(&config.policies)?);
-    let robot: Arc<dyn Robot> = sim.robot.clone();
-    let before = session::initial_state(robot.as_ref(), &scene);
+    let robot = session
+        .robot()
+        .cloned()
+        .ok_or_else(|| anyhow!("the session has no robot"))?;
+    let world = session.world();
+    let before = session::initial_state(robot.as_ref(), scene);
     println!("state before: {}", state_text(&before));
     let expected = match graph.verify(&before, std::slice::from_ref(&step)) {
         Ok(v) => v.final_state,
@@ -95,11 +94,20 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
         }
     };
     println!("expected:     {}", state_text(&expected));
-    let mut runner = SkillRunner::new(&runtime, &report.plugins, robot.clone(), Some(&scene))?;
+    let mut runner = SkillRunner::new(
+        session.runtime(),
+        &session.plugins().plugins,
+        robot.clone(),
+        Some(scene),
+    )?;
     runner.set_trace(true);
-    sim.world.begin_step(&node, &step.args);
+    if let Some(w) = world {
+        w.begin_step(&node, &step.args);
+    }
     let outcome = runner.execute(&node, &step.args);
-    sim.world.end_step(outcome.ok());
+    if let Some(w) = world {
+        w.end_step(outcome.ok());
+    }
     println!("capability calls:");
     for c in collapse(&outcome.calls) {
         println!("  {c}");
@@ -107,7 +115,7 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
     for l in &outcome.logs {
         println!("log: {l}");
     }
-    let obs = monitor::observe(robot.as_ref(), &scene, &before, &expected);
+    let obs = monitor::observe(robot.as_ref(), scene, &before, &expected);
     println!("observed:     {}", state_text(&obs.state));
     for g in &obs.grippers {
         println!(

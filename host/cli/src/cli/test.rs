@@ -1,14 +1,14 @@
 //! `momastage-host test <component.wasm> <cases.toml>`: run a case file
 //! against one component on the mock robot. The case format is documented
-//! in `momastage_host::testkit`.
+//! in `momastage_harness`.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Args;
-use momastage_host::runtime::CompileCache;
-use momastage_host::testkit::{CaseFile, RunOptions, run_file};
+use momastage_harness::{CaseFile, RunOptions, run_file};
+use momastage_runtime::engine::CompileCache;
 
 #[derive(Debug, Args)]
 pub struct TestArgs {

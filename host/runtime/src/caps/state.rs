@@ -14,7 +14,7 @@ use crate::bindings::skill::momastage::platform::{
     arm, base, clock, errors, gripper, log, perception, policy, types,
 };
 use crate::http::HttpPolicy;
-use crate::sandbox::{CallSpec, Interrupt, Limiter};
+use crate::limits::{CallSpec, Interrupt, Limiter};
 
 /// The deadline and cancel flag of the call in progress.
 #[derive(Debug, Clone, Default)]

@@ -1,0 +1,291 @@
+//! Closed-loop execution, event-driven.
+//!
+//! For each step: run the skill under its budget; read proprioception
+//! (ego-state monitoring) and compare with the state the step's delta
+//! predicts; ask for a semantic check only when proprioception cannot
+//! confirm the outcome or the skill changes the scene. When observed and
+//! expected agree, go on. Otherwise flag a deviation and recover from the
+//! observed state: a force-limit (FLE) ends the run; otherwise, if the rest
+//! of the plan still verifies from the observed state it is kept (retry),
+//! else a recovery prefix of action skills for the failure is spliced in
+//! and the remainder is replanned from the state after it; every corrective
+//! sequence is verified before it runs. Completed steps are kept.
+//!
+//! A plan is replanned in four situations — a step deviated, a step's
+//! precondition no longer holds in the observed state, the plan ran out
+//! with goals unmet, a reload left the rest of the plan unverifiable — and
+//! all four go through one path (in `recovery`), so a replan is always
+//! verified, announced with [`Event::Replanned`], counted once, and fails
+//! the same way. The open-loop methods ([`ExecOptions::recover`] off) never
+//! replan: any of the four ends their run as [`RunEnd::Failed`].
+//!
+//! The parts: `run` is the loop and one step; `recovery` handles
+//! deviations and replanning; `reload` swaps reloaded plugin sets in
+//! between steps; [`Skills`] is what steps run through (the skill
+//! components' runner, or a fake), so the loop is testable without
+//! components or a simulator.
+
+mod recovery;
+mod reload;
+mod run;
+mod skills;
+#[cfg(test)]
+pub(crate) mod tests;
+
+use momastage_ssg as ssg;
+use serde::Serialize;
+
+use std::sync::Arc;
+
+use crate::observe::SceneObserver;
+use momastage_runtime::reload::ReloadEvent;
+use momastage_runtime::skills::{FailureKind, StepOutcome};
+use momastage_scene::Scene;
+
+pub use skills::Skills;
+
+/// Asks for plans and scene checks (the planner over the adapter).
+pub trait Replanner {
+    /// A plan from `state` to `goals`, action skills allowed, to run after
+    /// node `after` (for the edge check).
+    ///
+    /// # Errors
+    /// A message saying why no plan could be had.
+    fn replan(
+        &mut self,
+        state: &ssg::RobotState,
+        goals: &[ssg::Goal],
+        after: Option<&ssg::SkillId>,
+    ) -> Result<Vec<ssg::PlanStep>, String>;
+
+    /// Plan over `graph` from now on (after a reload).
+    fn set_graph(&mut self, graph: std::sync::Arc<ssg::SkillGraph>) {
+        let _ = graph;
+    }
+
+    /// A new version of an adapter component (after a reload): restart the
+    /// adapter this planner uses on it when it is that adapter. Returns
+    /// whether it was swapped in (`false`: a different adapter, left
+    /// alone).
+    ///
+    /// # Errors
+    /// Why the new version could not start; the old one keeps serving.
+    fn set_adapter(
+        &mut self,
+        plugin: &momastage_runtime::plugin::LoadedPlugin,
+    ) -> Result<bool, String> {
+        let _ = plugin;
+        Ok(false)
+    }
+
+    /// A semantic check: does the scene show `expected` after `node`?
+    /// Returns the verdict and an explanation.
+    ///
+    /// # Errors
+    /// A message when the check could not be made.
+    fn check(
+        &mut self,
+        node: &ssg::SkillNode,
+        expected: &ssg::RobotState,
+    ) -> Result<(bool, String), String>;
+}
+
+/// Where reloaded plugin sets come from (the plugin-folder watcher).
+pub trait Reloads {
+    /// The next reload outcome, if one is waiting; never blocks.
+    fn poll(&mut self) -> Option<ReloadEvent>;
+}
+
+impl Reloads for std::sync::mpsc::Receiver<ReloadEvent> {
+    fn poll(&mut self) -> Option<ReloadEvent> {
+        self.try_recv().ok()
+    }
+}
+
+/// Where run events go (the run database), each written before the
+/// executor acts on it.
+pub trait EventSink {
+    fn event(&mut self, event: &Event);
+}
+
+/// Something that happened during a run.
+#[allow(
+    clippy::large_enum_variant,
+    reason = "events are built once and written at once; boxing buys nothing"
+)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case", tag = "event")]
+pub enum Event {
+    StepStarted {
+        /// Steps executed so far, this one included (unique in a run).
+        index: usize,
+        /// This step's place in the current plan, 1-based.
+        position: usize,
+        total: usize,
+        node: String,
+        args: Vec<(String, String)>,
+        plugin: Option<String>,
+    },
+    StepFinished {
+        index: usize,
+        node: String,
+        outcome: StepOutcome,
+        observed: ssg::RobotState,
+        expected: ssg::RobotState,
+        mismatches: Vec<String>,
+    },
+    SemanticCheck {
+        index: usize,
+        node: String,
+        holds: bool,
+        explanation: String,
+    },
+    Deviation {
+        index: usize,
+        node: String,
+        failure: Option<FailureKind>,
+        mismatches: Vec<String>,
+    },
+    Retry {
+        index: usize,
+        reason: String,
+    },
+    Replanned {
+        index: usize,
+        prefix: Vec<String>,
+        plan: Vec<String>,
+    },
+    /// A reloaded plugin set was swapped in before step `index + 1`.
+    Reloaded {
+        index: usize,
+        files: Vec<String>,
+        removed: Vec<String>,
+        added_nodes: Vec<String>,
+        removed_nodes: Vec<String>,
+        /// From the first file event to the swap, milliseconds.
+        latency_ms: Option<f64>,
+    },
+    /// A new version of the adapter the run plans with was swapped in
+    /// before step `index + 1`: the next plan or repair request goes to it.
+    AdapterReloaded {
+        index: usize,
+        file: String,
+        plugin: String,
+        version: String,
+        /// From the first file event to the swap, milliseconds.
+        latency_ms: Option<f64>,
+    },
+    /// A changed plugin was refused; the old version keeps serving.
+    ReloadRejected {
+        index: usize,
+        files: Vec<String>,
+        reason: String,
+    },
+    Finished {
+        end: RunEnd,
+    },
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case", tag = "end", content = "reason")]
+pub enum RunEnd {
+    /// Every goal holds.
+    Succeeded,
+    /// A force limit was exceeded: the episode ends, nothing is replanned.
+    ForceLimit(String),
+    /// Recovery could not restore an executable state.
+    Unrecoverable(String),
+    /// More deviations than the recovery budget allows.
+    GaveUp(String),
+    /// Cancelled or e-stopped.
+    Cancelled,
+    /// A step failed or no longer fitted the state, and the run does not
+    /// recover (the open-loop baselines).
+    Failed(String),
+}
+
+impl RunEnd {
+    /// The status word: `succeeded`, `force-limit`, `unrecoverable`,
+    /// `gave-up`, `cancelled` or `failed`.
+    #[must_use]
+    pub fn status(&self) -> &'static str {
+        match self {
+            RunEnd::Succeeded => "succeeded",
+            RunEnd::ForceLimit(_) => "force-limit",
+            RunEnd::Unrecoverable(_) => "unrecoverable",
+            RunEnd::GaveUp(_) => "gave-up",
+            RunEnd::Cancelled => "cancelled",
+            RunEnd::Failed(_) => "failed",
+        }
+    }
+}
+
+/// The summary of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    pub end: RunEnd,
+    /// Steps executed, including failed ones.
+    pub executed: Vec<String>,
+    /// Steps completed successfully, in order.
+    pub completed: Vec<String>,
+    pub deviations: usize,
+    pub replans: usize,
+    pub semantic_checks: usize,
+    pub final_state: ssg::RobotState,
+}
+
+/// Limits of the closed loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExecOptions {
+    /// Deviations recovered before giving up.
+    pub max_recoveries: usize,
+    /// Recover from deviations (replan). Off for the open-loop baselines:
+    /// the first deviation, or a step whose precondition does not hold,
+    /// ends the run as [`RunEnd::Failed`]. The host never runs a step whose
+    /// precondition does not hold in the observed state, either way.
+    pub recover: bool,
+    /// Ask the adapter for semantic scene checks.
+    pub semantic_checks: bool,
+}
+
+impl Default for ExecOptions {
+    fn default() -> Self {
+        ExecOptions {
+            max_recoveries: 6,
+            recover: true,
+            semantic_checks: true,
+        }
+    }
+}
+
+impl ExecOptions {
+    /// Open loop: no recovery and no scene checks.
+    #[must_use]
+    pub fn open_loop(self) -> ExecOptions {
+        ExecOptions {
+            recover: false,
+            semantic_checks: false,
+            ..self
+        }
+    }
+}
+
+/// Runs verified plans through the skill components.
+pub struct Executor<'e> {
+    /// What steps run through: the skill components' runner.
+    pub runner: &'e mut dyn Skills,
+    pub graph: Arc<ssg::SkillGraph>,
+    pub scene: &'e Scene,
+    pub robot: &'e dyn momastage_runtime::caps::Robot,
+    pub world: Option<&'e dyn SceneObserver>,
+    pub options: ExecOptions,
+    /// Reloaded plugin sets, applied between steps.
+    pub reloads: Option<&'e mut dyn Reloads>,
+}
+
+impl std::fmt::Debug for Executor<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Executor").finish_non_exhaustive()
+    }
+}

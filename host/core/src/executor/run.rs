@@ -1,0 +1,270 @@
+//! The loop and one step.
+//!
+//! A run is a sequence of turns. A turn checks for cancellation, takes
+//! waiting reloads, and runs the next step of the plan: the step is first
+//! checked against the observed state (a step whose precondition does not
+//! hold never runs), then executed, observed through proprioception, and
+//! either committed or handed to recovery. Each turn goes on or ends the
+//! run with its [`RunEnd`]; the run's `Finished` event is sent once, after
+//! the last turn, so every way a run ends reports it the same way.
+
+use std::ops::ControlFlow;
+
+use momastage_runtime::skills::{FailureKind, StepOutcome};
+use momastage_ssg as ssg;
+
+use super::{Event, EventSink, Executor, Replanner, RunEnd, RunReport};
+use crate::monitor::{self, Observation};
+
+/// What a turn (or part of one) decided: go on, or end the run.
+pub(super) type Turn = ControlFlow<RunEnd>;
+
+/// One run in progress: the executor, who it asks and tells, and what it
+/// has done so far.
+pub(super) struct Running<'a, 'e> {
+    pub(super) ex: &'a mut Executor<'e>,
+    pub(super) planner: &'a mut dyn Replanner,
+    pub(super) sink: &'a mut dyn EventSink,
+    pub(super) goals: &'a [ssg::Goal],
+    /// The observed state after the last committed step.
+    pub(super) state: ssg::RobotState,
+    pub(super) remaining: Vec<ssg::PlanStep>,
+    pub(super) executed: Vec<String>,
+    pub(super) completed: Vec<String>,
+    /// The node of the last completed step (for edge checks of what
+    /// follows it).
+    pub(super) last_done: Option<ssg::SkillId>,
+    pub(super) deviations: usize,
+    pub(super) replans: usize,
+    pub(super) checks: usize,
+    /// Steps executed so far.
+    pub(super) index: usize,
+}
+
+pub(super) fn step_text(s: &ssg::PlanStep) -> String {
+    s.to_string()
+}
+
+/// Whether a node changes the scene beyond what proprioception sees:
+/// putting an object down or moving a receptacle's door.
+fn changes_scene(node: &ssg::SkillNode, before: &ssg::RobotState) -> bool {
+    !node.delta.flags.is_empty()
+        || node.delta.grippers.iter().any(|g| match g.change {
+            ssg::GripperChange::Sub(_) => true,
+            ssg::GripperChange::Clear => before
+                .occupancy(&g.gripper)
+                .is_some_and(|o| o.held().is_some()),
+            ssg::GripperChange::Add(_) => false,
+        })
+}
+
+impl Executor<'_> {
+    /// Run `plan` (already verified from `initial`) toward `goals`.
+    pub fn run(
+        &mut self,
+        initial: &ssg::RobotState,
+        plan: Vec<ssg::PlanStep>,
+        goals: &[ssg::Goal],
+        planner: &mut dyn Replanner,
+        sink: &mut dyn EventSink,
+    ) -> RunReport {
+        let span = tracing::info_span!(
+            "run",
+            steps = plan.len(),
+            goals = goals.len(),
+            recover = self.options.recover,
+            end = tracing::field::Empty,
+        );
+        let _entered = span.enter();
+        let mut run = Running {
+            ex: self,
+            planner,
+            sink,
+            goals,
+            state: initial.clone(),
+            remaining: plan,
+            executed: Vec::new(),
+            completed: Vec::new(),
+            last_done: None,
+            deviations: 0,
+            replans: 0,
+            checks: 0,
+            index: 0,
+        };
+        let end = loop {
+            if let ControlFlow::Break(end) = run.turn() {
+                break end;
+            }
+        };
+        span.record("end", end.status());
+        run.sink.event(&Event::Finished { end: end.clone() });
+        RunReport {
+            end,
+            executed: run.executed,
+            completed: run.completed,
+            deviations: run.deviations,
+            replans: run.replans,
+            semantic_checks: run.checks,
+            final_state: run.state,
+        }
+    }
+}
+
+impl Running<'_, '_> {
+    /// Verification from the current state, edge-checked after the last
+    /// completed step.
+    pub(super) fn verify_after(&self) -> ssg::VerifyOptions {
+        ssg::VerifyOptions {
+            after: self.last_done.clone(),
+            ..ssg::VerifyOptions::default()
+        }
+        .without_trace()
+    }
+
+    pub(super) fn goals_hold(&self, state: &ssg::RobotState) -> bool {
+        self.goals.iter().all(|g| g.holds(state))
+    }
+
+    fn turn(&mut self) -> Turn {
+        if self.ex.runner.cancelled() {
+            return ControlFlow::Break(RunEnd::Cancelled);
+        }
+        self.between_steps()?;
+        if self.remaining.is_empty() {
+            return self.plan_ran_out();
+        }
+        let step = self.remaining.remove(0);
+        let Some(node) = self.ex.graph.node(step.node.as_str()).cloned() else {
+            return ControlFlow::Break(RunEnd::Unrecoverable(format!(
+                "{} is no longer served",
+                step.node
+            )));
+        };
+        match self
+            .ex
+            .graph
+            .verify(&self.state, std::slice::from_ref(&step))
+        {
+            Ok(v) => self.step(&step, &node, &v.final_state),
+            // The plan no longer fits the state (it was verified against
+            // another one).
+            Err(rej) => self.refused(&step, &rej),
+        }
+    }
+
+    /// Execute one step, observe it, and commit it or recover.
+    fn step(
+        &mut self,
+        step: &ssg::PlanStep,
+        node: &ssg::SkillNode,
+        expected: &ssg::RobotState,
+    ) -> Turn {
+        self.index += 1;
+        let index = self.index;
+        let span = tracing::info_span!("step", index, node = %step.node);
+        let _entered = span.enter();
+        self.sink.event(&Event::StepStarted {
+            index,
+            position: self.completed.len() + 1,
+            total: self.completed.len() + self.remaining.len() + 1,
+            node: step.node.to_string(),
+            args: step
+                .args
+                .iter()
+                .map(|a| (a.name.clone(), a.value.clone()))
+                .collect(),
+            plugin: self
+                .ex
+                .runner
+                .plugin_of(step.node.as_str())
+                .map(str::to_owned),
+        });
+        if let Some(w) = self.ex.world {
+            w.begin_step(node, &step.args);
+        }
+        let outcome = self.ex.runner.execute(node, &step.args);
+        if let Some(w) = self.ex.world {
+            w.end_step(outcome.ok());
+        }
+        self.executed.push(step_text(step));
+        let mut obs = monitor::observe(self.ex.robot, self.ex.scene, &self.state, expected);
+        self.sink.event(&Event::StepFinished {
+            index,
+            node: step.node.to_string(),
+            outcome: outcome.clone(),
+            observed: obs.state.clone(),
+            expected: expected.clone(),
+            mismatches: obs.mismatches.clone(),
+        });
+        match outcome.failure {
+            Some(FailureKind::Cancelled) => return ControlFlow::Break(RunEnd::Cancelled),
+            // FLE: the episode ends, nothing is replanned.
+            Some(FailureKind::ForceLimit) => {
+                return ControlFlow::Break(RunEnd::ForceLimit(format!(
+                    "step {index} {}: {}",
+                    step.node, outcome.message
+                )));
+            }
+            _ => {}
+        }
+        self.semantic_check(step, node, expected, &outcome, &mut obs)?;
+        if outcome.ok() && obs.matches() {
+            self.state = obs.state;
+            self.completed.push(step_text(step));
+            self.last_done = Some(step.node.clone());
+            return ControlFlow::Continue(());
+        }
+        self.recover(step, node, &outcome, obs)
+    }
+
+    /// A semantic check, only where proprioception cannot confirm the
+    /// outcome or the step changed the scene, and only when the step itself
+    /// reports success and proprioception agrees with it.
+    fn semantic_check(
+        &mut self,
+        step: &ssg::PlanStep,
+        node: &ssg::SkillNode,
+        expected: &ssg::RobotState,
+        outcome: &StepOutcome,
+        obs: &mut Observation,
+    ) -> Turn {
+        if !(self.ex.options.semantic_checks
+            && outcome.ok()
+            && obs.matches()
+            && (changes_scene(node, &self.state) || !obs.unconfirmed.is_empty()))
+        {
+            return ControlFlow::Continue(());
+        }
+        self.checks += 1;
+        let index = self.index;
+        let (holds, explanation) = match self.planner.check(node, expected) {
+            Ok(verdict) => verdict,
+            Err(e) => {
+                obs.unconfirmed.push(format!("semantic check failed: {e}"));
+                return ControlFlow::Continue(());
+            }
+        };
+        self.sink.event(&Event::SemanticCheck {
+            index,
+            node: step.node.to_string(),
+            holds,
+            explanation: explanation.clone(),
+        });
+        if holds {
+            return ControlFlow::Continue(());
+        }
+        // What proprioception confirmed agrees with the delta, yet the
+        // scene does not show it (an object fell out of reach): the
+        // symbolic state cannot represent this.
+        self.sink.event(&Event::Deviation {
+            index,
+            node: step.node.to_string(),
+            failure: None,
+            mismatches: vec![format!("semantic check: {explanation}")],
+        });
+        ControlFlow::Break(RunEnd::Unrecoverable(format!(
+            "step {index} {}: the scene does not show the expected outcome: {explanation}",
+            step.node
+        )))
+    }
+}

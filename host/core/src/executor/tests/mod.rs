@@ -1,0 +1,936 @@
+//! The closed loop against fakes: every branch of a run, asserted on the
+//! exact event sequence and the report. No components, no simulator.
+
+pub(crate) mod fakes;
+
+use momastage_runtime::skills::FailureKind::{
+    Blocked, Cancelled, ForceLimit, GraspMissed, PrecedingFailed, Timeout,
+};
+use momastage_ssg as ssg;
+
+use super::{Event, ExecOptions, Executor, Reloads, RunEnd, RunReport};
+use fakes::{
+    Events, FakeReloads, FakeReplanner, FakeRobot, FakeSkills, OPEN, PICK, PLACE, Scripted,
+    TO_COUNTER, TO_TABLE, failed, goals, graph, graph_of, node, nodes, ok, reads, steps, update,
+};
+
+/// What one run did.
+struct Ran {
+    report: RunReport,
+    events: Events,
+    applied: usize,
+}
+
+/// The run's starting state: the scene's (robot at the table, the cup on
+/// it, the gripper free), as the fake robot first reads it.
+fn c0() -> ssg::RobotState {
+    fakes::scene().initial_state().unwrap()
+}
+
+/// Run `plan` toward the cup-on-the-counter goals with the skills playing
+/// `script`; every scripted step must run.
+fn run(
+    plan: &[&str],
+    script: Vec<Scripted>,
+    planner: &mut FakeReplanner,
+    options: ExecOptions,
+    reloads: Option<&mut FakeReloads>,
+    refuse_reloads: Option<&str>,
+) -> Ran {
+    let scene = fakes::scene();
+    let robot = FakeRobot::new(reads("table", false));
+    let mut skills = FakeSkills::new(&robot, script);
+    skills.refuse_reloads = refuse_reloads.map(str::to_owned);
+    let mut events = Events::default();
+    let report = Executor {
+        runner: &mut skills,
+        graph: graph(&scene),
+        scene: &scene,
+        robot: &robot,
+        world: None,
+        options,
+        reloads: reloads.map(|r| -> &mut dyn Reloads { r }),
+    }
+    .run(&c0(), steps(plan), &goals(), planner, &mut events);
+    assert!(
+        skills.left_over().is_empty(),
+        "scripted steps never ran: {:?}; events: {:#?}",
+        skills.left_over(),
+        events.digest()
+    );
+    Ran {
+        report,
+        events,
+        applied: skills.applied.len(),
+    }
+}
+
+fn closed() -> ExecOptions {
+    ExecOptions::default()
+}
+
+fn holds(why: &str) -> Result<(bool, String), String> {
+    Ok((true, why.to_owned()))
+}
+
+/// The plan that does the task: pick at the table, drive, place.
+const TASK: [&str; 3] = [PICK, TO_COUNTER, PLACE];
+
+/// The three steps of [`TASK`], each succeeding.
+fn task_script() -> Vec<Scripted> {
+    vec![
+        ok(PICK, reads("table", true)),
+        ok(TO_COUNTER, reads("counter", true)),
+        ok(PLACE, reads("counter", false)),
+    ]
+}
+
+fn names(v: &[&str]) -> Vec<String> {
+    v.iter().map(|s| (*s).to_owned()).collect()
+}
+
+/// The state the verifier predicts after `plan` from the start.
+fn after(plan: &[&str]) -> ssg::RobotState {
+    graph(&fakes::scene())
+        .verify(&c0(), &steps(plan))
+        .unwrap()
+        .final_state
+}
+
+const HELD: &str = "left gripper holding cup (width 0.050 m, effort 1.00), expected free";
+const MISSED: &str = "left gripper free (width 0.000 m, effort 0.00), expected holding cup";
+const STILL_AT_TABLE: &str = "robot is in table, expected counter";
+
+#[test]
+fn a_plan_that_goes_as_expected_succeeds() {
+    let mut planner = FakeReplanner::with_checks(vec![holds("the cup is on the counter")]);
+    let ran = run(&TASK, task_script(), &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/3",
+            "finish 1 left-arm-pick-cup ok []",
+            "start 2 navigate-from-table-to-counter 2/3",
+            "finish 2 navigate-from-table-to-counter ok []",
+            "start 3 left-arm-place-cup 3/3",
+            "finish 3 left-arm-place-cup ok []",
+            // Placing changes the scene: the only step checked.
+            "check 3 holds=true",
+            "finished succeeded",
+        ]
+    );
+    assert_eq!(
+        ran.report,
+        RunReport {
+            end: RunEnd::Succeeded,
+            executed: names(&TASK),
+            completed: names(&TASK),
+            deviations: 0,
+            replans: 0,
+            semantic_checks: 1,
+            final_state: after(&TASK),
+        }
+    );
+    assert_eq!(planner.checked, [PLACE]);
+    assert!(planner.asked.is_empty());
+    let Event::StepStarted { plugin, args, .. } = &ran.events.0[0] else {
+        panic!("{:?}", ran.events.0[0]);
+    };
+    assert_eq!((plugin.as_deref(), args.len()), (Some("fake-skills"), 0));
+    let Event::StepFinished {
+        observed, expected, ..
+    } = &ran.events.0[1]
+    else {
+        panic!("{:?}", ran.events.0[1]);
+    };
+    assert_eq!((observed, expected), (&after(&[PICK]), &after(&[PICK])));
+}
+
+/// TLE and PTF are recoverable: when the rest of the plan still verifies
+/// from what was observed, the step is retried.
+#[test]
+fn a_timed_out_step_is_retried() {
+    let mut planner = FakeReplanner::with_checks(vec![holds("on the counter")]);
+    let script = vec![
+        ok(PICK, reads("table", true)),
+        failed(TO_COUNTER, Timeout, "over budget", reads("table", true)),
+        ok(TO_COUNTER, reads("counter", true)),
+        ok(PLACE, reads("counter", false)),
+    ];
+    let ran = run(&TASK, script, &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/3",
+            "finish 1 left-arm-pick-cup ok []",
+            "start 2 navigate-from-table-to-counter 2/3",
+            &format!("finish 2 navigate-from-table-to-counter timeout [{STILL_AT_TABLE:?}]"),
+            "deviation 2 navigate-from-table-to-counter timeout",
+            "retry 2",
+            "start 3 navigate-from-table-to-counter 2/3",
+            "finish 3 navigate-from-table-to-counter ok []",
+            "start 4 left-arm-place-cup 3/3",
+            "finish 4 left-arm-place-cup ok []",
+            "check 4 holds=true",
+            "finished succeeded",
+        ]
+    );
+    assert_eq!(ran.report.end, RunEnd::Succeeded);
+    assert_eq!(
+        ran.report.executed,
+        names(&[PICK, TO_COUNTER, TO_COUNTER, PLACE])
+    );
+    assert_eq!(ran.report.completed, names(&TASK));
+    assert_eq!((ran.report.deviations, ran.report.replans), (1, 0));
+    assert!(planner.asked.is_empty(), "a retry asks no one");
+}
+
+#[test]
+fn a_step_blocked_by_a_failed_one_is_retried() {
+    let mut planner = FakeReplanner::with_checks(vec![holds("on the counter")]);
+    let mut script = task_script();
+    script.insert(
+        2,
+        failed(
+            PLACE,
+            PrecedingFailed,
+            "the shelf was not cleared",
+            reads("counter", true),
+        ),
+    );
+    let ran = run(&TASK, script, &mut planner, closed(), None, None);
+    let digest = ran.events.digest();
+    assert_eq!(
+        digest[4..],
+        [
+            "start 3 left-arm-place-cup 3/3",
+            &format!("finish 3 left-arm-place-cup preceding-failed [{HELD:?}]"),
+            "deviation 3 left-arm-place-cup preceding-failed",
+            "retry 3",
+            "start 4 left-arm-place-cup 3/3",
+            "finish 4 left-arm-place-cup ok []",
+            "check 4 holds=true",
+            "finished succeeded",
+        ]
+    );
+    assert_eq!((ran.report.deviations, ran.report.replans), (1, 0));
+}
+
+#[test]
+fn a_missed_grasp_is_answered_by_a_recovery_prefix_and_a_replan() {
+    let mut planner =
+        FakeReplanner::with_checks(vec![holds("on the counter")]).then_plan(Ok(steps(&TASK)));
+    let script = vec![
+        failed(
+            PICK,
+            GraspMissed,
+            "closed on nothing",
+            reads("table", false),
+        ),
+        ok(OPEN, reads("table", false)),
+        ok(PICK, reads("table", true)),
+        ok(TO_COUNTER, reads("counter", true)),
+        ok(PLACE, reads("counter", false)),
+    ];
+    let ran = run(&TASK, script, &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/3",
+            &format!("finish 1 left-arm-pick-cup grasp-missed [{MISSED:?}]"),
+            "deviation 1 left-arm-pick-cup grasp-missed",
+            "replanned 1 [left-arm-open-gripper] \
+             [left-arm-pick-cup, navigate-from-table-to-counter, left-arm-place-cup]",
+            "start 2 left-arm-open-gripper 1/4",
+            "finish 2 left-arm-open-gripper ok []",
+            "start 3 left-arm-pick-cup 2/4",
+            "finish 3 left-arm-pick-cup ok []",
+            "start 4 navigate-from-table-to-counter 3/4",
+            "finish 4 navigate-from-table-to-counter ok []",
+            "start 5 left-arm-place-cup 4/4",
+            "finish 5 left-arm-place-cup ok []",
+            "check 5 holds=true",
+            "finished succeeded",
+        ]
+    );
+    assert_eq!(
+        ran.events.replanned(),
+        [(1, names(&[OPEN]), names(&TASK))],
+        "the prefix is announced apart from the plan after it"
+    );
+    // Planned from the observed state after the prefix, edge-checked
+    // after its last step.
+    assert_eq!(planner.asked, [(c0(), Some(OPEN.to_owned()))]);
+    assert_eq!(
+        ran.report,
+        RunReport {
+            end: RunEnd::Succeeded,
+            executed: names(&[PICK, OPEN, PICK, TO_COUNTER, PLACE]),
+            completed: names(&[OPEN, PICK, TO_COUNTER, PLACE]),
+            deviations: 1,
+            replans: 1,
+            semantic_checks: 1,
+            final_state: after(&TASK),
+        }
+    );
+}
+
+#[test]
+fn more_deviations_than_the_budget_give_up() {
+    let mut planner = FakeReplanner::default();
+    let script = vec![
+        ok(PICK, reads("table", true)),
+        failed(TO_COUNTER, Timeout, "over budget", reads("table", true)),
+        failed(
+            TO_COUNTER,
+            Timeout,
+            "over budget again",
+            reads("table", true),
+        ),
+    ];
+    let options = ExecOptions {
+        max_recoveries: 1,
+        ..closed()
+    };
+    let ran = run(&TASK, script, &mut planner, options, None, None);
+    assert_eq!(
+        ran.events.digest()[2..],
+        [
+            "start 2 navigate-from-table-to-counter 2/3",
+            &format!("finish 2 navigate-from-table-to-counter timeout [{STILL_AT_TABLE:?}]"),
+            "deviation 2 navigate-from-table-to-counter timeout",
+            "retry 2",
+            "start 3 navigate-from-table-to-counter 2/3",
+            &format!("finish 3 navigate-from-table-to-counter timeout [{STILL_AT_TABLE:?}]"),
+            "deviation 3 navigate-from-table-to-counter timeout",
+            "finished gave-up",
+        ]
+    );
+    assert_eq!(
+        ran.report,
+        RunReport {
+            end: RunEnd::GaveUp("2 deviations, more than the 1 allowed".to_owned()),
+            executed: names(&[PICK, TO_COUNTER, TO_COUNTER]),
+            completed: names(&[PICK]),
+            deviations: 2,
+            replans: 0,
+            semantic_checks: 0,
+            final_state: after(&[PICK]),
+        }
+    );
+}
+
+#[test]
+fn a_force_limit_ends_the_run_without_replanning() {
+    let mut planner = FakeReplanner::default();
+    let script = vec![failed(
+        PICK,
+        ForceLimit,
+        "gripper current over limit",
+        reads("table", false),
+    )];
+    let ran = run(&TASK, script, &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/3",
+            &format!("finish 1 left-arm-pick-cup force-limit [{MISSED:?}]"),
+            "finished force-limit",
+        ]
+    );
+    assert_eq!(
+        ran.report,
+        RunReport {
+            end: RunEnd::ForceLimit("step 1 left-arm-pick-cup: gripper current over limit".into()),
+            executed: names(&[PICK]),
+            completed: Vec::new(),
+            deviations: 0,
+            replans: 0,
+            semantic_checks: 0,
+            final_state: c0(),
+        }
+    );
+    assert!(planner.asked.is_empty());
+}
+
+#[test]
+fn no_plan_from_the_observed_state_is_unrecoverable() {
+    let mut planner = FakeReplanner::default().then_plan(Err("no route from here".into()));
+    let script = vec![
+        ok(PICK, reads("table", true)),
+        failed(TO_COUNTER, Blocked, "path blocked", reads("nowhere", true)),
+    ];
+    let ran = run(&TASK, script, &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest()[2..],
+        [
+            "start 2 navigate-from-table-to-counter 2/3",
+            "finish 2 navigate-from-table-to-counter blocked \
+             [\"robot is in no known region, expected counter\"]",
+            "deviation 2 navigate-from-table-to-counter blocked",
+            "finished unrecoverable",
+        ]
+    );
+    assert_eq!(
+        ran.report.end,
+        RunEnd::Unrecoverable(
+            "step 2 navigate-from-table-to-counter: no plan from the observed state: \
+             no route from here"
+                .into()
+        )
+    );
+    assert_eq!((ran.report.deviations, ran.report.replans), (1, 0));
+    let mut lost = after(&[PICK]);
+    lost.region = None;
+    assert_eq!(planner.asked, [(lost, Some(PICK.to_owned()))]);
+}
+
+#[test]
+fn a_corrective_plan_that_does_not_verify_is_not_run() {
+    // Lost between the regions, the planner answers with a drive from the
+    // counter: it does not verify from the observed state.
+    let mut planner = FakeReplanner::default().then_plan(Ok(steps(&[TO_TABLE])));
+    let script = vec![
+        ok(PICK, reads("table", true)),
+        failed(TO_COUNTER, Blocked, "path blocked", reads("nowhere", true)),
+    ];
+    let ran = run(&TASK, script, &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest()[3..],
+        [
+            "finish 2 navigate-from-table-to-counter blocked \
+             [\"robot is in no known region, expected counter\"]",
+            "deviation 2 navigate-from-table-to-counter blocked",
+            "finished unrecoverable",
+        ]
+    );
+    let RunEnd::Unrecoverable(why) = &ran.report.end else {
+        panic!("{:?}", ran.report.end);
+    };
+    assert!(
+        why.starts_with(
+            "step 2 navigate-from-table-to-counter: the corrective plan does not verify: "
+        ),
+        "{why}"
+    );
+    // Not adopted: neither announced nor counted.
+    assert_eq!((ran.report.deviations, ran.report.replans), (1, 0));
+    assert!(ran.events.replanned().is_empty());
+}
+
+/// The step after a drive needs the cup where the robot now is; it is not
+/// there. The step is refused before it runs, counted as a deviation, and
+/// the rest is replanned from the observed state — announced like every
+/// other replan.
+#[test]
+fn a_refused_precondition_is_replanned_and_announced() {
+    let fetch = [TO_TABLE, PICK, TO_COUNTER, PLACE];
+    let mut planner =
+        FakeReplanner::with_checks(vec![holds("on the counter")]).then_plan(Ok(steps(&fetch)));
+    let mut script = vec![ok(TO_COUNTER, reads("counter", false))];
+    script.extend([
+        ok(TO_TABLE, reads("table", false)),
+        ok(PICK, reads("table", true)),
+        ok(TO_COUNTER, reads("counter", true)),
+        ok(PLACE, reads("counter", false)),
+    ]);
+    let ran = run(
+        &[TO_COUNTER, PICK],
+        script,
+        &mut planner,
+        closed(),
+        None,
+        None,
+    );
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 navigate-from-table-to-counter 1/2",
+            "finish 1 navigate-from-table-to-counter ok []",
+            "deviation 1 left-arm-pick-cup ok",
+            "replanned 1 [] [navigate-from-counter-to-table, left-arm-pick-cup, \
+             navigate-from-table-to-counter, left-arm-place-cup]",
+            "start 2 navigate-from-counter-to-table 2/5",
+            "finish 2 navigate-from-counter-to-table ok []",
+            "start 3 left-arm-pick-cup 3/5",
+            "finish 3 left-arm-pick-cup ok []",
+            "start 4 navigate-from-table-to-counter 4/5",
+            "finish 4 navigate-from-table-to-counter ok []",
+            "start 5 left-arm-place-cup 5/5",
+            "finish 5 left-arm-place-cup ok []",
+            "check 5 holds=true",
+            "finished succeeded",
+        ]
+    );
+    let Event::Deviation { mismatches, .. } = &ran.events.0[2] else {
+        panic!("{:?}", ran.events.0[2]);
+    };
+    assert!(
+        mismatches[0].contains("left-arm-pick-cup"),
+        "{mismatches:?}"
+    );
+    assert_eq!(
+        planner.asked,
+        [(after(&[TO_COUNTER]), Some(TO_COUNTER.to_owned()))]
+    );
+    assert_eq!(ran.report.end, RunEnd::Succeeded);
+    assert_eq!((ran.report.deviations, ran.report.replans), (1, 1));
+    assert_eq!(
+        ran.report.completed,
+        names(&[TO_COUNTER, TO_TABLE, PICK, TO_COUNTER, PLACE])
+    );
+}
+
+#[test]
+fn a_refused_precondition_counts_against_the_budget() {
+    let mut planner = FakeReplanner::default();
+    let options = ExecOptions {
+        max_recoveries: 0,
+        ..closed()
+    };
+    let script = vec![ok(TO_COUNTER, reads("counter", false))];
+    let ran = run(
+        &[TO_COUNTER, PICK],
+        script,
+        &mut planner,
+        options,
+        None,
+        None,
+    );
+    assert_eq!(
+        ran.events.digest()[2..],
+        ["deviation 1 left-arm-pick-cup ok", "finished gave-up"]
+    );
+    assert_eq!(
+        ran.report.end,
+        RunEnd::GaveUp("1 deviations, more than the 0 allowed".into())
+    );
+    assert!(planner.asked.is_empty());
+}
+
+#[test]
+fn open_loop_a_refused_precondition_fails_the_run() {
+    let mut planner = FakeReplanner::default();
+    let script = vec![ok(TO_COUNTER, reads("counter", false))];
+    let options = closed().open_loop();
+    let ran = run(
+        &[TO_COUNTER, PICK],
+        script,
+        &mut planner,
+        options,
+        None,
+        None,
+    );
+    assert_eq!(
+        ran.events.digest()[2..],
+        ["deviation 1 left-arm-pick-cup ok", "finished failed"]
+    );
+    let RunEnd::Failed(why) = &ran.report.end else {
+        panic!("{:?}", ran.report.end);
+    };
+    let lead = "step 2 left-arm-pick-cup refused, its precondition does not hold: ";
+    assert!(why.starts_with(lead), "{why}");
+    assert!(!why[lead.len()..].starts_with("step 1"), "{why}");
+    assert_eq!((ran.report.deviations, ran.report.replans), (1, 0));
+    assert!(planner.asked.is_empty(), "the open loop never replans");
+}
+
+#[test]
+fn open_loop_a_deviation_fails_the_run() {
+    let mut planner = FakeReplanner::default();
+    let script = vec![
+        ok(PICK, reads("table", true)),
+        failed(TO_COUNTER, Timeout, "over budget", reads("table", true)),
+    ];
+    let ran = run(
+        &TASK,
+        script,
+        &mut planner,
+        closed().open_loop(),
+        None,
+        None,
+    );
+    assert_eq!(
+        ran.events.digest()[4..],
+        [
+            "deviation 2 navigate-from-table-to-counter timeout",
+            "finished failed",
+        ]
+    );
+    assert_eq!(
+        ran.report.end,
+        RunEnd::Failed(
+            "step 2 navigate-from-table-to-counter deviated and the method does not recover".into()
+        )
+    );
+    assert!(planner.asked.is_empty(), "the open loop never replans");
+}
+
+#[test]
+fn a_plan_that_runs_out_with_goals_unmet_is_replanned() {
+    let mut planner =
+        FakeReplanner::with_checks(vec![holds("on the counter")]).then_plan(Ok(steps(&[PLACE])));
+    let ran = run(
+        &[PICK, TO_COUNTER],
+        task_script(),
+        &mut planner,
+        closed(),
+        None,
+        None,
+    );
+    assert_eq!(
+        ran.events.digest()[4..],
+        [
+            "replanned 2 [] [left-arm-place-cup]",
+            "start 3 left-arm-place-cup 3/3",
+            "finish 3 left-arm-place-cup ok []",
+            "check 3 holds=true",
+            "finished succeeded",
+        ]
+    );
+    assert_eq!(
+        planner.asked,
+        [(after(&[PICK, TO_COUNTER]), Some(TO_COUNTER.to_owned()))]
+    );
+    assert_eq!((ran.report.deviations, ran.report.replans), (0, 1));
+}
+
+/// An empty plan while the goals are unmet reaches nothing: it is no plan.
+#[test]
+fn an_empty_replan_with_goals_unmet_is_unrecoverable() {
+    let mut planner = FakeReplanner::default().then_plan(Ok(Vec::new()));
+    let script = task_script()[..2].to_vec();
+    let ran = run(
+        &[PICK, TO_COUNTER],
+        script,
+        &mut planner,
+        closed(),
+        None,
+        None,
+    );
+    assert_eq!(ran.events.digest()[4..], ["finished unrecoverable"]);
+    assert_eq!(
+        ran.report.end,
+        RunEnd::Unrecoverable(
+            "the plan ended with goals unmet: no plan from the observed state: the planner \
+             proposed no steps and the goals do not hold"
+                .into()
+        )
+    );
+    assert_eq!(ran.report.replans, 0);
+}
+
+#[test]
+fn open_loop_a_plan_that_runs_out_with_goals_unmet_fails() {
+    let mut planner = FakeReplanner::default();
+    let script = task_script()[..2].to_vec();
+    let options = closed().open_loop();
+    let ran = run(
+        &[PICK, TO_COUNTER],
+        script,
+        &mut planner,
+        options,
+        None,
+        None,
+    );
+    assert_eq!(ran.events.digest()[4..], ["finished failed"]);
+    assert_eq!(
+        ran.report.end,
+        RunEnd::Failed("the plan ended with goals unmet".into())
+    );
+    assert!(planner.asked.is_empty());
+}
+
+/// Proprioception confirmed the place, the scene does not show it: the
+/// symbolic state cannot represent what happened.
+#[test]
+fn a_failed_semantic_check_is_unrecoverable() {
+    let mut planner =
+        FakeReplanner::with_checks(vec![Ok((false, "the cup is on the floor".to_owned()))]);
+    let ran = run(&TASK, task_script(), &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest()[4..],
+        [
+            "start 3 left-arm-place-cup 3/3",
+            "finish 3 left-arm-place-cup ok []",
+            "check 3 holds=false",
+            "deviation 3 left-arm-place-cup ok",
+            "finished unrecoverable",
+        ]
+    );
+    assert_eq!(
+        ran.report,
+        RunReport {
+            end: RunEnd::Unrecoverable(
+                "step 3 left-arm-place-cup: the scene does not show the expected outcome: \
+                 the cup is on the floor"
+                    .into()
+            ),
+            executed: names(&TASK),
+            completed: names(&[PICK, TO_COUNTER]),
+            // The deviation a failed check reports is not counted here.
+            deviations: 0,
+            replans: 0,
+            semantic_checks: 1,
+            final_state: after(&[PICK, TO_COUNTER]),
+        }
+    );
+    assert!(planner.asked.is_empty());
+}
+
+/// Known gap: a scene check that could not be made (the adapter failed)
+/// leaves the step counted as a success, as if the check had held, and no
+/// event records it. This pins the executor's behaviour until that gap is
+/// closed.
+#[test]
+fn a_semantic_check_that_errors_counts_the_step_as_done() {
+    let mut planner = FakeReplanner::with_checks(vec![Err("the adapter timed out".into())]);
+    let ran = run(&TASK, task_script(), &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest()[4..],
+        [
+            "start 3 left-arm-place-cup 3/3",
+            "finish 3 left-arm-place-cup ok []",
+            "finished succeeded",
+        ]
+    );
+    assert_eq!(ran.report.end, RunEnd::Succeeded);
+    assert_eq!(ran.report.completed, names(&TASK));
+    assert_eq!((ran.report.semantic_checks, ran.report.deviations), (1, 0));
+}
+
+/// A gripper with no reading cannot confirm a pick: it is checked, though
+/// a pick does not change the scene.
+#[test]
+fn an_outcome_proprioception_cannot_confirm_is_checked() {
+    let mut planner = FakeReplanner::with_checks(vec![holds("the cup is in the gripper")])
+        .then_plan(Err("no plan".into()));
+    let mut blind = reads("table", true);
+    blind.grippers.clear();
+    let ran = run(
+        &[PICK],
+        vec![ok(PICK, blind)],
+        &mut planner,
+        ExecOptions::default(),
+        None,
+        None,
+    );
+    // The goals are not met after the pick alone: the run asks for the
+    // rest, which the planner does not find.
+    assert_eq!(
+        ran.events.digest()[..3],
+        [
+            "start 1 left-arm-pick-cup 1/1",
+            "finish 1 left-arm-pick-cup ok []",
+            "check 1 holds=true",
+        ]
+    );
+    assert_eq!(planner.checked, [PICK]);
+    assert_eq!(ran.report.completed, names(&[PICK]));
+}
+
+#[test]
+fn scene_checks_off_asks_no_check() {
+    let mut planner = FakeReplanner::default();
+    let options = ExecOptions {
+        semantic_checks: false,
+        ..closed()
+    };
+    let ran = run(&TASK, task_script(), &mut planner, options, None, None);
+    assert_eq!(ran.report.end, RunEnd::Succeeded);
+    assert_eq!(ran.report.semantic_checks, 0);
+    assert!(planner.checked.is_empty());
+}
+
+#[test]
+fn a_reload_is_applied_before_the_next_step() {
+    let scene = fakes::scene();
+    let mut reloads = FakeReloads([None, Some(update("skills.wasm", graph(&scene))), None].into());
+    let mut planner = FakeReplanner::with_checks(vec![holds("on the counter")]);
+    let ran = run(
+        &TASK,
+        task_script(),
+        &mut planner,
+        closed(),
+        Some(&mut reloads),
+        None,
+    );
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/3",
+            "finish 1 left-arm-pick-cup ok []",
+            "reloaded 1 [\"skills.wasm\"]",
+            "start 2 navigate-from-table-to-counter 2/3",
+            "finish 2 navigate-from-table-to-counter ok []",
+            "start 3 left-arm-place-cup 3/3",
+            "finish 3 left-arm-place-cup ok []",
+            "check 3 holds=true",
+            "finished succeeded",
+        ]
+    );
+    assert_eq!((ran.applied, planner.graphs), (1, 1));
+    assert_eq!((ran.report.deviations, ran.report.replans), (0, 0));
+}
+
+#[test]
+fn a_refused_reload_leaves_the_old_set_serving() {
+    let scene = fakes::scene();
+    let mut reloads = FakeReloads(
+        [
+            Some(update("skills.wasm", graph(&scene))),
+            Some(momastage_runtime::reload::ReloadEvent::Rejected {
+                files: vec!["other.wasm".into()],
+                reason: "other.wasm: not a component".into(),
+            }),
+        ]
+        .into(),
+    );
+    let mut planner = FakeReplanner::with_checks(vec![holds("on the counter")]);
+    let ran = run(
+        &TASK,
+        task_script(),
+        &mut planner,
+        closed(),
+        Some(&mut reloads),
+        Some("skills.wasm: does not link"),
+    );
+    assert_eq!(
+        ran.events.digest()[..3],
+        [
+            "reload-rejected 0 skills.wasm: does not link",
+            "reload-rejected 0 other.wasm: not a component",
+            "start 1 left-arm-pick-cup 1/3",
+        ]
+    );
+    assert_eq!(ran.report.end, RunEnd::Succeeded);
+    assert_eq!((ran.applied, planner.graphs), (0, 0));
+}
+
+/// The drive the plan goes on with is gone from the reloaded set: the rest
+/// no longer verifies and is replanned over the new graph.
+fn without_the_drive() -> std::sync::Arc<ssg::SkillGraph> {
+    let mut nodes = nodes();
+    nodes.retain(|n| n.id.as_str() != TO_COUNTER);
+    nodes.push(node(
+        "navigate-to-counter",
+        ssg::SkillKind::Semantic,
+        "true",
+        "MOVE(* -> counter)",
+    ));
+    graph_of(&fakes::scene(), nodes)
+}
+
+#[test]
+fn a_reload_that_invalidates_the_plan_is_replanned() {
+    let mut reloads = FakeReloads([None, Some(update("nav.wasm", without_the_drive()))].into());
+    let mut planner = FakeReplanner::with_checks(vec![holds("on the counter")])
+        .then_plan(Ok(steps(&["navigate-to-counter", PLACE])));
+    let script = vec![
+        ok(PICK, reads("table", true)),
+        ok("navigate-to-counter", reads("counter", true)),
+        ok(PLACE, reads("counter", false)),
+    ];
+    let ran = run(
+        &TASK,
+        script,
+        &mut planner,
+        closed(),
+        Some(&mut reloads),
+        None,
+    );
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/3",
+            "finish 1 left-arm-pick-cup ok []",
+            "reloaded 1 [\"nav.wasm\"]",
+            "replanned 1 [] [navigate-to-counter, left-arm-place-cup]",
+            "start 2 navigate-to-counter 2/3",
+            "finish 2 navigate-to-counter ok []",
+            "start 3 left-arm-place-cup 3/3",
+            "finish 3 left-arm-place-cup ok []",
+            "check 3 holds=true",
+            "finished succeeded",
+        ]
+    );
+    assert_eq!(planner.asked, [(after(&[PICK]), Some(PICK.to_owned()))]);
+    assert_eq!((ran.report.deviations, ran.report.replans), (0, 1));
+}
+
+#[test]
+fn open_loop_a_reload_that_invalidates_the_plan_fails_the_run() {
+    let mut reloads = FakeReloads([None, Some(update("nav.wasm", without_the_drive()))].into());
+    let mut planner = FakeReplanner::default();
+    let script = vec![ok(PICK, reads("table", true))];
+    let options = closed().open_loop();
+    let ran = run(
+        &TASK,
+        script,
+        &mut planner,
+        options,
+        Some(&mut reloads),
+        None,
+    );
+    assert_eq!(
+        ran.events.digest()[2..],
+        ["reloaded 1 [\"nav.wasm\"]", "finished failed"]
+    );
+    let RunEnd::Failed(why) = &ran.report.end else {
+        panic!("{:?}", ran.report.end);
+    };
+    assert!(
+        why.starts_with("after a reload the plan no longer verifies: "),
+        "{why}"
+    );
+    assert!(planner.asked.is_empty());
+}
+
+#[test]
+fn a_run_cancelled_during_a_step_ends_before_the_next() {
+    let mut planner = FakeReplanner::default();
+    let mut script = task_script()[..1].to_vec();
+    script[0].cancel = true;
+    let ran = run(&TASK, script, &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/3",
+            "finish 1 left-arm-pick-cup ok []",
+            "finished cancelled",
+        ]
+    );
+    assert_eq!(
+        ran.report,
+        RunReport {
+            end: RunEnd::Cancelled,
+            executed: names(&[PICK]),
+            completed: names(&[PICK]),
+            deviations: 0,
+            replans: 0,
+            semantic_checks: 0,
+            final_state: after(&[PICK]),
+        }
+    );
+}
+
+#[test]
+fn a_step_that_reports_cancelled_ends_the_run() {
+    let mut planner = FakeReplanner::default();
+    let script = vec![failed(PICK, Cancelled, "cancelled", reads("table", false))];
+    let ran = run(&TASK, script, &mut planner, closed(), None, None);
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/3",
+            &format!("finish 1 left-arm-pick-cup cancelled [{MISSED:?}]"),
+            "finished cancelled",
+        ]
+    );
+    assert_eq!(ran.report.end, RunEnd::Cancelled);
+    assert_eq!(
+        (ran.report.executed.len(), ran.report.completed.len()),
+        (1, 0)
+    );
+    assert!(planner.asked.is_empty());
+}

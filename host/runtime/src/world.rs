@@ -1,0 +1,80 @@
+//! The two worlds a plugin component can implement, and which one a
+//! component implements, told from its exports.
+//!
+//! The kind of a plugin decides what it may be granted (see
+//! [`crate::grants`]) and how it is loaded and called, so it sits below
+//! both the granter and the loader.
+
+use anyhow::{Result, bail};
+use serde::Serialize;
+
+use crate::bindings;
+
+/// Which world a component implements.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PluginKind {
+    Skill,
+    Adapter,
+}
+
+impl PluginKind {
+    /// The world's name.
+    #[must_use]
+    pub fn world(self) -> &'static str {
+        match self {
+            PluginKind::Skill => "skill",
+            PluginKind::Adapter => "vlm-adapter",
+        }
+    }
+}
+
+/// The world of a component that exports `exports`.
+///
+/// # Errors
+/// When it exports neither world's interface, naming what it exports, or
+/// the interface of another contract version.
+pub fn classify(exports: &[String]) -> Result<PluginKind> {
+    if exports.iter().any(|e| e == bindings::SKILL_EXPORT) {
+        return Ok(PluginKind::Skill);
+    }
+    if exports.iter().any(|e| e == bindings::ADAPTER_EXPORT) {
+        return Ok(PluginKind::Adapter);
+    }
+    let other_version = exports.iter().find(|e| {
+        e.starts_with("momastage:platform/skill-plugin@")
+            || e.starts_with("momastage:platform/adapter@")
+    });
+    if let Some(e) = other_version {
+        bail!(
+            "built for another contract version: exports {e}, this host implements momastage:platform@{}",
+            bindings::CONTRACT_VERSION
+        );
+    }
+    let shown = if exports.is_empty() {
+        "nothing".to_owned()
+    } else {
+        exports.join(", ")
+    };
+    bail!(
+        "wrong world: exports {shown}; a skill exports {} and an adapter {}",
+        bindings::SKILL_EXPORT,
+        bindings::ADAPTER_EXPORT
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrong_world_names_the_exports() {
+        let err = classify(&["wasi:cli/run@0.2.6".to_owned()]).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "wrong world: exports wasi:cli/run@0.2.6; a skill exports momastage:platform/skill-plugin@0.1.0 and an adapter momastage:platform/adapter@0.1.0"
+        );
+        let err = classify(&["momastage:platform/skill-plugin@0.9.0".to_owned()]).unwrap_err();
+        assert!(err.to_string().contains("another contract version"));
+    }
+}
