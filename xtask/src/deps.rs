@@ -446,14 +446,14 @@ mod tests {
                 &[("momastage-runtime", None, true), ("rusqlite", None, false)],
             ),
             (
-                "momastage-world",
-                "host/world",
+                "momastage-backend",
+                "host/backend",
                 &[("momastage-core", None, true)],
             ),
             (
                 "momastage-host",
                 "host/cli",
-                &[("momastage-world", None, true), ("clap", None, false)],
+                &[("momastage-backend", None, true), ("clap", None, false)],
             ),
             (
                 "momastage-harness",
@@ -535,10 +535,10 @@ mod tests {
         assert_eq!(
             out.missing.into_iter().collect::<Vec<_>>(),
             [
+                "momastage-backend",
                 "momastage-core",
                 "momastage-runtime",
-                "momastage-scene",
-                "momastage-world"
+                "momastage-scene"
             ]
         );
         assert_eq!((out.checked, out.skipped), (3, 8));
