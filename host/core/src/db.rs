@@ -13,6 +13,7 @@ use rusqlite::{Connection, OptionalExtension, params};
 use serde::Serialize;
 
 use crate::executor::{Event, EventSink, RunEnd};
+pub use crate::planner::Attempt;
 
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS runs (
@@ -64,21 +65,6 @@ CREATE TABLE IF NOT EXISTS snapshots (
     PRIMARY KEY (run_id, seq)
 );
 ";
-
-/// A plan attempt to record.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct Attempt {
-    /// `plan`, `repair`, `replan` or `check`.
-    pub purpose: String,
-    pub prompt: String,
-    pub reply: String,
-    pub prompt_tokens: Option<u32>,
-    pub completion_tokens: Option<u32>,
-    pub reasoning_tokens: Option<u32>,
-    pub latency_ms: f64,
-    /// `accepted`, or the verification error / adapter error.
-    pub verdict: String,
-}
 
 /// One run with its events (kind, JSON body) and attempts, in order.
 pub type RunRecord = (RunRow, Vec<(String, String)>, Vec<Attempt>);

@@ -8,7 +8,6 @@
 use momastage_ssg as ssg;
 use serde::Serialize;
 
-use crate::db::Attempt;
 use crate::observe::SceneObserver;
 use crate::prompt::{self, PlanContext, RejectedProposal};
 use momastage_runtime::adapter::contract::{
@@ -118,6 +117,22 @@ impl Model for Adapter {
     ) -> anyhow::Result<bool> {
         Adapter::replace(self, plugin)
     }
+}
+
+/// One call to the model — a plan, repair, replan or scene check — as
+/// the run log records it.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Attempt {
+    /// `plan`, `repair`, `replan` or `check`.
+    pub purpose: String,
+    pub prompt: String,
+    pub reply: String,
+    pub prompt_tokens: Option<u32>,
+    pub completion_tokens: Option<u32>,
+    pub reasoning_tokens: Option<u32>,
+    pub latency_ms: f64,
+    /// `accepted`, or the verification error / adapter error.
+    pub verdict: String,
 }
 
 /// The outcome of a planning round.

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use momastage_core::db::Attempt;
+use momastage_core::planner::Attempt;
 use momastage_core::monitor::state_text;
 use momastage_core::planner::Method;
 use momastage_core::session::Task;
