@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use rusqlite::{Connection, OptionalExtension, params};
 use serde::Serialize;
 
-use crate::executor::{Event, EventSink, RunEnd};
+use crate::events::{Event, EventSink, RunEnd};
 pub use crate::planner::Attempt;
 
 const SCHEMA: &str = "

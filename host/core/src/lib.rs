@@ -42,6 +42,7 @@
 //! above, or the real one over CAN), so this crate never names a driver.
 
 pub mod db;
+pub mod events;
 pub mod executor;
 pub mod monitor;
 pub mod observe;

@@ -1,0 +1,143 @@
+//! What a run reports: its events, each recorded before the executor acts
+//! on it, how it ended, and its summary.
+//!
+//! These are the run log's and the live views' vocabulary, so they sit
+//! below both the executor that produces them and the run log that stores
+//! them.
+
+use momastage_runtime::skills::{FailureKind, StepOutcome};
+use momastage_ssg as ssg;
+use serde::Serialize;
+
+/// Where run events go (the run database), each written before the
+/// executor acts on it.
+pub trait EventSink {
+    fn event(&mut self, event: &Event);
+}
+
+/// Something that happened during a run.
+#[allow(
+    clippy::large_enum_variant,
+    reason = "events are built once and written at once; boxing buys nothing"
+)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case", tag = "event")]
+pub enum Event {
+    StepStarted {
+        /// Steps executed so far, this one included (unique in a run).
+        index: usize,
+        /// This step's place in the current plan, 1-based.
+        position: usize,
+        total: usize,
+        node: String,
+        args: Vec<(String, String)>,
+        plugin: Option<String>,
+    },
+    StepFinished {
+        index: usize,
+        node: String,
+        outcome: StepOutcome,
+        observed: ssg::RobotState,
+        expected: ssg::RobotState,
+        mismatches: Vec<String>,
+    },
+    SemanticCheck {
+        index: usize,
+        node: String,
+        holds: bool,
+        explanation: String,
+    },
+    Deviation {
+        index: usize,
+        node: String,
+        failure: Option<FailureKind>,
+        mismatches: Vec<String>,
+    },
+    Retry {
+        index: usize,
+        reason: String,
+    },
+    Replanned {
+        index: usize,
+        prefix: Vec<String>,
+        plan: Vec<String>,
+    },
+    /// A reloaded plugin set was swapped in before step `index + 1`.
+    Reloaded {
+        index: usize,
+        files: Vec<String>,
+        removed: Vec<String>,
+        added_nodes: Vec<String>,
+        removed_nodes: Vec<String>,
+        /// From the first file event to the swap, milliseconds.
+        latency_ms: Option<f64>,
+    },
+    /// A new version of the adapter the run plans with was swapped in
+    /// before step `index + 1`: the next plan or repair request goes to it.
+    AdapterReloaded {
+        index: usize,
+        file: String,
+        plugin: String,
+        version: String,
+        /// From the first file event to the swap, milliseconds.
+        latency_ms: Option<f64>,
+    },
+    /// A changed plugin was refused; the old version keeps serving.
+    ReloadRejected {
+        index: usize,
+        files: Vec<String>,
+        reason: String,
+    },
+    Finished {
+        end: RunEnd,
+    },
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case", tag = "end", content = "reason")]
+pub enum RunEnd {
+    /// Every goal holds.
+    Succeeded,
+    /// A force limit was exceeded: the episode ends, nothing is replanned.
+    ForceLimit(String),
+    /// Recovery could not restore an executable state.
+    Unrecoverable(String),
+    /// More deviations than the recovery budget allows.
+    GaveUp(String),
+    /// Cancelled or e-stopped.
+    Cancelled,
+    /// A step failed or no longer fitted the state, and the run does not
+    /// recover (the open-loop baselines).
+    Failed(String),
+}
+
+impl RunEnd {
+    /// The status word: `succeeded`, `force-limit`, `unrecoverable`,
+    /// `gave-up`, `cancelled` or `failed`.
+    #[must_use]
+    pub fn status(&self) -> &'static str {
+        match self {
+            RunEnd::Succeeded => "succeeded",
+            RunEnd::ForceLimit(_) => "force-limit",
+            RunEnd::Unrecoverable(_) => "unrecoverable",
+            RunEnd::GaveUp(_) => "gave-up",
+            RunEnd::Cancelled => "cancelled",
+            RunEnd::Failed(_) => "failed",
+        }
+    }
+}
+
+/// The summary of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    pub end: RunEnd,
+    /// Steps executed, including failed ones.
+    pub executed: Vec<String>,
+    /// Steps completed successfully, in order.
+    pub completed: Vec<String>,
+    pub deviations: usize,
+    pub replans: usize,
+    pub semantic_checks: usize,
+    pub final_state: ssg::RobotState,
+}
