@@ -43,7 +43,25 @@ pub fn node_from_wit(n: &wit::SkillNode) -> Result<ssg::SkillNode> {
         };
         node = node.with_parameter(p.name.clone(), k);
     }
-    let pre = &n.precondition;
+    let precondition = precondition_from_wit(label, &n.precondition)?;
+    let delta = delta_from_wit(label, &n.delta)?;
+    node = node
+        .with_precondition(precondition)
+        .with_delta(delta)
+        .with_time_budget_ms(n.time_budget_ms);
+    if let Some(succ) = &n.successors {
+        let ids = succ
+            .iter()
+            .enumerate()
+            .map(|(i, s)| name(label, &format!("successors[{i}]"), s, ssg::SkillId::new))
+            .collect::<Result<Vec<_>>>()?;
+        node = node.with_successors(ids);
+    }
+    Ok(node)
+}
+
+/// The precondition of node `label`.
+fn precondition_from_wit(label: &str, pre: &wit::Precondition) -> Result<ssg::Precondition> {
     let mut precondition = ssg::Precondition {
         region: match &pre.region {
             wit::RegionCondition::Any => ssg::RegionCondition::Any,
@@ -81,7 +99,11 @@ pub fn node_from_wit(n: &wit::SkillNode) -> Result<ssg::SkillNode> {
     for o in &pre.objects_here {
         precondition = precondition.here(term(o));
     }
-    let d = &n.delta;
+    Ok(precondition)
+}
+
+/// The delta of node `label`.
+fn delta_from_wit(label: &str, d: &wit::Delta) -> Result<ssg::Delta> {
     let mut delta = ssg::Delta::default();
     if let Some(m) = &d.region {
         delta = delta.moving(m.from.as_ref().map(term), term(&m.to));
@@ -109,17 +131,5 @@ pub fn node_from_wit(n: &wit::SkillNode) -> Result<ssg::SkillNode> {
         )?;
         delta = delta.flag(flag, f.value);
     }
-    node = node
-        .with_precondition(precondition)
-        .with_delta(delta)
-        .with_time_budget_ms(n.time_budget_ms);
-    if let Some(succ) = &n.successors {
-        let ids = succ
-            .iter()
-            .enumerate()
-            .map(|(i, s)| name(label, &format!("successors[{i}]"), s, ssg::SkillId::new))
-            .collect::<Result<Vec<_>>>()?;
-        node = node.with_successors(ids);
-    }
-    Ok(node)
+    Ok(delta)
 }

@@ -391,40 +391,12 @@ impl WasiHttpHooks for HttpPolicy {
             log.push(event);
             return Box::new(async move { Err(HttpError::HttpRequestDenied) });
         }
-        // The guest cannot have set these (they are forbidden); remove any
-        // all the same, so only the host's value reaches the wire.
-        for h in &CREDENTIAL_HEADERS {
-            request.headers_mut().remove(h);
-        }
-        if let Some(c) = self.credentials.iter().find(|c| c.matches(&uri))
-            && let Some(value) = c.scheme.value(&c.secret)
-        {
-            request.headers_mut().insert(c.scheme.header(), value);
-            event.credential_added = true;
-        }
+        event.credential_added = self.add_credential(&mut request, &uri);
         let options = self.options(options);
         let total = self.total_timeout;
         let max = self.max_response_bytes;
         Box::new(async move {
-            // The whole body is read here, under the total deadline and the
-            // cap, so every failure reaches the guest as a `wasi:http` error
-            // code (errors inside a streaming body would not).
-            let exchange = async {
-                let (res, io) =
-                    wasmtime_wasi_http::default_send_request(request, Some(options)).await?;
-                let (parts, body) = res.into_parts();
-                let declared = parts
-                    .headers
-                    .get(http::header::CONTENT_LENGTH)
-                    .and_then(|v| v.to_str().ok())
-                    .and_then(|v| v.parse::<u64>().ok());
-                if declared.is_some_and(|n| n > max) {
-                    return Err(HttpError::HttpResponseBodySize(Some(max)));
-                }
-                let bytes = drive(read_capped(body.boxed_unsync(), max), io).await?;
-                Ok(http::Response::from_parts(parts, bytes))
-            };
-            let res = match tokio::time::timeout(total, exchange).await {
+            let res = match tokio::time::timeout(total, exchange(request, options, max)).await {
                 Ok(Ok(r)) => r,
                 Ok(Err(e)) => {
                     event.outcome = match e {
@@ -442,16 +414,69 @@ impl WasiHttpHooks for HttpPolicy {
             };
             event.outcome = HttpOutcome::Status(res.status().as_u16());
             log.push(event);
-            let res = res.map(|bytes| {
-                Full::new(bytes)
-                    .map_err(|never| -> HttpError { match never {} })
-                    .boxed_unsync()
-            });
-            let done: Box<dyn Future<Output = wasmtime_wasi_http::Result<()>> + Send> =
-                Box::new(async { Ok(()) });
-            Ok((res, done))
+            Ok(guest_response(res))
         })
     }
+}
+
+impl HttpPolicy {
+    /// Put the credential bound to `uri`'s endpoint, if any, on `request`;
+    /// whether one was added.
+    fn add_credential(&self, request: &mut http::Request<WasiBody>, uri: &http::Uri) -> bool {
+        // The guest cannot have set these (they are forbidden); remove any
+        // all the same, so only the host's value reaches the wire.
+        for h in &CREDENTIAL_HEADERS {
+            request.headers_mut().remove(h);
+        }
+        if let Some(c) = self.credentials.iter().find(|c| c.matches(uri))
+            && let Some(value) = c.scheme.value(&c.secret)
+        {
+            request.headers_mut().insert(c.scheme.header(), value);
+            return true;
+        }
+        false
+    }
+}
+
+/// Send `request` and read the whole response body, capped at `max`
+/// bytes. The body is read here, under the caller's total deadline, so
+/// every failure reaches the guest as a `wasi:http` error code (errors
+/// inside a streaming body would not).
+async fn exchange(
+    request: http::Request<WasiBody>,
+    options: RequestOptions,
+    max: u64,
+) -> Result<http::Response<Bytes>, HttpError> {
+    let (res, io) = wasmtime_wasi_http::default_send_request(request, Some(options)).await?;
+    let (parts, body) = res.into_parts();
+    let declared = parts
+        .headers
+        .get(http::header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    if declared.is_some_and(|n| n > max) {
+        return Err(HttpError::HttpResponseBodySize(Some(max)));
+    }
+    let bytes = drive(read_capped(body.boxed_unsync(), max), io).await?;
+    Ok(http::Response::from_parts(parts, bytes))
+}
+
+/// A response read in full, as the guest receives it: its body, and a
+/// connection future that is already done.
+fn guest_response(
+    res: http::Response<Bytes>,
+) -> (
+    http::Response<WasiBody>,
+    Box<dyn Future<Output = wasmtime_wasi_http::Result<()>> + Send>,
+) {
+    let res = res.map(|bytes| {
+        Full::new(bytes)
+            .map_err(|never| -> HttpError { match never {} })
+            .boxed_unsync()
+    });
+    let done: Box<dyn Future<Output = wasmtime_wasi_http::Result<()>> + Send> =
+        Box::new(async { Ok(()) });
+    (res, done)
 }
 
 /// The body's bytes, failing past `max`.

@@ -17,8 +17,8 @@ use std::sync::Arc;
 use anyhow::{Context, Result, anyhow, bail};
 use momastage_ssg as ssg;
 use serde::Serialize;
-use wasmtime::Store;
-use wasmtime::component::Component;
+use wasmtime::component::{Component, InstancePre};
+use wasmtime::{Engine, Store};
 
 use crate::bindings::{adapter, skill, wit};
 use crate::caps::{Detached, PluginState, Robot};
@@ -26,7 +26,7 @@ use crate::convert::node_from_wit;
 use crate::engine::Runtime;
 use crate::grants::{CapabilitySet, Grants, Manifest};
 use crate::http::HttpPolicy;
-use crate::limits::CallSpec;
+use crate::limits::{CallSpec, Limits};
 use crate::sandbox;
 use crate::world::classify;
 use momastage_scene::Scene;
@@ -219,30 +219,12 @@ impl<'r> Loader<'r> {
         scene: Option<&Scene>,
         vocabulary: Option<&ssg::SceneVocabulary>,
     ) -> Result<LoadedPlugin> {
-        let bytes = std::fs::read(file).context("cannot read the file")?;
-        let (component, cached) = self
-            .runtime
-            .compile(&bytes)
-            .map_err(|e| anyhow!("not a valid WebAssembly component: {}", root_cause(&e)))?;
-        let engine = self.runtime.engine();
-        let ty = component.component_type();
-        let exports: Vec<String> = ty.exports(engine).map(|(n, _)| n.to_owned()).collect();
-        let imports: Vec<String> = ty.imports(engine).map(|(n, _)| n.to_owned()).collect();
-        let kind = classify(&exports)?;
+        let (component, cached) = self.compile(file)?;
+        let (kind, imports) = world(self.runtime.engine(), &component)?;
         let manifest = Manifest::for_component(file)?;
-        let granted = self.grants.granted(&manifest.name, &manifest.capabilities);
-        let capabilities = crate::grants::grant(
-            &manifest.name,
-            kind,
-            &manifest.capabilities,
-            &granted,
-            &imports,
-        )?;
+        let capabilities = self.capabilities(&manifest, kind, &imports)?;
         let stem = stem(file);
-        let linker = sandbox::linker(engine, &capabilities)?;
-        let pre = linker
-            .instantiate_pre(&component)
-            .map_err(|e| anyhow!("cannot link: {}", root_cause(&e)))?;
+        let pre = self.link(&component, &capabilities)?;
         let mut store = sandbox::store(
             self.runtime,
             &manifest.name,
@@ -251,80 +233,10 @@ impl<'r> Loader<'r> {
         );
         let limits = self.runtime.limits();
         let (info, nodes) = match kind {
-            PluginKind::Skill => {
-                let instance = skill::SkillPre::new(pre)?
-                    .instantiate(&mut store)
-                    .map_err(|e| call_error(&store, &e))?;
-                let ctx = scene_context(scene, &stem);
-                sandbox::begin_call(&mut store, &CallSpec::describe(limits));
-                let described = instance
-                    .momastage_platform_skill_plugin()
-                    .call_describe(&mut store, &ctx);
-                let described = finish(&store, described)?
-                    .map_err(|msg| anyhow!("describe failed: {}", single_line(&msg)))?;
-                check_description(&described)?;
-                let mut nodes = Vec::with_capacity(described.nodes.len());
-                for n in &described.nodes {
-                    nodes.push(node_from_wit(n).map_err(|e| anyhow!("invalid metadata: {e}"))?);
-                }
-                let findings = ssg::validate_nodes(&nodes, vocabulary);
-                if let Some(first) = findings.first() {
-                    let more = if findings.len() > 1 {
-                        format!(" (and {} more)", findings.len() - 1)
-                    } else {
-                        String::new()
-                    };
-                    bail!("invalid metadata: {first}{more}");
-                }
-                let p = described.plugin;
-                (
-                    PluginInfo {
-                        name: p.name,
-                        version: p.version,
-                        description: p.description,
-                    },
-                    nodes,
-                )
-            }
-            PluginKind::Adapter => {
-                let instance = adapter::VlmAdapterPre::new(pre)?
-                    .instantiate(&mut store)
-                    .map_err(|e| call_error(&store, &e))?;
-                sandbox::begin_call(&mut store, &CallSpec::describe(limits));
-                let described = instance
-                    .momastage_platform_adapter()
-                    .call_describe(&mut store);
-                let info = finish(&store, described)?;
-                (
-                    PluginInfo {
-                        name: info.name,
-                        version: info.version,
-                        description: info.description,
-                    },
-                    Vec::new(),
-                )
-            }
+            PluginKind::Skill => describe_skill(pre, &mut store, limits, scene, &stem, vocabulary)?,
+            PluginKind::Adapter => (describe_adapter(pre, &mut store, limits)?, Vec::new()),
         };
-        for (field, text) in [
-            ("name", &info.name),
-            ("version", &info.version),
-            ("description", &info.description),
-        ] {
-            if text.len() > MAX_TEXT {
-                bail!(
-                    "describe returned a {}-byte plugin {field} (at most {MAX_TEXT} bytes)",
-                    text.len()
-                );
-            }
-        }
-        if info.name != manifest.name {
-            bail!(
-                "manifest {}.toml names plugin {} but the component describes itself as {}",
-                stem,
-                manifest.name,
-                single_line(&info.name)
-            );
-        }
+        check_info(&info, &manifest.name, &stem)?;
         Ok(LoadedPlugin {
             file: file.to_owned(),
             kind,
@@ -336,6 +248,157 @@ impl<'r> Loader<'r> {
             component,
         })
     }
+
+    /// The component in `file`, compiled through the cache, and whether
+    /// it came from the cache.
+    fn compile(&self, file: &Path) -> Result<(Component, bool)> {
+        let bytes = std::fs::read(file).context("cannot read the file")?;
+        self.runtime
+            .compile(&bytes)
+            .map_err(|e| anyhow!("not a valid WebAssembly component: {}", root_cause(&e)))
+    }
+
+    /// What the linker provides: the capabilities the component imports,
+    /// each declared in its manifest and granted by the operator.
+    fn capabilities(
+        &self,
+        manifest: &Manifest,
+        kind: PluginKind,
+        imports: &[String],
+    ) -> Result<CapabilitySet> {
+        let granted = self.grants.granted(&manifest.name, &manifest.capabilities);
+        Ok(crate::grants::grant(
+            &manifest.name,
+            kind,
+            &manifest.capabilities,
+            &granted,
+            imports,
+        )?)
+    }
+
+    /// The component linked against a sandbox linker providing
+    /// `capabilities`.
+    fn link(
+        &self,
+        component: &Component,
+        capabilities: &CapabilitySet,
+    ) -> Result<InstancePre<PluginState>> {
+        let linker = sandbox::linker(self.runtime.engine(), capabilities)?;
+        linker
+            .instantiate_pre(component)
+            .map_err(|e| anyhow!("cannot link: {}", root_cause(&e)))
+    }
+}
+
+/// The component's kind, from its exports, and the interfaces it imports.
+fn world(engine: &Engine, component: &Component) -> Result<(PluginKind, Vec<String>)> {
+    let ty = component.component_type();
+    let exports: Vec<String> = ty.exports(engine).map(|(n, _)| n.to_owned()).collect();
+    let imports: Vec<String> = ty.imports(engine).map(|(n, _)| n.to_owned()).collect();
+    let kind = classify(&exports)?;
+    Ok((kind, imports))
+}
+
+/// Instantiate a skill plugin and call `describe` under the describe
+/// deadline: its info, and its nodes bounded and validated.
+fn describe_skill(
+    pre: InstancePre<PluginState>,
+    store: &mut Store<PluginState>,
+    limits: &Limits,
+    scene: Option<&Scene>,
+    stem: &str,
+    vocabulary: Option<&ssg::SceneVocabulary>,
+) -> Result<(PluginInfo, Vec<ssg::SkillNode>)> {
+    let instance = skill::SkillPre::new(pre)?
+        .instantiate(&mut *store)
+        .map_err(|e| call_error(store, &e))?;
+    let ctx = scene_context(scene, stem);
+    sandbox::begin_call(store, &CallSpec::describe(limits));
+    let described = instance
+        .momastage_platform_skill_plugin()
+        .call_describe(&mut *store, &ctx);
+    let described = finish(store, described)?
+        .map_err(|msg| anyhow!("describe failed: {}", single_line(&msg)))?;
+    check_description(&described)?;
+    let nodes = validated_nodes(&described.nodes, vocabulary)?;
+    let p = described.plugin;
+    Ok((
+        PluginInfo {
+            name: p.name,
+            version: p.version,
+            description: p.description,
+        },
+        nodes,
+    ))
+}
+
+/// The described nodes as SSG nodes, checked against the scene's
+/// vocabulary.
+fn validated_nodes(
+    described: &[wit::SkillNode],
+    vocabulary: Option<&ssg::SceneVocabulary>,
+) -> Result<Vec<ssg::SkillNode>> {
+    let mut nodes = Vec::with_capacity(described.len());
+    for n in described {
+        nodes.push(node_from_wit(n).map_err(|e| anyhow!("invalid metadata: {e}"))?);
+    }
+    let findings = ssg::validate_nodes(&nodes, vocabulary);
+    if let Some(first) = findings.first() {
+        let more = if findings.len() > 1 {
+            format!(" (and {} more)", findings.len() - 1)
+        } else {
+            String::new()
+        };
+        bail!("invalid metadata: {first}{more}");
+    }
+    Ok(nodes)
+}
+
+/// Instantiate an adapter and call `describe` under the describe deadline.
+fn describe_adapter(
+    pre: InstancePre<PluginState>,
+    store: &mut Store<PluginState>,
+    limits: &Limits,
+) -> Result<PluginInfo> {
+    let instance = adapter::VlmAdapterPre::new(pre)?
+        .instantiate(&mut *store)
+        .map_err(|e| call_error(store, &e))?;
+    sandbox::begin_call(store, &CallSpec::describe(limits));
+    let described = instance
+        .momastage_platform_adapter()
+        .call_describe(&mut *store);
+    let info = finish(store, described)?;
+    Ok(PluginInfo {
+        name: info.name,
+        version: info.version,
+        description: info.description,
+    })
+}
+
+/// The plugin's texts are at most [`MAX_TEXT`] bytes, and it describes
+/// itself under its manifest's name.
+fn check_info(info: &PluginInfo, manifest_name: &str, stem: &str) -> Result<()> {
+    for (field, text) in [
+        ("name", &info.name),
+        ("version", &info.version),
+        ("description", &info.description),
+    ] {
+        if text.len() > MAX_TEXT {
+            bail!(
+                "describe returned a {}-byte plugin {field} (at most {MAX_TEXT} bytes)",
+                text.len()
+            );
+        }
+    }
+    if info.name != manifest_name {
+        bail!(
+            "manifest {}.toml names plugin {} but the component describes itself as {}",
+            stem,
+            manifest_name,
+            single_line(&info.name)
+        );
+    }
+    Ok(())
 }
 
 /// The result of a guest call armed by [`sandbox::begin_call`]: a trap,
@@ -373,91 +436,113 @@ fn check_description(
 }
 
 fn check_node(n: &wit::SkillNode) -> Result<()> {
-    let shown = if n.id.len() > 60 {
-        let mut cut = 60;
-        while !n.id.is_char_boundary(cut) {
-            cut -= 1;
-        }
-        format!("{}…", &n.id[..cut])
-    } else {
-        n.id.clone()
-    };
-    let text = |field: &str, t: &str| -> Result<()> {
-        if t.len() > MAX_TEXT {
-            bail!(
-                "describe returned a {}-byte {field} for node {shown} (at most {MAX_TEXT} bytes)",
-                t.len()
-            );
-        }
-        Ok(())
-    };
-    let list = |field: &str, len: usize, max: usize| -> Result<()> {
-        if len > max {
-            bail!("describe returned {len} {field} for node {shown} (at most {max})");
-        }
-        Ok(())
-    };
-    let term = |field: &str, t: &wit::Term| match t {
-        wit::Term::Named(s) | wit::Term::Param(s) => text(field, s),
-    };
-    text("id", &n.id)?;
-    text("description", &n.description)?;
-    list("parameters", n.parameters.len(), MAX_LIST)?;
+    let shown = shown_id(&n.id);
+    check_text(&shown, "id", &n.id)?;
+    check_text(&shown, "description", &n.description)?;
+    check_list(&shown, "parameters", n.parameters.len(), MAX_LIST)?;
     for p in &n.parameters {
-        text("parameter name", &p.name)?;
+        check_text(&shown, "parameter name", &p.name)?;
     }
-    let pre = &n.precondition;
-    match &pre.region {
-        wit::RegionCondition::Any => {}
-        wit::RegionCondition::Equals(t) => term("region", t)?,
-        wit::RegionCondition::OneOf(ts) => {
-            list("regions", ts.len(), MAX_LIST)?;
-            for t in ts {
-                term("region", t)?;
-            }
-        }
-    }
-    list("gripper requirements", pre.grippers.len(), MAX_LIST)?;
-    for g in &pre.grippers {
-        text("gripper name", &g.gripper)?;
-        if let wit::GripperCondition::Holding(t) = &g.condition {
-            term("object", t)?;
-        }
-    }
-    list("flag requirements", pre.flags.len(), MAX_LIST)?;
-    for f in &pre.flags {
-        text("flag name", &f.flag)?;
-    }
-    list("objects-here terms", pre.objects_here.len(), MAX_LIST)?;
-    for t in &pre.objects_here {
-        term("object", t)?;
-    }
-    let d = &n.delta;
-    if let Some(m) = &d.region {
-        if let Some(f) = &m.from {
-            term("region", f)?;
-        }
-        term("region", &m.to)?;
-    }
-    list("gripper changes", d.grippers.len(), MAX_LIST)?;
-    for g in &d.grippers {
-        text("gripper name", &g.gripper)?;
-        match &g.change {
-            wit::GripperChange::Add(t) | wit::GripperChange::Sub(t) => term("object", t)?,
-            wit::GripperChange::Clear => {}
-        }
-    }
-    list("flag changes", d.flags.len(), MAX_LIST)?;
-    for f in &d.flags {
-        text("flag name", &f.flag)?;
-    }
+    check_precondition(&shown, &n.precondition)?;
+    check_delta(&shown, &n.delta)?;
     if let Some(succ) = &n.successors {
-        list("successors", succ.len(), MAX_NODES)?;
+        check_list(&shown, "successors", succ.len(), MAX_NODES)?;
         for s in succ {
-            text("successor", s)?;
+            check_text(&shown, "successor", s)?;
         }
     }
     Ok(())
+}
+
+/// A node id as errors show it: at most 60 bytes, cut at a character.
+fn shown_id(id: &str) -> String {
+    if id.len() > 60 {
+        let mut cut = 60;
+        while !id.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        format!("{}…", &id[..cut])
+    } else {
+        id.to_owned()
+    }
+}
+
+fn check_precondition(node: &str, pre: &wit::Precondition) -> Result<()> {
+    match &pre.region {
+        wit::RegionCondition::Any => {}
+        wit::RegionCondition::Equals(t) => check_term(node, "region", t)?,
+        wit::RegionCondition::OneOf(ts) => {
+            check_list(node, "regions", ts.len(), MAX_LIST)?;
+            for t in ts {
+                check_term(node, "region", t)?;
+            }
+        }
+    }
+    check_list(node, "gripper requirements", pre.grippers.len(), MAX_LIST)?;
+    for g in &pre.grippers {
+        check_text(node, "gripper name", &g.gripper)?;
+        if let wit::GripperCondition::Holding(t) = &g.condition {
+            check_term(node, "object", t)?;
+        }
+    }
+    check_list(node, "flag requirements", pre.flags.len(), MAX_LIST)?;
+    for f in &pre.flags {
+        check_text(node, "flag name", &f.flag)?;
+    }
+    check_list(node, "objects-here terms", pre.objects_here.len(), MAX_LIST)?;
+    for t in &pre.objects_here {
+        check_term(node, "object", t)?;
+    }
+    Ok(())
+}
+
+fn check_delta(node: &str, d: &wit::Delta) -> Result<()> {
+    if let Some(m) = &d.region {
+        if let Some(f) = &m.from {
+            check_term(node, "region", f)?;
+        }
+        check_term(node, "region", &m.to)?;
+    }
+    check_list(node, "gripper changes", d.grippers.len(), MAX_LIST)?;
+    for g in &d.grippers {
+        check_text(node, "gripper name", &g.gripper)?;
+        match &g.change {
+            wit::GripperChange::Add(t) | wit::GripperChange::Sub(t) => {
+                check_term(node, "object", t)?;
+            }
+            wit::GripperChange::Clear => {}
+        }
+    }
+    check_list(node, "flag changes", d.flags.len(), MAX_LIST)?;
+    for f in &d.flags {
+        check_text(node, "flag name", &f.flag)?;
+    }
+    Ok(())
+}
+
+/// A text of node `node` is at most [`MAX_TEXT`] bytes.
+fn check_text(node: &str, field: &str, t: &str) -> Result<()> {
+    if t.len() > MAX_TEXT {
+        bail!(
+            "describe returned a {}-byte {field} for node {node} (at most {MAX_TEXT} bytes)",
+            t.len()
+        );
+    }
+    Ok(())
+}
+
+/// A list of node `node` has at most `max` entries.
+fn check_list(node: &str, field: &str, len: usize, max: usize) -> Result<()> {
+    if len > max {
+        bail!("describe returned {len} {field} for node {node} (at most {max})");
+    }
+    Ok(())
+}
+
+fn check_term(node: &str, field: &str, t: &wit::Term) -> Result<()> {
+    match t {
+        wit::Term::Named(s) | wit::Term::Param(s) => check_text(node, field, s),
+    }
 }
 
 pub(crate) fn scene_context(

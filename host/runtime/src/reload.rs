@@ -62,6 +62,10 @@ pub enum ReloadEvent {
     Adapters { plugins: Vec<LoadedPlugin> },
 }
 
+/// What a batch changed: the skill files loaded, the files removed and
+/// the adapters loaded.
+type Changes = (Vec<PathBuf>, Vec<PathBuf>, Vec<LoadedPlugin>);
+
 /// The skill plugins being served, and how to reload them.
 pub struct Reloader<'r> {
     loader: Loader<'r>,
@@ -135,17 +139,54 @@ impl<'r> Reloader<'r> {
         if paths.is_empty() {
             return None;
         }
-        let mut next = self.current.clone();
-        let mut changed = Vec::new();
-        let mut removed = Vec::new();
-        let mut adapters = Vec::new();
-        let reject = |files: &BTreeSet<PathBuf>, reason: String| {
+        let reject = |reason: String| {
             Some(ReloadEvent::Rejected {
-                files: files.iter().cloned().collect(),
+                files: paths.iter().cloned().collect(),
                 reason,
             })
         };
-        for path in &paths {
+        let mut next = self.current.clone();
+        let (changed, removed, adapters) = match self.load_changes(&paths, &mut next) {
+            Ok(loaded) => loaded,
+            Err(reason) => return reject(reason),
+        };
+        if changed.is_empty() && removed.is_empty() {
+            return (!adapters.is_empty()).then_some(ReloadEvent::Adapters { plugins: adapters });
+        }
+        if let Err(reason) = unique_node_ids(&next) {
+            return reject(reason);
+        }
+        let graph = match self.graph(&next) {
+            Ok(g) => g,
+            Err(e) => return reject(format!("{e:#}")),
+        };
+        let (added_nodes, removed_nodes) = node_changes(&self.current, &next);
+        let update = Update {
+            plugins: next.values().cloned().collect(),
+            graph: Arc::new(graph),
+            changed,
+            removed,
+            added_nodes,
+            removed_nodes,
+            adapters,
+            since: None,
+        };
+        self.current = next;
+        Some(ReloadEvent::Updated(Box::new(update)))
+    }
+
+    /// Load each of `paths` into `next`, or drop it from `next` when the
+    /// file is gone. The first file that fails to load stops the batch
+    /// with its reason.
+    fn load_changes(
+        &self,
+        paths: &BTreeSet<PathBuf>,
+        next: &mut BTreeMap<PathBuf, LoadedPlugin>,
+    ) -> Result<Changes, String> {
+        let mut changed = Vec::new();
+        let mut removed = Vec::new();
+        let mut adapters = Vec::new();
+        for path in paths {
             if !path.is_file() {
                 if next.remove(path).is_some() {
                     removed.push(path.clone());
@@ -156,7 +197,7 @@ impl<'r> Reloader<'r> {
                 .loader
                 .load_files(std::slice::from_ref(path), self.scene.as_ref());
             if let Some(f) = report.failures.first() {
-                return reject(&paths, format!("{}: {}", f.file.display(), f.reason));
+                return Err(format!("{}: {}", f.file.display(), f.reason));
             }
             for p in report.plugins {
                 match p.kind {
@@ -168,49 +209,44 @@ impl<'r> Reloader<'r> {
                 }
             }
         }
-        if changed.is_empty() && removed.is_empty() {
-            return (!adapters.is_empty()).then_some(ReloadEvent::Adapters { plugins: adapters });
-        }
-        // Node ids stay unique across plugins.
-        let mut owner: BTreeMap<&str, &Path> = BTreeMap::new();
-        for (file, p) in &next {
-            for n in &p.nodes {
-                if let Some(other) = owner.insert(n.id.as_str(), file) {
-                    return reject(
-                        &paths,
-                        format!(
-                            "node {} is served by both {} and {}",
-                            n.id,
-                            other.display(),
-                            file.display()
-                        ),
-                    );
-                }
+        Ok((changed, removed, adapters))
+    }
+}
+
+/// Node ids stay unique across plugins.
+fn unique_node_ids(plugins: &BTreeMap<PathBuf, LoadedPlugin>) -> Result<(), String> {
+    let mut owner: BTreeMap<&str, &Path> = BTreeMap::new();
+    for (file, p) in plugins {
+        for n in &p.nodes {
+            if let Some(other) = owner.insert(n.id.as_str(), file) {
+                return Err(format!(
+                    "node {} is served by both {} and {}",
+                    n.id,
+                    other.display(),
+                    file.display()
+                ));
             }
         }
-        let graph = match self.graph(&next) {
-            Ok(g) => g,
-            Err(e) => return reject(&paths, format!("{e:#}")),
-        };
-        let names = |m: &BTreeMap<PathBuf, LoadedPlugin>| -> BTreeSet<String> {
-            m.values()
-                .flat_map(|p| p.nodes.iter().map(|n| n.id.to_string()))
-                .collect()
-        };
-        let (before, after) = (names(&self.current), names(&next));
-        let update = Update {
-            plugins: next.values().cloned().collect(),
-            graph: Arc::new(graph),
-            changed,
-            removed,
-            added_nodes: after.difference(&before).cloned().collect(),
-            removed_nodes: before.difference(&after).cloned().collect(),
-            adapters,
-            since: None,
-        };
-        self.current = next;
-        Some(ReloadEvent::Updated(Box::new(update)))
     }
+    Ok(())
+}
+
+/// The node ids `after` serves that `before` did not, and those it no
+/// longer serves.
+fn node_changes(
+    before: &BTreeMap<PathBuf, LoadedPlugin>,
+    after: &BTreeMap<PathBuf, LoadedPlugin>,
+) -> (Vec<String>, Vec<String>) {
+    let names = |m: &BTreeMap<PathBuf, LoadedPlugin>| -> BTreeSet<String> {
+        m.values()
+            .flat_map(|p| p.nodes.iter().map(|n| n.id.to_string()))
+            .collect()
+    };
+    let (before, after) = (names(before), names(after));
+    (
+        after.difference(&before).cloned().collect(),
+        before.difference(&after).cloned().collect(),
+    )
 }
 
 /// Watch `dir` and reload into `out` until `stop` is set (checked every

@@ -286,64 +286,12 @@ fn short(message: &str) -> String {
 #[must_use]
 pub fn check(expect: &Expect, run: &Run, robot: &MockRobot) -> Vec<Mismatch> {
     let mut out = Vec::new();
-    let want = expect.outcome.as_failure();
-    if run.failure() != want {
-        out.push(Mismatch::new(
-            "outcome",
-            outcome_text(want),
-            format!(
-                "{}: {:?}",
-                outcome_text(run.failure()),
-                short(run.message())
-            ),
-        ));
-    }
-    if let Some(m) = &expect.message
-        && !run.message().contains(m.as_str())
-    {
-        out.push(Mismatch {
-            what: "message".into(),
-            lines: vec![
-                format!("- expected to contain: {m:?}"),
-                format!("+ actual:              {:?}", short(run.message())),
-            ],
-        });
+    out.extend(outcome_mismatch(expect.outcome, run));
+    if let Some(m) = &expect.message {
+        out.extend(message_mismatch(m, run));
     }
     for (name, want) in &expect.observed {
-        let (value, tol) = want.value_and_tolerance();
-        let shown = if tol > 1e-9 {
-            format!("{value} ± {tol}")
-        } else {
-            format!("{value}")
-        };
-        match run.observed(name) {
-            Some(v) if (v - value).abs() <= tol => {}
-            Some(v) => out.push(Mismatch::new(
-                format!("observed {name}"),
-                shown,
-                format!("{v}"),
-            )),
-            None => {
-                let reported: Vec<&str> = run
-                    .outcome
-                    .observed
-                    .iter()
-                    .map(|(n, _, _)| n.as_str())
-                    .collect();
-                out.push(Mismatch::new(
-                    format!("observed {name}"),
-                    shown,
-                    format!(
-                        "not reported (reported: {})",
-                        if reported.is_empty() {
-                            "nothing".to_owned()
-                        } else {
-                            reported.join(", ")
-                        }
-                    ),
-                ));
-            }
-        }
+        out.extend(observed_mismatch(name, *want, run));
     }
     if let Some(want) = &expect.calls {
         let diff = diff_calls(want, run.calls());
@@ -354,44 +302,22 @@ pub fn check(expect: &Expect, run: &Run, robot: &MockRobot) -> Vec<Mismatch> {
             });
         }
     }
-    if let Some(m) = include_in_order("calls-include", &expect.calls_include, run.calls()) {
-        out.push(m);
-    }
+    out.extend(include_in_order(
+        "calls-include",
+        &expect.calls_include,
+        run.calls(),
+    ));
     for pattern in &expect.calls_exclude {
-        let hits: Vec<String> = run
-            .calls()
-            .iter()
-            .filter(|c| matches(pattern, c))
-            .cloned()
-            .collect();
-        if let Some(first) = hits.first() {
-            out.push(Mismatch::new(
-                "calls-exclude",
-                format!("no call matching {pattern:?}"),
-                format!("{first:?} (called {} times)", hits.len()),
-            ));
-        }
+        out.extend(excluded_call_mismatch(pattern, run.calls()));
     }
     if let Some(want) = expect.base_stopped {
-        let got = robot.base_stopped_by_skill();
-        if got != want {
-            let last = match robot.last_base_command() {
-                None => "the component never commanded the base".to_owned(),
-                Some(BaseCommand::Stop) => "its last base command was base.stop()".to_owned(),
-                Some(BaseCommand::Velocity(v, w)) => {
-                    format!("its last base command was base.set-velocity({v:.2} m/s, {w:.2} rad/s)")
-                }
-            };
-            out.push(Mismatch::new(
-                "base-stopped",
-                format!("{want}"),
-                format!("{got}: {last}"),
-            ));
-        }
+        out.extend(base_stopped_mismatch(want, robot));
     }
-    if let Some(m) = include_in_order("logs-include", &expect.logs_include, run.logs()) {
-        out.push(m);
-    }
+    out.extend(include_in_order(
+        "logs-include",
+        &expect.logs_include,
+        run.logs(),
+    ));
     if let Some(max) = expect.max_duration_ms
         && run.duration_ms() > max
     {
@@ -402,6 +328,104 @@ pub fn check(expect: &Expect, run: &Run, robot: &MockRobot) -> Vec<Mismatch> {
         ));
     }
     out
+}
+
+fn outcome_mismatch(want: ExpectedOutcome, run: &Run) -> Option<Mismatch> {
+    let want = want.as_failure();
+    (run.failure() != want).then(|| {
+        Mismatch::new(
+            "outcome",
+            outcome_text(want),
+            format!(
+                "{}: {:?}",
+                outcome_text(run.failure()),
+                short(run.message())
+            ),
+        )
+    })
+}
+
+/// The outcome's message contains `want`.
+fn message_mismatch(want: &str, run: &Run) -> Option<Mismatch> {
+    (!run.message().contains(want)).then(|| Mismatch {
+        what: "message".into(),
+        lines: vec![
+            format!("- expected to contain: {want:?}"),
+            format!("+ actual:              {:?}", short(run.message())),
+        ],
+    })
+}
+
+fn observed_mismatch(name: &str, want: ExpectedValue, run: &Run) -> Option<Mismatch> {
+    let (value, tol) = want.value_and_tolerance();
+    let shown = if tol > 1e-9 {
+        format!("{value} ± {tol}")
+    } else {
+        format!("{value}")
+    };
+    match run.observed(name) {
+        Some(v) if (v - value).abs() <= tol => None,
+        Some(v) => Some(Mismatch::new(
+            format!("observed {name}"),
+            shown,
+            format!("{v}"),
+        )),
+        None => {
+            let reported: Vec<&str> = run
+                .outcome
+                .observed
+                .iter()
+                .map(|(n, _, _)| n.as_str())
+                .collect();
+            Some(Mismatch::new(
+                format!("observed {name}"),
+                shown,
+                format!(
+                    "not reported (reported: {})",
+                    if reported.is_empty() {
+                        "nothing".to_owned()
+                    } else {
+                        reported.join(", ")
+                    }
+                ),
+            ))
+        }
+    }
+}
+
+fn excluded_call_mismatch(pattern: &str, calls: &[String]) -> Option<Mismatch> {
+    let hits: Vec<String> = calls
+        .iter()
+        .filter(|c| matches(pattern, c))
+        .cloned()
+        .collect();
+    hits.first().map(|first| {
+        Mismatch::new(
+            "calls-exclude",
+            format!("no call matching {pattern:?}"),
+            format!("{first:?} (called {} times)", hits.len()),
+        )
+    })
+}
+
+/// Whether the component left the base stopped is `want`.
+fn base_stopped_mismatch(want: bool, robot: &MockRobot) -> Option<Mismatch> {
+    let got = robot.base_stopped_by_skill();
+    if got == want {
+        return None;
+    }
+    let last = match robot.last_base_command() {
+        None => "the component never commanded the base".to_owned(),
+        Some(BaseCommand::Stop) => "its last base command was base.stop()".to_owned(),
+        Some(BaseCommand::Velocity(v, w)) => {
+            format!("its last base command was base.set-velocity({v:.2} m/s, {w:.2} rad/s)")
+        }
+    };
+    Some(Mismatch::new(
+        "base-stopped",
+        format!("{want}"),
+        format!("{got}: {last}"),
+    ))
 }
 
 /// The most lines of calls a mismatch shows.

@@ -773,6 +773,119 @@ impl std::fmt::Debug for MockRobot {
     }
 }
 
+/// The grippers and the arms, in order: the scene's (its grippers stand
+/// for arms when it lists none), then those only the setup names.
+fn device_order(scene: Option<&Scene>, setup: &RobotSetup) -> (Vec<String>, Vec<String>) {
+    let mut gripper_order: Vec<String> = scene
+        .map(|s| s.embodiment.grippers.clone())
+        .unwrap_or_default();
+    let mut arm_order: Vec<String> = scene
+        .map(|s| {
+            if s.embodiment.arms.is_empty() {
+                s.embodiment.grippers.clone()
+            } else {
+                s.embodiment.arms.clone()
+            }
+        })
+        .unwrap_or_default();
+    for g in setup.grippers.keys() {
+        if !gripper_order.contains(g) {
+            gripper_order.push(g.clone());
+        }
+    }
+    for a in setup.arms.keys() {
+        if !arm_order.contains(a) {
+            arm_order.push(a.clone());
+        }
+    }
+    (gripper_order, arm_order)
+}
+
+fn gripper_sims(order: &[String], setup: &RobotSetup, stroke: f64) -> BTreeMap<String, GripperSim> {
+    let default_gripper = GripperSetup::default();
+    order
+        .iter()
+        .map(|name| {
+            let g = setup.grippers.get(name).unwrap_or(&default_gripper);
+            let sim = GripperSim {
+                width: g.width.unwrap_or(0.0),
+                effort: g.effort.unwrap_or(0.0),
+                max_width: g.max_width.unwrap_or(stroke),
+                object: g.object,
+                settle: Duration::from_millis(u64::from(g.settle_ms.unwrap_or(400))),
+                stuck: g.stuck,
+                motion: None,
+            };
+            (name.clone(), sim)
+        })
+        .collect()
+}
+
+fn arm_sims(order: &[String], setup: &RobotSetup) -> BTreeMap<String, ArmSim> {
+    let default_arm = ArmSetup::default();
+    order
+        .iter()
+        .map(|name| {
+            let a = setup.arms.get(name).unwrap_or(&default_arm);
+            let home = a.home.clone().unwrap_or_else(|| vec![0.0; DEFAULT_JOINTS]);
+            let sim = ArmSim {
+                positions: a.positions.clone().unwrap_or_else(|| home.clone()),
+                home,
+                end_pose: a.end_pose.unwrap_or_default(),
+                settle: Duration::from_millis(u64::from(a.settle_ms.unwrap_or(1000))),
+                stuck: a.stuck,
+                enabled: !a.disabled,
+                alarms: a.alarms.clone(),
+                motion: None,
+            };
+            (name.clone(), sim)
+        })
+        .collect()
+}
+
+/// The scene's region goal poses, with the setup's replacing or adding.
+fn region_goals(scene: Option<&Scene>, setup: &RobotSetup) -> BTreeMap<String, Pose> {
+    let mut goals: BTreeMap<String, Pose> = scene
+        .map(|s| {
+            s.regions
+                .iter()
+                .map(|r| (r.name.clone(), Pose::new(r.goal.x, r.goal.y, r.goal.theta)))
+                .collect()
+        })
+        .unwrap_or_default();
+    goals.extend(setup.goals.iter().map(|(k, v)| (k.clone(), *v)));
+    goals
+}
+
+/// The base at rest where `b` (or else the scene's start region) puts it.
+fn base_sim(scene: Option<&Scene>, b: &BaseSetup, goals: &BTreeMap<String, Pose>) -> BaseSim {
+    let start = b
+        .region
+        .as_ref()
+        .or_else(|| scene.and_then(|s| s.embodiment.start_region.as_ref()))
+        .and_then(|r| goals.get(r).copied())
+        .unwrap_or_default();
+    let pose = Pose::new(
+        b.x.unwrap_or(start.x),
+        b.y.unwrap_or(start.y),
+        b.theta.unwrap_or(start.theta),
+    );
+    let scale = if b.stalled {
+        0.0
+    } else {
+        b.motion_scale.unwrap_or(1.0)
+    };
+    BaseSim {
+        pose,
+        script: b.odometry.clone(),
+        script_next: 0,
+        scale,
+        velocity: (0.0, 0.0),
+        hold_until: Duration::ZERO,
+        last_command: None,
+    }
+}
+
 impl MockRobot {
     /// A robot for `scene` (its grippers, arms, region goals and start
     /// region), scripted by `setup`.
@@ -791,90 +904,11 @@ impl MockRobot {
         let stroke = scene
             .and_then(|s| s.embodiment.gripper_stroke)
             .unwrap_or(DEFAULT_STROKE);
-        let mut gripper_order: Vec<String> = scene
-            .map(|s| s.embodiment.grippers.clone())
-            .unwrap_or_default();
-        let mut arm_order: Vec<String> = scene
-            .map(|s| {
-                if s.embodiment.arms.is_empty() {
-                    s.embodiment.grippers.clone()
-                } else {
-                    s.embodiment.arms.clone()
-                }
-            })
-            .unwrap_or_default();
-        for g in setup.grippers.keys() {
-            if !gripper_order.contains(g) {
-                gripper_order.push(g.clone());
-            }
-        }
-        for a in setup.arms.keys() {
-            if !arm_order.contains(a) {
-                arm_order.push(a.clone());
-            }
-        }
-        let default_gripper = GripperSetup::default();
-        let grippers = gripper_order
-            .iter()
-            .map(|name| {
-                let g = setup.grippers.get(name).unwrap_or(&default_gripper);
-                let sim = GripperSim {
-                    width: g.width.unwrap_or(0.0),
-                    effort: g.effort.unwrap_or(0.0),
-                    max_width: g.max_width.unwrap_or(stroke),
-                    object: g.object,
-                    settle: Duration::from_millis(u64::from(g.settle_ms.unwrap_or(400))),
-                    stuck: g.stuck,
-                    motion: None,
-                };
-                (name.clone(), sim)
-            })
-            .collect();
-        let default_arm = ArmSetup::default();
-        let arms = arm_order
-            .iter()
-            .map(|name| {
-                let a = setup.arms.get(name).unwrap_or(&default_arm);
-                let home = a.home.clone().unwrap_or_else(|| vec![0.0; DEFAULT_JOINTS]);
-                let sim = ArmSim {
-                    positions: a.positions.clone().unwrap_or_else(|| home.clone()),
-                    home,
-                    end_pose: a.end_pose.unwrap_or_default(),
-                    settle: Duration::from_millis(u64::from(a.settle_ms.unwrap_or(1000))),
-                    stuck: a.stuck,
-                    enabled: !a.disabled,
-                    alarms: a.alarms.clone(),
-                    motion: None,
-                };
-                (name.clone(), sim)
-            })
-            .collect();
-        let mut goals: BTreeMap<String, Pose> = scene
-            .map(|s| {
-                s.regions
-                    .iter()
-                    .map(|r| (r.name.clone(), Pose::new(r.goal.x, r.goal.y, r.goal.theta)))
-                    .collect()
-            })
-            .unwrap_or_default();
-        goals.extend(setup.goals.iter().map(|(k, v)| (k.clone(), *v)));
-        let b = &setup.base;
-        let start = b
-            .region
-            .as_ref()
-            .or_else(|| scene.and_then(|s| s.embodiment.start_region.as_ref()))
-            .and_then(|r| goals.get(r).copied())
-            .unwrap_or_default();
-        let pose = Pose::new(
-            b.x.unwrap_or(start.x),
-            b.y.unwrap_or(start.y),
-            b.theta.unwrap_or(start.theta),
-        );
-        let scale = if b.stalled {
-            0.0
-        } else {
-            b.motion_scale.unwrap_or(1.0)
-        };
+        let (gripper_order, arm_order) = device_order(scene, setup);
+        let grippers = gripper_sims(&gripper_order, setup, stroke);
+        let arms = arm_sims(&arm_order, setup);
+        let goals = region_goals(scene, setup);
+        let base = base_sim(scene, &setup.base, &goals);
         let world = World {
             now: Duration::from_millis(setup.clock_ms),
             latency: Duration::from_millis(setup.call_latency_ms),
@@ -882,15 +916,7 @@ impl MockRobot {
             arms,
             gripper_order,
             grippers,
-            base: BaseSim {
-                pose,
-                script: b.odometry.clone(),
-                script_next: 0,
-                scale,
-                velocity: (0.0, 0.0),
-                hold_until: Duration::ZERO,
-                last_command: None,
-            },
+            base,
             goals,
             cameras: setup.cameras.clone().unwrap_or_else(|| {
                 ["head", "left-wrist", "right-wrist"]
