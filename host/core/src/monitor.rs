@@ -66,11 +66,44 @@ pub fn observe(
     let mut unconfirmed = Vec::new();
     let mut senses = Vec::new();
 
-    // Region from odometry.
     let base = robot
         .base_odometry()
         .ok()
         .map(|o| (o.pose.x, o.pose.y, o.pose.theta));
+    state.region = observed_region(scene, base, expected, &mut mismatches);
+
+    // Occupancy from width and effort.
+    for g in &expected.grippers {
+        let name = g.gripper.as_str();
+        let Ok(r) = robot.gripper_state(name) else {
+            unconfirmed.push(format!("{name} gripper: no reading"));
+            continue;
+        };
+        let sense = GripperSense {
+            gripper: name.to_owned(),
+            width: r.width,
+            effort: r.effort,
+            loaded: r.width > OCCUPIED_WIDTH && r.effort > OCCUPIED_EFFORT,
+        };
+        observe_gripper(g, &sense, before, &mut state, &mut mismatches);
+        senses.push(sense);
+    }
+    Observation {
+        state,
+        grippers: senses,
+        base,
+        mismatches,
+        unconfirmed,
+    }
+}
+
+/// The region from odometry, noting a mismatch with the expected one.
+fn observed_region(
+    scene: &Scene,
+    base: Option<(f64, f64, f64)>,
+    expected: &ssg::RobotState,
+    mismatches: &mut Vec<String>,
+) -> Option<ssg::RegionId> {
     let region = base.and_then(|(x, y, _)| scene.region_at(x, y).map(|r| r.name.clone()));
     let region_id = region.clone().and_then(|r| ssg::RegionId::new(r).ok());
     if region_id != expected.region {
@@ -83,70 +116,59 @@ pub fn observe(
                 .map_or("no known region", ssg::RegionId::as_str)
         ));
     }
-    state.region = region_id;
+    region_id
+}
 
-    // Occupancy from width and effort.
-    for g in &expected.grippers {
+/// One gripper's observed occupancy into `state`, and the placement of an
+/// object it did not end up holding as expected.
+fn observe_gripper(
+    g: &ssg::GripperState,
+    sense: &GripperSense,
+    before: &ssg::RobotState,
+    state: &mut ssg::RobotState,
+    mismatches: &mut Vec<String>,
+) {
+    let had = before
+        .occupancy(&g.gripper)
+        .and_then(ssg::Occupancy::held)
+        .cloned();
+    let want = g.occupancy.held().cloned();
+    let observed = match (sense.loaded, &want, &had) {
+        (false, _, _) => ssg::Occupancy::Free,
+        // Loaded as expected: the object is the one the delta names.
+        (true, Some(o), _) => ssg::Occupancy::Holding(o.clone()),
+        // Loaded though expected free: still the object it held before
+        // (a release that failed), or something unknown.
+        (true, None, Some(o)) => ssg::Occupancy::Holding(o.clone()),
+        (true, None, None) => ssg::Occupancy::Holding(unknown_object()),
+    };
+    if observed != g.occupancy {
         let name = g.gripper.as_str();
-        let Ok(r) = robot.gripper_state(name) else {
-            unconfirmed.push(format!("{name} gripper: no reading"));
-            continue;
-        };
-        let loaded = r.width > OCCUPIED_WIDTH && r.effort > OCCUPIED_EFFORT;
-        senses.push(GripperSense {
-            gripper: name.to_owned(),
-            width: r.width,
-            effort: r.effort,
-            loaded,
-        });
-        let had = before
-            .occupancy(&g.gripper)
-            .and_then(ssg::Occupancy::held)
-            .cloned();
-        let want = g.occupancy.held().cloned();
-        let observed = match (loaded, &want, &had) {
-            (false, _, _) => ssg::Occupancy::Free,
-            // Loaded as expected: the object is the one the delta names.
-            (true, Some(o), _) => ssg::Occupancy::Holding(o.clone()),
-            // Loaded though expected free: still the object it held before
-            // (a release that failed), or something unknown.
-            (true, None, Some(o)) => ssg::Occupancy::Holding(o.clone()),
-            (true, None, None) => ssg::Occupancy::Holding(unknown_object()),
-        };
-        if observed != g.occupancy {
-            mismatches.push(format!(
-                "{name} gripper {} (width {:.3} m, effort {:.2}), expected {}",
-                describe(&observed),
-                r.width,
-                r.effort,
-                describe(&g.occupancy)
-            ));
-        }
-        // An object the gripper no longer holds: it rests where the robot
-        // is, if it left the gripper by this step; otherwise the expected
-        // placement stands.
-        if let (Some(o), ssg::Occupancy::Free) = (&had, &observed)
-            && want.is_none()
-            && let Some(r) = state.region.clone()
-        {
-            set_placement(&mut state, o, &r);
-        }
-        if let (Some(o), ssg::Occupancy::Free) = (&want, &observed) {
-            // Expected to hold it but does not: it is where it was.
-            if let Some(p) = before.placement(o) {
-                let p = p.clone();
-                set_placement(&mut state, o, &p);
-            }
-        }
-        state.set_occupancy(&g.gripper, observed);
+        mismatches.push(format!(
+            "{name} gripper {} (width {:.3} m, effort {:.2}), expected {}",
+            describe(&observed),
+            sense.width,
+            sense.effort,
+            describe(&g.occupancy)
+        ));
     }
-    Observation {
-        state,
-        grippers: senses,
-        base,
-        mismatches,
-        unconfirmed,
+    // An object the gripper no longer holds: it rests where the robot
+    // is, if it left the gripper by this step; otherwise the expected
+    // placement stands.
+    if let (Some(o), ssg::Occupancy::Free) = (&had, &observed)
+        && want.is_none()
+        && let Some(r) = state.region.clone()
+    {
+        set_placement(state, o, &r);
     }
+    if let (Some(o), ssg::Occupancy::Free) = (&want, &observed) {
+        // Expected to hold it but does not: it is where it was.
+        if let Some(p) = before.placement(o) {
+            let p = p.clone();
+            set_placement(state, o, &p);
+        }
+    }
+    state.set_occupancy(&g.gripper, observed);
 }
 
 /// The placeholder for an object proprioception cannot name.

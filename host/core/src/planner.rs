@@ -385,44 +385,15 @@ impl Planner<'_> {
         let mut rejected: Vec<RejectedProposal> = Vec::new();
         let mut out = Planned::none();
         for _ in 0..r.attempts.max(1) {
-            let request = prompt::plan_request(&PlanContext {
-                graph: &self.graph,
-                vocabulary: Some(self.vocabulary),
-                form: r.form,
-                instruction: r.instruction,
-                goals: r.goals,
-                state: r.state,
-                rejected: &rejected,
-                repair: r.repair,
-                images: &[],
-                scene_graph: r.scene_graph,
-            });
+            let request = self.round_request(r, &rejected);
             let mut attempt = Attempt {
                 purpose: r.purpose.to_owned(),
                 prompt: format!("{}\n\n{}", request.prompt.system, request.prompt.user),
                 ..Attempt::default()
             };
-            let call = match self.adapter.plan(&request) {
-                Ok(c) => c,
-                Err(e) => {
-                    attempt.verdict = format!("adapter failed: {e:#}");
-                    out.attempts.push(attempt);
-                    break;
-                }
-            };
-            attempt.latency_ms = call.latency.as_secs_f64() * 1e3;
-            if let Some(u) = call.usage {
-                attempt.prompt_tokens = Some(u.prompt_tokens);
-                attempt.completion_tokens = Some(u.completion_tokens);
-                attempt.reasoning_tokens = u.reasoning_tokens;
-            }
-            let proposal = match call.result {
-                Ok(p) => p,
-                Err(e) => {
-                    attempt.verdict = format!("adapter error: {}", describe_error(&e));
-                    out.attempts.push(attempt);
-                    break;
-                }
+            let Some(proposal) = self.propose(&request, &mut attempt) else {
+                out.attempts.push(attempt);
+                break;
             };
             attempt.reply = proposal.reply.clone();
             let steps = match prompt::steps_from_wit(&proposal.steps) {
@@ -436,30 +407,7 @@ impl Planner<'_> {
             if out.first_proposal.is_none() {
                 out.first_proposal = Some(steps.clone());
             }
-            let conflicts = match judge {
-                Judge::Ssg(opts) => match self.graph.verify_with(r.state, &steps, opts) {
-                    Ok(v) => {
-                        out.trace = v.trace;
-                        out.verified = true;
-                        Vec::new()
-                    }
-                    Err(rej) => {
-                        attempt.verdict = format!("rejected: {rej}");
-                        rej.conflicts
-                    }
-                },
-                Judge::SceneGraph => {
-                    let found =
-                        crate::strategies::simulate_on_scene_graph(&self.graph, r.state, &steps);
-                    if !found.is_empty() {
-                        let text: Vec<&str> = found.iter().map(|c| c.message.as_str()).collect();
-                        attempt.verdict =
-                            format!("rejected by the scene-graph simulator: {}", text.join("; "));
-                    }
-                    found
-                }
-                Judge::Nothing => Vec::new(),
-            };
+            let conflicts = self.judge(r, judge, &steps, &mut attempt, &mut out);
             if conflicts.is_empty() {
                 attempt.verdict = format!("accepted: {}", steps_text(&steps));
                 out.attempts.push(attempt);
@@ -478,6 +426,81 @@ impl Planner<'_> {
             });
         }
         out
+    }
+
+    fn round_request(&self, r: &Round<'_>, rejected: &[RejectedProposal]) -> PlanRequest {
+        prompt::plan_request(&PlanContext {
+            graph: &self.graph,
+            vocabulary: Some(self.vocabulary),
+            form: r.form,
+            instruction: r.instruction,
+            goals: r.goals,
+            state: r.state,
+            rejected,
+            repair: r.repair,
+            images: &[],
+            scene_graph: r.scene_graph,
+        })
+    }
+
+    /// The adapter's proposal, with its latency and usage in `attempt`;
+    /// `None`, with the verdict set, when the adapter failed or erred.
+    fn propose(&mut self, request: &PlanRequest, attempt: &mut Attempt) -> Option<Proposal> {
+        let call = match self.adapter.plan(request) {
+            Ok(c) => c,
+            Err(e) => {
+                attempt.verdict = format!("adapter failed: {e:#}");
+                return None;
+            }
+        };
+        attempt.latency_ms = call.latency.as_secs_f64() * 1e3;
+        if let Some(u) = call.usage {
+            attempt.prompt_tokens = Some(u.prompt_tokens);
+            attempt.completion_tokens = Some(u.completion_tokens);
+            attempt.reasoning_tokens = u.reasoning_tokens;
+        }
+        match call.result {
+            Ok(p) => Some(p),
+            Err(e) => {
+                attempt.verdict = format!("adapter error: {}", describe_error(&e));
+                None
+            }
+        }
+    }
+
+    /// The proposal's conflicts under `judge`, with the rejection in
+    /// `attempt`; a plan the SSG accepts leaves its trace in `out`.
+    fn judge(
+        &self,
+        r: &Round<'_>,
+        judge: Judge<'_>,
+        steps: &[ssg::PlanStep],
+        attempt: &mut Attempt,
+        out: &mut Planned,
+    ) -> Vec<ssg::Conflict> {
+        match judge {
+            Judge::Ssg(opts) => match self.graph.verify_with(r.state, steps, opts) {
+                Ok(v) => {
+                    out.trace = v.trace;
+                    out.verified = true;
+                    Vec::new()
+                }
+                Err(rej) => {
+                    attempt.verdict = format!("rejected: {rej}");
+                    rej.conflicts
+                }
+            },
+            Judge::SceneGraph => {
+                let found = crate::strategies::simulate_on_scene_graph(&self.graph, r.state, steps);
+                if !found.is_empty() {
+                    let text: Vec<&str> = found.iter().map(|c| c.message.as_str()).collect();
+                    attempt.verdict =
+                        format!("rejected by the scene-graph simulator: {}", text.join("; "));
+                }
+                found
+            }
+            Judge::Nothing => Vec::new(),
+        }
     }
 
     /// A repair hint from the SSG search for the first conflict, at step

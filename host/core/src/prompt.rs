@@ -79,121 +79,14 @@ fn form_name(form: GraphForm) -> &'static str {
 /// Build the planning request.
 #[must_use]
 pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
-    let g = ctx.graph;
-    let semantic = |n: &ssg::SkillNode| n.kind == ssg::SkillKind::Semantic;
-    // The nodes the model may use.
-    let (mut ids, graph_text): (Vec<&ssg::SkillId>, String) = match ctx.form {
-        GraphForm::Topology => {
-            let t = match ctx.vocabulary {
-                Some(v) => g.extract_topology(ctx.instruction, v, ctx.state.region.as_ref()),
-                None => g.topology(),
-            };
-            let ids = t
-                .nodes
-                .iter()
-                .filter_map(|id| g.node(id.as_str()).map(|n| &n.id))
-                .collect();
-            (ids, g.render_topology(&t))
-        }
-        GraphForm::Full => (
-            g.nodes()
-                .iter()
-                .filter(|n| semantic(n))
-                .map(|n| &n.id)
-                .collect(),
-            g.render_full(),
-        ),
-        GraphForm::Flat => (
-            g.nodes()
-                .iter()
-                .filter(|n| semantic(n))
-                .map(|n| &n.id)
-                .collect(),
-            g.render_flat(),
-        ),
-    };
-    let mut text = graph_text;
+    let (mut ids, mut text) = graph_for_form(ctx);
     if ctx.repair {
-        let actions: Vec<&ssg::SkillNode> = g.nodes().iter().filter(|n| !semantic(n)).collect();
-        if !actions.is_empty() && ctx.form != GraphForm::Full {
-            text.push_str("action skills (may run between any skills whose state they bridge):\n");
-            for n in &actions {
-                let _ = writeln!(text, "{}: {}", signature(n), n.description);
-            }
-        }
-        ids.extend(actions.iter().map(|n| &n.id));
+        add_action_skills(ctx, &mut ids, &mut text);
     }
-    let in_vocab = |id: &str| ids.iter().any(|i| i.as_str() == id);
-    let vocabulary: Vec<VocabularyEntry> = ids
-        .iter()
-        .filter_map(|id| g.node(id.as_str()))
-        .map(|n| VocabularyEntry {
-            id: n.id.to_string(),
-            kind: kind(n.kind),
-            description: n.description.clone(),
-            parameters: parameters(n),
-        })
-        .collect();
-    let edges: Vec<Edge> = if ctx.form == GraphForm::Flat {
-        Vec::new()
-    } else {
-        g.edges()
-            .filter(|(a, b, _)| {
-                in_vocab(a.as_str())
-                    && in_vocab(b.as_str())
-                    && g.node(a.as_str()).is_some_and(semantic)
-                    && g.node(b.as_str()).is_some_and(semantic)
-            })
-            .map(|(a, b, _)| Edge {
-                from: a.to_string(),
-                to: b.to_string(),
-            })
-            .collect()
-    };
-    let nodes = if ctx.form == GraphForm::Full {
-        g.nodes()
-            .iter()
-            .filter(|n| in_vocab(n.id.as_str()))
-            .map(node_to_wit)
-            .collect()
-    } else {
-        Vec::new()
-    };
-
-    let mut user = String::new();
-    let _ = writeln!(user, "Instruction: {}\n", ctx.instruction.trim());
-    let _ = writeln!(user, "Current state: {}\n", describe_state(ctx.state));
-    if let Some(sg) = ctx.scene_graph {
-        let _ = writeln!(user, "{}\n", sg.trim_end());
-    }
-    if !ctx.goals.is_empty() {
-        let goals: Vec<String> = ctx.goals.iter().map(describe_goal).collect();
-        let _ = writeln!(user, "Goals: {}\n", goals.join("; "));
-    }
-    let _ = writeln!(
-        user,
-        "Skill graph ({}):\n{}",
-        form_name(ctx.form),
-        text.trim_end()
-    );
-    if !ctx.rejected.is_empty() {
-        user.push_str(if ctx.scene_graph.is_some() {
-            "\nEarlier proposals failed in the scene-graph simulator; revise them:\n"
-        } else {
-            "\nEarlier proposals were rejected by verification; repair them:\n"
-        });
-        for (i, r) in ctx.rejected.iter().enumerate() {
-            let steps: Vec<String> = r.steps.iter().map(ToString::to_string).collect();
-            let _ = writeln!(user, "attempt {}: {}", i + 1, steps.join(", "));
-            for c in &r.conflicts {
-                let _ = writeln!(user, "  - {}", c.message);
-            }
-            if let Some(hint) = &r.suggestion {
-                let _ = writeln!(user, "  suggestion: {hint}");
-            }
-        }
-    }
-    user.push_str("\nReply with the JSON plan only.");
+    let vocabulary = vocabulary_entries(ctx.graph, &ids);
+    let edges = vocabulary_edges(ctx, &ids);
+    let nodes = vocabulary_nodes(ctx, &ids);
+    let user = plan_user_prompt(ctx, &text);
 
     PlanRequest {
         instruction: ctx.instruction.to_owned(),
@@ -214,6 +107,162 @@ pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
         goals: ctx.goals.iter().map(goal_to_wit).collect(),
         rejected: ctx.rejected.iter().map(rejected_to_wit).collect(),
         images: ctx.images.to_vec(),
+    }
+}
+
+fn is_semantic(n: &ssg::SkillNode) -> bool {
+    n.kind == ssg::SkillKind::Semantic
+}
+
+/// The nodes the model may use, and the graph as text, for the context's
+/// graph form.
+fn graph_for_form<'a>(ctx: &PlanContext<'a>) -> (Vec<&'a ssg::SkillId>, String) {
+    let g = ctx.graph;
+    match ctx.form {
+        GraphForm::Topology => {
+            let t = match ctx.vocabulary {
+                Some(v) => g.extract_topology(ctx.instruction, v, ctx.state.region.as_ref()),
+                None => g.topology(),
+            };
+            let ids = t
+                .nodes
+                .iter()
+                .filter_map(|id| g.node(id.as_str()).map(|n| &n.id))
+                .collect();
+            (ids, g.render_topology(&t))
+        }
+        GraphForm::Full => (
+            g.nodes()
+                .iter()
+                .filter(|n| is_semantic(n))
+                .map(|n| &n.id)
+                .collect(),
+            g.render_full(),
+        ),
+        GraphForm::Flat => (
+            g.nodes()
+                .iter()
+                .filter(|n| is_semantic(n))
+                .map(|n| &n.id)
+                .collect(),
+            g.render_flat(),
+        ),
+    }
+}
+
+/// Adds the action skills to the vocabulary, and to the text unless the
+/// full graph already lists them.
+fn add_action_skills<'a>(
+    ctx: &PlanContext<'a>,
+    ids: &mut Vec<&'a ssg::SkillId>,
+    text: &mut String,
+) {
+    let actions: Vec<&ssg::SkillNode> = ctx
+        .graph
+        .nodes()
+        .iter()
+        .filter(|n| !is_semantic(n))
+        .collect();
+    if !actions.is_empty() && ctx.form != GraphForm::Full {
+        text.push_str("action skills (may run between any skills whose state they bridge):\n");
+        for n in &actions {
+            let _ = writeln!(text, "{}: {}", signature(n), n.description);
+        }
+    }
+    ids.extend(actions.iter().map(|n| &n.id));
+}
+
+fn in_vocabulary(ids: &[&ssg::SkillId], id: &str) -> bool {
+    ids.iter().any(|i| i.as_str() == id)
+}
+
+fn vocabulary_entries(g: &ssg::SkillGraph, ids: &[&ssg::SkillId]) -> Vec<VocabularyEntry> {
+    ids.iter()
+        .filter_map(|id| g.node(id.as_str()))
+        .map(|n| VocabularyEntry {
+            id: n.id.to_string(),
+            kind: kind(n.kind),
+            description: n.description.clone(),
+            parameters: parameters(n),
+        })
+        .collect()
+}
+
+/// The edges between semantic skills of the vocabulary; none for the flat
+/// list.
+fn vocabulary_edges(ctx: &PlanContext<'_>, ids: &[&ssg::SkillId]) -> Vec<Edge> {
+    let g = ctx.graph;
+    if ctx.form == GraphForm::Flat {
+        return Vec::new();
+    }
+    g.edges()
+        .filter(|(a, b, _)| {
+            in_vocabulary(ids, a.as_str())
+                && in_vocabulary(ids, b.as_str())
+                && g.node(a.as_str()).is_some_and(is_semantic)
+                && g.node(b.as_str()).is_some_and(is_semantic)
+        })
+        .map(|(a, b, _)| Edge {
+            from: a.to_string(),
+            to: b.to_string(),
+        })
+        .collect()
+}
+
+/// The vocabulary's nodes in full, for the full graph form only.
+fn vocabulary_nodes(ctx: &PlanContext<'_>, ids: &[&ssg::SkillId]) -> Vec<wit::SkillNode> {
+    if ctx.form != GraphForm::Full {
+        return Vec::new();
+    }
+    ctx.graph
+        .nodes()
+        .iter()
+        .filter(|n| in_vocabulary(ids, n.id.as_str()))
+        .map(node_to_wit)
+        .collect()
+}
+
+/// The user prompt: instruction, state, scene graph, goals, the graph text
+/// and the earlier rejected proposals.
+fn plan_user_prompt(ctx: &PlanContext<'_>, text: &str) -> String {
+    let mut user = String::new();
+    let _ = writeln!(user, "Instruction: {}\n", ctx.instruction.trim());
+    let _ = writeln!(user, "Current state: {}\n", describe_state(ctx.state));
+    if let Some(sg) = ctx.scene_graph {
+        let _ = writeln!(user, "{}\n", sg.trim_end());
+    }
+    if !ctx.goals.is_empty() {
+        let goals: Vec<String> = ctx.goals.iter().map(describe_goal).collect();
+        let _ = writeln!(user, "Goals: {}\n", goals.join("; "));
+    }
+    let _ = writeln!(
+        user,
+        "Skill graph ({}):\n{}",
+        form_name(ctx.form),
+        text.trim_end()
+    );
+    if !ctx.rejected.is_empty() {
+        write_rejected(ctx, &mut user);
+    }
+    user.push_str("\nReply with the JSON plan only.");
+    user
+}
+
+fn write_rejected(ctx: &PlanContext<'_>, user: &mut String) {
+    user.push_str(if ctx.scene_graph.is_some() {
+        "\nEarlier proposals failed in the scene-graph simulator; revise them:\n"
+    } else {
+        "\nEarlier proposals were rejected by verification; repair them:\n"
+    });
+    for (i, r) in ctx.rejected.iter().enumerate() {
+        let steps: Vec<String> = r.steps.iter().map(ToString::to_string).collect();
+        let _ = writeln!(user, "attempt {}: {}", i + 1, steps.join(", "));
+        for c in &r.conflicts {
+            let _ = writeln!(user, "  - {}", c.message);
+        }
+        if let Some(hint) = &r.suggestion {
+            let _ = writeln!(user, "  suggestion: {hint}");
+        }
     }
 }
 

@@ -16,7 +16,7 @@ use momastage_ssg as ssg;
 use crate::db::{DbSink, RunDb};
 use crate::executor::{Event, EventSink, ExecOptions, Executor, Reloads, RunReport};
 use crate::observe::SceneObserver;
-use crate::planner::{Method, Planned, Planner};
+use crate::planner::{Attempt, Method, Planned, Planner};
 
 use momastage_runtime::caps::Robot;
 use momastage_runtime::engine::Runtime;
@@ -618,17 +618,7 @@ impl<'s> Run<'s> {
         let Some(plan) = self.planned.as_ref().and_then(|p| p.plan.clone()) else {
             bail!("no plan to execute: plan first, and only a found plan runs");
         };
-        let options = {
-            let o = ExecOptions {
-                max_recoveries: self.options.max_recoveries,
-                ..ExecOptions::default()
-            };
-            if self.options.method.closed_loop() {
-                o
-            } else {
-                o.open_loop()
-            }
-        };
+        let options = self.exec_options();
         let session = self.session;
         let backend = self.backend;
         let log = self.log;
@@ -641,67 +631,111 @@ impl<'s> Run<'s> {
             sink,
         };
         let stop_watching = AtomicBool::new(false);
-        let initial = self.initial.clone();
-        let goals = self.task.goals.clone();
         let watch = self.options.watch;
         let (result, attempts) = std::thread::scope(|scope| -> Result<_> {
-            let mut events;
-            let reloads: Option<&mut dyn Reloads> = if watch {
-                let reloader = Reloader::new(
-                    &session.runtime,
-                    Some(&session.scene),
-                    &session.plugins.plugins,
-                )?
-                .with_grants(session.grants.clone());
-                let (tx, rx) = std::sync::mpsc::channel();
-                let dir = session.plugins_dir.clone();
-                let stop = &stop_watching;
-                scope.spawn(move || {
-                    if let Err(e) = reload::watch(reloader, &dir, &tx, stop) {
-                        eprintln!("warning: no hot reload: {e:#}");
-                    }
-                });
-                events = rx;
-                Some(&mut events)
+            let mut events = if watch {
+                Some(spawn_watcher(scope, session, &stop_watching)?)
             } else {
                 None
             };
-            let mut planner = Planner {
-                graph: session.graph.clone(),
-                vocabulary: &session.vocabulary,
-                adapter: &mut self.adapter,
-                method: self.options.method,
-                max_attempts: self.options.max_attempts,
-                instruction: self.task.instruction.clone(),
-                ground_truth: self.task.ground_truth.clone(),
-                world: backend.world.as_deref(),
-                log: Vec::new(),
-            };
-            let mut exec = Executor {
-                runner: &mut self.runner,
-                graph: session.graph.clone(),
-                scene: &session.scene,
-                robot: backend.robot.as_ref(),
-                world: backend.world.as_deref(),
-                options,
-                reloads,
-            };
-            let result = exec.run(&initial, plan, &goals, &mut planner, &mut logged);
+            let reloads = events.as_mut().map(|e| e as &mut dyn Reloads);
+            let out = self.run_plan(plan, options, reloads, &mut logged);
             stop_watching.store(true, Ordering::SeqCst);
-            Ok((result, std::mem::take(&mut planner.log)))
+            Ok(out)
         })?;
         backend.robot.make_safe();
         if let Some((db, id)) = log {
-            for at in &attempts {
-                db.attempt(id, at)?;
-            }
-            if let Some(e) = logged.log.as_ref().and_then(|l| l.error.as_ref()) {
-                eprintln!("warning: the run log could not be written completely: {e}");
-            }
-            db.end_run(id, crate::db::status_of(&result.end), &result)?;
+            log_run_end(db, id, &attempts, &logged, &result)?;
         }
         Ok(result)
     }
+
+    /// Closed loop for the closed-loop methods, open loop for the others.
+    fn exec_options(&self) -> ExecOptions {
+        let o = ExecOptions {
+            max_recoveries: self.options.max_recoveries,
+            ..ExecOptions::default()
+        };
+        if self.options.method.closed_loop() {
+            o
+        } else {
+            o.open_loop()
+        }
+    }
+
+    /// Runs `plan` from the initial state; the report and the attempts the
+    /// replans made.
+    fn run_plan<'a>(
+        &'a mut self,
+        plan: Vec<ssg::PlanStep>,
+        options: ExecOptions,
+        reloads: Option<&'a mut dyn Reloads>,
+        sink: &mut dyn EventSink,
+    ) -> (RunReport, Vec<Attempt>) {
+        let mut planner = Planner {
+            graph: self.session.graph.clone(),
+            vocabulary: &self.session.vocabulary,
+            adapter: &mut self.adapter,
+            method: self.options.method,
+            max_attempts: self.options.max_attempts,
+            instruction: self.task.instruction.clone(),
+            ground_truth: self.task.ground_truth.clone(),
+            world: self.backend.world.as_deref(),
+            log: Vec::new(),
+        };
+        let mut exec = Executor {
+            runner: &mut self.runner,
+            graph: self.session.graph.clone(),
+            scene: &self.session.scene,
+            robot: self.backend.robot.as_ref(),
+            world: self.backend.world.as_deref(),
+            options,
+            reloads,
+        };
+        let result = exec.run(&self.initial, plan, &self.task.goals, &mut planner, sink);
+        (result, std::mem::take(&mut planner.log))
+    }
+}
+
+/// Watches the plugins directory on a thread of `scope` until `stop` is
+/// set; the reload outcomes arrive on the returned channel.
+fn spawn_watcher<'scope, 'env>(
+    scope: &'scope std::thread::Scope<'scope, 'env>,
+    session: &'env Session,
+    stop: &'env AtomicBool,
+) -> Result<std::sync::mpsc::Receiver<reload::ReloadEvent>> {
+    let reloader = Reloader::new(
+        &session.runtime,
+        Some(&session.scene),
+        &session.plugins.plugins,
+    )?
+    .with_grants(session.grants.clone());
+    let (tx, rx) = std::sync::mpsc::channel();
+    let dir = session.plugins_dir.clone();
+    scope.spawn(move || {
+        if let Err(e) = reload::watch(reloader, &dir, &tx, stop) {
+            eprintln!("warning: no hot reload: {e:#}");
+        }
+    });
+    Ok(rx)
+}
+
+/// The replans' attempts and the run's end, into the run log.
+fn log_run_end(
+    db: &RunDb,
+    id: i64,
+    attempts: &[Attempt],
+    logged: &LoggedSink<'_>,
+    result: &RunReport,
+) -> Result<()> {
+    for at in attempts {
+        db.attempt(id, at)?;
+    }
+    if let Some(e) = logged.log.as_ref().and_then(|l| l.error.as_ref()) {
+        eprintln!("warning: the run log could not be written completely: {e}");
+    }
+    db.end_run(id, crate::db::status_of(&result.end), result)?;
+    Ok(())
 }
 
 /// Sends each event to the run log first, then to the caller's sink.

@@ -152,154 +152,231 @@ pub fn simulate_on_scene_graph(
         let k = i + 1;
         let name = step.node.as_str();
         let Some(node) = graph.node(name) else {
-            let nearest = graph.nearest(name, 3);
-            let mut c = finding(
-                k,
-                name,
-                ConflictKind::UnknownSkill,
-                "skill".into(),
-                "a skill of the list".into(),
-                name.into(),
-                format!("there is no skill {name}"),
-            );
-            c.nearest = nearest;
-            found.push(c);
+            found.push(unknown_skill(graph, k, name));
             continue;
         };
-        let unresolved = |t: &ssg::Term| match t {
-            ssg::Term::Param(p) => Some(p.clone()),
-            ssg::Term::Named(_) => None,
-        };
-        let bad_arg = |t: &ssg::Term, found: &mut Vec<Conflict>| {
-            if let Some(p) = unresolved(t) {
-                found.push(finding(
-                    k,
-                    name,
-                    ConflictKind::BadArgument,
-                    format!("arg:{p}"),
-                    "a value".into(),
-                    "none".into(),
-                    format!("no value for parameter {p}"),
-                ));
-            }
-        };
-        // Where the skill must run.
-        let required: Vec<&str> = match &node.precondition.region {
-            ssg::RegionCondition::Any => Vec::new(),
-            ssg::RegionCondition::Equals(t) => resolve(t, step).into_iter().collect(),
-            ssg::RegionCondition::OneOf(ts) => ts.iter().filter_map(|t| resolve(t, step)).collect(),
-        };
-        if !required.is_empty() && !required.iter().any(|r| sg.robot.as_deref() == Some(*r)) {
-            let at = sg.robot.clone().unwrap_or_else(|| "nowhere known".into());
+        check_region(&sg, node, step, k, &mut found);
+        check_flags(&sg, node, step, k, &mut found);
+        let not_here = check_objects_here(&sg, node, step, k, &mut found);
+        apply_effects(&mut sg, node, step, k, &not_here, &mut found);
+    }
+    found
+}
+
+fn unknown_skill(graph: &ssg::SkillGraph, k: usize, name: &str) -> Conflict {
+    let nearest = graph.nearest(name, 3);
+    let mut c = finding(
+        k,
+        name,
+        ConflictKind::UnknownSkill,
+        "skill".into(),
+        "a skill of the list".into(),
+        name.into(),
+        format!("there is no skill {name}"),
+    );
+    c.nearest = nearest;
+    c
+}
+
+/// Records a parameter of step `k` that has no value.
+fn bad_arg(k: usize, step: &ssg::PlanStep, t: &ssg::Term, found: &mut Vec<Conflict>) {
+    if let ssg::Term::Param(p) = t {
+        found.push(finding(
+            k,
+            step.node.as_str(),
+            ConflictKind::BadArgument,
+            format!("arg:{p}"),
+            "a value".into(),
+            "none".into(),
+            format!("no value for parameter {p}"),
+        ));
+    }
+}
+
+/// Where the skill must run.
+fn check_region(
+    sg: &SceneGraphState,
+    node: &ssg::SkillNode,
+    step: &ssg::PlanStep,
+    k: usize,
+    found: &mut Vec<Conflict>,
+) {
+    let required: Vec<&str> = match &node.precondition.region {
+        ssg::RegionCondition::Any => Vec::new(),
+        ssg::RegionCondition::Equals(t) => resolve(t, step).into_iter().collect(),
+        ssg::RegionCondition::OneOf(ts) => ts.iter().filter_map(|t| resolve(t, step)).collect(),
+    };
+    if !required.is_empty() && !required.iter().any(|r| sg.robot.as_deref() == Some(*r)) {
+        let at = sg.robot.clone().unwrap_or_else(|| "nowhere known".into());
+        found.push(finding(
+            k,
+            step.node.as_str(),
+            ConflictKind::RegionMismatch,
+            "region".into(),
+            required.join(" or "),
+            at.clone(),
+            format!(
+                "the robot is at {at}, the skill runs at {}",
+                required.join(" or ")
+            ),
+        ));
+    }
+}
+
+fn check_flags(
+    sg: &SceneGraphState,
+    node: &ssg::SkillNode,
+    step: &ssg::PlanStep,
+    k: usize,
+    found: &mut Vec<Conflict>,
+) {
+    for f in &node.precondition.flags {
+        let have = sg.flags.get(f.flag.as_str()).copied();
+        if have != Some(f.value) {
             found.push(finding(
                 k,
-                name,
-                ConflictKind::RegionMismatch,
-                "region".into(),
-                required.join(" or "),
-                at.clone(),
+                step.node.as_str(),
+                ConflictKind::Flag,
+                format!("flag:{}", f.flag),
+                f.value.to_string(),
+                have.map_or_else(|| "unknown".to_owned(), |v| v.to_string()),
+                format!("{} must be {}", f.flag, f.value),
+            ));
+        }
+    }
+}
+
+/// The objects the skill needs in the robot's region that are not there.
+fn check_objects_here(
+    sg: &SceneGraphState,
+    node: &ssg::SkillNode,
+    step: &ssg::PlanStep,
+    k: usize,
+    found: &mut Vec<Conflict>,
+) -> Vec<String> {
+    let mut not_here: Vec<String> = Vec::new();
+    for t in &node.precondition.objects_here {
+        let Some(o) = resolve(t, step) else {
+            bad_arg(k, step, t, found);
+            continue;
+        };
+        let here = sg.robot.as_ref().map(|r| Location::In(r.clone()));
+        if sg.objects.get(o) != here.as_ref() {
+            not_here.push(o.to_owned());
+            found.push(finding(
+                k,
+                step.node.as_str(),
+                ConflictKind::ObjectNotHere,
+                format!("object:{o}"),
+                "here".into(),
+                location_text(sg.objects.get(o)),
                 format!(
-                    "the robot is at {at}, the skill runs at {}",
-                    required.join(" or ")
+                    "{o} is {}, not in the robot's region",
+                    location_text(sg.objects.get(o))
                 ),
             ));
         }
-        for f in &node.precondition.flags {
-            let have = sg.flags.get(f.flag.as_str()).copied();
-            if have != Some(f.value) {
-                found.push(finding(
-                    k,
-                    name,
-                    ConflictKind::Flag,
-                    format!("flag:{}", f.flag),
-                    f.value.to_string(),
-                    have.map_or_else(|| "unknown".to_owned(), |v| v.to_string()),
-                    format!("{} must be {}", f.flag, f.value),
-                ));
-            }
-        }
-        let mut not_here: Vec<String> = Vec::new();
-        for t in &node.precondition.objects_here {
-            let Some(o) = resolve(t, step) else {
-                bad_arg(t, &mut found);
-                continue;
-            };
-            let here = sg.robot.as_ref().map(|r| Location::In(r.clone()));
-            if sg.objects.get(o) != here.as_ref() {
-                not_here.push(o.to_owned());
-                found.push(finding(
-                    k,
-                    name,
-                    ConflictKind::ObjectNotHere,
-                    format!("object:{o}"),
-                    "here".into(),
-                    location_text(sg.objects.get(o)),
-                    format!(
-                        "{o} is {}, not in the robot's region",
-                        location_text(sg.objects.get(o))
-                    ),
-                ));
-            }
-        }
-        // Effects, with the conditions the scene graph states for them.
-        let mut picked = Vec::new();
-        let mut placed = Vec::new();
-        for g in &node.delta.grippers {
-            match &g.change {
-                ssg::GripperChange::Add(t) => match resolve(t, step) {
-                    Some(o) => picked.push(o.to_owned()),
-                    None => bad_arg(t, &mut found),
-                },
-                ssg::GripperChange::Sub(t) => match resolve(t, step) {
-                    Some(o) => placed.push(o.to_owned()),
-                    None => bad_arg(t, &mut found),
-                },
-                ssg::GripperChange::Clear => {}
-            }
-        }
-        for o in &picked {
-            let here = sg.robot.as_ref().map(|r| Location::In(r.clone()));
-            let at = sg.objects.get(o.as_str());
-            if (at.is_none() || at != here.as_ref()) && !not_here.contains(o) {
-                found.push(finding(
-                    k,
-                    name,
-                    ConflictKind::ObjectNotHere,
-                    format!("object:{o}"),
-                    "in the robot's region".into(),
-                    location_text(at),
-                    format!("{o} is {}, not in the robot's region", location_text(at)),
-                ));
-            }
-            sg.objects.insert(o.clone(), Location::Held);
-        }
-        if let Some(m) = &node.delta.region
-            && let Some(to) = resolve(&m.to, step)
-        {
-            sg.robot = Some(to.to_owned());
-        }
-        for o in &placed {
-            if sg.objects.get(o.as_str()) != Some(&Location::Held) {
-                found.push(finding(
-                    k,
-                    name,
-                    ConflictKind::GripperEmpty,
-                    format!("object:{o}"),
-                    "held".into(),
-                    location_text(sg.objects.get(o.as_str())),
-                    format!("the robot does not hold {o}"),
-                ));
-            }
-            match &sg.robot {
-                Some(r) => sg.objects.insert(o.clone(), Location::In(r.clone())),
-                None => sg.objects.remove(o.as_str()),
-            };
-        }
-        for f in &node.delta.flags {
-            sg.flags.insert(f.flag.to_string(), f.value);
+    }
+    not_here
+}
+
+/// Effects, with the conditions the scene graph states for them.
+fn apply_effects(
+    sg: &mut SceneGraphState,
+    node: &ssg::SkillNode,
+    step: &ssg::PlanStep,
+    k: usize,
+    not_here: &[String],
+    found: &mut Vec<Conflict>,
+) {
+    let (picked, placed) = gripper_changes(node, step, k, found);
+    pick(sg, &picked, step, k, not_here, found);
+    if let Some(m) = &node.delta.region
+        && let Some(to) = resolve(&m.to, step)
+    {
+        sg.robot = Some(to.to_owned());
+    }
+    place(sg, &placed, step, k, found);
+    for f in &node.delta.flags {
+        sg.flags.insert(f.flag.to_string(), f.value);
+    }
+}
+
+/// The objects the step picks and places.
+fn gripper_changes(
+    node: &ssg::SkillNode,
+    step: &ssg::PlanStep,
+    k: usize,
+    found: &mut Vec<Conflict>,
+) -> (Vec<String>, Vec<String>) {
+    let mut picked = Vec::new();
+    let mut placed = Vec::new();
+    for g in &node.delta.grippers {
+        match &g.change {
+            ssg::GripperChange::Add(t) => match resolve(t, step) {
+                Some(o) => picked.push(o.to_owned()),
+                None => bad_arg(k, step, t, found),
+            },
+            ssg::GripperChange::Sub(t) => match resolve(t, step) {
+                Some(o) => placed.push(o.to_owned()),
+                None => bad_arg(k, step, t, found),
+            },
+            ssg::GripperChange::Clear => {}
         }
     }
-    found
+    (picked, placed)
+}
+
+fn pick(
+    sg: &mut SceneGraphState,
+    picked: &[String],
+    step: &ssg::PlanStep,
+    k: usize,
+    not_here: &[String],
+    found: &mut Vec<Conflict>,
+) {
+    for o in picked {
+        let here = sg.robot.as_ref().map(|r| Location::In(r.clone()));
+        let at = sg.objects.get(o.as_str());
+        if (at.is_none() || at != here.as_ref()) && !not_here.contains(o) {
+            found.push(finding(
+                k,
+                step.node.as_str(),
+                ConflictKind::ObjectNotHere,
+                format!("object:{o}"),
+                "in the robot's region".into(),
+                location_text(at),
+                format!("{o} is {}, not in the robot's region", location_text(at)),
+            ));
+        }
+        sg.objects.insert(o.clone(), Location::Held);
+    }
+}
+
+fn place(
+    sg: &mut SceneGraphState,
+    placed: &[String],
+    step: &ssg::PlanStep,
+    k: usize,
+    found: &mut Vec<Conflict>,
+) {
+    for o in placed {
+        if sg.objects.get(o.as_str()) != Some(&Location::Held) {
+            found.push(finding(
+                k,
+                step.node.as_str(),
+                ConflictKind::GripperEmpty,
+                format!("object:{o}"),
+                "held".into(),
+                location_text(sg.objects.get(o.as_str())),
+                format!("the robot does not hold {o}"),
+            ));
+        }
+        match &sg.robot {
+            Some(r) => sg.objects.insert(o.clone(), Location::In(r.clone())),
+            None => sg.objects.remove(o.as_str()),
+        };
+    }
 }
 
 fn location_text(l: Option<&Location>) -> String {

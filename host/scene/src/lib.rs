@@ -480,12 +480,21 @@ impl Scene {
         })
     }
 
-    #[allow(
-        clippy::too_many_lines,
-        reason = "one pass over the document, field by field, in file order"
-    )]
     fn validate(&self) -> Result<()> {
         momastage_ssg::check_name("scene", &self.name)?;
+        self.validate_grippers()?;
+        let regions = self.validate_regions()?;
+        self.validate_start_region(&regions)?;
+        self.validate_flags()?;
+        let receptacles = self.validate_receptacles(&regions)?;
+        self.validate_objects(&regions, &receptacles)?;
+        self.validate_plugins()?;
+        self.validate_edges()?;
+        self.validate_tasks()
+    }
+
+    /// `embodiment.grippers` and `embodiment.gripper-stroke`.
+    fn validate_grippers(&self) -> Result<()> {
         if self.embodiment.grippers.is_empty() {
             bail!("embodiment.grippers: the embodiment needs at least one gripper");
         }
@@ -501,43 +510,59 @@ impl Scene {
         {
             bail!("embodiment.gripper-stroke: must be a positive number of metres");
         }
+        Ok(())
+    }
+
+    /// The region names, once each region and then the goals as a whole check out.
+    fn validate_regions(&self) -> Result<HashSet<&str>> {
         let mut regions = HashSet::new();
         for (i, r) in self.regions.iter().enumerate() {
             momastage_ssg::check_name("region", &r.name).at(|| format!("regions[{i}].name"))?;
             if !regions.insert(r.name.as_str()) {
                 bail!("regions[{i}]: region {} is defined twice", r.name);
             }
-            let a = r.area;
-            if !(a.min[0] < a.max[0] && a.min[1] < a.max[1]) {
-                bail!(
-                    "regions[{i}] ({}): area.min must be below area.max on both axes",
-                    r.name
-                );
-            }
-            if ![
-                a.min[0],
-                a.min[1],
-                a.max[0],
-                a.max[1],
-                r.goal.x,
-                r.goal.y,
-                r.goal.theta,
-            ]
-            .iter()
-            .all(|v| v.is_finite())
-            {
-                bail!("regions[{i}] ({}): coordinates must be finite", r.name);
-            }
-            if !a.contains(r.goal.x, r.goal.y) {
-                bail!(
-                    "regions[{i}] ({}): goal ({}, {}) lies outside the region's area",
-                    r.name,
-                    r.goal.x,
-                    r.goal.y
-                );
-            }
+            Self::validate_region_area(i, r)?;
         }
-        // A goal inside two areas would make odometry ambiguous there.
+        self.validate_goals_unambiguous()?;
+        Ok(regions)
+    }
+
+    /// A region's area and goal: ordered, finite, and the goal inside the area.
+    fn validate_region_area(i: usize, r: &Region) -> Result<()> {
+        let a = r.area;
+        if !(a.min[0] < a.max[0] && a.min[1] < a.max[1]) {
+            bail!(
+                "regions[{i}] ({}): area.min must be below area.max on both axes",
+                r.name
+            );
+        }
+        if ![
+            a.min[0],
+            a.min[1],
+            a.max[0],
+            a.max[1],
+            r.goal.x,
+            r.goal.y,
+            r.goal.theta,
+        ]
+        .iter()
+        .all(|v| v.is_finite())
+        {
+            bail!("regions[{i}] ({}): coordinates must be finite", r.name);
+        }
+        if !a.contains(r.goal.x, r.goal.y) {
+            bail!(
+                "regions[{i}] ({}): goal ({}, {}) lies outside the region's area",
+                r.name,
+                r.goal.x,
+                r.goal.y
+            );
+        }
+        Ok(())
+    }
+
+    /// A goal inside two areas would make odometry ambiguous there.
+    fn validate_goals_unambiguous(&self) -> Result<()> {
         for (i, r) in self.regions.iter().enumerate() {
             if let Some(first) = self.region_at(r.goal.x, r.goal.y)
                 && first.name != r.name
@@ -551,11 +576,19 @@ impl Scene {
                 );
             }
         }
+        Ok(())
+    }
+
+    fn validate_start_region(&self, regions: &HashSet<&str>) -> Result<()> {
         if let Some(start) = &self.embodiment.start_region
             && !regions.contains(start.as_str())
         {
             bail!("embodiment.start-region: {start} is not a region of the scene");
         }
+        Ok(())
+    }
+
+    fn validate_flags(&self) -> Result<()> {
         let mut flags: HashSet<&str> = HashSet::new();
         for (i, f) in self.flags.iter().enumerate() {
             momastage_ssg::check_name("flag", f).at(|| format!("flags[{i}]"))?;
@@ -563,6 +596,11 @@ impl Scene {
                 bail!("flags[{i}]: flag {f} is listed twice");
             }
         }
+        Ok(())
+    }
+
+    /// The receptacle names, once every receptacle checks out.
+    fn validate_receptacles(&self, regions: &HashSet<&str>) -> Result<HashSet<&str>> {
         let mut receptacles = HashSet::new();
         for (i, r) in self.receptacles.iter().enumerate() {
             let at = |field: &str| format!("receptacles[{i}] ({}).{field}", r.name);
@@ -594,6 +632,10 @@ impl Scene {
                 );
             }
         }
+        Ok(receptacles)
+    }
+
+    fn validate_objects(&self, regions: &HashSet<&str>, receptacles: &HashSet<&str>) -> Result<()> {
         let mut objects = HashSet::new();
         for (i, o) in self.objects.iter().enumerate() {
             momastage_ssg::check_name("object", &o.name).at(|| format!("objects[{i}].name"))?;
@@ -614,38 +656,52 @@ impl Scene {
                     o.name
                 );
             }
-            if let Some(w) = o.width
-                && !(w.is_finite() && w > 0.0)
-            {
+            self.validate_object_width(i, o)?;
+            self.validate_object_inside(i, o)?;
+        }
+        Ok(())
+    }
+
+    fn validate_object_width(&self, i: usize, o: &Object) -> Result<()> {
+        if let Some(w) = o.width
+            && !(w.is_finite() && w > 0.0)
+        {
+            bail!(
+                "objects[{i}] ({}): width must be a positive number of metres",
+                o.name
+            );
+        }
+        if let (Some(w), Some(s)) = (o.width, self.embodiment.gripper_stroke)
+            && w >= s
+        {
+            bail!(
+                "objects[{i}] ({}): width {w} m does not fit the gripper stroke of {s} m",
+                o.name
+            );
+        }
+        Ok(())
+    }
+
+    fn validate_object_inside(&self, i: usize, o: &Object) -> Result<()> {
+        if let Some(inside) = &o.inside {
+            let Some(rec) = self.receptacles.iter().find(|r| &r.name == inside) else {
                 bail!(
-                    "objects[{i}] ({}): width must be a positive number of metres",
+                    "objects[{i}] ({}).inside: {inside} is not a receptacle of the scene",
                     o.name
                 );
-            }
-            if let (Some(w), Some(s)) = (o.width, self.embodiment.gripper_stroke)
-                && w >= s
-            {
+            };
+            if o.region.as_deref() != Some(rec.reach_region()) {
                 bail!(
-                    "objects[{i}] ({}): width {w} m does not fit the gripper stroke of {s} m",
-                    o.name
+                    "objects[{i}] ({}).region: an object inside {inside} rests in its reach region {}",
+                    o.name,
+                    rec.reach_region()
                 );
-            }
-            if let Some(inside) = &o.inside {
-                let Some(rec) = self.receptacles.iter().find(|r| &r.name == inside) else {
-                    bail!(
-                        "objects[{i}] ({}).inside: {inside} is not a receptacle of the scene",
-                        o.name
-                    );
-                };
-                if o.region.as_deref() != Some(rec.reach_region()) {
-                    bail!(
-                        "objects[{i}] ({}).region: an object inside {inside} rests in its reach region {}",
-                        o.name,
-                        rec.reach_region()
-                    );
-                }
             }
         }
+        Ok(())
+    }
+
+    fn validate_plugins(&self) -> Result<()> {
         for (plugin, settings) in &self.plugins {
             for key in settings.keys() {
                 if key.starts_with("receptacle.") || key.starts_with("inside.") {
@@ -655,6 +711,10 @@ impl Scene {
                 }
             }
         }
+        Ok(())
+    }
+
+    fn validate_edges(&self) -> Result<()> {
         if let Some(edges) = &self.edges {
             for (from, to) in edges {
                 momastage_ssg::check_name("skill", from).at(|| format!("edges.{from}"))?;
@@ -663,31 +723,41 @@ impl Scene {
                 }
             }
         }
+        Ok(())
+    }
+
+    fn validate_tasks(&self) -> Result<()> {
         let mut tasks = HashSet::new();
         for (i, t) in self.tasks.iter().enumerate() {
-            let at = |field: &str| format!("tasks[{i}] ({}).{field}", t.id);
             momastage_ssg::check_name("task", &t.id).at(|| format!("tasks[{i}].id"))?;
             if !tasks.insert(t.id.as_str()) {
                 bail!("tasks[{i}]: task {} is defined twice", t.id);
             }
-            if t.instruction.trim().is_empty() {
-                bail!("{}: the instruction is empty", at("instruction"));
-            }
-            if t.goals.is_empty() {
-                bail!("{}: a task needs at least one goal", at("goals"));
-            }
-            for (j, g) in t.goals.iter().enumerate() {
-                let field = at(&format!("goals[{j}]"));
-                let goal = g.to_goal().at(|| field.clone())?;
-                self.check_goal(&goal).at(|| field.clone())?;
-            }
-            if t.ground_truth.is_empty() {
-                bail!("{}: the ground truth is empty", at("ground-truth"));
-            }
-            t.ground_truth()
-                .map_err(|e| rule!("{}", e.root()))
-                .at(|| at("ground-truth"))?;
+            self.validate_task(i, t)?;
         }
+        Ok(())
+    }
+
+    /// One task's instruction, goals and ground truth.
+    fn validate_task(&self, i: usize, t: &Task) -> Result<()> {
+        let at = |field: &str| format!("tasks[{i}] ({}).{field}", t.id);
+        if t.instruction.trim().is_empty() {
+            bail!("{}: the instruction is empty", at("instruction"));
+        }
+        if t.goals.is_empty() {
+            bail!("{}: a task needs at least one goal", at("goals"));
+        }
+        for (j, g) in t.goals.iter().enumerate() {
+            let field = at(&format!("goals[{j}]"));
+            let goal = g.to_goal().at(|| field.clone())?;
+            self.check_goal(&goal).at(|| field.clone())?;
+        }
+        if t.ground_truth.is_empty() {
+            bail!("{}: the ground truth is empty", at("ground-truth"));
+        }
+        t.ground_truth()
+            .map_err(|e| rule!("{}", e.root()))
+            .at(|| at("ground-truth"))?;
         Ok(())
     }
 

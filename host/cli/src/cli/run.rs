@@ -13,9 +13,9 @@ use momastage_backend::policies::Policies;
 use momastage_backend::setup::{self, SimSetup};
 use momastage_backend::world::{Forced, Noise};
 use momastage_core::db::{self, RunDb};
-use momastage_core::executor::{Event, EventSink, RunEnd};
+use momastage_core::executor::{Event, EventSink, RunEnd, RunReport};
 use momastage_core::monitor::state_text;
-use momastage_core::session::{Backend, CancelHandle, RunOptions};
+use momastage_core::session::{Backend, CancelHandle, RunOptions, Session, Task};
 use momastage_runtime::caps::Robot;
 use momastage_scene::Scene;
 
@@ -161,24 +161,10 @@ impl EventSink for LiveSink {
                 latency_ms,
                 ..
             } => {
-                let mut what = Vec::new();
-                if !files.is_empty() {
-                    what.push(format!("new version of {}", files.join(", ")));
-                }
-                if !removed.is_empty() {
-                    what.push(format!("removed {}", removed.join(", ")));
-                }
-                if !added_nodes.is_empty() {
-                    what.push(format!("nodes added: {}", added_nodes.join(", ")));
-                }
-                if !removed_nodes.is_empty() {
-                    what.push(format!("nodes removed: {}", removed_nodes.join(", ")));
-                }
-                let after = latency_ms.map(|l| format!(" ({l:.0} ms after the change)"));
                 println!(
                     "  ~ reloaded{}: {}",
-                    after.unwrap_or_default(),
-                    what.join("; ")
+                    after_change(*latency_ms),
+                    reload_text(files, removed, added_nodes, removed_nodes)
                 );
             }
             Event::AdapterReloaded {
@@ -188,10 +174,9 @@ impl EventSink for LiveSink {
                 latency_ms,
                 ..
             } => {
-                let after = latency_ms.map(|l| format!(" ({l:.0} ms after the change)"));
                 println!(
                     "  ~ adapter reloaded{}: {plugin} {version} from {file}; the next plan request goes to it",
-                    after.unwrap_or_default()
+                    after_change(*latency_ms)
                 );
             }
             Event::ReloadRejected { files, reason, .. } => {
@@ -203,6 +188,36 @@ impl EventSink for LiveSink {
             Event::Finished { end } => println!("run ended: {}", end_text(end)),
         }
     }
+}
+
+/// " (N ms after the change)", or nothing when the latency is unknown.
+fn after_change(latency_ms: Option<f64>) -> String {
+    latency_ms
+        .map(|l| format!(" ({l:.0} ms after the change)"))
+        .unwrap_or_default()
+}
+
+/// What a plugin reload changed, in words.
+fn reload_text(
+    files: &[String],
+    removed: &[String],
+    added_nodes: &[String],
+    removed_nodes: &[String],
+) -> String {
+    let mut what = Vec::new();
+    if !files.is_empty() {
+        what.push(format!("new version of {}", files.join(", ")));
+    }
+    if !removed.is_empty() {
+        what.push(format!("removed {}", removed.join(", ")));
+    }
+    if !added_nodes.is_empty() {
+        what.push(format!("nodes added: {}", added_nodes.join(", ")));
+    }
+    if !removed_nodes.is_empty() {
+        what.push(format!("nodes removed: {}", removed_nodes.join(", ")));
+    }
+    what.join("; ")
 }
 
 fn end_text(end: &RunEnd) -> String {
@@ -279,17 +294,7 @@ fn backend(
 
 /// `run`: plan, verify and execute on the simulated robot.
 pub fn run(a: &RunArgs) -> Result<ExitCode> {
-    let scene = Scene::load(&a.task.scene)?;
-    let task = task_of(&a.task, &scene)?;
-    let config = HostConfig::load(a.task.config.as_deref())?;
-    let start = backend(a, &config)?;
-    let session = config
-        .session(&a.task.adapter)?
-        .scene_loaded(scene)
-        .plugins(&a.task.plugins)
-        .robot(start)
-        .run_log(a.db.clone().unwrap_or_else(RunDb::default_path))
-        .open()?;
+    let (session, task) = open_session(a)?;
     let mut run = session.start_run(
         &task,
         RunOptions {
@@ -337,6 +342,44 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let result = run.execute(&mut sink)?;
     let status = db::status_of(&result.end);
     let robot_s = robot.now().saturating_sub(t_robot).as_secs_f64();
+    print_summary(status, &result, &task, robot_s, started);
+    if let Some(db) = session.run_log() {
+        println!(
+            "  run log: {} (momastage-host show {id})",
+            db.path().display()
+        );
+    }
+    Ok(if result.end == RunEnd::Succeeded {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// The session on `a`'s scene, adapter, plugins, robot and run log, and
+/// the task to run.
+fn open_session(a: &RunArgs) -> Result<(Session, Task)> {
+    let scene = Scene::load(&a.task.scene)?;
+    let task = task_of(&a.task, &scene)?;
+    let config = HostConfig::load(a.task.config.as_deref())?;
+    let start = backend(a, &config)?;
+    let session = config
+        .session(&a.task.adapter)?
+        .scene_loaded(scene)
+        .plugins(&a.task.plugins)
+        .robot(start)
+        .run_log(a.db.clone().unwrap_or_else(RunDb::default_path))
+        .open()?;
+    Ok((session, task))
+}
+
+fn print_summary(
+    status: &str,
+    result: &RunReport,
+    task: &Task,
+    robot_s: f64,
+    started: std::time::Instant,
+) {
     println!();
     println!("summary: {status}");
     println!(
@@ -358,15 +401,4 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
         .filter(|g| g.holds(&result.final_state))
         .count();
     println!("  goals met: {met} of {}", task.goals.len());
-    if let Some(db) = session.run_log() {
-        println!(
-            "  run log: {} (momastage-host show {id})",
-            db.path().display()
-        );
-    }
-    Ok(if result.end == RunEnd::Succeeded {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
 }

@@ -8,10 +8,10 @@ use anyhow::{Result, anyhow, bail};
 use clap::Args;
 use momastage_backend::policies::Policies;
 use momastage_backend::setup::{self, SimSetup};
-use momastage_core::monitor::{self, state_text};
-use momastage_core::session::{self, Backend};
+use momastage_core::monitor::{self, Observation, state_text};
+use momastage_core::session::{self, Backend, Session};
 use momastage_harness::collapse;
-use momastage_runtime::skills::SkillRunner;
+use momastage_runtime::skills::{SkillRunner, StepOutcome};
 use momastage_scene::{DEFAULT_SCENE, Scene};
 use momastage_ssg as ssg;
 
@@ -40,45 +40,9 @@ pub struct RunSkillArgs {
 }
 
 pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
-    let scene = Scene::load(&a.scene)?;
-    let config = HostConfig::load(a.config.as_deref())?;
-    let policies = Policies::from_config(&config.policies)?;
-    let seed = a.seed;
-    let session = config
-        .session("offline")?
-        .scene_loaded(scene)
-        .plugins(&a.plugins)
-        .robot(move |scene| {
-            let sim = setup::simulated(
-                scene,
-                &SimSetup {
-                    seed,
-                    ..SimSetup::default()
-                },
-            )?;
-            sim.robot.set_policies(policies);
-            Ok(Backend {
-                robot: sim.robot,
-                world: Some(sim.world),
-            })
-        })
-        .open()?;
+    let session = open_session(a)?;
     let (scene, graph) = (session.scene(), session.graph());
-    let Some(node) = graph.node(&a.node).cloned() else {
-        let near: Vec<String> = graph
-            .nearest(&a.node, 3)
-            .iter()
-            .map(ToString::to_string)
-            .collect();
-        bail!("no node named {:?}; nearest: {}", a.node, near.join(", "));
-    };
-    let mut step = ssg::PlanStep::new(node.id.clone());
-    for kv in &a.args {
-        let Some((k, v)) = kv.split_once('=') else {
-            bail!("--arg {kv:?}: expected name=value");
-        };
-        step = step.with_arg(k, v);
-    }
+    let (node, step) = plan_step(graph, a)?;
     let robot = session
         .robot()
         .cloned()
@@ -108,6 +72,69 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
     if let Some(w) = world {
         w.end_step(outcome.ok());
     }
+    print_calls(&outcome);
+    let obs = monitor::observe(robot.as_ref(), scene, &before, &expected);
+    print_observation(&obs);
+    print_outcome(&outcome);
+    for m in &obs.mismatches {
+        println!("deviation: {m}");
+    }
+    Ok(if outcome.ok() && obs.matches() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// An offline session on `a`'s scene and plugins, driving the simulated
+/// robot with `a`'s seed and the configuration's policies.
+fn open_session(a: &RunSkillArgs) -> Result<Session> {
+    let scene = Scene::load(&a.scene)?;
+    let config = HostConfig::load(a.config.as_deref())?;
+    let policies = Policies::from_config(&config.policies)?;
+    let seed = a.seed;
+    config
+        .session("offline")?
+        .scene_loaded(scene)
+        .plugins(&a.plugins)
+        .robot(move |scene| {
+            let sim = setup::simulated(
+                scene,
+                &SimSetup {
+                    seed,
+                    ..SimSetup::default()
+                },
+            )?;
+            sim.robot.set_policies(policies);
+            Ok(Backend {
+                robot: sim.robot,
+                world: Some(sim.world),
+            })
+        })
+        .open()
+}
+
+/// The node `a` names, and the step running it with `a`'s arguments.
+fn plan_step(graph: &ssg::SkillGraph, a: &RunSkillArgs) -> Result<(ssg::SkillNode, ssg::PlanStep)> {
+    let Some(node) = graph.node(&a.node).cloned() else {
+        let near: Vec<String> = graph
+            .nearest(&a.node, 3)
+            .iter()
+            .map(ToString::to_string)
+            .collect();
+        bail!("no node named {:?}; nearest: {}", a.node, near.join(", "));
+    };
+    let mut step = ssg::PlanStep::new(node.id.clone());
+    for kv in &a.args {
+        let Some((k, v)) = kv.split_once('=') else {
+            bail!("--arg {kv:?}: expected name=value");
+        };
+        step = step.with_arg(k, v);
+    }
+    Ok((node, step))
+}
+
+fn print_calls(outcome: &StepOutcome) {
     println!("capability calls:");
     for c in collapse(&outcome.calls) {
         println!("  {c}");
@@ -115,7 +142,9 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
     for l in &outcome.logs {
         println!("log: {l}");
     }
-    let obs = monitor::observe(robot.as_ref(), scene, &before, &expected);
+}
+
+fn print_observation(obs: &Observation) {
     println!("observed:     {}", state_text(&obs.state));
     for g in &obs.grippers {
         println!(
@@ -129,6 +158,9 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
     if let Some((x, y, th)) = obs.base {
         println!("  base: ({x:.3}, {y:.3}) m, {th:.3} rad");
     }
+}
+
+fn print_outcome(outcome: &StepOutcome) {
     match &outcome.failure {
         None => println!(
             "outcome: success in {} ms: {}",
@@ -141,12 +173,4 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
             outcome.message
         ),
     }
-    for m in &obs.mismatches {
-        println!("deviation: {m}");
-    }
-    Ok(if outcome.ok() && obs.matches() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
 }

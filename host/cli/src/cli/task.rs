@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use momastage_core::planner::Attempt;
 use momastage_core::monitor::state_text;
+use momastage_core::planner::Attempt;
 use momastage_core::planner::Method;
 use momastage_core::session::Task;
 use momastage_scene::{DEFAULT_SCENE, Scene};
