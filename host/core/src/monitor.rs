@@ -6,12 +6,50 @@
 //! where a released object came to rest, scene flags) is taken from the
 //! expected state when proprioception agrees with it, and otherwise left
 //! for a semantic check.
+//!
+//! The same rule reads the initial state `c_0` before a run
+//! ([`initial_state`]): the region from odometry, a gripper that reads
+//! loaded as holding an object the monitor cannot name.
 
 use momastage_ssg as ssg;
 use serde::Serialize;
 
 use momastage_runtime::caps::Robot;
 use momastage_scene::Scene;
+
+/// The initial symbolic state: read from proprioception (region from
+/// odometry, grippers from width and effort), with the scene's object
+/// placements.
+#[must_use]
+pub fn initial_state(robot: &dyn Robot, scene: &Scene) -> ssg::RobotState {
+    let region = robot
+        .base_odometry()
+        .ok()
+        .and_then(|o| scene.region_at(o.pose.x, o.pose.y))
+        .and_then(|r| ssg::RegionId::new(r.name.clone()).ok());
+    let grippers = scene
+        .embodiment
+        .grippers
+        .iter()
+        .filter_map(|g| ssg::GripperId::new(g.clone()).ok());
+    let mut state = ssg::RobotState::new(region, grippers);
+    for o in &scene.objects {
+        if let (Some(r), Ok(id)) = (&o.region, ssg::ObjectId::new(o.name.clone()))
+            && let Ok(r) = ssg::RegionId::new(r.clone())
+        {
+            state.placements.insert(id, r);
+        }
+    }
+    for g in &scene.embodiment.grippers {
+        if let (Ok(r), Ok(id)) = (robot.gripper_state(g), ssg::GripperId::new(g.clone()))
+            && r.width > OCCUPIED_WIDTH
+            && r.effort > OCCUPIED_EFFORT
+        {
+            state.set_occupancy(&id, ssg::Occupancy::Holding(unknown_object()));
+        }
+    }
+    state
+}
 
 /// A closed gripper wider than this holds something, metres.
 pub const OCCUPIED_WIDTH: f64 = 0.004;

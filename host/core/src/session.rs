@@ -24,42 +24,7 @@ use momastage_runtime::grants::Grants;
 use momastage_runtime::plugin::{LoadReport, Loader};
 use momastage_scene::Scene;
 
-/// The initial symbolic state: read from proprioception (region from
-/// odometry, grippers from width and effort), with the scene's object
-/// placements.
-#[must_use]
-pub fn initial_state(robot: &dyn Robot, scene: &Scene) -> ssg::RobotState {
-    let region = robot
-        .base_odometry()
-        .ok()
-        .and_then(|o| scene.region_at(o.pose.x, o.pose.y))
-        .and_then(|r| ssg::RegionId::new(r.name.clone()).ok());
-    let grippers = scene
-        .embodiment
-        .grippers
-        .iter()
-        .filter_map(|g| ssg::GripperId::new(g.clone()).ok());
-    let mut state = ssg::RobotState::new(region, grippers);
-    for o in &scene.objects {
-        if let (Some(r), Ok(id)) = (&o.region, ssg::ObjectId::new(o.name.clone()))
-            && let Ok(r) = ssg::RegionId::new(r.clone())
-        {
-            state.placements.insert(id, r);
-        }
-    }
-    for g in &scene.embodiment.grippers {
-        if let (Ok(r), Ok(id)) = (robot.gripper_state(g), ssg::GripperId::new(g.clone()))
-            && r.width > crate::monitor::OCCUPIED_WIDTH
-            && r.effort > crate::monitor::OCCUPIED_EFFORT
-        {
-            state.set_occupancy(
-                &id,
-                ssg::Occupancy::Holding(crate::monitor::unknown_object()),
-            );
-        }
-    }
-    state
-}
+pub use crate::monitor::initial_state;
 
 /// Load the plugins in `dir` for `scene` with the built-in grants of the
 /// bundled plugins, refusing to go on if any fails (a run must not start
