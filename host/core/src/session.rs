@@ -679,7 +679,7 @@ fn spawn_watcher<'scope, 'env>(
     let dir = session.plugins_dir.clone();
     scope.spawn(move || {
         if let Err(e) = reload::watch(reloader, &dir, &tx, stop) {
-            eprintln!("warning: no hot reload: {e:#}");
+            tracing::warn!(error = %momastage_runtime::error_chain(&e), "no hot reload");
         }
     });
     Ok(rx)
@@ -697,7 +697,7 @@ fn log_run_end(
         db.attempt(id, at)?;
     }
     if let Some(e) = logged.log.as_ref().and_then(|l| l.error.as_ref()) {
-        eprintln!("warning: the run log could not be written completely: {e}");
+        tracing::error!(error = %e, "the run log could not be written completely");
     }
     db.end_run(id, crate::db::status_of(&result.end), result)?;
     Ok(())

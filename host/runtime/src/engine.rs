@@ -151,9 +151,9 @@ impl Runtime {
             Some(size) => match Engine::new(&engine_config(&limits, Some(size))) {
                 Ok(e) => (e, true),
                 Err(e) => {
-                    eprintln!(
-                        "warning: cannot reserve the instance pool ({}); instantiating on demand",
-                        crate::limits::one_line(&format!("{e:#}"))
+                    tracing::warn!(
+                        error = %crate::limits::one_line(&format!("{e:#}")),
+                        "cannot reserve the instance pool; instantiating on demand"
                     );
                     (on_demand(&limits)?, false)
                 }
