@@ -102,7 +102,7 @@ impl Model for Capture {
 fn bench(c: &mut Criterion) {
     let root = std::env::var_os("CARGO_MANIFEST_DIR")
         .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
-        .join("..");
+        .join("../..");
     let runtime = Runtime::new(Some(CompileCache::default_dir())).unwrap();
     let scene = Scene::load("cobot-magic-kitchen").unwrap();
     let report = session::load_plugins(&runtime, &root.join("plugins"), &scene)

@@ -31,7 +31,7 @@ fn program(name: &str) -> PathBuf {
         .unwrap_or_else(|| {
             std::env::var_os("CARGO_MANIFEST_DIR")
                 .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
-                .join("../target")
+                .join("../../target")
         });
     let p = target.join("test-programs").join(format!("{name}.wasm"));
     assert!(

@@ -47,9 +47,7 @@ const NODE: &str = "read-left-gripper";
 fn root() -> PathBuf {
     std::env::var_os("CARGO_MANIFEST_DIR")
         .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
-        .parent()
-        .unwrap()
-        .to_path_buf()
+        .join("../..")
 }
 
 fn one_call() -> PathBuf {
