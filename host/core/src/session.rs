@@ -385,6 +385,28 @@ impl Session {
         Adapter::start(&self.runtime, loaded, name, config)
     }
 
+    /// The planner over this session's graph for `task`, asking `adapter`.
+    fn planner<'a>(
+        &'a self,
+        adapter: &'a mut Adapter,
+        task: &Task,
+        method: Method,
+        max_attempts: usize,
+        world: Option<&'a dyn SceneObserver>,
+    ) -> Planner<'a> {
+        Planner {
+            graph: self.graph.clone(),
+            vocabulary: &self.vocabulary,
+            adapter,
+            method,
+            max_attempts,
+            instruction: task.instruction.clone(),
+            ground_truth: task.ground_truth.clone(),
+            world,
+            log: Vec::new(),
+        }
+    }
+
     /// Plan `task` from the scene's initial state without a robot:
     /// propose, verify, repair.
     ///
@@ -395,18 +417,9 @@ impl Session {
     pub fn plan(&self, task: &Task, method: Method, max_attempts: usize) -> Result<PlanOutcome> {
         let c0 = self.scene.initial_state()?;
         let mut adapter = self.start_adapter()?;
-        let mut planner = Planner {
-            graph: self.graph.clone(),
-            vocabulary: &self.vocabulary,
-            adapter: &mut adapter,
-            method,
-            max_attempts,
-            instruction: task.instruction.clone(),
-            ground_truth: task.ground_truth.clone(),
-            world: None,
-            log: Vec::new(),
-        };
-        let planned = planner.plan_task(&c0, &task.goals);
+        let planned = self
+            .planner(&mut adapter, task, method, max_attempts, None)
+            .plan_task(&c0, &task.goals);
         Ok(PlanOutcome {
             initial: c0,
             planned,
@@ -537,17 +550,13 @@ impl<'s> Run<'s> {
     }
 
     fn planner(&mut self) -> Planner<'_> {
-        Planner {
-            graph: self.session.graph.clone(),
-            vocabulary: &self.session.vocabulary,
-            adapter: &mut self.adapter,
-            method: self.options.method,
-            max_attempts: self.options.max_attempts,
-            instruction: self.task.instruction.clone(),
-            ground_truth: self.task.ground_truth.clone(),
-            world: self.backend.world.as_deref(),
-            log: Vec::new(),
-        }
+        self.session.planner(
+            &mut self.adapter,
+            &self.task,
+            self.options.method,
+            self.options.max_attempts,
+            self.backend.world.as_deref(),
+        )
     }
 
     /// Propose, verify and repair a plan from the observed initial state;
@@ -637,17 +646,14 @@ impl<'s> Run<'s> {
         reloads: Option<&'a mut dyn Reloads>,
         sink: &mut dyn EventSink,
     ) -> (RunReport, Vec<Attempt>) {
-        let mut planner = Planner {
-            graph: self.session.graph.clone(),
-            vocabulary: &self.session.vocabulary,
-            adapter: &mut self.adapter,
-            method: self.options.method,
-            max_attempts: self.options.max_attempts,
-            instruction: self.task.instruction.clone(),
-            ground_truth: self.task.ground_truth.clone(),
-            world: self.backend.world.as_deref(),
-            log: Vec::new(),
-        };
+        // Field by field, so the executor can borrow the runner beside it.
+        let mut planner = self.session.planner(
+            &mut self.adapter,
+            &self.task,
+            self.options.method,
+            self.options.max_attempts,
+            self.backend.world.as_deref(),
+        );
         let mut exec = Executor {
             runner: &mut self.runner,
             graph: self.session.graph.clone(),
