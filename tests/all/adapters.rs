@@ -8,7 +8,7 @@ use std::time::Duration;
 use momastage_core::prompt::{self, PlanContext};
 use momastage_runtime::adapter::contract::{AdapterError, GraphForm, PlanRequest, Proposal};
 use momastage_runtime::adapter::{self, Adapter, AdapterConfig, Call};
-use momastage_runtime::bindings::wit;
+use momastage_runtime::caps::{Image, ImageEncoding};
 use momastage_runtime::engine::Runtime;
 use momastage_runtime::http::HttpOutcome;
 use momastage_runtime::plugin::{LoadReport, Loader};
@@ -102,12 +102,12 @@ fn cup_to_pantry() -> ssg::Goal {
     })
 }
 
-fn image() -> wit::Image {
-    wit::Image {
+fn image() -> Image {
+    Image {
         camera: "head".into(),
         width: 2,
         height: 1,
-        encoding: wit::ImageEncoding::Rgb8,
+        encoding: ImageEncoding::Rgb8,
         data: vec![255, 0, 0, 0, 255, 0],
     }
 }
@@ -117,7 +117,7 @@ fn request(
     form: GraphForm,
     instruction: &str,
     goals: &[ssg::Goal],
-    images: &[wit::Image],
+    images: &[Image],
 ) -> PlanRequest {
     prompt::plan_request(&PlanContext {
         graph,
@@ -215,7 +215,7 @@ fn offline_plans_toward_structured_goals() {
     assert_eq!(p.model, "offline-search");
     assert_eq!(call.usage.map(|u| u.total_tokens), Some(0));
     assert!(call.http.is_empty());
-    let plan = prompt::steps_from_wit(&p.steps).expect("steps");
+    let plan = prompt::proposed_steps(&p.steps).expect("steps");
     assert!(g.verify(&cup_state(), &plan).is_ok(), "the plan verifies");
 
     // Deterministic: the same request, the same plan.
@@ -317,7 +317,7 @@ fn offline_navigates_the_kitchen_with_the_bundled_skills() {
     let plan = a.plan(&req).expect("no trap").result.expect("a plan");
     assert_eq!(plan.steps.len(), 1, "{:?}", steps(&plan));
     let replay = g
-        .verify(&state, &prompt::steps_from_wit(&plan.steps).expect("steps"))
+        .verify(&state, &prompt::proposed_steps(&plan.steps).expect("steps"))
         .expect("the plan verifies");
     assert_eq!(
         replay.final_state.region.as_ref().map(|r| r.as_str()),

@@ -10,7 +10,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use momastage_harness::{MockRobot, RobotSetup};
-use momastage_runtime::caps::{CallControl, CapabilityError, Robot};
+use momastage_runtime::caps::{
+    ActionChunk, ArmState, CallControl, CapabilityError, GripperReading, Image, Observation,
+    OdometryReading, Pose, Pose2d, Robot,
+};
 use momastage_runtime::engine::{PoolSize, Runtime, RuntimeOptions};
 use momastage_runtime::grants::{Capability, Grants};
 use momastage_runtime::plugin::{LoadReport, LoadedPlugin, Loader};
@@ -447,12 +450,7 @@ impl Robot for Tripwire {
     fn move_joints(&self, arm: &str, p: &[f64], speed: f64) -> Result<(), CapabilityError> {
         self.inner.move_joints(arm, p, speed)
     }
-    fn move_pose(
-        &self,
-        arm: &str,
-        target: momastage_runtime::bindings::skill::momastage::platform::arm::Pose,
-        speed: f64,
-    ) -> Result<(), CapabilityError> {
+    fn move_pose(&self, arm: &str, target: Pose, speed: f64) -> Result<(), CapabilityError> {
         self.inner.move_pose(arm, target, speed)
     }
     fn move_home(&self, arm: &str, speed: f64) -> Result<(), CapabilityError> {
@@ -463,22 +461,13 @@ impl Robot for Tripwire {
         arm: &str,
         timeout: Duration,
         control: &CallControl,
-    ) -> Result<
-        momastage_runtime::bindings::skill::momastage::platform::arm::ArmState,
-        CapabilityError,
-    > {
+    ) -> Result<ArmState, CapabilityError> {
         self.inner.arm_wait(arm, timeout, control)
     }
     fn arm_halt(&self, arm: &str) -> Result<(), CapabilityError> {
         self.inner.arm_halt(arm)
     }
-    fn arm_state(
-        &self,
-        arm: &str,
-    ) -> Result<
-        momastage_runtime::bindings::skill::momastage::platform::arm::ArmState,
-        CapabilityError,
-    > {
+    fn arm_state(&self, arm: &str) -> Result<ArmState, CapabilityError> {
         self.inner.arm_state(arm)
     }
     fn grippers(&self) -> Vec<String> {
@@ -492,19 +481,10 @@ impl Robot for Tripwire {
         g: &str,
         timeout: Duration,
         control: &CallControl,
-    ) -> Result<
-        momastage_runtime::bindings::skill::momastage::platform::gripper::GripperReading,
-        CapabilityError,
-    > {
+    ) -> Result<GripperReading, CapabilityError> {
         self.inner.gripper_wait(g, timeout, control)
     }
-    fn gripper_state(
-        &self,
-        g: &str,
-    ) -> Result<
-        momastage_runtime::bindings::skill::momastage::platform::gripper::GripperReading,
-        CapabilityError,
-    > {
+    fn gripper_state(&self, g: &str) -> Result<GripperReading, CapabilityError> {
         self.inner.gripper_state(g)
     }
     fn base_set_velocity(&self, linear: f64, angular: f64) -> Result<(), CapabilityError> {
@@ -522,40 +502,19 @@ impl Robot for Tripwire {
     fn base_stop(&self) -> Result<(), CapabilityError> {
         self.inner.base_stop()
     }
-    fn base_odometry(
-        &self,
-    ) -> Result<
-        momastage_runtime::bindings::skill::momastage::platform::base::OdometryReading,
-        CapabilityError,
-    > {
+    fn base_odometry(&self) -> Result<OdometryReading, CapabilityError> {
         self.inner.base_odometry()
     }
-    fn region_goal(
-        &self,
-        region: &str,
-    ) -> Result<
-        momastage_runtime::bindings::skill::momastage::platform::base::Pose2d,
-        CapabilityError,
-    > {
+    fn region_goal(&self, region: &str) -> Result<Pose2d, CapabilityError> {
         self.inner.region_goal(region)
     }
     fn cameras(&self) -> Vec<String> {
         self.inner.cameras()
     }
-    fn capture(
-        &self,
-        camera: &str,
-    ) -> Result<momastage_runtime::bindings::wit::Image, CapabilityError> {
+    fn capture(&self, camera: &str) -> Result<Image, CapabilityError> {
         self.inner.capture(camera)
     }
-    fn run_policy(
-        &self,
-        name: &str,
-        obs: momastage_runtime::bindings::skill::momastage::platform::policy::Observation,
-    ) -> Result<
-        momastage_runtime::bindings::skill::momastage::platform::policy::ActionChunk,
-        CapabilityError,
-    > {
+    fn run_policy(&self, name: &str, obs: Observation) -> Result<ActionChunk, CapabilityError> {
         self.inner.run_policy(name, obs)
     }
     fn now(&self) -> Duration {

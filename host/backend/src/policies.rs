@@ -58,9 +58,7 @@ use std::time::Duration;
 use anyhow::{Result, bail};
 use serde::Deserialize;
 
-use momastage_runtime::bindings::skill::momastage::platform::policy;
-use momastage_runtime::bindings::wit;
-use momastage_runtime::caps::CapabilityError;
+use momastage_runtime::caps::{ActionChunk, CapabilityError, ImageEncoding, Observation};
 
 /// Default wait for a policy server's reply.
 pub const DEFAULT_TIMEOUT_MS: u64 = 5_000;
@@ -278,11 +276,7 @@ impl Policies {
     ///
     /// # Errors
     /// As the module documentation's table says.
-    pub fn run(
-        &self,
-        name: &str,
-        obs: &policy::Observation,
-    ) -> Result<policy::ActionChunk, CapabilityError> {
+    pub fn run(&self, name: &str, obs: &Observation) -> Result<ActionChunk, CapabilityError> {
         let Some(backend) = self.by_name.get(name) else {
             return Err(CapabilityError::InvalidArgument(
                 if self.by_name.is_empty() {
@@ -298,7 +292,7 @@ impl Policies {
             ));
         };
         match backend {
-            Backend::Fixed { period_ms, actions } => Ok(policy::ActionChunk {
+            Backend::Fixed { period_ms, actions } => Ok(ActionChunk {
                 period_ms: *period_ms,
                 actions: actions.clone(),
             }),
@@ -318,11 +312,11 @@ impl Policies {
 
 fn interpolate(
     name: &str,
-    obs: &policy::Observation,
+    obs: &Observation,
     target: &[f64],
     steps: u32,
     period_ms: u32,
-) -> Result<policy::ActionChunk, CapabilityError> {
+) -> Result<ActionChunk, CapabilityError> {
     let n = target.len();
     let Some(start) = obs.proprio.get(..n) else {
         return Err(CapabilityError::InvalidArgument(format!(
@@ -345,7 +339,7 @@ fn interpolate(
                 .collect()
         })
         .collect();
-    Ok(policy::ActionChunk { period_ms, actions })
+    Ok(ActionChunk { period_ms, actions })
 }
 
 /// Standard base64 with padding.
@@ -370,16 +364,16 @@ fn base64(bytes: &[u8]) -> String {
     out
 }
 
-fn encoding_name(e: wit::ImageEncoding) -> &'static str {
+fn encoding_name(e: ImageEncoding) -> &'static str {
     match e {
-        wit::ImageEncoding::Png => "png",
-        wit::ImageEncoding::Jpeg => "jpeg",
-        wit::ImageEncoding::Rgb8 => "rgb8",
+        ImageEncoding::Png => "png",
+        ImageEncoding::Jpeg => "jpeg",
+        ImageEncoding::Rgb8 => "rgb8",
     }
 }
 
 /// The request body for policy `name`.
-fn observation_json(name: &str, obs: &policy::Observation) -> serde_json::Value {
+fn observation_json(name: &str, obs: &Observation) -> serde_json::Value {
     let images: Vec<serde_json::Value> = obs
         .images
         .iter()
@@ -413,8 +407,8 @@ fn http_run(
     endpoint: &reqwest::Url,
     timeout: Duration,
     width: Option<usize>,
-    obs: &policy::Observation,
-) -> Result<policy::ActionChunk, CapabilityError> {
+    obs: &Observation,
+) -> Result<ActionChunk, CapabilityError> {
     let body = observation_json(name, obs);
     // The blocking client runs its own event loop; keeping it on a thread
     // of its own keeps it clear of any runtime the caller may be inside.
@@ -439,7 +433,7 @@ fn http_run(
     }
     check_rows(&reply.actions, width)
         .map_err(|e| CapabilityError::Fault(format!("policy {name} at {endpoint}: {e}")))?;
-    Ok(policy::ActionChunk {
+    Ok(ActionChunk {
         period_ms: reply.period_ms,
         actions: reply.actions,
     })
@@ -529,20 +523,21 @@ mod tests {
     use std::net::TcpListener;
 
     use super::*;
+    use momastage_runtime::caps::Image;
 
     fn parse(text: &str) -> Result<Policies> {
         let cfg: PoliciesConfig = toml::from_str(text)?;
         Policies::from_config(&cfg)
     }
 
-    fn obs(proprio: Vec<f64>) -> policy::Observation {
-        policy::Observation {
+    fn obs(proprio: Vec<f64>) -> Observation {
+        Observation {
             instruction: "pick the cup".to_owned(),
-            images: vec![wit::Image {
+            images: vec![Image {
                 camera: "head".to_owned(),
                 width: 1,
                 height: 1,
-                encoding: wit::ImageEncoding::Rgb8,
+                encoding: ImageEncoding::Rgb8,
                 data: vec![1, 2, 3],
             }],
             proprio,

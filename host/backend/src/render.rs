@@ -17,12 +17,12 @@
 //! [`region_colour`]: each object's and region's place in the scene's
 //! lists), so the same world state always gives the same bytes. Frames are encoded as PNG ([`encode_png`]).
 
+use momastage_runtime::caps;
 use std::collections::BTreeMap;
 
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use momastage_runtime::bindings::wit;
 use momastage_scene::{Pose2d, Scene};
 
 /// Size of the head camera frame, pixels.
@@ -479,12 +479,12 @@ pub fn encode_png(canvas: &Canvas) -> Result<Vec<u8>> {
 ///
 /// # Errors
 /// As [`encode_png`].
-pub fn image(camera: &str, canvas: &Canvas) -> Result<wit::Image> {
-    Ok(wit::Image {
+pub fn image(camera: &str, canvas: &Canvas) -> Result<caps::Image> {
+    Ok(caps::Image {
         camera: camera.to_owned(),
         width: canvas.width,
         height: canvas.height,
-        encoding: wit::ImageEncoding::Png,
+        encoding: caps::ImageEncoding::Png,
         data: encode_png(canvas).with_context(|| format!("encoding the {camera} frame"))?,
     })
 }

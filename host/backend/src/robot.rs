@@ -16,7 +16,9 @@ use std::time::Duration;
 use momastage_robot as drv;
 
 use crate::policies::Policies;
-use momastage_runtime::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
+use momastage_runtime::caps::{
+    ActionChunk, ArmState, GripperReading, Image, Observation, OdometryReading, Pose, Pose2d,
+};
 use momastage_runtime::caps::{CallControl, CapabilityError, Robot};
 use momastage_scene::Scene;
 
@@ -42,7 +44,7 @@ pub trait WorldHooks: Send + Sync {
 
     /// The current frame of `camera`: `None` when the world has no such
     /// camera, `Some(Err(why))` when it could not render it.
-    fn capture(&self, camera: &str) -> Option<Result<types::Image, String>> {
+    fn capture(&self, camera: &str) -> Option<Result<Image, String>> {
         let _ = camera;
         None
     }
@@ -56,7 +58,7 @@ struct ArmTarget {
 /// A [`Robot`] over the drivers.
 pub struct DriverRobot {
     robot: drv::Robot,
-    goals: HashMap<String, base::Pose2d>,
+    goals: HashMap<String, Pose2d>,
     targets: Mutex<HashMap<String, ArmTarget>>,
     last_jaw: Mutex<HashMap<String, f64>>,
     max_stroke: f64,
@@ -82,7 +84,7 @@ impl DriverRobot {
             .map(|r| {
                 (
                     r.name.clone(),
-                    base::Pose2d {
+                    Pose2d {
                         x: r.goal.x,
                         y: r.goal.y,
                         theta: r.goal.theta,
@@ -155,7 +157,7 @@ impl DriverRobot {
             .unwrap_or_default()
     }
 
-    fn arm_state_of(&self, a: &drv::Arm) -> arm::ArmState {
+    fn arm_state_of(&self, a: &drv::Arm) -> ArmState {
         let s = a.state();
         let target = self.target(a.name());
         let velocities: Vec<f64> = s.motors.iter().map(|m| m.speed).collect();
@@ -167,11 +169,11 @@ impl DriverRobot {
                     .any(|(t, q)| (t - q).abs() > JOINT_TOL)
             });
         let alarms = drv::Arm::alarms_of(&s);
-        arm::ArmState {
+        ArmState {
             positions: s.joints.to_vec(),
             velocities,
             efforts,
-            end_pose: arm::Pose {
+            end_pose: Pose {
                 x: s.end_pose.x,
                 y: s.end_pose.y,
                 z: s.end_pose.z,
@@ -185,12 +187,12 @@ impl DriverRobot {
         }
     }
 
-    fn reading(&self, name: &str) -> Result<gripper::GripperReading, CapabilityError> {
+    fn reading(&self, name: &str) -> Result<GripperReading, CapabilityError> {
         let g = self.gripper(name)?;
         let r = g.reading();
         let mut last = self.last_jaw.lock().unwrap_or_else(PoisonError::into_inner);
         let prev = last.insert(name.to_owned(), r.width);
-        Ok(gripper::GripperReading {
+        Ok(GripperReading {
             width: r.width,
             effort: r.effort,
             moving: prev.is_some_and(|p| (p - r.width).abs() > JAW_STILL),
@@ -260,7 +262,7 @@ impl Robot for DriverRobot {
         Ok(())
     }
 
-    fn move_pose(&self, arm: &str, target: arm::Pose, speed: f64) -> Result<(), CapabilityError> {
+    fn move_pose(&self, arm: &str, target: Pose, speed: f64) -> Result<(), CapabilityError> {
         speed_percent(speed)?;
         let v = [
             target.x,
@@ -301,7 +303,7 @@ impl Robot for DriverRobot {
         arm: &str,
         timeout: Duration,
         control: &CallControl,
-    ) -> Result<arm::ArmState, CapabilityError> {
+    ) -> Result<ArmState, CapabilityError> {
         let a = self.arm(arm)?;
         let start = self.robot.now();
         let mut still = 0;
@@ -334,7 +336,7 @@ impl Robot for DriverRobot {
         Ok(())
     }
 
-    fn arm_state(&self, arm: &str) -> Result<arm::ArmState, CapabilityError> {
+    fn arm_state(&self, arm: &str) -> Result<ArmState, CapabilityError> {
         let a = self.arm(arm)?;
         Ok(self.arm_state_of(&a))
     }
@@ -367,7 +369,7 @@ impl Robot for DriverRobot {
         gripper: &str,
         timeout: Duration,
         control: &CallControl,
-    ) -> Result<gripper::GripperReading, CapabilityError> {
+    ) -> Result<GripperReading, CapabilityError> {
         let start = self.robot.now();
         // Give the command one feedback period to start the motion.
         self.sleep_slice(control)?;
@@ -385,7 +387,7 @@ impl Robot for DriverRobot {
         }
     }
 
-    fn gripper_state(&self, gripper: &str) -> Result<gripper::GripperReading, CapabilityError> {
+    fn gripper_state(&self, gripper: &str) -> Result<GripperReading, CapabilityError> {
         self.reading(gripper)
     }
 
@@ -406,7 +408,7 @@ impl Robot for DriverRobot {
         self.robot.base().stop().map_err(arm_err)
     }
 
-    fn base_odometry(&self) -> Result<base::OdometryReading, CapabilityError> {
+    fn base_odometry(&self) -> Result<OdometryReading, CapabilityError> {
         let b = self.robot.base();
         if !b.is_fresh() {
             return Err(CapabilityError::Unavailable(
@@ -415,8 +417,8 @@ impl Robot for DriverRobot {
         }
         let p = b.pose();
         let t = b.twist();
-        Ok(base::OdometryReading {
-            pose: base::Pose2d {
+        Ok(OdometryReading {
+            pose: Pose2d {
                 x: p.x,
                 y: p.y,
                 theta: p.theta,
@@ -426,7 +428,7 @@ impl Robot for DriverRobot {
         })
     }
 
-    fn region_goal(&self, region: &str) -> Result<base::Pose2d, CapabilityError> {
+    fn region_goal(&self, region: &str) -> Result<Pose2d, CapabilityError> {
         self.goals.get(region).copied().ok_or_else(|| {
             CapabilityError::InvalidArgument(format!("the map has no region named {region:?}"))
         })
@@ -436,7 +438,7 @@ impl Robot for DriverRobot {
         self.hooks.as_ref().map(|h| h.cameras()).unwrap_or_default()
     }
 
-    fn capture(&self, camera: &str) -> Result<types::Image, CapabilityError> {
+    fn capture(&self, camera: &str) -> Result<Image, CapabilityError> {
         let Some(hooks) = &self.hooks else {
             return Err(CapabilityError::InvalidArgument(format!(
                 "no camera named {camera:?}: this robot has no cameras (frames are rendered only in simulation)"
@@ -459,11 +461,7 @@ impl Robot for DriverRobot {
         }
     }
 
-    fn run_policy(
-        &self,
-        name: &str,
-        obs: policy::Observation,
-    ) -> Result<policy::ActionChunk, CapabilityError> {
+    fn run_policy(&self, name: &str, obs: Observation) -> Result<ActionChunk, CapabilityError> {
         let policies = Arc::clone(&self.policies.read().unwrap_or_else(PoisonError::into_inner));
         policies.run(name, &obs)
     }

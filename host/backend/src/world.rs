@@ -18,6 +18,7 @@
 //! receptacle's reach region (when that differs from the region the
 //! receptacle is opened from) goes inside it.
 
+use momastage_runtime::caps;
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex, PoisonError};
 
@@ -28,7 +29,6 @@ use serde::{Deserialize, Serialize};
 use crate::render;
 use crate::robot::WorldHooks;
 use momastage_core::observe::SceneObserver;
-use momastage_runtime::bindings::wit;
 use momastage_scene::{Pose2d, Scene};
 
 pub use crate::render::ObjectLocation;
@@ -213,7 +213,7 @@ impl SimWorld {
     /// # Errors
     /// An unknown camera, naming the cameras there are; a scene the
     /// renderer cannot draw.
-    pub fn render(&self, camera: &str) -> anyhow::Result<wit::Image> {
+    pub fn render(&self, camera: &str) -> anyhow::Result<caps::Image> {
         let canvas = if camera == "head" {
             let (objects, flags) = {
                 let st = self.lock();
@@ -253,7 +253,7 @@ impl SimWorld {
     ///
     /// # Errors
     /// As [`SimWorld::render`].
-    pub fn frames(&self) -> anyhow::Result<Vec<wit::Image>> {
+    pub fn frames(&self) -> anyhow::Result<Vec<caps::Image>> {
         self.camera_names().iter().map(|c| self.render(c)).collect()
     }
 
@@ -428,7 +428,7 @@ impl SceneObserver for SimWorld {
         Some(self.observation_json())
     }
 
-    fn frames(&self) -> Vec<wit::Image> {
+    fn frames(&self) -> Vec<caps::Image> {
         // A frame that cannot be rendered leaves the check to the
         // structured observation.
         SimWorld::frames(self).unwrap_or_default()
@@ -440,7 +440,7 @@ impl WorldHooks for SimWorld {
         self.camera_names()
     }
 
-    fn capture(&self, camera: &str) -> Option<Result<wit::Image, String>> {
+    fn capture(&self, camera: &str) -> Option<Result<caps::Image, String>> {
         if !self.camera_names().iter().any(|c| c == camera) {
             return None;
         }

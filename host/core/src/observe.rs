@@ -7,7 +7,7 @@
 //! checks. The executor and the planner reach it only through this trait,
 //! never through a concrete simulator.
 
-use momastage_runtime::bindings::wit;
+use momastage_runtime::caps::Image;
 use momastage_ssg as ssg;
 
 /// A world that follows the executor's steps and can be observed.
@@ -32,7 +32,7 @@ pub trait SceneObserver: Send + Sync {
     }
 
     /// The current camera frames for a scene check (none by default).
-    fn frames(&self) -> Vec<wit::Image> {
+    fn frames(&self) -> Vec<Image> {
         Vec::new()
     }
 }

@@ -13,7 +13,7 @@ use crate::prompt::{self, PlanContext, RejectedProposal};
 use momastage_runtime::adapter::contract::{
     CheckRequest, GraphForm, PlanRequest, Proposal, Verdict,
 };
-use momastage_runtime::adapter::{Adapter, AdapterInfo, Call, describe_error};
+use momastage_runtime::adapter::{Adapter, AdapterInfo, Call};
 
 /// The planning strategies, for the evaluation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -396,7 +396,7 @@ impl Planner<'_> {
                 break;
             };
             attempt.reply = proposal.reply.clone();
-            let steps = match prompt::steps_from_wit(&proposal.steps) {
+            let steps = match prompt::proposed_steps(&proposal.steps) {
                 Ok(s) => s,
                 Err(e) => {
                     attempt.verdict = format!("rejected: malformed steps: {e:#}");
@@ -462,7 +462,7 @@ impl Planner<'_> {
         match call.result {
             Ok(p) => Some(p),
             Err(e) => {
-                attempt.verdict = format!("adapter error: {}", describe_error(&e));
+                attempt.verdict = format!("adapter error: {}", e);
                 None
             }
         }
@@ -664,7 +664,7 @@ impl crate::executor::Replanner for Planner<'_> {
                 }
                 call.result
                     .map(|v| (v.holds, v.explanation))
-                    .map_err(|e| describe_error(&e))
+                    .map_err(|e| e.to_string())
             }
         };
         attempt.reply = match &result {

@@ -12,11 +12,9 @@ use std::fmt::Write as _;
 use momastage_ssg as ssg;
 
 use momastage_runtime::adapter::contract::{
-    CheckRequest, Conflict, Edge, GraphForm, PlanRequest, PlanStep, Prompt, Rejected,
-    VocabularyEntry,
+    CheckRequest, Edge, GraphForm, PlanRequest, PlanStep, Prompt, Rejected, VocabularyEntry,
 };
-use momastage_runtime::bindings::adapter::exports::momastage::platform::adapter::Goal;
-use momastage_runtime::bindings::wit;
+use momastage_runtime::caps::Image;
 
 /// The system prompt of a planning request.
 pub const PLAN_SYSTEM: &str = "You are the task planner of a mobile manipulator. \
@@ -62,18 +60,10 @@ pub struct PlanContext<'a> {
     pub rejected: &'a [RejectedProposal],
     /// Add the action skills to the vocabulary (repair and recovery).
     pub repair: bool,
-    pub images: &'a [wit::Image],
+    pub images: &'a [Image],
     /// A scene-graph description to include (`sayplan`); its rejections
     /// then come from the scene-graph simulator rather than verification.
     pub scene_graph: Option<&'a str>,
-}
-
-fn form_name(form: GraphForm) -> &'static str {
-    match form {
-        GraphForm::Topology => "topology",
-        GraphForm::Full => "full",
-        GraphForm::Flat => "flat",
-    }
 }
 
 /// Build the planning request.
@@ -103,9 +93,9 @@ pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
         vocabulary,
         edges,
         nodes,
-        state: state_to_wit(ctx.state),
-        goals: ctx.goals.iter().map(goal_to_wit).collect(),
-        rejected: ctx.rejected.iter().map(rejected_to_wit).collect(),
+        state: ctx.state.clone(),
+        goals: ctx.goals.to_vec(),
+        rejected: ctx.rejected.iter().map(rejected).collect(),
         images: ctx.images.to_vec(),
     }
 }
@@ -181,9 +171,9 @@ fn vocabulary_entries(g: &ssg::SkillGraph, ids: &[&ssg::SkillId]) -> Vec<Vocabul
         .filter_map(|id| g.node(id.as_str()))
         .map(|n| VocabularyEntry {
             id: n.id.to_string(),
-            kind: kind(n.kind),
+            kind: n.kind,
             description: n.description.clone(),
-            parameters: parameters(n),
+            parameters: n.parameters.clone(),
         })
         .collect()
 }
@@ -210,7 +200,7 @@ fn vocabulary_edges(ctx: &PlanContext<'_>, ids: &[&ssg::SkillId]) -> Vec<Edge> {
 }
 
 /// The vocabulary's nodes in full, for the full graph form only.
-fn vocabulary_nodes(ctx: &PlanContext<'_>, ids: &[&ssg::SkillId]) -> Vec<wit::SkillNode> {
+fn vocabulary_nodes(ctx: &PlanContext<'_>, ids: &[&ssg::SkillId]) -> Vec<ssg::SkillNode> {
     if ctx.form != GraphForm::Full {
         return Vec::new();
     }
@@ -218,7 +208,7 @@ fn vocabulary_nodes(ctx: &PlanContext<'_>, ids: &[&ssg::SkillId]) -> Vec<wit::Sk
         .nodes()
         .iter()
         .filter(|n| in_vocabulary(ids, n.id.as_str()))
-        .map(node_to_wit)
+        .cloned()
         .collect()
 }
 
@@ -238,7 +228,7 @@ fn plan_user_prompt(ctx: &PlanContext<'_>, text: &str) -> String {
     let _ = writeln!(
         user,
         "Skill graph ({}):\n{}",
-        form_name(ctx.form),
+        ctx.form.as_str(),
         text.trim_end()
     );
     if !ctx.rejected.is_empty() {
@@ -273,7 +263,7 @@ pub fn check_request(
     question: &str,
     expected: &ssg::RobotState,
     observation: Option<&str>,
-    images: &[wit::Image],
+    images: &[Image],
 ) -> CheckRequest {
     let mut user = String::new();
     let _ = writeln!(user, "Skill just run: {node}");
@@ -290,7 +280,7 @@ pub fn check_request(
             system: CHECK_SYSTEM.to_owned(),
             user,
         },
-        expected: state_to_wit(expected),
+        expected: expected.clone(),
         observation: observation.map(str::to_owned),
         images: images.to_vec(),
     }
@@ -343,199 +333,10 @@ pub fn describe_goal(g: &ssg::Goal) -> String {
     }
 }
 
-fn kind(k: ssg::SkillKind) -> wit::SkillKind {
-    match k {
-        ssg::SkillKind::Semantic => wit::SkillKind::Semantic,
-        ssg::SkillKind::Action => wit::SkillKind::Action,
-    }
-}
-
-fn parameters(n: &ssg::SkillNode) -> Vec<wit::Parameter> {
-    n.parameters
-        .iter()
-        .map(|p| wit::Parameter {
-            name: p.name.clone(),
-            kind: match p.kind {
-                ssg::ParameterKind::Object => wit::ParameterKind::Object,
-                ssg::ParameterKind::Region => wit::ParameterKind::Region,
-            },
-        })
-        .collect()
-}
-
-fn term(t: &ssg::Term) -> wit::Term {
-    match t {
-        ssg::Term::Named(n) => wit::Term::Named(n.clone()),
-        ssg::Term::Param(p) => wit::Term::Param(p.clone()),
-    }
-}
-
-fn occupancy(o: &ssg::Occupancy) -> wit::Occupancy {
-    match o {
-        ssg::Occupancy::Free => wit::Occupancy::Free,
-        ssg::Occupancy::Holding(x) => wit::Occupancy::Holding(x.to_string()),
-    }
-}
-
-/// An SSG node in the contract's form (the inverse of
-/// [`momastage_runtime::convert::node_from_wit`]).
-#[must_use]
-pub fn node_to_wit(n: &ssg::SkillNode) -> wit::SkillNode {
-    let p = &n.precondition;
-    let d = &n.delta;
-    wit::SkillNode {
-        id: n.id.to_string(),
-        kind: kind(n.kind),
-        description: n.description.clone(),
-        parameters: parameters(n),
-        precondition: wit::Precondition {
-            region: match &p.region {
-                ssg::RegionCondition::Any => wit::RegionCondition::Any,
-                ssg::RegionCondition::Equals(t) => wit::RegionCondition::Equals(term(t)),
-                ssg::RegionCondition::OneOf(ts) => {
-                    wit::RegionCondition::OneOf(ts.iter().map(term).collect())
-                }
-            },
-            grippers: p
-                .grippers
-                .iter()
-                .map(|g| wit::GripperRequirement {
-                    gripper: g.gripper.to_string(),
-                    condition: match &g.condition {
-                        ssg::GripperCondition::Any => wit::GripperCondition::Any,
-                        ssg::GripperCondition::Free => wit::GripperCondition::Free,
-                        ssg::GripperCondition::Holding(t) => {
-                            wit::GripperCondition::Holding(term(t))
-                        }
-                        ssg::GripperCondition::HoldingAny => wit::GripperCondition::HoldingAny,
-                    },
-                })
-                .collect(),
-            flags: p
-                .flags
-                .iter()
-                .map(|f| wit::FlagRequirement {
-                    flag: f.flag.to_string(),
-                    value: f.value,
-                })
-                .collect(),
-            objects_here: p.objects_here.iter().map(term).collect(),
-        },
-        delta: wit::Delta {
-            region: d.region.as_ref().map(|m| wit::RegionMove {
-                from: m.from.as_ref().map(term),
-                to: term(&m.to),
-            }),
-            grippers: d
-                .grippers
-                .iter()
-                .map(|g| wit::GripperDelta {
-                    gripper: g.gripper.to_string(),
-                    change: match &g.change {
-                        ssg::GripperChange::Add(t) => wit::GripperChange::Add(term(t)),
-                        ssg::GripperChange::Sub(t) => wit::GripperChange::Sub(term(t)),
-                        ssg::GripperChange::Clear => wit::GripperChange::Clear,
-                    },
-                })
-                .collect(),
-            flags: d
-                .flags
-                .iter()
-                .map(|f| wit::FlagValue {
-                    flag: f.flag.to_string(),
-                    value: f.value,
-                })
-                .collect(),
-        },
-        time_budget_ms: n.time_budget_ms,
-        successors: n
-            .successors
-            .as_ref()
-            .map(|s| s.iter().map(ToString::to_string).collect()),
-    }
-}
-
-/// A robot state in the contract's form.
-#[must_use]
-pub fn state_to_wit(s: &ssg::RobotState) -> wit::RobotState {
-    wit::RobotState {
-        region: s.region.as_ref().map(ToString::to_string),
-        grippers: s
-            .grippers
-            .iter()
-            .map(|g| wit::GripperState {
-                gripper: g.gripper.to_string(),
-                occupancy: occupancy(&g.occupancy),
-            })
-            .collect(),
-        flags: s
-            .flags
-            .iter()
-            .map(|(f, v)| wit::FlagValue {
-                flag: f.to_string(),
-                value: *v,
-            })
-            .collect(),
-        placements: s
-            .placements
-            .iter()
-            .map(|(o, r)| wit::Placement {
-                object: o.to_string(),
-                region: r.to_string(),
-            })
-            .collect(),
-    }
-}
-
-fn goal_to_wit(g: &ssg::Goal) -> Goal {
-    match g {
-        ssg::Goal::ObjectAt(p) => Goal::ObjectAt(wit::Placement {
-            object: p.object.to_string(),
-            region: p.region.to_string(),
-        }),
-        ssg::Goal::Gripper(gs) => Goal::Gripper(wit::GripperState {
-            gripper: gs.gripper.to_string(),
-            occupancy: occupancy(&gs.occupancy),
-        }),
-        ssg::Goal::AllGrippersFree => Goal::AllGrippersFree,
-        ssg::Goal::RobotAt(r) => Goal::RobotAt(r.to_string()),
-        ssg::Goal::Flag(f) => Goal::Flag(wit::FlagValue {
-            flag: f.flag.to_string(),
-            value: f.value,
-        }),
-    }
-}
-
-fn step_to_wit(s: &ssg::PlanStep) -> PlanStep {
-    PlanStep {
-        node: s.node.to_string(),
-        args: s
-            .args
-            .iter()
-            .map(|a| wit::Argument {
-                name: a.name.clone(),
-                value: a.value.clone(),
-            })
-            .collect(),
-    }
-}
-
-fn rejected_to_wit(r: &RejectedProposal) -> Rejected {
+fn rejected(r: &RejectedProposal) -> Rejected {
     Rejected {
-        steps: r.steps.iter().map(step_to_wit).collect(),
-        conflicts: r
-            .conflicts
-            .iter()
-            .map(|c| Conflict {
-                step: c.step,
-                node: c.node.clone(),
-                kind: c.kind.as_str().to_owned(),
-                variable: c.variable.clone(),
-                required: c.required.clone(),
-                held: c.held.clone(),
-                message: c.message.clone(),
-            })
-            .collect(),
+        steps: r.steps.iter().map(PlanStep::from).collect(),
+        conflicts: r.conflicts.clone(),
     }
 }
 
@@ -543,7 +344,7 @@ fn rejected_to_wit(r: &RejectedProposal) -> Rejected {
 ///
 /// # Errors
 /// A step whose node id is not a well-formed name, naming the step.
-pub fn steps_from_wit(steps: &[PlanStep]) -> anyhow::Result<Vec<ssg::PlanStep>> {
+pub fn proposed_steps(steps: &[PlanStep]) -> anyhow::Result<Vec<ssg::PlanStep>> {
     steps
         .iter()
         .enumerate()
@@ -645,11 +446,6 @@ mod tests {
         assert_eq!(full.nodes.len(), 3);
         assert_eq!(full.vocabulary.len(), 3);
         assert!(full.prompt.user.contains("\u{394}"));
-        let back: Vec<ssg::SkillNode> = full
-            .nodes
-            .iter()
-            .map(|n| momastage_runtime::convert::node_from_wit(n).unwrap())
-            .collect();
-        assert_eq!(back, g.nodes());
+        assert_eq!(full.nodes, g.nodes());
     }
 }

@@ -29,18 +29,29 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use momastage_runtime::bindings::skill::{
-    self, momastage::platform::errors, momastage::platform::gripper,
+use momastage_runtime::caps::{
+    ActionChunk, ArmState, CallControl, CapabilityError, Detached, GripperReading, Image,
+    Observation, OdometryReading, Pose, Pose2d, Robot,
 };
-use momastage_runtime::caps::{CallControl, CapabilityError, Detached, PluginState, Robot};
 use momastage_runtime::engine::{Runtime, RuntimeOptions};
 use momastage_runtime::plugin::{LoadedPlugin, Loader};
 use momastage_runtime::sandbox::CallSpec;
-use momastage_runtime::skills::{SkillInstance, skill_pre};
+use momastage_runtime::skills::{SkillInstance, SkillPre, skill_pre};
 use momastage_scene::Scene;
 use wasmtime::component::{Component, Linker, ResourceTable};
 use wasmtime::{Config, Engine, Store};
 use wasmtime_wasi::{WasiCtx, WasiCtxView, WasiView};
+
+/// The bare host's own bindings, generated from the same contract, as any
+/// wasmtime embedder would.
+mod skill {
+    wasmtime::component::bindgen!({
+        path: "../../wit",
+        world: "momastage:platform/skill",
+    });
+}
+
+use skill::momastage::platform::{errors, gripper};
 
 const NODE: &str = "read-left-gripper";
 
@@ -62,12 +73,22 @@ fn one_call() -> PathBuf {
     p
 }
 
-fn reading() -> gripper::GripperReading {
-    gripper::GripperReading {
+fn reading() -> GripperReading {
+    GripperReading {
         width: 0.05,
         effort: 0.0,
         moving: false,
         max_width: 0.07,
+    }
+}
+
+fn bare_reading() -> gripper::GripperReading {
+    let r = reading();
+    gripper::GripperReading {
+        width: r.width,
+        effort: r.effort,
+        moving: r.moving,
+        max_width: r.max_width,
     }
 }
 
@@ -83,32 +104,19 @@ impl Robot for Still {
     fn move_joints(&self, a: &str, p: &[f64], s: f64) -> Result<(), CapabilityError> {
         self.0.move_joints(a, p, s)
     }
-    fn move_pose(
-        &self,
-        a: &str,
-        t: skill::momastage::platform::arm::Pose,
-        s: f64,
-    ) -> Result<(), CapabilityError> {
+    fn move_pose(&self, a: &str, t: Pose, s: f64) -> Result<(), CapabilityError> {
         self.0.move_pose(a, t, s)
     }
     fn move_home(&self, a: &str, s: f64) -> Result<(), CapabilityError> {
         self.0.move_home(a, s)
     }
-    fn arm_wait(
-        &self,
-        a: &str,
-        t: Duration,
-        c: &CallControl,
-    ) -> Result<skill::momastage::platform::arm::ArmState, CapabilityError> {
+    fn arm_wait(&self, a: &str, t: Duration, c: &CallControl) -> Result<ArmState, CapabilityError> {
         self.0.arm_wait(a, t, c)
     }
     fn arm_halt(&self, a: &str) -> Result<(), CapabilityError> {
         self.0.arm_halt(a)
     }
-    fn arm_state(
-        &self,
-        a: &str,
-    ) -> Result<skill::momastage::platform::arm::ArmState, CapabilityError> {
+    fn arm_state(&self, a: &str) -> Result<ArmState, CapabilityError> {
         self.0.arm_state(a)
     }
     fn grippers(&self) -> Vec<String> {
@@ -122,10 +130,10 @@ impl Robot for Still {
         g: &str,
         t: Duration,
         c: &CallControl,
-    ) -> Result<gripper::GripperReading, CapabilityError> {
+    ) -> Result<GripperReading, CapabilityError> {
         self.0.gripper_wait(g, t, c)
     }
-    fn gripper_state(&self, _g: &str) -> Result<gripper::GripperReading, CapabilityError> {
+    fn gripper_state(&self, _g: &str) -> Result<GripperReading, CapabilityError> {
         Ok(reading())
     }
     fn base_set_velocity(&self, l: f64, a: f64) -> Result<(), CapabilityError> {
@@ -134,28 +142,19 @@ impl Robot for Still {
     fn base_stop(&self) -> Result<(), CapabilityError> {
         self.0.base_stop()
     }
-    fn base_odometry(
-        &self,
-    ) -> Result<skill::momastage::platform::base::OdometryReading, CapabilityError> {
+    fn base_odometry(&self) -> Result<OdometryReading, CapabilityError> {
         self.0.base_odometry()
     }
-    fn region_goal(
-        &self,
-        r: &str,
-    ) -> Result<skill::momastage::platform::base::Pose2d, CapabilityError> {
+    fn region_goal(&self, r: &str) -> Result<Pose2d, CapabilityError> {
         self.0.region_goal(r)
     }
     fn cameras(&self) -> Vec<String> {
         Vec::new()
     }
-    fn capture(&self, c: &str) -> Result<momastage_runtime::bindings::wit::Image, CapabilityError> {
+    fn capture(&self, c: &str) -> Result<Image, CapabilityError> {
         self.0.capture(c)
     }
-    fn run_policy(
-        &self,
-        n: &str,
-        o: skill::momastage::platform::policy::Observation,
-    ) -> Result<skill::momastage::platform::policy::ActionChunk, CapabilityError> {
+    fn run_policy(&self, n: &str, o: Observation) -> Result<ActionChunk, CapabilityError> {
         self.0.run_policy(n, o)
     }
     fn now(&self) -> Duration {
@@ -170,7 +169,7 @@ impl Robot for Still {
 /// The host's path: the loaded plugin, its pre-linked form, a robot.
 struct Sandboxed {
     runtime: Runtime,
-    pre: skill::SkillPre<PluginState>,
+    pre: SkillPre,
     name: String,
     robot: Arc<dyn Robot>,
     spec: CallSpec,
@@ -275,7 +274,7 @@ impl Bare {
                  (_g,): (String,)|
                  -> wasmtime::Result<(
                     Result<gripper::GripperReading, errors::CapabilityError>,
-                )> { Ok((Ok(reading()),)) },
+                )> { Ok((Ok(bare_reading()),)) },
             )
             .unwrap();
         let pre = skill::SkillPre::new(linker.instantiate_pre(&component).unwrap()).unwrap();

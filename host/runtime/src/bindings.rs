@@ -30,22 +30,9 @@ pub mod adapter {
 
 pub use skill::momastage::platform::types as wit;
 
-/// The package and version every interface name carries.
-pub const PACKAGE: &str = "momastage:platform";
 /// The contract version this host implements.
 pub const CONTRACT_VERSION: &str = "0.1.0";
 /// The export a skill component must have.
 pub const SKILL_EXPORT: &str = "momastage:platform/skill-plugin@0.1.0";
 /// The export an adapter component must have.
 pub const ADAPTER_EXPORT: &str = "momastage:platform/adapter@0.1.0";
-
-/// The capability interfaces a skill may import, by short name.
-pub const SKILL_CAPABILITIES: &[&str] = &[
-    "arm",
-    "gripper",
-    "base",
-    "perception",
-    "policy",
-    "clock",
-    "log",
-];

@@ -133,3 +133,204 @@ fn delta_from_wit(label: &str, d: &wit::Delta) -> Result<ssg::Delta> {
     }
     Ok(delta)
 }
+
+pub(crate) fn kind_to_wit(k: ssg::SkillKind) -> wit::SkillKind {
+    match k {
+        ssg::SkillKind::Semantic => wit::SkillKind::Semantic,
+        ssg::SkillKind::Action => wit::SkillKind::Action,
+    }
+}
+
+pub(crate) fn parameters_to_wit(ps: &[ssg::Parameter]) -> Vec<wit::Parameter> {
+    ps.iter()
+        .map(|p| wit::Parameter {
+            name: p.name.clone(),
+            kind: match p.kind {
+                ssg::ParameterKind::Object => wit::ParameterKind::Object,
+                ssg::ParameterKind::Region => wit::ParameterKind::Region,
+            },
+        })
+        .collect()
+}
+
+fn term_to_wit(t: &ssg::Term) -> wit::Term {
+    match t {
+        ssg::Term::Named(n) => wit::Term::Named(n.clone()),
+        ssg::Term::Param(p) => wit::Term::Param(p.clone()),
+    }
+}
+
+pub(crate) fn occupancy_to_wit(o: &ssg::Occupancy) -> wit::Occupancy {
+    match o {
+        ssg::Occupancy::Free => wit::Occupancy::Free,
+        ssg::Occupancy::Holding(x) => wit::Occupancy::Holding(x.to_string()),
+    }
+}
+
+/// An SSG node in the contract's form (the inverse of [`node_from_wit`]).
+#[must_use]
+pub(crate) fn node_to_wit(n: &ssg::SkillNode) -> wit::SkillNode {
+    let p = &n.precondition;
+    let d = &n.delta;
+    wit::SkillNode {
+        id: n.id.to_string(),
+        kind: kind_to_wit(n.kind),
+        description: n.description.clone(),
+        parameters: parameters_to_wit(&n.parameters),
+        precondition: wit::Precondition {
+            region: match &p.region {
+                ssg::RegionCondition::Any => wit::RegionCondition::Any,
+                ssg::RegionCondition::Equals(t) => wit::RegionCondition::Equals(term_to_wit(t)),
+                ssg::RegionCondition::OneOf(ts) => {
+                    wit::RegionCondition::OneOf(ts.iter().map(term_to_wit).collect())
+                }
+            },
+            grippers: p
+                .grippers
+                .iter()
+                .map(|g| wit::GripperRequirement {
+                    gripper: g.gripper.to_string(),
+                    condition: match &g.condition {
+                        ssg::GripperCondition::Any => wit::GripperCondition::Any,
+                        ssg::GripperCondition::Free => wit::GripperCondition::Free,
+                        ssg::GripperCondition::Holding(t) => {
+                            wit::GripperCondition::Holding(term_to_wit(t))
+                        }
+                        ssg::GripperCondition::HoldingAny => wit::GripperCondition::HoldingAny,
+                    },
+                })
+                .collect(),
+            flags: p
+                .flags
+                .iter()
+                .map(|f| wit::FlagRequirement {
+                    flag: f.flag.to_string(),
+                    value: f.value,
+                })
+                .collect(),
+            objects_here: p.objects_here.iter().map(term_to_wit).collect(),
+        },
+        delta: wit::Delta {
+            region: d.region.as_ref().map(|m| wit::RegionMove {
+                from: m.from.as_ref().map(term_to_wit),
+                to: term_to_wit(&m.to),
+            }),
+            grippers: d
+                .grippers
+                .iter()
+                .map(|g| wit::GripperDelta {
+                    gripper: g.gripper.to_string(),
+                    change: match &g.change {
+                        ssg::GripperChange::Add(t) => wit::GripperChange::Add(term_to_wit(t)),
+                        ssg::GripperChange::Sub(t) => wit::GripperChange::Sub(term_to_wit(t)),
+                        ssg::GripperChange::Clear => wit::GripperChange::Clear,
+                    },
+                })
+                .collect(),
+            flags: d
+                .flags
+                .iter()
+                .map(|f| wit::FlagValue {
+                    flag: f.flag.to_string(),
+                    value: f.value,
+                })
+                .collect(),
+        },
+        time_budget_ms: n.time_budget_ms,
+        successors: n
+            .successors
+            .as_ref()
+            .map(|s| s.iter().map(ToString::to_string).collect()),
+    }
+}
+
+/// A robot state in the contract's form.
+#[must_use]
+pub(crate) fn state_to_wit(s: &ssg::RobotState) -> wit::RobotState {
+    wit::RobotState {
+        region: s.region.as_ref().map(ToString::to_string),
+        grippers: s
+            .grippers
+            .iter()
+            .map(|g| wit::GripperState {
+                gripper: g.gripper.to_string(),
+                occupancy: occupancy_to_wit(&g.occupancy),
+            })
+            .collect(),
+        flags: s
+            .flags
+            .iter()
+            .map(|(f, v)| wit::FlagValue {
+                flag: f.to_string(),
+                value: *v,
+            })
+            .collect(),
+        placements: s
+            .placements
+            .iter()
+            .map(|(o, r)| wit::Placement {
+                object: o.to_string(),
+                region: r.to_string(),
+            })
+            .collect(),
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
+mod tests {
+    use super::*;
+
+    /// A node that uses every form the contract has survives the trip to
+    /// WIT and back unchanged.
+    #[test]
+    fn nodes_round_trip_through_the_contract() {
+        let left = ssg::GripperId::new("left").unwrap();
+        let right = ssg::GripperId::new("right").unwrap();
+        let open = ssg::FlagId::new("fridge-open").unwrap();
+        let mut precondition = ssg::Precondition::default()
+            .holding(left.clone(), ssg::Term::param("object"))
+            .gripper(right.clone(), ssg::GripperCondition::HoldingAny)
+            .flag(open.clone(), true)
+            .here(ssg::Term::named("cup"));
+        precondition.region = ssg::RegionCondition::OneOf(vec![
+            ssg::Term::named("kitchen"),
+            ssg::Term::param("region"),
+        ]);
+        let node = ssg::SkillNode::new(
+            ssg::SkillId::new("left-arm-place").unwrap(),
+            ssg::SkillKind::Semantic,
+            "place what the left gripper holds",
+        )
+        .with_parameter("object", ssg::ParameterKind::Object)
+        .with_parameter("region", ssg::ParameterKind::Region)
+        .with_precondition(precondition)
+        .with_delta(
+            ssg::Delta::default()
+                .moving(
+                    Some(ssg::Term::named("kitchen")),
+                    ssg::Term::param("region"),
+                )
+                .sub(left, ssg::Term::param("object"))
+                .clear(right)
+                .flag(open, false),
+        )
+        .with_time_budget_ms(12_000)
+        .with_successors(vec![ssg::SkillId::new("navigate-to-pantry").unwrap()]);
+        let back = node_from_wit(&node_to_wit(&node)).unwrap();
+        assert_eq!(back, node);
+    }
+
+    #[test]
+    fn a_malformed_name_names_the_node_and_the_field() {
+        let node = ssg::SkillNode::new(
+            ssg::SkillId::new("pick").unwrap(),
+            ssg::SkillKind::Action,
+            "pick",
+        );
+        let mut w = node_to_wit(&node);
+        w.successors = Some(vec!["Not A Name".to_owned()]);
+        let e = node_from_wit(&w).unwrap_err().to_string();
+        assert!(e.starts_with("pick successors[0]:"), "{e}");
+    }
+}

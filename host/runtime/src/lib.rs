@@ -28,27 +28,32 @@
 //! The modules build on each other in one direction; each uses only
 //! modules of the layers before its own:
 //!
-//! 1. [`bindings`] (the WIT contract) and [`http`] (the outbound HTTP
-//!    policy);
-//! 2. [`convert`] (WIT types to the SSG's), [`limits`] (store and call
+//! 1. `bindings` (the code generated from the WIT contract, private to
+//!    this crate) and [`http`] (the outbound HTTP policy);
+//! 2. `convert` (between WIT and SSG types, private), [`limits`] (store and call
 //!    limits, the bookkeeping of one call) and [`world`] (the two plugin
 //!    kinds);
-//! 3. [`caps`] (the [`caps::Robot`] backend and the capability
-//!    interfaces), [`engine`] (the engine and compile cache) and
+//! 3. [`caps`] (the [`caps::Robot`] backend over the host's own values,
+//!    and the capability interfaces, which convert at the linker's edge), [`engine`] (the engine and compile cache) and
 //!    [`grants`] (manifests and the granter);
 //! 4. [`sandbox`]: the one linker builder and store constructor, and
 //!    arming calls;
 //! 5. [`plugin`]: loading and validating components;
-//! 6. [`adapter`] (calls into adapters) and [`update`] (a validated change
+//! 6. [`adapter`] (calls into adapters, over the host-owned
+//!    [`adapter::contract`]) and [`update`] (a validated change
 //!    of the plugin set);
 //! 7. [`skills`]: calls into skills, and swapping in an update;
 //! 8. [`reload`]: the reloader and the folder watcher that produce
 //!    updates.
 
+// The generated WIT bindings are private to this crate: no public
+// signature may name one of their types.
+#![warn(unnameable_types)]
+
 pub mod adapter;
-pub mod bindings;
+mod bindings;
 pub mod caps;
-pub mod convert;
+mod convert;
 pub mod engine;
 mod errors;
 pub mod grants;

@@ -74,15 +74,27 @@ impl StepOutcome {
 ///
 /// # Errors
 /// When the component does not link (a host bug: loading linked it).
-pub fn skill_pre(runtime: &Runtime, plugin: &LoadedPlugin) -> Result<skill::SkillPre<PluginState>> {
+pub fn skill_pre(runtime: &Runtime, plugin: &LoadedPlugin) -> Result<SkillPre> {
     let linker = sandbox::linker(runtime.engine(), &plugin.capabilities)?;
     let pre = linker
         .instantiate_pre(&plugin.component)
         .map_err(anyhow::Error::from)
         .with_context(|| format!("linking plugin {}", plugin.info.name))?;
     skill::SkillPre::new(pre)
+        .map(SkillPre)
         .map_err(anyhow::Error::from)
         .with_context(|| format!("linking plugin {}", plugin.info.name))
+}
+
+/// A skill component linked with its granted capabilities, ready to be
+/// instantiated many times ([`SkillInstance::new`]).
+#[derive(Clone)]
+pub struct SkillPre(skill::SkillPre<PluginState>);
+
+impl std::fmt::Debug for SkillPre {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("SkillPre").finish_non_exhaustive()
+    }
 }
 
 /// One live instance of a skill component in its sandboxed store.
@@ -108,12 +120,12 @@ impl SkillInstance {
     /// A failure (trap, limit, overrun) of the instantiation.
     pub fn new(
         runtime: &Runtime,
-        pre: &skill::SkillPre<PluginState>,
+        pre: &SkillPre,
         plugin: &str,
         robot: Arc<dyn Robot>,
     ) -> Result<SkillInstance, CallFailure> {
         let mut store = sandbox::store(runtime, plugin, robot, HttpPolicy::default());
-        match pre.instantiate(&mut store) {
+        match pre.0.instantiate(&mut store) {
             Ok(bindings) => Ok(SkillInstance {
                 store,
                 bindings,
@@ -129,7 +141,7 @@ impl SkillInstance {
     /// # Errors
     /// A failure of the call, or the component's own refusal (kind
     /// `other`).
-    pub fn describe(
+    pub(crate) fn describe(
         &mut self,
         scene: &skill::exports::momastage::platform::skill_plugin::SceneContext,
         limits: &Limits,
@@ -161,10 +173,17 @@ impl SkillInstance {
     pub fn execute(
         &mut self,
         node: &str,
-        args: &[wit::Argument],
+        args: &[ssg::Argument],
         spec: &CallSpec,
         trace: bool,
     ) -> StepOutcome {
+        let args: Vec<wit::Argument> = args
+            .iter()
+            .map(|a| wit::Argument {
+                name: a.name.clone(),
+                value: a.value.clone(),
+            })
+            .collect();
         sandbox::begin_call(&mut self.store, spec);
         {
             let s = self.store.data_mut();
@@ -176,7 +195,7 @@ impl SkillInstance {
         let result = self
             .bindings
             .momastage_platform_skill_plugin()
-            .call_execute(&mut self.store, &id, args);
+            .call_execute(&mut self.store, &id, &args);
         let overrun = sandbox::overrun(&self.store);
         let failure = result
             .as_ref()
@@ -272,7 +291,7 @@ struct PluginSlot {
     /// The component's file name without `.wasm`: the key of its scene
     /// settings, as when it was loaded.
     stem: String,
-    pre: skill::SkillPre<PluginState>,
+    pre: SkillPre,
     instance: Option<SkillInstance>,
 }
 
@@ -293,6 +312,7 @@ fn slot_for(runtime: &Runtime, linkers: &mut Linkers, p: &LoadedPlugin) -> Resul
             .map_err(anyhow::Error::from)
             .with_context(|| format!("linking plugin {}", p.info.name))?,
     )
+    .map(SkillPre)
     .map_err(anyhow::Error::from)
     .with_context(|| format!("linking plugin {}", p.info.name))?;
     Ok(PluginSlot {
@@ -486,14 +506,7 @@ impl<'r> SkillRunner<'r> {
                 return StepOutcome::failed(f.kind, f.message);
             }
         };
-        let wit_args: Vec<wit::Argument> = args
-            .iter()
-            .map(|a| wit::Argument {
-                name: a.name.clone(),
-                value: a.value.clone(),
-            })
-            .collect();
-        let out = instance.execute(node.id.as_str(), &wit_args, &spec, trace);
+        let out = instance.execute(node.id.as_str(), args, &spec, trace);
         if instance.is_dead() {
             // The instance is dead after a trap: drop it; the next call
             // instantiates afresh from the pre-linked component.

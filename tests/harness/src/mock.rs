@@ -7,8 +7,7 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
-use momastage_runtime::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
-use momastage_runtime::caps::{CallControl, CapabilityError, Robot};
+use momastage_runtime::caps::{self, CallControl, CapabilityError, Robot};
 use momastage_scene::Scene;
 
 /// How long a velocity command holds without being re-sent (the `base`
@@ -38,8 +37,8 @@ impl Pose {
         Pose { x, y, theta }
     }
 
-    fn to_wit(self) -> base::Pose2d {
-        base::Pose2d {
+    fn to_caps(self) -> caps::Pose2d {
+        caps::Pose2d {
             x: self.x,
             y: self.y,
             theta: self.theta,
@@ -350,7 +349,7 @@ impl GripperSim {
         }
     }
 
-    fn reading(&self, now: Duration) -> gripper::GripperReading {
+    fn reading(&self, now: Duration) -> caps::GripperReading {
         let (width, effort, moving) = match &self.motion {
             None => (self.width, self.effort, false),
             Some(m) => {
@@ -358,7 +357,7 @@ impl GripperSim {
                 (m.from.0 + (m.to.0 - m.from.0) * f, m.from.1, true)
             }
         };
-        gripper::GripperReading {
+        caps::GripperReading {
             width,
             effort,
             moving,
@@ -404,7 +403,7 @@ impl ArmSim {
         }
     }
 
-    fn state(&self, now: Duration) -> arm::ArmState {
+    fn state(&self, now: Duration) -> caps::ArmState {
         let positions = self.current(now);
         let n = positions.len();
         let velocities = match &self.motion {
@@ -423,11 +422,11 @@ impl ArmSim {
             None => vec![0.0; n],
         };
         let p = self.end_pose;
-        arm::ArmState {
+        caps::ArmState {
             positions,
             velocities,
             efforts: vec![0.0; n],
-            end_pose: arm::Pose {
+            end_pose: caps::Pose {
                 x: p[0],
                 y: p[1],
                 z: p[2],
@@ -1003,14 +1002,14 @@ impl MockRobot {
 
     /// A gripper's reading now.
     #[must_use]
-    pub fn gripper_reading(&self, name: &str) -> Option<gripper::GripperReading> {
+    pub fn gripper_reading(&self, name: &str) -> Option<caps::GripperReading> {
         let w = self.lock();
         w.grippers.get(name).map(|g| g.reading(w.now))
     }
 
     /// An arm's state now.
     #[must_use]
-    pub fn arm_snapshot(&self, name: &str) -> Option<arm::ArmState> {
+    pub fn arm_snapshot(&self, name: &str) -> Option<caps::ArmState> {
         let w = self.lock();
         w.arms.get(name).map(|a| a.state(w.now))
     }
@@ -1062,7 +1061,7 @@ impl Robot for MockRobot {
         r
     }
 
-    fn move_pose(&self, arm: &str, target: arm::Pose, speed: f64) -> Result<(), CapabilityError> {
+    fn move_pose(&self, arm: &str, target: caps::Pose, speed: f64) -> Result<(), CapabilityError> {
         let mut w = self.lock();
         let p = [
             target.x,
@@ -1104,7 +1103,7 @@ impl Robot for MockRobot {
         arm: &str,
         timeout: Duration,
         control: &CallControl,
-    ) -> Result<arm::ArmState, CapabilityError> {
+    ) -> Result<caps::ArmState, CapabilityError> {
         let mut w = self.lock();
         let i = w.enter("arm.wait", Some(arm), format!("{} ms", timeout.as_millis()))?;
         let r = (|| {
@@ -1148,7 +1147,7 @@ impl Robot for MockRobot {
         r
     }
 
-    fn arm_state(&self, arm: &str) -> Result<arm::ArmState, CapabilityError> {
+    fn arm_state(&self, arm: &str) -> Result<caps::ArmState, CapabilityError> {
         let mut w = self.lock();
         let i = w.enter("arm.state", Some(arm), String::new())?;
         let now = w.now;
@@ -1210,7 +1209,7 @@ impl Robot for MockRobot {
         gripper: &str,
         timeout: Duration,
         control: &CallControl,
-    ) -> Result<gripper::GripperReading, CapabilityError> {
+    ) -> Result<caps::GripperReading, CapabilityError> {
         let mut w = self.lock();
         let i = w.enter(
             "gripper.wait",
@@ -1232,7 +1231,7 @@ impl Robot for MockRobot {
         r
     }
 
-    fn gripper_state(&self, gripper: &str) -> Result<gripper::GripperReading, CapabilityError> {
+    fn gripper_state(&self, gripper: &str) -> Result<caps::GripperReading, CapabilityError> {
         let mut w = self.lock();
         let i = w.enter("gripper.state", Some(gripper), String::new())?;
         let now = w.now;
@@ -1269,7 +1268,7 @@ impl Robot for MockRobot {
         Ok(())
     }
 
-    fn base_odometry(&self) -> Result<base::OdometryReading, CapabilityError> {
+    fn base_odometry(&self) -> Result<caps::OdometryReading, CapabilityError> {
         let mut w = self.lock();
         w.enter("base.odometry", None, String::new())?;
         let now = w.now;
@@ -1282,17 +1281,17 @@ impl Robot for MockRobot {
             b.script_next += 1;
             p
         };
-        Ok(base::OdometryReading {
-            pose: pose.to_wit(),
+        Ok(caps::OdometryReading {
+            pose: pose.to_caps(),
             linear,
             angular,
         })
     }
 
-    fn region_goal(&self, region: &str) -> Result<base::Pose2d, CapabilityError> {
+    fn region_goal(&self, region: &str) -> Result<caps::Pose2d, CapabilityError> {
         let mut w = self.lock();
         let i = w.enter("base.region-goal", Some(region), String::new())?;
-        let r = w.goals.get(region).map(|p| p.to_wit()).ok_or_else(|| {
+        let r = w.goals.get(region).map(|p| p.to_caps()).ok_or_else(|| {
             CapabilityError::InvalidArgument(format!("the map has no region named {region:?}"))
         });
         if let Err(e) = &r {
@@ -1307,7 +1306,7 @@ impl Robot for MockRobot {
         w.cameras.clone()
     }
 
-    fn capture(&self, camera: &str) -> Result<types::Image, CapabilityError> {
+    fn capture(&self, camera: &str) -> Result<caps::Image, CapabilityError> {
         let mut w = self.lock();
         let i = w.enter("perception.capture", Some(camera), String::new())?;
         if !w.cameras.iter().any(|c| c == camera) {
@@ -1318,11 +1317,11 @@ impl Robot for MockRobot {
             w.fail(i, &e);
             return Err(e);
         }
-        Ok(types::Image {
+        Ok(caps::Image {
             camera: camera.to_owned(),
             width: 4,
             height: 4,
-            encoding: types::ImageEncoding::Rgb8,
+            encoding: caps::ImageEncoding::Rgb8,
             data: vec![128; 4 * 4 * 3],
         })
     }
@@ -1330,8 +1329,8 @@ impl Robot for MockRobot {
     fn run_policy(
         &self,
         name: &str,
-        obs: policy::Observation,
-    ) -> Result<policy::ActionChunk, CapabilityError> {
+        obs: caps::Observation,
+    ) -> Result<caps::ActionChunk, CapabilityError> {
         let mut w = self.lock();
         let i = w.enter(
             "policy.run",
@@ -1344,7 +1343,7 @@ impl Robot for MockRobot {
             ),
         )?;
         match w.policies.get(name) {
-            Some(p) => Ok(policy::ActionChunk {
+            Some(p) => Ok(caps::ActionChunk {
                 period_ms: p.period_ms.unwrap_or(50),
                 actions: p.actions.clone(),
             }),

@@ -1,8 +1,8 @@
 //! The driver-backed robot over the simulated Cobot Magic and its world.
 
 use momastage_robot as drv;
-use momastage_runtime::bindings::skill::momastage::platform::{policy, types};
 use momastage_runtime::caps::{CapabilityError, Robot as _};
+use momastage_runtime::caps::{Image, ImageEncoding, Observation};
 use momastage_scene::Scene;
 
 use crate::robot::*;
@@ -12,8 +12,8 @@ fn scene() -> Scene {
     Scene::load("set-table-per-object").expect("built-in scene")
 }
 
-fn decode(image: &types::Image) -> (u32, u32, Vec<u8>) {
-    assert_eq!(image.encoding, types::ImageEncoding::Png);
+fn decode(image: &Image) -> (u32, u32, Vec<u8>) {
+    assert_eq!(image.encoding, ImageEncoding::Png);
     let decoder = png::Decoder::new(std::io::Cursor::new(&image.data[..]));
     let mut reader = decoder.read_info().expect("png header");
     let mut buf = vec![0; reader.output_buffer_size().expect("size")];
@@ -82,7 +82,7 @@ fn skills_reach_the_configured_policies() {
     let scene = scene();
     let sim = simulated(&scene, &SimSetup::default()).expect("simulated robot");
     let robot = &sim.robot;
-    let obs = || policy::Observation {
+    let obs = || Observation {
         instruction: "reach".to_owned(),
         images: Vec::new(),
         proprio: robot.arm_state("right").expect("arm").positions,

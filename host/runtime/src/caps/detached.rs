@@ -2,8 +2,10 @@
 
 use std::time::{Duration, Instant};
 
-use super::{CallControl, CapabilityError, Robot};
-use crate::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
+use super::{
+    ActionChunk, ArmState, CallControl, CapabilityError, GripperReading, Image, Observation,
+    OdometryReading, Pose, Pose2d, Robot,
+};
 
 /// A robot backend with no devices. Every device call fails with
 /// `unavailable`; the clock and sleep run on wall time. The host uses it
@@ -34,24 +36,19 @@ impl Robot for Detached {
     fn move_joints(&self, _: &str, _: &[f64], _: f64) -> Result<(), CapabilityError> {
         none()
     }
-    fn move_pose(&self, _: &str, _: arm::Pose, _: f64) -> Result<(), CapabilityError> {
+    fn move_pose(&self, _: &str, _: Pose, _: f64) -> Result<(), CapabilityError> {
         none()
     }
     fn move_home(&self, _: &str, _: f64) -> Result<(), CapabilityError> {
         none()
     }
-    fn arm_wait(
-        &self,
-        _: &str,
-        _: Duration,
-        _: &CallControl,
-    ) -> Result<arm::ArmState, CapabilityError> {
+    fn arm_wait(&self, _: &str, _: Duration, _: &CallControl) -> Result<ArmState, CapabilityError> {
         none()
     }
     fn arm_halt(&self, _: &str) -> Result<(), CapabilityError> {
         none()
     }
-    fn arm_state(&self, _: &str) -> Result<arm::ArmState, CapabilityError> {
+    fn arm_state(&self, _: &str) -> Result<ArmState, CapabilityError> {
         none()
     }
     fn grippers(&self) -> Vec<String> {
@@ -65,10 +62,10 @@ impl Robot for Detached {
         _: &str,
         _: Duration,
         _: &CallControl,
-    ) -> Result<gripper::GripperReading, CapabilityError> {
+    ) -> Result<GripperReading, CapabilityError> {
         none()
     }
-    fn gripper_state(&self, _: &str) -> Result<gripper::GripperReading, CapabilityError> {
+    fn gripper_state(&self, _: &str) -> Result<GripperReading, CapabilityError> {
         none()
     }
     fn base_set_velocity(&self, _: f64, _: f64) -> Result<(), CapabilityError> {
@@ -77,23 +74,19 @@ impl Robot for Detached {
     fn base_stop(&self) -> Result<(), CapabilityError> {
         Ok(())
     }
-    fn base_odometry(&self) -> Result<base::OdometryReading, CapabilityError> {
+    fn base_odometry(&self) -> Result<OdometryReading, CapabilityError> {
         none()
     }
-    fn region_goal(&self, _: &str) -> Result<base::Pose2d, CapabilityError> {
+    fn region_goal(&self, _: &str) -> Result<Pose2d, CapabilityError> {
         none()
     }
     fn cameras(&self) -> Vec<String> {
         Vec::new()
     }
-    fn capture(&self, _: &str) -> Result<types::Image, CapabilityError> {
+    fn capture(&self, _: &str) -> Result<Image, CapabilityError> {
         none()
     }
-    fn run_policy(
-        &self,
-        _: &str,
-        _: policy::Observation,
-    ) -> Result<policy::ActionChunk, CapabilityError> {
+    fn run_policy(&self, _: &str, _: Observation) -> Result<ActionChunk, CapabilityError> {
         none()
     }
     fn now(&self) -> Duration {

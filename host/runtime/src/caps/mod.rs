@@ -14,6 +14,8 @@
 mod clocks;
 mod detached;
 mod state;
+mod types;
+mod wire;
 
 pub(crate) use clocks::shadow_monotonic_clock;
 pub use detached::Detached;
@@ -21,9 +23,10 @@ pub use state::{CallControl, LogLine, PluginState};
 
 use std::time::Duration;
 
-use crate::bindings::skill::momastage::platform::{arm, base, errors, gripper, policy, types};
-
-pub use errors::CapabilityError;
+pub use types::{
+    ActionChunk, ArmState, CapabilityError, GripperReading, Image, ImageEncoding, Observation,
+    OdometryReading, Pose, Pose2d,
+};
 
 /// The robot as the capability interfaces see it: simulated devices on a
 /// virtual bus, real CAN hardware, or nothing at all ([`Detached`]).
@@ -35,16 +38,16 @@ pub trait Robot: Send + Sync {
     /// Arm names.
     fn arms(&self) -> Vec<String>;
     fn move_joints(&self, arm: &str, positions: &[f64], speed: f64) -> Result<(), CapabilityError>;
-    fn move_pose(&self, arm: &str, target: arm::Pose, speed: f64) -> Result<(), CapabilityError>;
+    fn move_pose(&self, arm: &str, target: Pose, speed: f64) -> Result<(), CapabilityError>;
     fn move_home(&self, arm: &str, speed: f64) -> Result<(), CapabilityError>;
     fn arm_wait(
         &self,
         arm: &str,
         timeout: Duration,
         control: &CallControl,
-    ) -> Result<arm::ArmState, CapabilityError>;
+    ) -> Result<ArmState, CapabilityError>;
     fn arm_halt(&self, arm: &str) -> Result<(), CapabilityError>;
-    fn arm_state(&self, arm: &str) -> Result<arm::ArmState, CapabilityError>;
+    fn arm_state(&self, arm: &str) -> Result<ArmState, CapabilityError>;
 
     /// Gripper names.
     fn grippers(&self) -> Vec<String>;
@@ -59,22 +62,18 @@ pub trait Robot: Send + Sync {
         gripper: &str,
         timeout: Duration,
         control: &CallControl,
-    ) -> Result<gripper::GripperReading, CapabilityError>;
-    fn gripper_state(&self, gripper: &str) -> Result<gripper::GripperReading, CapabilityError>;
+    ) -> Result<GripperReading, CapabilityError>;
+    fn gripper_state(&self, gripper: &str) -> Result<GripperReading, CapabilityError>;
 
     fn base_set_velocity(&self, linear: f64, angular: f64) -> Result<(), CapabilityError>;
     fn base_stop(&self) -> Result<(), CapabilityError>;
-    fn base_odometry(&self) -> Result<base::OdometryReading, CapabilityError>;
-    fn region_goal(&self, region: &str) -> Result<base::Pose2d, CapabilityError>;
+    fn base_odometry(&self) -> Result<OdometryReading, CapabilityError>;
+    fn region_goal(&self, region: &str) -> Result<Pose2d, CapabilityError>;
 
     fn cameras(&self) -> Vec<String>;
-    fn capture(&self, camera: &str) -> Result<types::Image, CapabilityError>;
+    fn capture(&self, camera: &str) -> Result<Image, CapabilityError>;
 
-    fn run_policy(
-        &self,
-        name: &str,
-        obs: policy::Observation,
-    ) -> Result<policy::ActionChunk, CapabilityError>;
+    fn run_policy(&self, name: &str, obs: Observation) -> Result<ActionChunk, CapabilityError>;
 
     /// Time since the robot backend started (the simulator's clock in
     /// simulation).

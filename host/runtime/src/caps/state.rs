@@ -9,10 +9,14 @@ use wasmtime::component::ResourceTable;
 use wasmtime_wasi::{WasiCtx, WasiCtxView, WasiView};
 use wasmtime_wasi_http::{WasiHttpCtx, WasiHttpCtxView, WasiHttpView};
 
+use super::wire::out;
 use super::{CapabilityError, Robot};
 use crate::bindings::skill::momastage::platform::{
     arm, base, clock, errors, gripper, log, perception, policy, types,
 };
+
+/// A capability call's result in the contract's form.
+type Wire<T> = Result<T, errors::CapabilityError>;
 use crate::http::HttpPolicy;
 use crate::limits::{CallSpec, Interrupt, Limiter};
 
@@ -197,23 +201,13 @@ impl arm::Host for PluginState {
         self.robot.arms()
     }
 
-    fn move_joints(
-        &mut self,
-        arm: String,
-        positions: Vec<f64>,
-        speed: f64,
-    ) -> Result<(), CapabilityError> {
+    fn move_joints(&mut self, arm: String, positions: Vec<f64>, speed: f64) -> Wire<()> {
         self.note(|| format!("arm.move-joints({arm}, {positions:.3?}, speed {speed})"));
         self.guard()?;
-        self.robot.move_joints(&arm, &positions, speed)
+        out(self.robot.move_joints(&arm, &positions, speed))
     }
 
-    fn move_pose(
-        &mut self,
-        arm: String,
-        target: arm::Pose,
-        speed: f64,
-    ) -> Result<(), CapabilityError> {
+    fn move_pose(&mut self, arm: String, target: arm::Pose, speed: f64) -> Wire<()> {
         self.note(|| {
             format!(
                 "arm.move-pose({arm}, ({:.3}, {:.3}, {:.3}), speed {speed})",
@@ -221,31 +215,31 @@ impl arm::Host for PluginState {
             )
         });
         self.guard()?;
-        self.robot.move_pose(&arm, target, speed)
+        out(self.robot.move_pose(&arm, target.into(), speed))
     }
 
-    fn move_home(&mut self, arm: String, speed: f64) -> Result<(), CapabilityError> {
+    fn move_home(&mut self, arm: String, speed: f64) -> Wire<()> {
         self.note(|| format!("arm.move-home({arm}, speed {speed})"));
         self.guard()?;
-        self.robot.move_home(&arm, speed)
+        out(self.robot.move_home(&arm, speed))
     }
 
-    fn wait(&mut self, arm: String, timeout_ms: u32) -> Result<arm::ArmState, CapabilityError> {
+    fn wait(&mut self, arm: String, timeout_ms: u32) -> Wire<arm::ArmState> {
         self.note(|| format!("arm.wait({arm}, {timeout_ms} ms)"));
         self.guard()?;
         let budget = self.wait_budget(timeout_ms);
-        self.robot.arm_wait(&arm, budget, &self.control)
+        out(self.robot.arm_wait(&arm, budget, &self.control))
     }
 
-    fn halt(&mut self, arm: String) -> Result<(), CapabilityError> {
+    fn halt(&mut self, arm: String) -> Wire<()> {
         self.note(|| format!("arm.halt({arm})"));
-        self.robot.arm_halt(&arm)
+        out(self.robot.arm_halt(&arm))
     }
 
-    fn state(&mut self, arm: String) -> Result<arm::ArmState, CapabilityError> {
+    fn state(&mut self, arm: String) -> Wire<arm::ArmState> {
         self.note(|| format!("arm.state({arm})"));
         self.guard()?;
-        self.robot.arm_state(&arm)
+        out(self.robot.arm_state(&arm))
     }
 }
 
@@ -255,52 +249,48 @@ impl gripper::Host for PluginState {
         self.robot.grippers()
     }
 
-    fn command(&mut self, gripper: String, width: f64, effort: f64) -> Result<(), CapabilityError> {
+    fn command(&mut self, gripper: String, width: f64, effort: f64) -> Wire<()> {
         self.note(|| format!("gripper.command({gripper}, width {width:.3} m, effort {effort:.2})"));
         self.guard()?;
-        self.robot.gripper_command(&gripper, width, effort)
+        out(self.robot.gripper_command(&gripper, width, effort))
     }
 
-    fn wait(
-        &mut self,
-        gripper: String,
-        timeout_ms: u32,
-    ) -> Result<gripper::GripperReading, CapabilityError> {
+    fn wait(&mut self, gripper: String, timeout_ms: u32) -> Wire<gripper::GripperReading> {
         self.note(|| format!("gripper.wait({gripper}, {timeout_ms} ms)"));
         self.guard()?;
         let budget = self.wait_budget(timeout_ms);
-        self.robot.gripper_wait(&gripper, budget, &self.control)
+        out(self.robot.gripper_wait(&gripper, budget, &self.control))
     }
 
-    fn state(&mut self, gripper: String) -> Result<gripper::GripperReading, CapabilityError> {
+    fn state(&mut self, gripper: String) -> Wire<gripper::GripperReading> {
         self.note(|| format!("gripper.state({gripper})"));
         self.guard()?;
-        self.robot.gripper_state(&gripper)
+        out(self.robot.gripper_state(&gripper))
     }
 }
 
 impl base::Host for PluginState {
-    fn set_velocity(&mut self, linear: f64, angular: f64) -> Result<(), CapabilityError> {
+    fn set_velocity(&mut self, linear: f64, angular: f64) -> Wire<()> {
         self.note(|| format!("base.set-velocity({linear:.2} m/s, {angular:.2} rad/s)"));
         self.guard()?;
-        self.robot.base_set_velocity(linear, angular)
+        out(self.robot.base_set_velocity(linear, angular))
     }
 
-    fn stop(&mut self) -> Result<(), CapabilityError> {
+    fn stop(&mut self) -> Wire<()> {
         self.note(|| "base.stop()".to_owned());
-        self.robot.base_stop()
+        out(self.robot.base_stop())
     }
 
-    fn odometry(&mut self) -> Result<base::OdometryReading, CapabilityError> {
+    fn odometry(&mut self) -> Wire<base::OdometryReading> {
         self.note(|| "base.odometry()".to_owned());
         self.guard()?;
-        self.robot.base_odometry()
+        out(self.robot.base_odometry())
     }
 
-    fn region_goal(&mut self, region: String) -> Result<base::Pose2d, CapabilityError> {
+    fn region_goal(&mut self, region: String) -> Wire<base::Pose2d> {
         self.note(|| format!("base.region-goal({region})"));
         self.guard()?;
-        self.robot.region_goal(&region)
+        out(self.robot.region_goal(&region))
     }
 }
 
@@ -310,22 +300,18 @@ impl perception::Host for PluginState {
         self.robot.cameras()
     }
 
-    fn capture(&mut self, camera: String) -> Result<types::Image, CapabilityError> {
+    fn capture(&mut self, camera: String) -> Wire<types::Image> {
         self.note(|| format!("perception.capture({camera})"));
         self.guard()?;
-        self.robot.capture(&camera)
+        out(self.robot.capture(&camera))
     }
 }
 
 impl policy::Host for PluginState {
-    fn run(
-        &mut self,
-        name: String,
-        obs: policy::Observation,
-    ) -> Result<policy::ActionChunk, CapabilityError> {
+    fn run(&mut self, name: String, obs: policy::Observation) -> Wire<policy::ActionChunk> {
         self.note(|| format!("policy.run({name})"));
         self.guard()?;
-        self.robot.run_policy(&name, obs)
+        out(self.robot.run_policy(&name, obs.into()))
     }
 }
 
@@ -338,16 +324,16 @@ impl clock::Host for PluginState {
         u32::try_from(self.remaining().as_millis()).unwrap_or(u32::MAX)
     }
 
-    fn sleep(&mut self, ms: u32) -> Result<(), CapabilityError> {
+    fn sleep(&mut self, ms: u32) -> Wire<()> {
         self.note(|| format!("clock.sleep({ms} ms)"));
         self.guard()?;
         let want = Duration::from_millis(u64::from(ms));
         let left = self.remaining();
         if want > left {
             self.robot.sleep(left, &self.control)?;
-            return Err(CapabilityError::Timeout);
+            return Err(CapabilityError::Timeout.into());
         }
-        self.robot.sleep(want, &self.control)
+        out(self.robot.sleep(want, &self.control))
     }
 }
 

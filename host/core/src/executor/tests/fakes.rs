@@ -6,7 +6,9 @@ use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use momastage_runtime::bindings::skill::momastage::platform::{arm, base, gripper, policy, types};
+use momastage_runtime::caps::{
+    ActionChunk, ArmState, GripperReading, Image, Observation, OdometryReading, Pose, Pose2d,
+};
 use momastage_runtime::caps::{CallControl, CapabilityError, Robot};
 use momastage_runtime::reload::{ReloadEvent, Update};
 use momastage_runtime::skills::{FailureKind, StepOutcome};
@@ -147,24 +149,19 @@ impl Robot for FakeRobot {
     fn move_joints(&self, _: &str, _: &[f64], _: f64) -> Result<(), CapabilityError> {
         unavailable()
     }
-    fn move_pose(&self, _: &str, _: arm::Pose, _: f64) -> Result<(), CapabilityError> {
+    fn move_pose(&self, _: &str, _: Pose, _: f64) -> Result<(), CapabilityError> {
         unavailable()
     }
     fn move_home(&self, _: &str, _: f64) -> Result<(), CapabilityError> {
         unavailable()
     }
-    fn arm_wait(
-        &self,
-        _: &str,
-        _: Duration,
-        _: &CallControl,
-    ) -> Result<arm::ArmState, CapabilityError> {
+    fn arm_wait(&self, _: &str, _: Duration, _: &CallControl) -> Result<ArmState, CapabilityError> {
         unavailable()
     }
     fn arm_halt(&self, _: &str) -> Result<(), CapabilityError> {
         Ok(())
     }
-    fn arm_state(&self, _: &str) -> Result<arm::ArmState, CapabilityError> {
+    fn arm_state(&self, _: &str) -> Result<ArmState, CapabilityError> {
         unavailable()
     }
     fn grippers(&self) -> Vec<String> {
@@ -178,15 +175,15 @@ impl Robot for FakeRobot {
         _: &str,
         _: Duration,
         _: &CallControl,
-    ) -> Result<gripper::GripperReading, CapabilityError> {
+    ) -> Result<GripperReading, CapabilityError> {
         unavailable()
     }
-    fn gripper_state(&self, name: &str) -> Result<gripper::GripperReading, CapabilityError> {
+    fn gripper_state(&self, name: &str) -> Result<GripperReading, CapabilityError> {
         let r = self.readings.lock().unwrap();
         let Some(&(_, width, effort)) = r.grippers.iter().find(|g| g.0 == name) else {
             return unavailable();
         };
-        Ok(gripper::GripperReading {
+        Ok(GripperReading {
             width,
             effort,
             moving: false,
@@ -199,28 +196,24 @@ impl Robot for FakeRobot {
     fn base_stop(&self) -> Result<(), CapabilityError> {
         Ok(())
     }
-    fn base_odometry(&self) -> Result<base::OdometryReading, CapabilityError> {
+    fn base_odometry(&self) -> Result<OdometryReading, CapabilityError> {
         let (x, y) = self.readings.lock().unwrap().pose;
-        Ok(base::OdometryReading {
-            pose: base::Pose2d { x, y, theta: 0.0 },
+        Ok(OdometryReading {
+            pose: Pose2d { x, y, theta: 0.0 },
             linear: 0.0,
             angular: 0.0,
         })
     }
-    fn region_goal(&self, _: &str) -> Result<base::Pose2d, CapabilityError> {
+    fn region_goal(&self, _: &str) -> Result<Pose2d, CapabilityError> {
         unavailable()
     }
     fn cameras(&self) -> Vec<String> {
         Vec::new()
     }
-    fn capture(&self, _: &str) -> Result<types::Image, CapabilityError> {
+    fn capture(&self, _: &str) -> Result<Image, CapabilityError> {
         unavailable()
     }
-    fn run_policy(
-        &self,
-        _: &str,
-        _: policy::Observation,
-    ) -> Result<policy::ActionChunk, CapabilityError> {
+    fn run_policy(&self, _: &str, _: Observation) -> Result<ActionChunk, CapabilityError> {
         unavailable()
     }
     fn now(&self) -> Duration {

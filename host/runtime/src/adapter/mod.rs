@@ -69,10 +69,11 @@ use crate::limits::{CallSpec, Limits};
 use crate::plugin::{LoadReport, LoadedPlugin, PluginKind};
 use crate::sandbox;
 
-/// The adapter interface's types, as the host sees them.
-pub use crate::bindings::adapter::exports::momastage::platform::adapter as contract;
+pub mod contract;
+mod wire;
 
-use contract::{AdapterError, CheckRequest, PlanRequest, Proposal, Setting, Usage, Verdict};
+use crate::bindings::adapter::exports::momastage::platform::adapter::Setting;
+use contract::{AdapterError, CheckRequest, PlanRequest, Proposal, Usage, Verdict};
 
 /// The default `timeout-ms` of one call.
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(120);
@@ -491,7 +492,7 @@ impl Adapter {
             iface
                 .call_configure(&mut store, &settings)
                 .map_err(|e| anyhow!("adapter {name}: {}", sandbox::failure(&store, &e)))?
-                .map_err(|e| anyhow!("adapter {name}: configure failed: {}", describe_error(&e)))?;
+                .map_err(|e| anyhow!("adapter {name}: configure failed: {}", wire::error(e)))?;
             sandbox::end_call(&mut store);
             let _ = self.policy.log.take();
             store.data_mut().logs.clear();
@@ -561,10 +562,14 @@ impl Adapter {
         } else {
             request
         };
+        let request = wire::plan_request(request);
         self.run(
             "plan",
             |p: &Proposal| p.usage,
-            |i, store| i.momastage_platform_adapter().call_plan(store, request),
+            |i, store| {
+                let r = i.momastage_platform_adapter().call_plan(store, &request)?;
+                Ok(r.map(wire::proposal).map_err(wire::error))
+            },
         )
     }
 
@@ -583,28 +588,15 @@ impl Adapter {
         } else {
             request
         };
+        let request = wire::check_request(request);
         self.run(
             "check",
             |v: &Verdict| v.usage,
-            |i, store| i.momastage_platform_adapter().call_check(store, request),
+            |i, store| {
+                let r = i.momastage_platform_adapter().call_check(store, &request)?;
+                Ok(r.map(wire::verdict).map_err(wire::error))
+            },
         )
-    }
-}
-
-/// An adapter error in one line, for logs and reports.
-#[must_use]
-pub fn describe_error(e: &AdapterError) -> String {
-    match e {
-        AdapterError::NotConfigured(m) => format!("not configured: {m}"),
-        AdapterError::NeedsLanguageModel(m) => format!("needs a language model: {m}"),
-        AdapterError::Network(m) => format!("network: {m}"),
-        AdapterError::HttpStatus(f) => format!("HTTP {}: {}", f.status, f.body.trim()),
-        AdapterError::RateLimited(Some(s)) => format!("rate-limited: retry after {s} s"),
-        AdapterError::RateLimited(None) => "rate-limited".to_owned(),
-        AdapterError::Timeout => "timeout".to_owned(),
-        AdapterError::MalformedReply(m) => format!("malformed reply: {}", m.reason),
-        AdapterError::EmptyPlan => "empty plan".to_owned(),
-        AdapterError::Refused(m) => format!("refused: {m}"),
     }
 }
 
