@@ -100,6 +100,12 @@
 //!
 //! Dropping a [`TaskHandle`] stops its task and calls [`BusTask::stop`], which drivers use to
 //! leave the hardware safe; in real time the thread is joined before `drop` returns.
+//!
+//! A panic in a task's `on_frame` or `tick` (or in its transport) does not escape the runtime:
+//! it is caught, logged with `tracing::error!`, the task's [`BusTask::stop`] still runs, and
+//! the task ends. Its handle then reports [`TaskState::Panicked`] with the message
+//! ([`TaskHandle::state`], [`TaskHandle::is_running`]). On a virtual clock the panic does not
+//! reach the thread advancing the clock; the other tasks go on.
 
 pub mod candump;
 mod clock;
@@ -118,7 +124,7 @@ pub use error::{CanError, Result};
 pub use frame::{CanId, Frame, IdFilter, MAX_EXTENDED_ID, MAX_STANDARD_ID, passes};
 #[cfg(all(target_os = "linux", feature = "socketcan"))]
 pub use socketcan::SocketCanTransport;
-pub use task::{BusTask, Runtime, TaskHandle, TaskOptions};
+pub use task::{BusTask, Runtime, TaskHandle, TaskOptions, TaskState};
 pub use timing::{MAX_SPIN_MARGIN, Periodic, Scheduling, TickTiming};
 pub use transport::CanTransport;
 pub use virtual_bus::{

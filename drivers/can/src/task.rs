@@ -1,9 +1,11 @@
 //! Driver and device tasks, and the runtime that runs them in real time (a thread each)
 //! or on a [`VirtualClock`] (faster than real time, deterministic).
 
+use std::any::Any;
 use std::fmt;
-use std::sync::Arc;
+use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -30,7 +32,9 @@ pub trait BusTask: Send {
     fn tick(&mut self, now: Duration, bus: &dyn CanTransport) -> Option<Duration>;
 
     /// Called exactly once when the task ends, by `tick` returning `None`, by its handle
-    /// being dropped, or by the transport closing. It must leave the hardware safe.
+    /// being dropped, by the transport closing, or by a panic in `on_frame` or `tick` (the
+    /// runtime catches it; see [`TaskState::Panicked`]). It must leave the hardware safe, and
+    /// after a panic it runs on whatever state the panic left behind.
     fn stop(&mut self, now: Duration, bus: &dyn CanTransport) {
         let _ = (now, bus);
     }
@@ -69,6 +73,24 @@ impl Default for TaskOptions {
     fn default() -> Self {
         Self::DEFAULT
     }
+}
+
+/// Whether a task is still running, from [`TaskHandle::state`].
+#[derive(Clone, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum TaskState {
+    /// The task has not ended (on a virtual clock a requested stop takes effect at the
+    /// task's next due time).
+    Running,
+    /// The task ended normally (`tick` returned `None`, the handle asked it to stop, or the
+    /// transport closed); its [`BusTask::stop`] ran.
+    Stopped,
+    /// `on_frame`, `tick` or the transport panicked; the runtime caught the panic, ran
+    /// [`BusTask::stop`] and ended the task.
+    Panicked {
+        /// The panic message (`"<non-string panic payload>"` when it was not a string).
+        message: String,
+    },
 }
 
 #[derive(Clone, Debug)]
@@ -169,13 +191,17 @@ impl Runtime {
     ) -> Result<TaskHandle> {
         let stop = Arc::new(AtomicBool::new(false));
         let finished = Arc::new(AtomicBool::new(false));
+        let panic = Arc::new(OnceLock::new());
         match &self.kind {
             Kind::Virtual(clock) => {
                 let mut runner = Runner {
+                    name: name.to_owned(),
                     task,
                     bus,
                     stop: Arc::clone(&stop),
                     finished: Arc::clone(&finished),
+                    panic: Arc::clone(&panic),
+                    stopped: false,
                     options,
                 };
                 clock.schedule(clock.now(), Box::new(move |now| runner.run_virtual(now)));
@@ -183,6 +209,7 @@ impl Runtime {
                     name: name.to_owned(),
                     stop,
                     finished,
+                    panic,
                     scheduling: Scheduling::Normal,
                     thread: None,
                 })
@@ -198,10 +225,13 @@ impl Runtime {
                     );
                 }
                 let runner = Runner {
+                    name: name.to_owned(),
                     task,
                     bus,
                     stop: Arc::clone(&stop),
                     finished: Arc::clone(&finished),
+                    panic: Arc::clone(&panic),
+                    stopped: false,
                     options,
                 };
                 // The thread sets itself up (timer slack, priority, slice: all per thread,
@@ -224,6 +254,7 @@ impl Runtime {
                     name: name.to_owned(),
                     stop,
                     finished,
+                    panic,
                     scheduling,
                     thread: Some(thread),
                 })
@@ -273,20 +304,61 @@ fn prepare_thread(name: &str, timing: &TickTiming) -> Scheduling {
 }
 
 struct Runner<T> {
+    name: String,
     task: T,
     bus: Arc<dyn CanTransport>,
     stop: Arc<AtomicBool>,
     finished: Arc<AtomicBool>,
+    panic: Arc<OnceLock<String>>,
+    /// Whether `task.stop` has been called (it is called at most once, even when it panics).
+    stopped: bool,
     options: TaskOptions,
+}
+
+fn panic_message(payload: &(dyn Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_owned()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "<non-string panic payload>".to_owned()
+    }
 }
 
 impl<T: BusTask> Runner<T> {
     fn finish(&mut self, now: Duration) {
-        self.task.stop(now, &*self.bus);
+        if !self.stopped {
+            self.stopped = true;
+            let (task, bus) = (&mut self.task, &*self.bus);
+            if let Err(payload) = catch_unwind(AssertUnwindSafe(|| task.stop(now, bus))) {
+                let message = panic_message(&*payload);
+                tracing::error!(task = %self.name, %message, "task stop hook panicked");
+                let _ = self.panic.set(message);
+            }
+        }
         self.finished.store(true, Ordering::Release);
     }
 
+    /// A panic escaped the task (or the transport): record it, then run the stop hook so the
+    /// hardware is still left safe.
+    fn fail(&mut self, now: Duration, payload: &(dyn Any + Send)) {
+        let message = panic_message(payload);
+        tracing::error!(task = %self.name, %message, "task panicked; running its stop hook");
+        let _ = self.panic.set(message);
+        self.finish(now);
+    }
+
     fn run_virtual(&mut self, now: Duration) -> Option<Duration> {
+        match catch_unwind(AssertUnwindSafe(|| self.step_virtual(now))) {
+            Ok(next) => next,
+            Err(payload) => {
+                self.fail(now, &*payload);
+                None
+            }
+        }
+    }
+
+    fn step_virtual(&mut self, now: Duration) -> Option<Duration> {
         if self.stop.load(Ordering::Acquire) {
             self.finish(now);
             return None;
@@ -330,6 +402,12 @@ impl<T: BusTask> Runner<T> {
     }
 
     fn run_real(mut self, clock: SystemClock) {
+        if let Err(payload) = catch_unwind(AssertUnwindSafe(|| self.loop_real(clock))) {
+            self.fail(clock.now(), &*payload);
+        }
+    }
+
+    fn loop_real(&mut self, clock: SystemClock) {
         let margin = self.options.timing.effective_spin_margin();
         let mut next = clock.now();
         loop {
@@ -374,15 +452,37 @@ pub struct TaskHandle {
     name: String,
     stop: Arc<AtomicBool>,
     finished: Arc<AtomicBool>,
+    panic: Arc<OnceLock<String>>,
     scheduling: Scheduling,
     thread: Option<JoinHandle<()>>,
 }
 
 impl TaskHandle {
-    /// Whether the task has ended.
+    /// Whether the task has ended (normally or by a panic).
     #[must_use]
     pub fn is_finished(&self) -> bool {
         self.finished.load(Ordering::Acquire)
+    }
+
+    /// Whether the task is still running: `!is_finished()`.
+    #[must_use]
+    pub fn is_running(&self) -> bool {
+        !self.is_finished()
+    }
+
+    /// Running, stopped, or ended by a panic (with its message). A panic in the stop hook
+    /// itself also counts as [`TaskState::Panicked`].
+    #[must_use]
+    pub fn state(&self) -> TaskState {
+        if !self.is_finished() {
+            return TaskState::Running;
+        }
+        match self.panic.get() {
+            Some(message) => TaskState::Panicked {
+                message: message.clone(),
+            },
+            None => TaskState::Stopped,
+        }
     }
 
     /// The scheduler the task's thread runs on (whether a requested real-time priority was
@@ -403,7 +503,7 @@ impl fmt::Debug for TaskHandle {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("TaskHandle")
             .field("name", &self.name)
-            .field("finished", &self.is_finished())
+            .field("state", &self.state())
             .field("scheduling", &self.scheduling)
             .finish()
     }
@@ -591,6 +691,134 @@ mod tests {
         assert!(peer.recv_timeout(Duration::from_secs(1)).unwrap().is_some());
         drop(h);
         assert!(stopped.load(Ordering::Acquire));
+    }
+
+    /// Panics in `tick` (or in `on_frame`) from the given tick on; records its stop hook.
+    struct Faulty {
+        panic_on_tick: u32,
+        panic_on_frame: bool,
+        ticks: u32,
+        stopped_at: Arc<Mutex<Option<Duration>>>,
+    }
+
+    impl BusTask for Faulty {
+        fn on_frame(&mut self, _frame: &Frame, _now: Duration, _bus: &dyn CanTransport) {
+            assert!(!self.panic_on_frame, "bad frame");
+        }
+        fn tick(&mut self, now: Duration, bus: &dyn CanTransport) -> Option<Duration> {
+            self.ticks += 1;
+            assert!(
+                self.ticks < self.panic_on_tick,
+                "tick {} failed",
+                self.ticks
+            );
+            bus.send(&Frame::standard8(0x7, [0; 8])).unwrap();
+            Some(now + Duration::from_millis(10))
+        }
+        fn stop(&mut self, now: Duration, bus: &dyn CanTransport) {
+            // The hardware is left safe even after a panic: a final "stop" frame.
+            bus.send(&Frame::standard8(0x8, [0; 8])).unwrap();
+            *self.stopped_at.lock().unwrap() = Some(now);
+        }
+    }
+
+    fn faulty(panic_on_tick: u32, panic_on_frame: bool) -> (Faulty, Arc<Mutex<Option<Duration>>>) {
+        let stopped_at = Arc::new(Mutex::new(None));
+        let task = Faulty {
+            panic_on_tick,
+            panic_on_frame,
+            ticks: 0,
+            stopped_at: Arc::clone(&stopped_at),
+        };
+        (task, stopped_at)
+    }
+
+    fn ids(peer: &dyn CanTransport) -> Vec<u32> {
+        let mut out = Vec::new();
+        while let Some(f) = peer.try_recv().unwrap() {
+            out.push(f.id().raw());
+        }
+        out
+    }
+
+    #[test]
+    fn a_virtual_task_that_panics_in_tick_still_stops_and_reports_the_panic() {
+        let clock = VirtualClock::new();
+        let rt = Runtime::virtual_time(clock.clone());
+        let bus = VirtualBus::with_clock("b", rt.clock());
+        let peer = bus.node("peer");
+        let (task, stopped_at) = faulty(3, false);
+        let h = rt
+            .spawn("faulty", Arc::new(bus.node("task")), task)
+            .unwrap();
+        assert_eq!(h.state(), TaskState::Running);
+        // Ticks at 0 and 10 ms send; the tick at 20 ms panics. The panic stays inside the
+        // runtime: this call returns, and the clock goes on.
+        rt.sleep(Duration::from_millis(50));
+        assert_eq!(clock.now(), Duration::from_millis(50));
+        assert_eq!(*stopped_at.lock().unwrap(), Some(Duration::from_millis(20)));
+        assert_eq!(ids(&peer), [0x7, 0x7, 0x8], "the stop frame went out last");
+        assert!(!h.is_running());
+        assert!(h.is_finished());
+        match h.state() {
+            TaskState::Panicked { message } => assert!(message.contains("tick 3"), "{message}"),
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(clock.pending_jobs(), 0, "the job retired");
+    }
+
+    #[test]
+    fn a_virtual_task_that_panics_on_a_frame_still_stops() {
+        let clock = VirtualClock::new();
+        let rt = Runtime::virtual_time(clock.clone());
+        let bus = VirtualBus::with_clock("b", rt.clock());
+        let peer = bus.node("peer");
+        let (task, stopped_at) = faulty(u32::MAX, true);
+        let h = rt
+            .spawn("faulty", Arc::new(bus.node("task")), task)
+            .unwrap();
+        rt.sleep(Duration::from_millis(15));
+        assert_eq!(h.state(), TaskState::Running);
+        peer.send(&Frame::standard8(0x1, [1; 8])).unwrap();
+        rt.sleep(Duration::from_millis(10));
+        assert_eq!(*stopped_at.lock().unwrap(), Some(Duration::from_millis(20)));
+        assert_eq!(ids(&peer), [0x7, 0x7, 0x8]);
+        assert!(matches!(h.state(), TaskState::Panicked { message } if message == "bad frame"));
+    }
+
+    #[test]
+    fn a_real_time_task_that_panics_still_stops_and_reports_the_panic() {
+        let rt = Runtime::real_time();
+        let bus = VirtualBus::new("b");
+        let peer = bus.node("peer");
+        peer.set_filters(&[crate::IdFilter::exact(0x8)]).unwrap();
+        let (task, stopped_at) = faulty(1, false);
+        let h = rt
+            .spawn("faulty", Arc::new(bus.node("task")), task)
+            .unwrap();
+        // The stop frame is the evidence the hook ran; wait for it rather than for a time.
+        let stop = peer.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert_eq!(stop.map(|f| f.id().raw()), Some(0x8));
+        while h.is_running() {
+            std::thread::yield_now();
+        }
+        assert!(stopped_at.lock().unwrap().is_some());
+        assert!(matches!(h.state(), TaskState::Panicked { message } if message.contains("tick 1")));
+        drop(h);
+    }
+
+    #[test]
+    fn a_task_that_ends_normally_reports_stopped() {
+        let clock = VirtualClock::new();
+        let rt = Runtime::virtual_time(clock.clone());
+        let bus = VirtualBus::with_clock("b", rt.clock());
+        let (task, stopped_at) = faulty(u32::MAX, false);
+        let h = rt.spawn("fine", Arc::new(bus.node("task")), task).unwrap();
+        rt.sleep(Duration::from_millis(5));
+        h.request_stop();
+        rt.sleep(Duration::from_millis(10));
+        assert!(stopped_at.lock().unwrap().is_some());
+        assert_eq!(h.state(), TaskState::Stopped);
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! The arm client's error type.
 
+use std::fmt;
 use std::time::Duration;
 
 use crate::protocol::ProtocolError;
@@ -68,6 +69,16 @@ pub enum ArmError {
         /// How long bring-up tried.
         after: Duration,
     },
+    /// There is no fresh feedback, so the arm was halted rather than held at a pose
+    /// ([`crate::ArmClient::hold`]), or a motion command was refused because the arm is
+    /// halted until feedback returns ([`crate::ArmClient::halted`]).
+    #[error("arm {arm}: no fresh feedback ({cause}); the arm is halted")]
+    NoFeedback {
+        /// Arm name.
+        arm: String,
+        /// Why the feedback is not fresh.
+        cause: HaltCause,
+    },
     /// The arm is in a state that forbids the command (e-stop, leader role, not brought up).
     #[error("arm {arm}: {reason}")]
     NotReady {
@@ -80,3 +91,30 @@ pub enum ArmError {
 
 /// Result alias for the arm client.
 pub type Result<T, E = ArmError> = std::result::Result<T, E>;
+
+/// Why an arm was halted instead of held at a measured pose.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum HaltCause {
+    /// No complete joint reading has arrived since the client started.
+    NeverHeard,
+    /// The last complete joint reading (or, for the watchdog, the last feedback frame of any
+    /// kind) arrived at `since` and is older than the feedback timeout.
+    Stale {
+        /// Client clock time of that reading.
+        since: Duration,
+    },
+    /// The client's receive task ended (it panicked, or its transport closed): no feedback
+    /// can be read any more.
+    ReceiveTaskEnded,
+}
+
+impl fmt::Display for HaltCause {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::NeverHeard => f.write_str("no joint feedback received yet"),
+            Self::Stale { since } => write!(f, "last feedback at {since:?} is stale"),
+            Self::ReceiveTaskEnded => f.write_str("the receive task ended"),
+        }
+    }
+}

@@ -32,9 +32,19 @@
 //! The arm streams 0x2A1-0x2A8 and 0x251-0x256 at about 200 Hz and 0x261-0x266 at about
 //! 40 Hz (the split is inferred from the documented 3040 frames/s total). The client's
 //! watchdog marks the arm [`Health::Silent`] when no feedback arrived for
-//! [`ArmConfig::feedback_timeout`] (100 ms by default) and logs it once. Commands are sent
+//! [`ArmConfig::feedback_timeout`] (100 ms by default) and acts on it once: it holds the
+//! pose last measured and halts the arm (see "Stop behaviour"). Commands are sent
 //! on the caller's thread when called; a periodic joint stream has its own sender thread
 //! ([`ArmClient::start_joint_stream`], below).
+//!
+//! ## Freshness
+//!
+//! Every reading in [`ArmState`] carries the time it arrived on the client's clock (the
+//! runtime's, virtual in simulation): `joints_at`, `end_pose_at`, `gripper_at`, `status_at`,
+//! `last_feedback`, and per motor `high_speed_at` / `low_speed_at`. A multi-frame reading is
+//! stamped with its oldest frame and is `None` until all its frames have arrived. Ages:
+//! `state.joints_age(arm.runtime().now())` and likewise [`ArmState::gripper_age`],
+//! [`ArmState::end_pose_age`], [`ArmState::feedback_age`].
 //!
 //! ## Joint streaming at 200 Hz
 //!
@@ -74,10 +84,20 @@
 //! |---|---|
 //! | [`ArmClient::emergency_stop`] | `0x150 01`: the arm halts and reports `EmergencyStop` |
 //! | [`ArmClient::resume`] | `0x150 02` then bring-up again; the vendor warns this reset can cut motor power (the arm falls) |
-//! | client dropped | receive task stops; the arm keeps holding its last target (not disabled: that would drop it) |
+//! | [`ArmClient::make_safe`] / [`ArmClient::hold`] | joint streams end; with a complete joint reading at most `feedback_timeout` old: *hold* it (`0x151` MOVE J, `0x155`-`0x157`, clamped into the limits, never refused); else *halt*: no pose is sent, motion commands fail with [`ArmError::NoFeedback`] until fresh feedback arrives, `0x150 01` if [`ArmConfig::estop_on_silence`]. Never a default pose |
+//! | arm silent for `feedback_timeout` (watchdog, once) | joint streams end, the pose last measured (then at most `feedback_timeout` + 10 ms old) is held, then halt as above ([`ArmClient::halted`]) |
+//! | client dropped | [`ArmClient::make_safe`], then the receive task stops (not disabled: that would drop the arm) |
+//! | receive task panics, or its transport closes | its stop hook still runs (the runtime catches the panic): hold a fresh pose if there is one, then halt; [`ArmClient::receive_task`] reports how it ended |
 //! | [`JointStream`] dropped, or its transport fails | the stream stops sending (a failed send is counted and retried next period; a closed transport ends it); the arm holds the last target it received |
 //! | limit broken | clamped and logged, or refused with [`ArmError::Limit`] ([`LimitPolicy`]) — nothing is sent when refused |
 //! | arm silent | [`ArmClient::health`] reports it; waits time out with [`ArmError::Timeout`] |
+//!
+//! The frames these rely on, with their AGILEX_CAN.md confidence: the hold is `0x151`
+//! (CAN command mode, MOVE J) and `0x155`-`0x157`, whose layouts are **\[SDK\]** (encoder,
+//! golden-tested here) and which the SDK demos send for every joint move (A.4 step 5); that
+//! the arm then stays at the target is inferred **\[INF\]**. The e-stop `0x150 01` has an
+//! **\[SDK\]** layout; that it halts the arm and makes 0x2A1 report `EmergencyStop` is
+//! **\[DOC\]**. Neither has been checked on hardware here.
 //!
 //! ## Example: bring-up and a gripper grasp against a simulated arm
 //!
@@ -112,7 +132,8 @@ mod error;
 pub mod protocol;
 
 pub use client::{
-    ArmClient, ArmConfig, ArmLimits, ArmRole, ArmState, EndPose, GripperState, Health, JointStream,
-    LimitPolicy, MIN_STREAM_PERIOD, MotorState, Replies, StreamStats, enforce,
+    ArmClient, ArmConfig, ArmLimits, ArmRole, ArmState, EndPose, GripperState, HOME_MARGIN,
+    HaltCause, Health, JointStream, LimitPolicy, MIN_STREAM_PERIOD, MotorState, Replies,
+    SafeOutcome, StreamStats, enforce,
 };
 pub use error::{ArmError, LimitViolation, Result};

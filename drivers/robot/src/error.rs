@@ -37,7 +37,8 @@ pub enum ErrorKind {
     Refused,
     /// The device did not answer in time.
     Timeout,
-    /// The device could not be reached: the CAN transport failed or could not be opened.
+    /// The device could not be reached: the CAN transport failed or could not be opened, or
+    /// an arm has no fresh feedback (it was halted rather than held, or is halted).
     Unavailable,
     /// Anything else: a value that could not be encoded, a failed bring-up, an arm in a
     /// state that forbids the command, a simulation that could not start.
@@ -55,7 +56,7 @@ impl RobotError {
             Self::Arm(ArmError::Timeout { .. }) | Self::Base(BaseError::Timeout { .. }) => {
                 ErrorKind::Timeout
             }
-            Self::Arm(ArmError::Transport { .. })
+            Self::Arm(ArmError::Transport { .. } | ArmError::NoFeedback { .. })
             | Self::Base(BaseError::Transport { .. })
             | Self::Transport { .. } => ErrorKind::Unavailable,
             _ => ErrorKind::Fault,
@@ -130,7 +131,13 @@ mod tests {
             interface: "can_left".into(),
             source: CanError::Unsupported("SocketCAN"),
         };
-        for e in [arm, base, open] {
+        let silent = RobotError::from(ArmError::NoFeedback {
+            arm: "left".into(),
+            cause: momastage_piper::HaltCause::Stale {
+                since: Duration::from_millis(40),
+            },
+        });
+        for e in [arm, base, open, silent] {
             assert_eq!(e.kind(), ErrorKind::Unavailable, "{e}");
         }
     }

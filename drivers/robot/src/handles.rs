@@ -3,9 +3,9 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use momastage_can::{CanTransport, Runtime};
+use momastage_can::{CanTransport, Runtime, TaskState};
 use momastage_piper::protocol::ArmStatus;
-use momastage_piper::{ArmClient, ArmConfig, ArmState, EndPose, Health};
+use momastage_piper::{ArmClient, ArmConfig, ArmState, EndPose, Health, SafeOutcome};
 #[cfg(feature = "sim")]
 use momastage_sim::CobotMagic;
 use momastage_tracer::{BaseClient, BaseConfig, BaseState, Pose2, Twist};
@@ -14,11 +14,14 @@ use momastage_tracer::{BaseClient, BaseConfig, BaseState, Pose2, Twist};
 use crate::config::SimOptions;
 use crate::config::{ArmProfile, BaseProfile, RobotConfig, SafetyConfig, Transport};
 use crate::error::{Result, RobotError};
+use crate::stop::{Device, DeviceStop, SafeStopReport, StopOutcome};
 
 /// How long blocking gripper calls wait for the fingers to settle.
 const GRIPPER_SETTLE: Duration = Duration::from_secs(3);
 
-/// One arm. Cheap to clone; all clones drive the same client.
+/// One arm. Cheap to clone; all clones drive the same client. When the last clone (with the
+/// [`Robot`]) is dropped, the client makes the arm safe: it holds the fresh measured pose,
+/// or halts the arm when feedback is stale or missing ([`Arm::make_safe`]).
 #[derive(Clone, Debug)]
 pub struct Arm {
     client: Arc<ArmClient>,
@@ -26,7 +29,8 @@ pub struct Arm {
 
 impl Arm {
     /// The home joint configuration, rad: every joint at its zero, the Piper's retracted
-    /// (folded) pose.
+    /// (folded) pose. Inside the default limits with a margin
+    /// ([`momastage_piper::HOME_MARGIN`]), so it passes the refuse policy.
     pub const HOME: [f64; 6] = [0.0; 6];
 
     /// The arm's name (`left`, `right`).
@@ -59,14 +63,41 @@ impl Arm {
         Ok(self.client.wait_joints(target, tolerance, timeout)?)
     }
 
-    /// Hold the current position (re-send the measured joints as the target).
+    /// Hold the current position: re-send the measured joints as the target, only if they
+    /// are fresh (a complete reading within the arm's feedback timeout), clamped into the
+    /// limits, so a hold is never refused because the arm sits at or past a limit. Ends the
+    /// arm's joint streams. With stale or missing feedback no pose is sent and the arm is
+    /// halted instead; [`Arm::make_safe`] says which happened without an error.
     ///
     /// # Errors
-    /// Transport failure.
+    /// [`ErrorKind::Unavailable`](crate::ErrorKind::Unavailable)
+    /// ([`momastage_piper::ArmError::NoFeedback`]) when the arm was halted instead of held;
+    /// transport failure; a leader arm.
     pub fn hold(&self) -> Result<()> {
-        let q = self.client.state().joints;
-        self.client.move_joints(q)?;
+        self.client.hold()?;
         Ok(())
+    }
+
+    /// Make the arm safe and say how: held at its fresh measured pose, halted because its
+    /// feedback is stale or missing, or failed (logged with `tracing::error!`). See
+    /// [`ArmClient::make_safe`].
+    pub fn make_safe(&self) -> StopOutcome {
+        match self.client.make_safe() {
+            Ok(SafeOutcome::Held {
+                joints,
+                measured_at,
+            }) => StopOutcome::ArmHeld {
+                joints,
+                age: self.client.runtime().now().saturating_sub(measured_at),
+            },
+            Ok(SafeOutcome::Halted { cause, estop_sent }) => {
+                StopOutcome::ArmHalted { cause, estop_sent }
+            }
+            Err(e) => {
+                tracing::error!(arm = self.name(), error = %e, "making the arm safe failed");
+                StopOutcome::Failed(e.into())
+            }
+        }
     }
 
     /// Emergency stop.
@@ -107,6 +138,30 @@ impl Arm {
     #[must_use]
     pub fn is_fresh(&self) -> bool {
         self.client.health() == Health::Fresh
+    }
+
+    /// Age of the joint angles ([`Arm::joints`]) on the robot's clock; `None` until a
+    /// complete reading (all three joint frames) arrived. Refuse readings older than your
+    /// tolerance (the driver's own is `feedback_timeout`, 100 ms by default).
+    #[must_use]
+    pub fn joints_age(&self) -> Option<Duration> {
+        self.client.state().joints_age(self.client.runtime().now())
+    }
+
+    /// Age of the newest feedback frame of any kind; `None` if nothing arrived. The
+    /// per-reading times are in [`Arm::state`] (`joints_at`, `end_pose_at`, `gripper_at`,
+    /// `status_at`, per motor `high_speed_at` / `low_speed_at`).
+    #[must_use]
+    pub fn feedback_age(&self) -> Option<Duration> {
+        self.client
+            .state()
+            .feedback_age(self.client.runtime().now())
+    }
+
+    /// Whether the arm's receive task (feedback and watchdog) runs, or how it ended.
+    #[must_use]
+    pub fn task_state(&self) -> TaskState {
+        self.client.receive_task()
     }
 
     /// The active alarms in the latest feedback, named as in [`Arm::alarms_of`].
@@ -163,6 +218,18 @@ pub struct GripperReading {
     pub width: f64,
     /// Effort, N·m.
     pub effort: f64,
+    /// When the reading (0x2A8) arrived, on the robot's clock; `None` if none has (the
+    /// width and effort are then zeros, not a measurement).
+    pub received_at: Option<Duration>,
+}
+
+impl GripperReading {
+    /// Age of the reading at `now` (the robot's clock, [`Robot::now`]); `None` if it never
+    /// arrived.
+    #[must_use]
+    pub fn age(&self, now: Duration) -> Option<Duration> {
+        self.received_at.map(|t| now.saturating_sub(t))
+    }
 }
 
 /// The gripper on one arm.
@@ -205,22 +272,27 @@ impl Gripper {
         Ok(self.client.gripper(width, effort)?)
     }
 
-    /// The latest reading.
+    /// The latest reading, with the time it arrived.
     #[must_use]
     pub fn reading(&self) -> GripperReading {
-        let g = self.client.state().gripper;
+        let s = self.client.state();
         GripperReading {
-            width: g.width,
-            effort: g.effort,
+            width: s.gripper.width,
+            effort: s.gripper.effort,
+            received_at: s.gripper_at,
         }
     }
 
+    /// Age of the latest reading on the robot's clock; `None` if none arrived.
+    #[must_use]
+    pub fn reading_age(&self) -> Option<Duration> {
+        self.reading().age(self.client.runtime().now())
+    }
+
+    /// Wait for the fingers to settle, then the latest (settled) reading.
     fn settle(&self) -> Result<GripperReading> {
-        let g = self.client.wait_gripper_settled(GRIPPER_SETTLE)?;
-        Ok(GripperReading {
-            width: g.width,
-            effort: g.effort,
-        })
+        self.client.wait_gripper_settled(GRIPPER_SETTLE)?;
+        Ok(self.reading())
     }
 }
 
@@ -246,6 +318,19 @@ impl Base {
     /// Transport failure of the immediate frame (the stream still sends zero).
     pub fn stop(&self) -> Result<()> {
         Ok(self.client.stop()?)
+    }
+
+    /// Stop now and say how it went: [`StopOutcome::BaseStopped`], or
+    /// [`StopOutcome::Failed`] (logged with `tracing::error!`; the stream still sends zero
+    /// while its task runs).
+    pub fn make_safe(&self) -> StopOutcome {
+        match self.client.stop() {
+            Ok(()) => StopOutcome::BaseStopped,
+            Err(e) => {
+                tracing::error!(error = %e, "stopping the base failed");
+                StopOutcome::Failed(e.into())
+            }
+        }
     }
 
     /// Odometry pose.
@@ -283,6 +368,20 @@ impl Base {
     #[must_use]
     pub fn is_fresh(&self) -> bool {
         self.client.is_fresh()
+    }
+
+    /// Age of the odometry reading ([`Base::pose`] and [`Base::twist`]) on the robot's
+    /// clock: the older of the two; `None` until both have arrived.
+    #[must_use]
+    pub fn odometry_age(&self) -> Option<Duration> {
+        self.client.odometry_age()
+    }
+
+    /// Whether the base's stream task runs, or how it ended (a panicked task still sent
+    /// zero velocity from its stop hook).
+    #[must_use]
+    pub fn task_state(&self) -> TaskState {
+        self.client.task_state()
     }
 }
 
@@ -433,27 +532,36 @@ impl Robot {
         self.rt.now()
     }
 
-    /// Leave the robot safe after a skill ends badly: stop the base, hold both arms.
-    /// Errors are logged; every part is tried.
-    pub fn safe_stop(&self) {
-        if let Err(e) = self.base.stop() {
-            tracing::error!(error = %e, "safe stop: stopping the base failed");
-        }
+    /// Leave the robot safe after a skill ends badly: stop the base, then make every arm
+    /// safe (hold its fresh measured pose, or halt it when feedback is stale or missing).
+    /// Every part is tried; the report says what happened to each, and failures are also
+    /// logged with `tracing::error!`.
+    pub fn safe_stop(&self) -> SafeStopReport {
+        let mut devices = vec![DeviceStop {
+            device: Device::Base,
+            outcome: self.base.make_safe(),
+        }];
         for a in &self.arms {
-            if let Err(e) = a.hold() {
-                tracing::error!(arm = a.name(), error = %e, "safe stop: holding the arm failed");
-            }
+            devices.push(DeviceStop {
+                device: Device::Arm(a.name().to_owned()),
+                outcome: a.make_safe(),
+            });
         }
+        let report = SafeStopReport { devices };
+        if report.all_succeeded() {
+            tracing::info!(%report, "safe stop");
+        } else {
+            tracing::error!(%report, "safe stop: not every device was made safe");
+        }
+        report
     }
 }
 
 impl Drop for Robot {
     fn drop(&mut self) {
-        // The base client stops itself when its last handle goes; stopping here as well
-        // covers a skill still holding a Base clone.
-        if let Err(e) = self.base.stop() {
-            tracing::error!(error = %e, "robot drop: stopping the base failed");
-        }
+        // Each client also makes its device safe when its last handle goes; doing it here
+        // covers a skill still holding a Base or Arm clone.
+        let _report = self.safe_stop();
     }
 }
 

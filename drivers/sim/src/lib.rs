@@ -14,9 +14,9 @@
 //! gripper closes at 0.1 m/s; with an object between the fingers
 //! ([`SimPiperHandle::set_object_between_fingers`]) it stops at the object's width and
 //! reports the commanded effort, so "closed on an object" reads wider and with more effort
-//! than "closed empty". Faults: [`PiperFault`] (communication loss, collision, over-limit,
-//! motor not enabled) and [`TracerFault`] (communication loss, e-stop, latched motor
-//! over-temperature, battery low).
+//! than "closed empty". Faults: [`PiperFault`] (communication loss, feedback-only loss,
+//! collision, over-limit, motor not enabled) and [`TracerFault`] (communication loss, e-stop,
+//! latched motor over-temperature, battery low).
 //!
 //! ## Time
 //!

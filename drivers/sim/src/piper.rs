@@ -26,6 +26,9 @@ pub const LOW_SPEED_DIVIDER: u32 = 5;
 pub enum PiperFault {
     /// The arm neither sends nor receives.
     CommLoss,
+    /// The arm sends nothing but still receives and executes commands (its feedback is
+    /// lost on the way to the host): what a driver's watchdog must act on.
+    FeedbackLoss,
     /// Collision protection trips: motion stops, status `Collision`, driver bit 4 on the joint.
     Collision {
         /// Joint 1..=6.
@@ -48,7 +51,8 @@ pub enum PiperFault {
 pub struct SimPiperConfig {
     /// Protocol options (must match the client's).
     pub protocol: ProtocolOptions,
-    /// Firmware joint ranges and speed ceilings (defaults: the SDK's).
+    /// Firmware joint ranges and speed ceilings (defaults: the driver's default limits, the
+    /// SDK's ranges with J2's minimum and J3's maximum widened by 1° past home).
     pub firmware_limits: ArmLimits,
     /// Time from an enable request to the driver reporting enabled.
     pub enable_delay: Duration,
@@ -202,6 +206,10 @@ impl PiperSim {
 
     fn comm_lost(&self) -> bool {
         self.faults.contains(&PiperFault::CommLoss)
+    }
+
+    fn mute(&self) -> bool {
+        self.comm_lost() || self.faults.contains(&PiperFault::FeedbackLoss)
     }
 
     fn refuses_enable(&self, j: usize) -> bool {
@@ -694,7 +702,7 @@ impl BusTask for PiperTask {
     fn tick(&mut self, now: Duration, bus: &dyn CanTransport) -> Option<Duration> {
         let mut s = self.inner.lock().unwrap_or_else(PoisonError::into_inner);
         s.step(now);
-        if s.comm_lost() {
+        if s.mute() {
             s.outbox.clear();
             return Some(now + FAST_PERIOD);
         }

@@ -26,6 +26,10 @@
 //!
 //! Sign convention: + linear is forward, + angular counter-clockwise.
 //!
+//! Freshness: readings carry their arrival time on the client's clock ([`BaseState`]'s
+//! `pose_at`, `twist_at`, `system_at`); [`BaseClient::odometry_age`] is the age of the
+//! pose-and-velocity reading, for refusing stale odometry.
+//!
 //! ## Stop behaviour
 //!
 //! | event | result |
@@ -36,6 +40,7 @@
 //! | base reports e-stop / exception | zero, [`StopReason::BaseFault`] |
 //! | a send fails | zero on the next tick, [`StopReason::TransportError`] |
 //! | client dropped / [`BaseClient::shutdown`] | zero sent at once and by the task's `stop` |
+//! | the stream task panics | the runtime catches it and the task's `stop` still sends zero; [`BaseClient::task_state`] reports `Panicked` |
 //! | everything above failed | the firmware stops after 500 ms without 0x111 |
 //!
 //! Speeding up and ordinary slowing down follow the acceleration limits; every forced stop

@@ -21,9 +21,20 @@ const fn deg(d: f64) -> f64 {
     d * PI / 180.0
 }
 
+/// How far the default limits reach past the SDK's joint ranges where those end exactly at
+/// the home pose (J2's minimum and J3's maximum are 0°): 1°, so an arm resting at home whose
+/// joints read a little past zero is inside its limits, and home passes the refuse policy.
+pub const HOME_MARGIN: f64 = PI / 180.0;
+
 /// Arm limits. Defaults are the SDK's joint ranges (AGILEX_CAN.md 0x474: J1 ±150°,
-/// J2 0..180°, J3 −170..0°, J4 ±100°, J5 ±70°, J6 ±120°), the 3 rad/s ceiling of the 0x474
-/// speed field, the small gripper's 70 mm stroke and the protocol's 5 N·m effort ceiling.
+/// J2 0..180°, J3 −170..0°, J4 ±100°, J5 ±70°, J6 ±120°) widened by [`HOME_MARGIN`] (1°) at
+/// the two ends that sit on the home pose (all joints 0), so J2 is −1..180° and J3
+/// −170..1°; the 3 rad/s ceiling of the 0x474 speed field, the small gripper's 70 mm stroke
+/// and the protocol's 5 N·m effort ceiling.
+///
+/// The firmware keeps its own ranges (the SDK defaults, unless changed with 0x474); whether
+/// it accepts a target inside the 1° margin is not documented (AGILEX_CAN.md tags nothing
+/// about it): check on hardware before commanding targets there.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ArmLimits {
@@ -53,7 +64,7 @@ impl Default for ArmLimits {
         Self {
             joint_min: [
                 deg(-150.0),
-                0.0,
+                -HOME_MARGIN,
                 deg(-170.0),
                 deg(-100.0),
                 deg(-70.0),
@@ -62,7 +73,7 @@ impl Default for ArmLimits {
             joint_max: [
                 deg(150.0),
                 deg(180.0),
-                0.0,
+                HOME_MARGIN,
                 deg(100.0),
                 deg(70.0),
                 deg(120.0),
@@ -106,4 +117,41 @@ pub fn enforce(
     }
     tracing::warn!(arm, %violation, "limit violation clamped");
     Ok(value.clamp(min, max))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn home_is_inside_the_default_limits_with_a_margin() {
+        let l = ArmLimits::default();
+        for i in 0..6 {
+            assert!(
+                l.joint_min[i] <= -HOME_MARGIN && l.joint_max[i] >= HOME_MARGIN,
+                "joint {}: {}..={}",
+                i + 1,
+                l.joint_min[i],
+                l.joint_max[i]
+            );
+            // Home, and home read a little off, pass the refuse policy.
+            for q in [0.0, -0.5 * HOME_MARGIN, 0.5 * HOME_MARGIN] {
+                let ok = enforce(
+                    "arm",
+                    || "joint".into(),
+                    q,
+                    l.joint_min[i],
+                    l.joint_max[i],
+                    LimitPolicy::Refuse,
+                );
+                assert_eq!(ok, Ok(q), "joint {} at {q}", i + 1);
+            }
+        }
+        // Only the two ends on home moved; 1° is 0.01745 rad.
+        assert!((HOME_MARGIN - 0.017_453_292_519_943_295).abs() < 1e-15);
+        assert_eq!(l.joint_min[1], -HOME_MARGIN);
+        assert_eq!(l.joint_max[2], HOME_MARGIN);
+        assert!((l.joint_max[1] - PI).abs() < 1e-12);
+        assert!((l.joint_min[2] + deg(170.0)).abs() < 1e-12);
+    }
 }

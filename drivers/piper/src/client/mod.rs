@@ -1,19 +1,25 @@
 //! The arm client: bring-up, commands with safety limits, live state and a watchdog.
 
 mod limits;
+mod safety;
 mod state;
 mod stream;
 
 use std::fmt;
-use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError, Weak};
 use std::time::Duration;
 
-use momastage_can::{BusTask, CanTransport, Frame, Runtime, TaskHandle, TaskOptions, TickTiming};
+use momastage_can::{
+    BusTask, CanTransport, Frame, Runtime, TaskHandle, TaskOptions, TaskState, TickTiming,
+};
 use serde::{Deserialize, Serialize};
 
-pub use limits::{ArmLimits, LimitPolicy, enforce};
+pub use limits::{ArmLimits, HOME_MARGIN, LimitPolicy, enforce};
+pub use safety::{HaltCause, SafeOutcome};
 pub use state::{ArmState, EndPose, GripperState, Health, MotorState, Replies};
 pub use stream::{JointStream, MIN_STREAM_PERIOD, StreamStats};
+
+use safety::Safety;
 
 use crate::error::{ArmError, Result};
 use crate::protocol::{
@@ -47,9 +53,19 @@ pub struct ArmConfig {
     /// Role to configure at bring-up. `Follower` also sends `0x470 FC …` first, which
     /// switches back an arm that was left as a leader.
     pub role: ArmRole,
-    /// Feedback older than this makes the arm [`Health::Silent`]. The arm streams at about
-    /// 200 Hz, so the default 100 ms is about 20 missed periods.
+    /// Feedback older than this makes the arm [`Health::Silent`]: the watchdog then holds
+    /// the last measured pose and halts the arm (see [`ArmClient::make_safe`]), and a joint
+    /// reading older than this is too stale to hold. The arm streams at about 200 Hz, so
+    /// the default 100 ms is about 20 missed periods.
     pub feedback_timeout: Duration,
+    /// When the arm falls silent (and whenever it is halted for lack of fresh feedback),
+    /// also send the quick emergency stop `0x150 01`. Off by default: leaving e-stop needs
+    /// `0x150 02`, which the vendor documents as a reset that can cut motor power so the arm
+    /// falls (AGILEX_CAN.md P13), so an automatic e-stop would turn a short feedback glitch
+    /// (an adapter hiccup, a bus-off recovery) into a reset that may drop the arm; the hold
+    /// the watchdog sends stops the arm with its motors powered. When the bus is dead both
+    /// ways neither frame arrives. Turn it on where a silent arm must be stopped hard.
+    pub estop_on_silence: bool,
     /// How long bring-up keeps asking the joints to enable.
     pub enable_timeout: Duration,
     /// Interval between enable requests (the SDK uses about 10 ms).
@@ -79,6 +95,7 @@ impl Default for ArmConfig {
             limits: ArmLimits::default(),
             role: ArmRole::Follower,
             feedback_timeout: Duration::from_millis(100),
+            estop_on_silence: false,
             enable_timeout: Duration::from_secs(2),
             enable_retry: Duration::from_millis(10),
             default_speed_percent: 50,
@@ -98,7 +115,33 @@ const WATCHDOG_PERIOD: Duration = Duration::from_millis(10);
 struct Shared {
     state: ArmState,
     firmware: FirmwareAssembler,
+    /// The watchdog has acted on the current silence.
     silent_logged: bool,
+    /// Arrival of 0x2A5, 0x2A6, 0x2A7 (joints) and 0x2A2, 0x2A3, 0x2A4 (end pose).
+    joint_pair_at: [Option<Duration>; 3],
+    end_pose_part_at: [Option<Duration>; 3],
+    /// Set when the arm is halted for lack of fresh feedback; motion is refused until fresh
+    /// feedback clears it.
+    halted: Option<HaltCause>,
+    /// The client's joint streams, ended when the arm is held or halted.
+    streams: Vec<Weak<stream::StreamShared>>,
+    /// The client is being dropped and has made the arm safe itself.
+    closing: bool,
+}
+
+impl Shared {
+    fn new() -> Self {
+        Self {
+            state: ArmState::default(),
+            firmware: FirmwareAssembler::new(),
+            silent_logged: false,
+            joint_pair_at: [None; 3],
+            end_pose_part_at: [None; 3],
+            halted: None,
+            streams: Vec::new(),
+            closing: false,
+        }
+    }
 }
 
 fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -108,9 +151,11 @@ fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
 /// A connected Piper arm.
 ///
 /// Commands are encoded and sent on the caller's thread; a receive task started on the
-/// [`Runtime`] keeps [`ArmClient::state`] current and watches freshness. Dropping the client
-/// stops the task and leaves the arm holding its last target (a Piper holds position; it is
-/// *not* disabled, which would drop it).
+/// [`Runtime`] keeps [`ArmClient::state`] current and watches freshness: when feedback
+/// stops for [`ArmConfig::feedback_timeout`] it holds the last measured pose and halts the
+/// arm. Dropping the client makes the arm safe ([`ArmClient::make_safe`]: hold the fresh
+/// measured pose, or halt) and stops the task; the arm is *not* disabled, which would drop
+/// it.
 pub struct ArmClient {
     name: String,
     config: ArmConfig,
@@ -118,7 +163,8 @@ pub struct ArmClient {
     bus: Arc<dyn CanTransport>,
     rt: Runtime,
     shared: Arc<Mutex<Shared>>,
-    _task: TaskHandle,
+    safety: Safety,
+    task: TaskHandle,
 }
 
 impl fmt::Debug for ArmClient {
@@ -131,14 +177,48 @@ impl fmt::Debug for ArmClient {
 }
 
 struct RxTask {
-    name: String,
-    codec: Codec,
     legacy_torque: bool,
-    timeout: Duration,
-    shared: Arc<Mutex<Shared>>,
+    /// Name, codec, configuration and the shared state, with what the watchdog and the
+    /// stop hook need to leave the arm safe.
+    safety: Safety,
 }
 
 const EFFORT_PER_AMP: [f64; 6] = [1.18125, 1.18125, 1.18125, 0.95844, 0.95844, 0.95844];
+
+/// The time of the oldest of three parts, once all have arrived.
+fn complete(parts: [Option<Duration>; 3]) -> Option<Duration> {
+    let [a, b, c] = parts;
+    Some(a?.min(b?).min(c?))
+}
+
+/// Record when the reading `fb` updates arrived.
+fn stamp(fb: &Feedback, now: Duration, sh: &mut Shared) {
+    let end_pose_part = |i: usize, sh: &mut Shared| {
+        sh.end_pose_part_at[i] = Some(now);
+        sh.state.end_pose_at = complete(sh.end_pose_part_at);
+    };
+    match fb {
+        Feedback::ArmStatus(_) => sh.state.status_at = Some(now),
+        Feedback::EndPoseXY { .. } => end_pose_part(0, sh),
+        Feedback::EndPoseZRx { .. } => end_pose_part(1, sh),
+        Feedback::EndPoseRyRz { .. } => end_pose_part(2, sh),
+        Feedback::Joints { pair, .. } => {
+            sh.joint_pair_at[pair.index()] = Some(now);
+            sh.state.joints_at = complete(sh.joint_pair_at);
+        }
+        Feedback::Gripper(_) => sh.state.gripper_at = Some(now),
+        Feedback::MotorHighSpeed(m) => {
+            if let Some(ms) = sh
+                .state
+                .motors
+                .get_mut(usize::from(m.joint).wrapping_sub(1))
+            {
+                ms.high_speed_at = Some(now);
+            }
+        }
+        _ => {}
+    }
+}
 
 impl RxTask {
     fn apply(&self, fb: Feedback, now: Duration, sh: &mut Shared) {
@@ -237,40 +317,59 @@ impl RxTask {
 
 impl BusTask for RxTask {
     fn on_frame(&mut self, frame: &Frame, now: Duration, _bus: &dyn CanTransport) {
-        let decoded = self.codec.decode_feedback(frame);
-        let mut sh = lock(&self.shared);
+        let decoded = self.safety.codec.decode_feedback(frame);
+        let name = &self.safety.name;
+        let mut sh = lock(&self.safety.shared);
         match decoded {
             Ok(fb) => {
                 sh.state.frames += 1;
                 sh.state.last_feedback = Some(now);
                 if sh.silent_logged {
-                    tracing::info!(arm = %self.name, "feedback is back");
+                    tracing::info!(arm = %name, "feedback is back");
                     sh.silent_logged = false;
                 }
+                if let Some(cause) = sh.halted.take() {
+                    tracing::info!(arm = %name, %cause, "fresh feedback: motion commands accepted again");
+                }
+                stamp(&fb, now, &mut sh);
                 self.apply(fb, now, &mut sh);
             }
             Err(e) => {
                 sh.state.dropped += 1;
-                tracing::debug!(arm = %self.name, %frame, error = %e, "dropped an undecodable frame");
+                tracing::debug!(arm = %name, %frame, error = %e, "dropped an undecodable frame");
             }
         }
     }
 
-    fn tick(&mut self, now: Duration, _bus: &dyn CanTransport) -> Option<Duration> {
-        let mut sh = lock(&self.shared);
-        let silent = sh
-            .state
-            .last_feedback
-            .is_some_and(|t| now.saturating_sub(t) > self.timeout);
-        if silent && !sh.silent_logged {
+    fn tick(&mut self, now: Duration, bus: &dyn CanTransport) -> Option<Duration> {
+        let timeout = self.safety.config.feedback_timeout;
+        let fell_silent = {
+            let mut sh = lock(&self.safety.shared);
+            let since = sh
+                .state
+                .last_feedback
+                .filter(|t| now.saturating_sub(*t) > timeout);
+            let first = since.is_some() && !sh.silent_logged;
+            if first {
+                sh.silent_logged = true;
+            }
+            since.filter(|_| first)
+        };
+        if let Some(since) = fell_silent {
             tracing::warn!(
-                arm = %self.name,
-                timeout = ?self.timeout,
+                arm = %self.safety.name,
+                ?timeout,
                 "arm fell silent: no feedback within the watchdog timeout"
             );
-            sh.silent_logged = true;
+            self.safety.on_silence(bus, since);
         }
         Some(now + WATCHDOG_PERIOD)
+    }
+
+    fn stop(&mut self, now: Duration, bus: &dyn CanTransport) {
+        if !lock(&self.safety.shared).closing {
+            self.safety.on_receive_end(bus, now);
+        }
     }
 }
 
@@ -302,17 +401,16 @@ impl ArmClient {
     /// [`ArmError::Transport`] when the task cannot start.
     pub fn start(rt: &Runtime, bus: Arc<dyn CanTransport>, config: ArmConfig) -> Result<Self> {
         let codec = Codec::new(config.protocol);
-        let shared = Arc::new(Mutex::new(Shared {
-            state: ArmState::default(),
-            firmware: FirmwareAssembler::new(),
-            silent_logged: false,
-        }));
-        let task = RxTask {
+        let shared = Arc::new(Mutex::new(Shared::new()));
+        let safety = Safety {
             name: config.name.clone(),
             codec,
-            legacy_torque: config.legacy_torque_feedback,
-            timeout: config.feedback_timeout,
+            config: config.clone(),
             shared: Arc::clone(&shared),
+        };
+        let task = RxTask {
+            legacy_torque: config.legacy_torque_feedback,
+            safety: safety.clone(),
         };
         let handle = rt
             .spawn(&format!("arm-{}", config.name), Arc::clone(&bus), task)
@@ -327,7 +425,8 @@ impl ArmClient {
             bus,
             rt: rt.clone(),
             shared,
-            _task: handle,
+            safety,
+            task: handle,
         })
     }
 
@@ -366,6 +465,51 @@ impl ArmClient {
             }
             Some(_) => Health::Fresh,
         }
+    }
+
+    /// Make the arm safe now: end this client's joint streams, then hold the measured pose
+    /// if a complete joint reading is at most [`ArmConfig::feedback_timeout`] old (`0x151`
+    /// MOVE J, then `0x155`-`0x157` with the joints clamped into the limits: a hold is never
+    /// refused, whatever the limit policy); otherwise *halt*: send no pose, refuse motion
+    /// commands with [`ArmError::NoFeedback`] until fresh feedback arrives, and send the
+    /// quick e-stop `0x150 01` if [`ArmConfig::estop_on_silence`] is set. Never a default
+    /// pose. Logged: `info` when held, `warn` when halted.
+    ///
+    /// # Errors
+    /// [`ArmError::NotReady`] for a leader arm (it ignores control frames); transport or
+    /// encoding errors of the hold or e-stop frames.
+    pub fn make_safe(&self) -> Result<SafeOutcome> {
+        self.safety.make_safe(&*self.bus, self.rt.now())
+    }
+
+    /// Hold the arm at its fresh measured pose ([`ArmClient::make_safe`]) and return the
+    /// target sent.
+    ///
+    /// # Errors
+    /// [`ArmError::NoFeedback`] when feedback is stale or missing: the arm was halted
+    /// instead and no pose was sent. Otherwise as [`ArmClient::make_safe`].
+    pub fn hold(&self) -> Result<[f64; 6]> {
+        match self.make_safe()? {
+            SafeOutcome::Held { joints, .. } => Ok(joints),
+            SafeOutcome::Halted { cause, .. } => Err(ArmError::NoFeedback {
+                arm: self.name.clone(),
+                cause,
+            }),
+        }
+    }
+
+    /// Why the arm is halted, if it is: motion commands are refused until fresh feedback
+    /// arrives (which clears it).
+    #[must_use]
+    pub fn halted(&self) -> Option<HaltCause> {
+        lock(&self.shared).halted
+    }
+
+    /// Whether the receive task (feedback and watchdog) is running, or how it ended. A
+    /// panicked task has made the arm safe in its stop hook and left it halted.
+    #[must_use]
+    pub fn receive_task(&self) -> TaskState {
+        self.task.state()
     }
 
     /// Encode and send one command, unchecked against the limits. Prefer the typed methods.
@@ -504,10 +648,7 @@ impl ArmClient {
     /// The configured default speed, capped by the limit (a configuration value, so never
     /// refused).
     fn default_speed(&self) -> u8 {
-        self.config
-            .default_speed_percent
-            .min(self.config.limits.max_speed_percent)
-            .min(100)
+        self.safety.speed_percent()
     }
 
     fn speed(&self, percent: u8) -> Result<u8> {
@@ -548,6 +689,12 @@ impl ArmClient {
             return Err(ArmError::NotReady {
                 arm: self.name.clone(),
                 reason: "a leader arm ignores control frames".into(),
+            });
+        }
+        if let Some(cause) = self.halted() {
+            return Err(ArmError::NoFeedback {
+                arm: self.name.clone(),
+                cause,
             });
         }
         Ok(())
@@ -612,6 +759,11 @@ impl ArmClient {
         let q = self.check_joints(q)?;
         let speed_percent = self.speed(self.default_speed())?;
         let shared = Arc::new(stream::StreamShared::new(q));
+        {
+            let mut sh = lock(&self.shared);
+            sh.streams.retain(|w| w.strong_count() > 0);
+            sh.streams.push(Arc::downgrade(&shared));
+        }
         let task = stream::StreamTask {
             name: self.name.clone(),
             codec: self.codec,
@@ -948,5 +1100,57 @@ impl ArmClient {
                     .all(|w| (w - s.gripper.width).abs() < 1e-4);
             settled.then_some(s.gripper)
         })
+    }
+}
+
+impl Drop for ArmClient {
+    fn drop(&mut self) {
+        lock(&self.shared).closing = true;
+        if self.config.role == ArmRole::Leader {
+            // A leader ignores control frames: there is nothing to hold.
+            return;
+        }
+        match self.make_safe() {
+            Ok(outcome) => {
+                tracing::debug!(arm = %self.name, ?outcome, "client dropped: arm made safe")
+            }
+            Err(e) => {
+                tracing::error!(arm = %self.name, error = %e, "client dropped: making the arm safe failed")
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn joints(pair: JointPair) -> Feedback {
+        Feedback::Joints {
+            pair,
+            first: 0.1,
+            second: 0.2,
+        }
+    }
+
+    #[test]
+    fn a_joint_reading_is_stamped_only_when_complete_and_with_its_oldest_frame() {
+        let ms = Duration::from_millis;
+        let mut sh = Shared::new();
+        stamp(&joints(JointPair::ALL[0]), ms(10), &mut sh);
+        stamp(&joints(JointPair::ALL[1]), ms(11), &mut sh);
+        assert_eq!(sh.state.joints_at, None, "J5/J6 not heard yet");
+        stamp(&joints(JointPair::ALL[2]), ms(12), &mut sh);
+        assert_eq!(sh.state.joints_at, Some(ms(10)));
+        stamp(&joints(JointPair::ALL[0]), ms(15), &mut sh);
+        assert_eq!(sh.state.joints_at, Some(ms(11)));
+        assert_eq!(sh.state.joints_age(ms(20)), Some(ms(9)));
+
+        stamp(&Feedback::EndPoseXY { x: 0.0, y: 0.0 }, ms(3), &mut sh);
+        assert_eq!(sh.state.end_pose_at, None);
+        stamp(&Feedback::EndPoseZRx { z: 0.0, rx: 0.0 }, ms(4), &mut sh);
+        stamp(&Feedback::EndPoseRyRz { ry: 0.0, rz: 0.0 }, ms(5), &mut sh);
+        assert_eq!(sh.state.end_pose_at, Some(ms(3)));
+        assert_eq!(sh.state.gripper_age(ms(20)), None);
     }
 }

@@ -57,6 +57,9 @@ pub struct MotorState {
     pub status: DriverStatusBits,
     /// A.
     pub bus_current: f64,
+    /// When the high-speed frame (speed, current, effort, position) last arrived, on the
+    /// client's clock.
+    pub high_speed_at: Option<Duration>,
     /// When the low-speed frame (with the enabled bit) last arrived.
     pub low_speed_at: Option<Duration>,
     /// Low-speed frames received for this motor.
@@ -99,16 +102,32 @@ pub enum Health {
 }
 
 /// A snapshot of everything the arm reports.
+///
+/// Every reading carries the time it was received on the client's clock (the
+/// [`momastage_can::Runtime`] it runs on, virtual in simulation): compare with
+/// [`crate::ArmClient::runtime`]`.now()`, or use the `*_age` methods, to refuse stale readings.
+/// A multi-frame reading (joints, end pose) is stamped with its *oldest* frame, and stays
+/// `None` until every frame of it has arrived, so a partly received reading (the zeros of
+/// [`Default`] in the joints not heard yet) is never taken for a measurement.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct ArmState {
-    /// Joint angles, rad (0x2A5-0x2A7).
+    /// Joint angles, rad (0x2A5-0x2A7). All zero until [`ArmState::joints_at`] is set.
     pub joints: [f64; 6],
+    /// When the joint angles were measured: the arrival of the oldest of 0x2A5-0x2A7 in the
+    /// current reading; `None` until all three have arrived.
+    pub joints_at: Option<Duration>,
     /// End pose (0x2A2-0x2A4).
     pub end_pose: EndPose,
+    /// When the end pose was measured (oldest of 0x2A2-0x2A4; `None` until all three arrived).
+    pub end_pose_at: Option<Duration>,
     /// Gripper (0x2A8).
     pub gripper: GripperState,
+    /// When the gripper reading (0x2A8) arrived.
+    pub gripper_at: Option<Duration>,
     /// Arm status (0x2A1), once received.
     pub status: Option<ArmStatusFrame>,
+    /// When the arm status (0x2A1) arrived.
+    pub status_at: Option<Duration>,
     /// Per-motor readings (0x251-0x256, 0x261-0x266).
     pub motors: [MotorState; 6],
     /// Joint targets a leader arm on the bus is sending, rad.
@@ -125,7 +144,37 @@ pub struct ArmState {
     pub replies: Replies,
 }
 
+/// How old a reading received at `at` is at `now`; `None` if it never arrived.
+fn age(at: Option<Duration>, now: Duration) -> Option<Duration> {
+    at.map(|t| now.saturating_sub(t))
+}
+
 impl ArmState {
+    /// Age of the joint angles at `now` (client clock); `None` until a complete reading
+    /// arrived.
+    #[must_use]
+    pub fn joints_age(&self, now: Duration) -> Option<Duration> {
+        age(self.joints_at, now)
+    }
+
+    /// Age of the end pose at `now`; `None` until a complete reading arrived.
+    #[must_use]
+    pub fn end_pose_age(&self, now: Duration) -> Option<Duration> {
+        age(self.end_pose_at, now)
+    }
+
+    /// Age of the gripper reading at `now`; `None` until one arrived.
+    #[must_use]
+    pub fn gripper_age(&self, now: Duration) -> Option<Duration> {
+        age(self.gripper_at, now)
+    }
+
+    /// Age of the newest feedback frame of any kind at `now`; `None` if nothing arrived.
+    #[must_use]
+    pub fn feedback_age(&self, now: Duration) -> Option<Duration> {
+        age(self.last_feedback, now)
+    }
+
     /// Low-speed frame counts per motor, to pass to [`ArmState::disabled_joints_after`].
     #[must_use]
     pub fn low_speed_counts(&self) -> [u64; 6] {

@@ -29,9 +29,12 @@ pub struct StreamStats {
 
 /// What the caller and the sender thread share. The sender never waits for the caller: it
 /// takes the target only when the lock is free (else it sends the one it had), and the
-/// counters are atomics.
+/// counters are atomics. The one exception is `halted`, held by the sender for each batch:
+/// a safety halt ([`StreamShared::halt`]) waits for a batch in flight, so once it returns no
+/// stream frame can follow the hold or e-stop that comes next.
 pub(super) struct StreamShared {
     pub(super) target: Mutex<[f64; 6]>,
+    halted: Mutex<bool>,
     sent: AtomicU64,
     missed: AtomicU64,
     errors: AtomicU64,
@@ -41,6 +44,7 @@ impl StreamShared {
     pub(super) fn new(target: [f64; 6]) -> Self {
         Self {
             target: Mutex::new(target),
+            halted: Mutex::new(false),
             sent: AtomicU64::new(0),
             missed: AtomicU64::new(0),
             errors: AtomicU64::new(0),
@@ -53,6 +57,15 @@ impl StreamShared {
             missed: self.missed.load(Ordering::Relaxed),
             errors: self.errors.load(Ordering::Relaxed),
         }
+    }
+
+    fn halted(&self) -> MutexGuard<'_, bool> {
+        self.halted.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// End the stream for a safety halt: after this returns the sender sends nothing more.
+    pub(super) fn halt(&self) {
+        *self.halted() = true;
     }
 
     fn target(&self) -> MutexGuard<'_, [f64; 6]> {
@@ -118,6 +131,12 @@ impl StreamTask {
 
 impl BusTask for StreamTask {
     fn tick(&mut self, now: Duration, bus: &dyn CanTransport) -> Option<Duration> {
+        let shared = Arc::clone(&self.shared);
+        let halted = shared.halted();
+        if *halted {
+            tracing::warn!(arm = %self.name, "joint stream ends: the arm was halted or held");
+            return None;
+        }
         let schedule = self
             .schedule
             .get_or_insert_with(|| Periodic::new(now, self.period));
@@ -207,10 +226,18 @@ impl JointStream {
         self.task.scheduling()
     }
 
-    /// Whether the stream is still sending (it ends when its transport closes).
+    /// Whether the stream is still sending (it ends when its transport closes, or when the
+    /// arm is held or halted).
     #[must_use]
     pub fn is_running(&self) -> bool {
         !self.task.is_finished()
+    }
+
+    /// Whether making the arm safe ended this stream (a hold, a halt, the watchdog). Start a
+    /// new stream to move again.
+    #[must_use]
+    pub fn was_halted(&self) -> bool {
+        *self.shared.halted()
     }
 
     /// End the stream (the same as dropping it). The arm holds the last target.

@@ -2,7 +2,7 @@ use std::time::Duration;
 
 use momastage_can::{CanTransport, Runtime, VirtualClock};
 use momastage_piper::protocol::{ArmStatus, CtrlMode, JointMit, ParamQuery};
-use momastage_piper::{ArmClient, ArmConfig, ArmError, ArmRole, Health, LimitPolicy};
+use momastage_piper::{ArmClient, ArmConfig, ArmError, ArmRole, HOME_MARGIN, Health, LimitPolicy};
 use momastage_sim::{PiperFault, SimPiper, SimPiperConfig};
 
 fn setup(config: ArmConfig) -> (Runtime, SimPiper, ArmClient) {
@@ -65,9 +65,9 @@ fn joint_motion_reaches_target_and_state_follows() {
 #[test]
 fn joint_limits_clamp_or_refuse() {
     let (_rt, sim, arm) = up();
-    // J3 must be ≤ 0: clamped to 0 by default.
+    // J3 must be ≤ 1° (0 plus the home margin): clamped to it by default.
     let sent = arm.move_joints([0.0, 0.5, 0.4, 0.0, 0.0, 0.0]).unwrap();
-    assert_eq!(sent[2], 0.0);
+    assert_eq!(sent[2], HOME_MARGIN);
 
     let (rt, sim2, strict) = setup(ArmConfig {
         limits: momastage_piper::ArmLimits {
@@ -151,7 +151,8 @@ fn queries_return_firmware_and_parameters() {
     assert_eq!(arm.query_firmware(t).unwrap(), "S-V1.8-1");
     let l = arm.query_motor_limits(2, t).unwrap();
     assert!((l.max_angle - 180f64.to_radians()).abs() < 1e-3);
-    assert!(l.min_angle.abs() < 1e-9);
+    // The simulated firmware has the driver's default ranges: J2 from −1°.
+    assert!((l.min_angle + HOME_MARGIN).abs() < 1e-9, "{l:?}");
     assert!((arm.query_max_accel(1, t).unwrap() - 5.0).abs() < 1e-9);
     let r = arm.query_params(ParamQuery::CollisionLevels, t).unwrap();
     assert!(r.collision_levels.is_some());

@@ -7,3 +7,4 @@ mod arm;
 mod base;
 mod determinism;
 mod replay;
+mod safety;

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use momastage_can::{
     BusTask, CanTransport, Frame, Periodic, Runtime, Scheduling, TaskHandle, TaskOptions,
-    TickTiming,
+    TaskState, TickTiming,
 };
 use serde::{Deserialize, Serialize};
 
@@ -179,16 +179,27 @@ pub enum StopReason {
 }
 
 /// Everything the base reports, plus what the client commands.
+///
+/// Readings carry the time they arrived on the client's clock (the runtime's, virtual in
+/// simulation), so a caller can refuse stale ones: [`BaseState::odometry_age`], or compare
+/// the `*_at` fields with the runtime's `now()`.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct BaseState {
     /// Integrated pose since start (or the last reset).
     pub pose: Pose2,
+    /// When the last frame the pose is integrated from arrived (0x311 with
+    /// [`OdometrySource::Wheels`], 0x221 with [`OdometrySource::MotionState`]).
+    pub pose_at: Option<Duration>,
     /// Reported body velocity (0x221).
     pub twist: Twist,
+    /// When the last 0x221 arrived.
+    pub twist_at: Option<Duration>,
     /// Cumulative wheel travel, m (0x311).
     pub wheels: Option<(f64, f64)>,
     /// Last 0x211.
     pub system: Option<SystemState>,
+    /// When the last 0x211 arrived.
+    pub system_at: Option<Duration>,
     /// Last 0x251/0x252.
     pub motors_high: [Option<MotorHighSpeed>; 2],
     /// Last 0x261/0x262.
@@ -213,6 +224,14 @@ pub struct BaseState {
 }
 
 impl BaseState {
+    /// Age at `now` of the odometry reading (pose and velocity): the older of the two, or
+    /// `None` until both have arrived.
+    #[must_use]
+    pub fn odometry_age(&self, now: Duration) -> Option<Duration> {
+        let oldest = self.pose_at?.min(self.twist_at?);
+        Some(now.saturating_sub(oldest))
+    }
+
     /// Whether the base reports CAN command mode and no fault.
     #[must_use]
     pub fn in_command_mode(&self) -> bool {
@@ -324,6 +343,7 @@ impl StreamTask {
     fn integrate(&self, fb: &Feedback, now: Duration, sh: &mut Shared) {
         match (fb, self.config.odometry) {
             (Feedback::Odometry { left, right }, OdometrySource::Wheels { track_width }) => {
+                sh.state.pose_at = Some(now);
                 if let Some((l0, r0)) = sh.odo_ref {
                     let (dl, dr) = (left - l0, right - r0);
                     let ds = (dl + dr) / 2.0;
@@ -337,6 +357,7 @@ impl StreamTask {
                 sh.odo_ref = Some((*left, *right));
             }
             (Feedback::MotionState { linear, angular }, OdometrySource::MotionState) => {
+                sh.state.pose_at = Some(now);
                 if let Some(t0) = sh.last_motion_at {
                     let dt = now.saturating_sub(t0).as_secs_f64().min(0.1);
                     let p = &mut sh.state.pose;
@@ -369,12 +390,14 @@ impl BusTask for StreamTask {
         match fb {
             Feedback::SystemState(s) => {
                 sh.state.system = Some(s);
+                sh.state.system_at = Some(now);
                 if s.vehicle_state != VehicleState::Normal {
                     self.force_stop(&mut sh, StopReason::BaseFault);
                 }
             }
             Feedback::MotionState { linear, angular } => {
                 sh.state.twist = Twist { linear, angular };
+                sh.state.twist_at = Some(now);
             }
             Feedback::Odometry { left, right } => sh.state.wheels = Some((left, right)),
             Feedback::MotorHighSpeed(m) if m.motor == 1 || m.motor == 2 => {
@@ -667,6 +690,22 @@ impl BaseClient {
     /// Reset the integrated pose to `pose`.
     pub fn reset_odometry(&self, pose: Pose2) {
         lock(&self.shared).state.pose = pose;
+    }
+
+    /// Age of the odometry reading (pose and velocity) on the client's clock: the older of
+    /// the two; `None` until both have arrived. See [`BaseState::odometry_age`].
+    #[must_use]
+    pub fn odometry_age(&self) -> Option<Duration> {
+        lock(&self.shared).state.odometry_age(self.rt.now())
+    }
+
+    /// Whether the stream task is running, or how it ended. A panicked task has still sent
+    /// zero velocity from its stop hook; [`BaseClient::stop`] still sends a zero frame itself.
+    #[must_use]
+    pub fn task_state(&self) -> TaskState {
+        self.task
+            .as_ref()
+            .map_or(TaskState::Stopped, TaskHandle::state)
     }
 
     /// Whether feedback is fresh (within `feedback_timeout`).
