@@ -130,6 +130,8 @@ pub(crate) struct CNode {
     pub inline_ops: [Op; INLINE_OPS],
     pub inline_succ: [u32; INLINE_SUCC],
     pub kind: SkillKind,
+    /// The delta moves the robot (a MOVE).
+    pub moves: bool,
     pub ops_start: u32,
     pub checks: u32,
     pub effects: u32,
@@ -137,6 +139,15 @@ pub(crate) struct CNode {
     pub params: u32,
     pub succ_start: u32,
     pub succ_len: u32,
+}
+
+impl CNode {
+    /// An action skill whose delta moves the robot: allowed only in a
+    /// recovery prefix (see `verify`).
+    #[inline]
+    pub fn moving_action(&self) -> bool {
+        self.moves && self.kind == SkillKind::Action
+    }
 }
 
 /// The compiled graph.
@@ -311,6 +322,7 @@ impl Compiled {
             inline_ops,
             inline_succ: [NONE; INLINE_SUCC],
             kind: n.kind,
+            moves: n.delta.region.is_some(),
             ops_start: u32::try_from(ops_start).map_err(|_| Error::TooLarge("too many ops"))?,
             checks: checks as u32,
             effects: effects as u32,

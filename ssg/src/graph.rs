@@ -10,9 +10,12 @@
 //! vocabulary and may be spliced between any two semantic skills whose
 //! states they bridge. Declared edges into action nodes are kept as well.
 //!
-//! Verification checks an edge only between two consecutive semantic steps
-//! (see [`crate::verify`]); a step next to an action step is judged by its
-//! precondition alone, which is the derivation test on the actual state.
+//! Verification checks semantic edges only (see [`crate::verify`]): each
+//! semantic step against the last semantic step before it, across any
+//! action steps between them, so an action skill can bridge mismatched
+//! states but never a missing semantic edge. Action steps themselves are
+//! judged by their precondition alone (the derivation test on the actual
+//! state), and one that moves the robot only in a recovery prefix.
 
 use petgraph::graph::{DiGraph, NodeIndex};
 use rustc_hash::FxHashMap;

@@ -1,5 +1,5 @@
-//! Newtype names: regions, objects, grippers, flags, skill ids, and the
-//! rule every name follows.
+//! Newtype names: regions, objects, receptacles, grippers, flags, skill
+//! ids, and the rule every name follows.
 //!
 //! Every name is lower-case kebab-case ASCII (`dining-table`, `blue-plate`):
 //! letters and digits, single `-` between words, 1 to 64 characters. The
@@ -114,6 +114,11 @@ name_type!(
     /// A named object of the scene, e.g. `blue-plate`.
     ObjectId,
     "object"
+);
+name_type!(
+    /// A receptacle of the scene that opens and closes, e.g. `fridge`.
+    ReceptacleId,
+    "receptacle"
 );
 name_type!(
     /// A gripper named by the embodiment, e.g. `left`.

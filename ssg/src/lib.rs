@@ -89,12 +89,15 @@
 //!   alone: [`validate_nodes`]. Edges, and how action skills relate to
 //!   declared semantic edges, are described on [`SkillGraph`] (module
 //!   `graph`): transitions involving an action node are always derived, so
-//!   repair plans can splice action skills between semantic ones.
+//!   repair plans can splice action skills between semantic ones — but the
+//!   semantic steps on either side must still be joined by an edge, and an
+//!   action skill that moves the robot may only open a recovery plan.
 //!   [`SkillGraph::stats`] and [`SkillGraph::lint`] report on the graph.
 //! - Verifying: [`SkillGraph::verify`], [`SkillGraph::verify_with`]
-//!   ([`VerifyOptions`]: first conflict or all, trace, `after`), and
-//!   [`SkillGraph::resolve`] + [`SkillGraph::verify_resolved`] for long
-//!   plans. The rules are in [`verify`].
+//!   ([`VerifyOptions`]: first conflict or all, trace, `after`,
+//!   `moving_actions`), and [`SkillGraph::resolve`] +
+//!   [`SkillGraph::verify_resolved`] for long plans. The rules are in
+//!   [`verify`].
 //! - Prompting: [`SkillGraph::extract_topology`] then
 //!   [`SkillGraph::render_topology`]; [`SkillGraph::render_full`] (P and Δ),
 //!   [`SkillGraph::render_flat`], [`SkillGraph::to_json`],
@@ -134,7 +137,7 @@ mod vocab;
 pub use error::{Error, NoPathReason, Result};
 pub use finding::{Finding, FindingKind};
 pub use graph::{Edge, EdgeOrigin, GraphBuilder, GraphStats, SkillGraph};
-pub use id::{FlagId, GripperId, MAX_NAME_LEN, ObjectId, RegionId, SkillId};
+pub use id::{FlagId, GripperId, MAX_NAME_LEN, ObjectId, ReceptacleId, RegionId, SkillId};
 pub use lint::{Lint, LintKind};
 pub use name::check_name;
 pub use node::{
@@ -155,4 +158,4 @@ pub use validate::{MAX_DESCRIPTION_LEN, validate_node, validate_nodes};
 pub use verify::{
     Conflict, ConflictKind, Rejection, ResolvedPlan, Verified, VerifyMode, VerifyOptions,
 };
-pub use vocab::{ObjectEntry, RegionEntry, SceneVocabulary};
+pub use vocab::{ObjectEntry, ReceptacleEntry, RegionEntry, SceneVocabulary};

@@ -7,7 +7,7 @@
 //! type itself holds names (findings name their skill).
 
 use crate::error::{Error, Result};
-use crate::id::{FlagId, GripperId, ObjectId, RegionId, SkillId, name_problem};
+use crate::id::{FlagId, GripperId, ObjectId, ReceptacleId, RegionId, SkillId, name_problem};
 
 /// Checks that `name` is a valid kebab-case name.
 ///
@@ -64,7 +64,7 @@ macro_rules! checked_constructors {
     )*};
 }
 
-checked_constructors!(RegionId, ObjectId, GripperId, FlagId, SkillId);
+checked_constructors!(RegionId, ObjectId, ReceptacleId, GripperId, FlagId, SkillId);
 
 #[cfg(test)]
 mod tests {

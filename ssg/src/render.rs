@@ -118,8 +118,9 @@ impl SkillGraph {
     /// The full SSG text: every node with kind, description, P, Δ and —
     /// for semantic nodes — semantic successors (the full-graph ablation's
     /// prompt form). P and Δ use the notation of [`crate::text`]. Action
-    /// skills list no successors: they may precede or follow any skill
-    /// whose precondition the state satisfies.
+    /// skills list no successors: they may run between skills whenever
+    /// their precondition holds, under the edge rules of
+    /// [`crate::verify`], which the text's second line states.
     #[must_use]
     pub fn render_full(&self) -> String {
         let s = self.stats();
@@ -128,9 +129,11 @@ impl SkillGraph {
             s.semantic_nodes, s.semantic_edges, s.action_nodes
         );
         if s.action_nodes > 0 {
-            out.push_str(
-                "action skills may run before or after any skill whenever their P holds\n",
-            );
+            out.push_str(concat!(
+                "action skills may run between skills whenever their P holds; ",
+                "the semantic skills before and after them must still be joined by an edge, ",
+                "and an action skill that moves the robot may only open a recovery plan\n",
+            ));
         }
         for n in self.nodes() {
             let _ = writeln!(

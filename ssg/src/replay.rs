@@ -17,6 +17,16 @@
 //! CLEAR, more checks or writes than fit, grippers past the slots, flags
 //! past the first 64) is marked generic and replayed by the [`Op`]
 //! interpreter on the same state, so every node keeps its exact meaning.
+//!
+//! The edge rules of `verify` ride along as a [`Chain`]. The hot loop keeps
+//! the previous step's record fields in registers for the common case, two
+//! semantic steps in a row, and the last semantic step's index for a
+//! semantic step after action steps, which looks its edge up in the
+//! compiled graph. Keeping the previous step's fields unconditionally,
+//! rather than only on semantic steps, keeps the semantic-only loop as fast
+//! as before the edge rules crossed action steps (about 7% in the bench
+//! otherwise). "An action skill that moves the robot is refused here" is
+//! one mask tested against each record's bits.
 
 use crate::compile::{ABSENT, CState, Compiled, NONE, Op, PARAM, View};
 use crate::node::SkillKind;
@@ -32,6 +42,8 @@ const FAST_SUCC: usize = 4;
 const SEMANTIC: u8 = 1;
 const GENERIC: u8 = 2;
 const MANY_SUCC: u8 = 4;
+/// An action skill whose delta moves the robot.
+const MOVING_ACTION: u8 = 8;
 
 /// "Any value": the whole cyclic range.
 const ANY: (u32, u32) = (0, u32::MAX);
@@ -95,10 +107,12 @@ impl Fast {
             here: 0,
             put: [0; 2],
             put_or: [NONE; 2],
-            bits: if kind == SkillKind::Semantic {
-                SEMANTIC
-            } else {
-                0
+            bits: match kind {
+                SkillKind::Semantic => SEMANTIC,
+                SkillKind::Action if effects.iter().any(|op| matches!(op, Op::Move(_))) => {
+                    MOVING_ACTION
+                }
+                SkillKind::Action => 0,
             },
         };
         if f.fill(checks, effects).is_none() {
@@ -372,26 +386,62 @@ pub(crate) struct RStep {
     pub args: u32,
 }
 
+/// What the edge rules carry from one step to the next (see `verify`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(crate) struct Chain {
+    /// The last semantic step so far, or `VerifyOptions::after`; [`NONE`]
+    /// when there is none. Action steps leave it alone.
+    pub prev: u32,
+    /// Whether an action skill that moves the robot may run here: the
+    /// option allows it and no semantic step has run yet in this plan.
+    pub moving: bool,
+}
+
+impl Chain {
+    /// Do the edge rules admit a step of `node` here? A semantic step
+    /// needs an edge from the last semantic one, a moving action needs
+    /// `moving`. Used by search; the replay loops test the same inline.
+    pub(crate) fn admits(self, c: &Compiled, node: u32) -> bool {
+        let n = &c.nodes[node as usize];
+        match n.kind {
+            SkillKind::Semantic => self.prev == NONE || c.has_edge(self.prev, node),
+            SkillKind::Action => self.moving || !n.moves,
+        }
+    }
+
+    /// The chain after a step of `node` has run.
+    #[inline]
+    pub(crate) fn after_step(&mut self, node: u32, semantic: bool) {
+        if semantic {
+            self.prev = node;
+            self.moving = false;
+        }
+    }
+}
+
 /// Replays `steps` from `hot` up to the first step that fails, which is
-/// returned; `hot` and `prev` are then as they were just before it.
+/// returned; `hot` and `chain` are then as they were just before it.
 /// `fast` is [`Fast::table`] of `c`.
 ///
-/// Per step: the edge from the previous semantic step, then every check,
-/// then the delta, as the general loop in `verify` does.
+/// Per step, when `check_edges`: a moving action outside a recovery
+/// prefix fails, and a semantic step must be a successor of the last
+/// semantic one; then every check, then the delta, as the general loop in
+/// `verify` does.
 pub(crate) fn replay(
     c: &Compiled,
     fast: &[Fast],
     steps: &[RStep],
     args: &[u32],
     hot: &mut Hot,
-    prev: &mut u32,
+    chain: &mut Chain,
     check_edges: bool,
 ) -> Option<usize> {
     let mut r = Regs {
         slots: hot.slots,
         flags: hot.flags[0],
         known: hot.known[0],
-        prev: *prev,
+        prev: chain.prev,
+        forbid: if chain.moving { 0 } else { MOVING_ACTION },
     };
     let mut i = 0;
     let failed = loop {
@@ -411,7 +461,9 @@ pub(crate) fn replay(
             _ => break Some(i),
         };
         let semantic = f.bits & SEMANTIC != 0;
-        if check_edges && semantic && r.prev != NONE && !c.has_edge(r.prev, ix) {
+        if check_edges
+            && (f.bits & r.forbid != 0 || (semantic && r.prev != NONE && !c.has_edge(r.prev, ix)))
+        {
             break Some(i);
         }
         (hot.slots, hot.flags[0], hot.known[0]) = (r.slots, r.flags, r.known);
@@ -425,27 +477,34 @@ pub(crate) fn replay(
         }
         c.apply_ops(effects, a, hot);
         (r.slots, r.flags, r.known) = (hot.slots, hot.flags[0], hot.known[0]);
-        r.prev = if semantic { ix } else { NONE };
+        if check_edges && semantic {
+            r.prev = ix;
+            r.forbid = MOVING_ACTION;
+        }
         i += 1;
     };
     (hot.slots, hot.flags[0], hot.known[0]) = (r.slots, r.flags, r.known);
-    *prev = r.prev;
+    *chain = Chain {
+        prev: r.prev,
+        moving: r.forbid == 0,
+    };
     failed
 }
 
-/// What the hot loop keeps in registers: the slots, flag word 0 and the
-/// previous node.
+/// What the hot loop keeps in registers: the slots, flag word 0, the last
+/// semantic node and the bits refused (moving actions, once a semantic
+/// step has run or when the option is off).
 #[derive(Debug)]
 struct Regs {
     slots: [u32; LANES],
     flags: u64,
     known: u64,
     prev: u32,
+    forbid: u8,
 }
 
 /// Replays records until a step fails or names a generic node; returns the
-/// number of steps replayed. `EDGES`: whether consecutive semantic steps
-/// are edge-checked.
+/// number of steps replayed. `EDGES`: whether the edge rules apply.
 #[inline(never)]
 fn run<const EDGES: bool>(
     c: &Compiled,
@@ -457,12 +516,15 @@ fn run<const EDGES: bool>(
     let mut s = r.slots;
     let (mut flags, mut known) = (r.flags, r.known);
     // The previous step: its node, its bits (0 when there is none) and its
-    // successors, carried from step to step. Its node counts as previous
-    // for the edge check only when it is semantic.
+    // successors, carried from step to step for the edge check of the
+    // common case, two semantic steps in a row. `last` is the last
+    // semantic step, for the rare case of one after action steps.
     let (mut prev, mut prev_bits, mut succ) = match fast.get(r.prev as usize) {
         Some(pf) => (r.prev, pf.bits, pf.succ),
         None => (NONE, 0, [NONE; FAST_SUCC]),
     };
+    let mut last = r.prev;
+    let mut forbid = r.forbid;
     let mut done = steps.len();
     for (i, st) in steps.iter().enumerate() {
         let ix = st.node;
@@ -474,9 +536,18 @@ fn run<const EDGES: bool>(
             done = i;
             break;
         }
-        if EDGES && f.bits & prev_bits & SEMANTIC != 0 {
-            let listed = succ.iter().fold(false, |a, &x| a | (x == ix));
-            if !listed && (prev_bits & MANY_SUCC == 0 || !c.has_edge(prev, ix)) {
+        if EDGES {
+            if f.bits & forbid != 0 {
+                done = i;
+                break;
+            }
+            if f.bits & prev_bits & SEMANTIC != 0 {
+                let listed = succ.iter().fold(false, |a, &x| a | (x == ix));
+                if !listed && (prev_bits & MANY_SUCC == 0 || !c.has_edge(prev, ix)) {
+                    done = i;
+                    break;
+                }
+            } else if f.bits & SEMANTIC != 0 && last != NONE && !c.has_edge(last, ix) {
                 done = i;
                 break;
             }
@@ -504,12 +575,15 @@ fn run<const EDGES: bool>(
         flags = (flags & !f.set_mask) | f.set_bits;
         known |= f.set_mask;
         (prev, prev_bits, succ) = (ix, f.bits, f.succ);
+        if EDGES {
+            let semantic = f.bits & SEMANTIC != 0;
+            last = if semantic { ix } else { last };
+            forbid |= if semantic { MOVING_ACTION } else { 0 };
+        }
     }
-    r.prev = if prev_bits & SEMANTIC != 0 {
-        prev
-    } else {
-        NONE
-    };
+    if EDGES {
+        (r.prev, r.forbid) = (last, forbid);
+    }
     (r.slots, r.flags, r.known) = (s, flags, known);
     done
 }

@@ -6,8 +6,17 @@
 //! grounding. Object-agnostic nodes are grounded over the scene's objects
 //! and regions (the vocabulary's when the graph has one, else every name
 //! the graph and the state mention). Moves obey the same rules as
-//! verification — edges between consecutive semantic steps, preconditions
-//! with what deltas imply — so every result verifies.
+//! verification ([`crate::verify`]) — each semantic step joined by an edge
+//! to the last semantic step before it, across any action steps the search
+//! inserts; action skills that move the robot only before the first
+//! semantic step and only with [`SearchOptions::moving_actions`];
+//! preconditions with what deltas imply — so every result verifies with
+//! the matching [`VerifyOptions`](crate::VerifyOptions) (`after`,
+//! `check_edges`, `moving_actions`).
+//!
+//! A search state is (state, last semantic step, moving actions still
+//! allowed): two paths to the same robot state that end on different
+//! semantic steps continue differently.
 
 use std::collections::VecDeque;
 
@@ -20,6 +29,7 @@ use crate::graph::SkillGraph;
 use crate::id::SkillId;
 use crate::node::{ParameterKind, SkillKind};
 use crate::plan::{Argument, Goal, Plan, PlanStep};
+use crate::replay::Chain;
 use crate::state::{Occupancy, RobotState};
 
 /// The most grounded actions a search may consider.
@@ -37,11 +47,19 @@ pub struct SearchOptions {
     pub semantic: bool,
     /// Use action skills.
     pub actions: bool,
-    /// Respect edges between consecutive semantic steps.
+    /// Apply the edge rules of verification: each semantic step joined to
+    /// the last semantic step before it, moving actions only in a
+    /// recovery prefix.
     pub check_edges: bool,
     /// The node that ran just before the first step (its edges constrain
-    /// the first step).
+    /// the first semantic step).
     pub after: Option<SkillId>,
+    /// Action skills that move the robot may open the plan, before its
+    /// first semantic step, as with
+    /// [`VerifyOptions::moving_actions`](crate::VerifyOptions::moving_actions).
+    /// Off by default: the search never uses them.
+    #[serde(default)]
+    pub moving_actions: bool,
 }
 
 impl Default for SearchOptions {
@@ -53,6 +71,7 @@ impl Default for SearchOptions {
             actions: true,
             check_edges: true,
             after: None,
+            moving_actions: false,
         }
     }
 }
@@ -79,10 +98,18 @@ impl SearchOptions {
         self
     }
 
-    /// Constrains the first step by the edges of `node`.
+    /// Constrains the first semantic step by the edges of `node`.
     #[must_use]
     pub fn after(mut self, node: SkillId) -> Self {
         self.after = Some(node);
+        self
+    }
+
+    /// Lets action skills that move the robot open the plan
+    /// ([`moving_actions`](Self::moving_actions)).
+    #[must_use]
+    pub fn allow_moving_actions(mut self) -> Self {
+        self.moving_actions = true;
         self
     }
 }
@@ -200,34 +227,35 @@ impl<'g> Space<'g> {
 
 struct Entry {
     state: CState,
-    last: u32,
+    chain: Chain,
     parent: u32,
     action: u32,
     depth: u32,
 }
 
 /// Breadth-first search; returns the index of the first entry accepted by
-/// `goal`, with the arena.
+/// `goal`, with the arena. With `opts.check_edges` the chains carry the
+/// edge rules; without, they stay as given.
 fn bfs(
     space: &Space<'_>,
-    start: Vec<(CState, u32)>,
+    start: Vec<(CState, Chain)>,
     opts: &SearchOptions,
-    mut goal: impl FnMut(&CState, u32) -> bool,
+    mut goal: impl FnMut(&CState, Chain) -> bool,
     mut on_apply: impl FnMut(u32),
 ) -> std::result::Result<(Vec<Entry>, usize), (NoPathReason, usize)> {
     let c = &space.g.compiled;
     let mut arena: Vec<Entry> = Vec::new();
-    let mut seen: FxHashMap<(u32, CState), ()> = FxHashMap::default();
+    let mut seen: FxHashMap<(Chain, CState), ()> = FxHashMap::default();
     let mut queue = VecDeque::new();
-    for (state, last) in start {
-        if seen.insert((last, state.clone()), ()).is_some() {
+    for (state, chain) in start {
+        if seen.insert((chain, state.clone()), ()).is_some() {
             continue;
         }
         let ix = arena.len();
-        let hit = goal(&state, last);
+        let hit = goal(&state, chain);
         arena.push(Entry {
             state,
-            last,
+            chain,
             parent: u32::MAX,
             action: u32::MAX,
             depth: 0,
@@ -251,9 +279,9 @@ fn bfs(
         for (ai, a) in space.actions.iter().enumerate() {
             let n = &c.nodes[a.node as usize];
             let args = &space.args[a.args.clone()];
-            let (last, state) = (arena[ix].last, &arena[ix].state);
+            let (chain, state) = (arena[ix].chain, &arena[ix].state);
             let semantic = n.kind == SkillKind::Semantic;
-            if opts.check_edges && semantic && last != NONE && !c.has_edge(last, a.node) {
+            if opts.check_edges && !chain.admits(c, a.node) {
                 continue;
             }
             if !c.all_hold(n, args, state) {
@@ -262,20 +290,21 @@ fn bfs(
             on_apply(a.node);
             let mut next = state.clone();
             c.apply(n, args, &mut next);
-            let next_last = if semantic && opts.check_edges {
-                a.node
-            } else {
-                NONE
-            };
-            if seen.contains_key(&(next_last, next.clone())) {
+            let mut next_chain = chain;
+            if opts.check_edges {
+                next_chain.after_step(a.node, semantic);
+            }
+            let key = (next_chain, next);
+            if seen.contains_key(&key) {
                 continue;
             }
-            seen.insert((next_last, next.clone()), ());
-            let hit = goal(&next, next_last);
+            let next = key.1.clone();
+            seen.insert(key, ());
+            let hit = goal(&next, next_chain);
             let depth = arena[ix].depth + 1;
             arena.push(Entry {
                 state: next,
-                last: next_last,
+                chain: next_chain,
                 parent: ix as u32,
                 action: ai as u32,
                 depth,
@@ -308,23 +337,36 @@ fn path(space: &Space<'_>, arena: &[Entry], mut ix: usize) -> Plan {
 }
 
 impl SkillGraph {
-    fn start_last(&self, opts: &SearchOptions) -> u32 {
+    /// The edge rules' state before the first step.
+    fn start_chain(&self, opts: &SearchOptions) -> Chain {
         if !opts.check_edges {
-            return NONE;
+            return Chain {
+                prev: NONE,
+                moving: true,
+            };
         }
-        match &opts.after {
+        let prev = match &opts.after {
             Some(a) => match self.index_of(a.as_str()) {
                 Some(i) if self.compiled.nodes[i as usize].kind == SkillKind::Semantic => i,
                 _ => NONE,
             },
             None => NONE,
+        };
+        Chain {
+            prev,
+            moving: opts.moving_actions,
         }
     }
 
     /// The shortest sequence of steps from `from` after which `target` can
-    /// run (its precondition holds and, when both are semantic, the last
-    /// step has an edge to it). The result does not include `target`; it
-    /// is empty when `target` can run at once.
+    /// run: its precondition holds and the edge rules admit it — a
+    /// semantic target is joined by an edge to the last semantic step of
+    /// the bridge (or to `options.after` when the bridge has none, however
+    /// many action steps it inserts), and a target that is a moving action
+    /// needs a bridge of action steps only and `options.moving_actions`.
+    /// The result does not include `target`; it is empty when `target` can
+    /// run at once. `bridge ++ [target]` verifies with the matching
+    /// [`VerifyOptions`](crate::VerifyOptions).
     ///
     /// # Errors
     /// [`Error::Unknown`] for an unknown target node or a target argument
@@ -364,13 +406,10 @@ impl SkillGraph {
         }
         let (cs, _ctx) = self.search_state(from, &mut objects, &mut regions)?;
         let space = Space::new(self, options.semantic, options.actions, objects, regions)?;
-        let target_semantic = tn.kind == SkillKind::Semantic;
-        let goal = |s: &CState, last: u32| {
-            let edge =
-                !options.check_edges || !target_semantic || last == NONE || c.has_edge(last, t);
-            edge && c.all_hold(tn, &targs, s)
+        let goal = |s: &CState, chain: Chain| {
+            (!options.check_edges || chain.admits(c, t)) && c.all_hold(tn, &targs, s)
         };
-        let start = vec![(cs, self.start_last(options))];
+        let start = vec![(cs, self.start_chain(options))];
         match bfs(&space, start, options, goal, |_| {}) {
             Ok((arena, ix)) => Ok(path(&space, &arena, ix)),
             Err((reason, expanded)) => Err(Error::NoPath { reason, expanded }),
@@ -444,7 +483,7 @@ impl SkillGraph {
             }
         }
         let space = Space::new(self, options.semantic, options.actions, objects, regions)?;
-        let goal = |s: &CState, _last: u32| {
+        let goal = |s: &CState, _chain: Chain| {
             compiled_goals.iter().all(|g| match *g {
                 G::At(o, r) => s.placement(o) == r,
                 G::Grip(gi, o) => s.gripper(gi) == o,
@@ -454,7 +493,7 @@ impl SkillGraph {
                 G::Const(b) => b,
             })
         };
-        let start = vec![(cs, self.start_last(options))];
+        let start = vec![(cs, self.start_chain(options))];
         match bfs(&space, start, options, goal, |_| {}) {
             Ok((arena, ix)) => Ok(path(&space, &arena, ix)),
             Err((reason, expanded)) => Err(Error::NoPath { reason, expanded }),
@@ -483,15 +522,18 @@ pub(crate) fn reachable_nodes(
         s.placements.resize(n_obj, NONE);
     }
     let space = Space::new(g, true, true, objects, regions).ok()?;
+    // A recovery prefix may move the robot by action skills.
     let opts = SearchOptions {
         max_depth: usize::MAX,
         max_expansions: max_states,
+        moving_actions: true,
         ..SearchOptions::default()
     };
+    let start = g.start_chain(&opts);
     let mut reached = vec![false; c.nodes.len()];
     let result = bfs(
         &space,
-        starts.into_iter().map(|s| (s, NONE)).collect(),
+        starts.into_iter().map(|s| (s, start)).collect(),
         &opts,
         |_, _| false,
         |n| reached[n as usize] = true,
@@ -499,5 +541,104 @@ pub(crate) fn reachable_nodes(
     match result {
         Err((NoPathReason::Exhausted, _)) => Some(reached),
         _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::id::{ObjectId, RegionId};
+    use crate::state::Placement;
+    use crate::verify::VerifyOptions;
+    use crate::verify::tests::{at_cupboard, graph, left};
+
+    fn sid(s: &str) -> SkillId {
+        SkillId::new(s).expect("valid")
+    }
+
+    fn holding_cup(region: Option<&str>) -> RobotState {
+        let mut s = at_cupboard();
+        s.region = region.map(|r| RegionId::new(r).expect("r"));
+        s.placements.clear();
+        s.set_occupancy(
+            &left(),
+            Occupancy::Holding(ObjectId::new("cup").expect("o")),
+        );
+        s
+    }
+
+    /// An inserted action step does not reset the last semantic step: the
+    /// bridge to `place` after `pick-cup` must drive, not lift.
+    #[test]
+    fn a_bridge_joins_its_target_to_the_last_semantic_step() {
+        let g = graph();
+        let from = holding_cup(Some("table"));
+        let target = PlanStep::new(sid("place")).with_arg("object", "cup");
+        for opts in [
+            SearchOptions::default(),
+            SearchOptions::default().allow_moving_actions(),
+        ] {
+            let opts = opts.after(sid("pick-cup"));
+            let b = g.bridge(&from, &target, &opts).expect("bridge");
+            assert_eq!(
+                b.to_string(),
+                "navigate-from-table-to-cupboard\nnavigate-from-cupboard-to-table"
+            );
+            let mut full = b.0;
+            full.push(target.clone());
+            let v = VerifyOptions {
+                moving_actions: opts.moving_actions,
+                ..VerifyOptions::default()
+            }
+            .after(sid("pick-cup"));
+            g.verify_with(&from, &full, &v).expect("verifies");
+        }
+        // Without `after` the target runs at once.
+        assert!(
+            g.bridge(&from, &target, &SearchOptions::default())
+                .expect("empty")
+                .is_empty()
+        );
+    }
+
+    #[test]
+    fn moving_actions_only_where_the_options_allow() {
+        let g = graph();
+        let lost = holding_cup(None);
+        let goals = [Goal::ObjectAt(Placement {
+            object: ObjectId::new("cup").expect("o"),
+            region: RegionId::new("table").expect("r"),
+        })];
+        let e = g.plan_to_goals(&lost, &goals, &SearchOptions::default());
+        assert!(
+            matches!(
+                e,
+                Err(Error::NoPath {
+                    reason: NoPathReason::Exhausted,
+                    ..
+                })
+            ),
+            "{e:?}"
+        );
+        let p = g
+            .plan_to_goals(
+                &lost,
+                &goals,
+                &SearchOptions::default().allow_moving_actions(),
+            )
+            .expect("a recovery prefix");
+        assert_eq!(p.to_string(), "return-to(region=table)\nplace(object=cup)");
+        let allow = VerifyOptions::default().allow_moving_actions();
+        g.verify_with(&lost, &p, &allow).expect("verifies");
+        // A moving action as the target: only with the option, and only
+        // while no semantic step has run.
+        let target = PlanStep::new(sid("return-to-cupboard"));
+        let c0 = at_cupboard();
+        assert!(matches!(
+            g.bridge(&c0, &target, &SearchOptions::default()),
+            Err(Error::NoPath { .. })
+        ));
+        let opts = SearchOptions::default().allow_moving_actions();
+        assert!(g.bridge(&c0, &target, &opts).expect("at once").is_empty());
     }
 }

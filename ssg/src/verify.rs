@@ -6,11 +6,24 @@
 //!    arguments bind exactly its parameters to well-formed names of the
 //!    right kind — names of the scene when the graph has a vocabulary
 //!    (`bad-argument`).
-//! 2. When step `i-1` (or [`VerifyOptions::after`] for step 1) and step `i`
-//!    are both semantic: `s_{i-1} → s_i` is an edge (`not-an-edge`). A step
-//!    next to an action step is judged by its precondition alone — that is
-//!    the edge derivation test on the actual state, so repair plans may
-//!    splice action skills anywhere they fit.
+//! 2. The edge rules (all off with [`VerifyOptions::check_edges`] false):
+//!    - A semantic step must be joined by an edge to the **last semantic
+//!      step before it** — the step just before, or the last semantic
+//!      step before the run of action steps just before it — or, when the
+//!      plan has none, to [`VerifyOptions::after`] (`not-an-edge`). Action
+//!      steps do not reset it: `pick ; open-gripper ; place` is judged by
+//!      the edge `pick → place`, so action skills cannot stand in for a
+//!      missing edge. A semantic step with no semantic step (nor `after`)
+//!      before it has no edge to check.
+//!    - An action step whose delta moves the robot (a MOVE in its Δ) may
+//!      run only in a **recovery prefix**: when
+//!      [`VerifyOptions::moving_actions`] is set and no semantic step has
+//!      come before it in this plan (`after` does not count)
+//!      (`moving-action`). Anywhere else it would do a navigation skill's
+//!      work without the edges that navigation skill must respect.
+//!
+//!    Edges into and out of action nodes are never checked: an action step
+//!    is judged by its precondition alone.
 //! 3. The precondition, together with what the delta implies (MOVE from
 //!    `a` requires the robot in `a`, ADD requires the gripper free, SUB(o)
 //!    requires it to hold `o`, CLEAR requires the gripper to exist): region
@@ -20,9 +33,14 @@
 //! skill starts), flags, then the move.
 //!
 //! In [`VerifyMode::CollectAll`] the replay goes on after a conflict: the
-//! delta is applied regardless, and a step whose skill or arguments cannot
-//! be resolved changes nothing (the next step is not edge-checked against
-//! it).
+//! delta is applied regardless (a conflicting semantic step still becomes
+//! the last semantic step), and a step whose skill or arguments cannot be
+//! resolved changes nothing — except that, since it may have been meant
+//! as a semantic step, the next semantic step is not edge-checked across
+//! it; it does not end a recovery prefix.
+//!
+//! The no-trace first-conflict fast path (`replay`) applies the same rules
+//! and hands the failing step to the loop here, which explains it.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -34,7 +52,7 @@ use crate::graph::SkillGraph;
 use crate::id::{FlagId, GripperId, ObjectId, RegionId, SkillId, name_problem};
 use crate::node::{ParameterKind, SkillKind};
 use crate::plan::PlanStep;
-use crate::replay::{Hot, RStep, replay};
+use crate::replay::{Chain, Hot, RStep, replay};
 use crate::state::{GripperState, Occupancy, RobotState};
 
 /// The kind of a verification conflict. Serialises in kebab-case
@@ -61,6 +79,8 @@ pub enum ConflictKind {
     Flag,
     /// An object does not rest in the robot's region.
     ObjectNotHere,
+    /// An action skill that moves the robot outside a recovery prefix.
+    MovingAction,
     /// An argument is missing, repeated, malformed, of the wrong kind or
     /// names no parameter.
     BadArgument,
@@ -82,6 +102,7 @@ impl ConflictKind {
             ConflictKind::UnknownGripper => "unknown-gripper",
             ConflictKind::Flag => "flag",
             ConflictKind::ObjectNotHere => "object-not-here",
+            ConflictKind::MovingAction => "moving-action",
             ConflictKind::BadArgument => "bad-argument",
             ConflictKind::BadState => "bad-state",
         }
@@ -221,11 +242,21 @@ pub struct VerifyOptions {
     pub mode: VerifyMode,
     /// Return the full state trace of an accepted plan.
     pub trace: bool,
-    /// Check edges between consecutive semantic steps.
+    /// Apply the edge rules (see the [module docs](self)): every semantic
+    /// step joined by an edge to the last semantic step before it, across
+    /// action steps, and moving actions only in a recovery prefix.
     pub check_edges: bool,
     /// The node that ran just before step 1 (a repair spliced after
-    /// completed steps); step 1 is edge-checked against it.
+    /// completed steps): the first semantic step of the plan is
+    /// edge-checked against it when it is semantic.
     pub after: Option<SkillId>,
+    /// The plan may start with a recovery prefix that moves the robot by
+    /// action skills (`return-to-<region>`): an action step whose delta
+    /// has a MOVE is allowed while no semantic step has run in this plan.
+    /// Off by default: a moving action is then a `moving-action` conflict
+    /// wherever it stands.
+    #[serde(default)]
+    pub moving_actions: bool,
 }
 
 impl Default for VerifyOptions {
@@ -235,6 +266,7 @@ impl Default for VerifyOptions {
             trace: true,
             check_edges: true,
             after: None,
+            moving_actions: false,
         }
     }
 }
@@ -254,10 +286,18 @@ impl VerifyOptions {
         self
     }
 
-    /// Edge-check step 1 against `node`.
+    /// Edge-check the plan's first semantic step against `node`.
     #[must_use]
     pub fn after(mut self, node: SkillId) -> Self {
         self.after = Some(node);
+        self
+    }
+
+    /// Allow a recovery prefix of action skills that move the robot
+    /// ([`moving_actions`](Self::moving_actions)).
+    #[must_use]
+    pub fn allow_moving_actions(mut self) -> Self {
+        self.moving_actions = true;
         self
     }
 }
@@ -695,21 +735,13 @@ impl SkillGraph {
         let mut regions = plan.regions.clone();
         let (mut cs, ctx) = match self.compile_state(initial, &mut objects, &mut regions) {
             Ok(x) => x,
-            Err(m) => {
-                return Err(Rejection {
-                    conflicts: vec![conflict(
-                        0,
-                        "",
-                        ConflictKind::BadState,
-                        "state".into(),
-                        "a consistent state".into(),
-                        m.clone(),
-                        m,
-                        Vec::new(),
-                    )],
-                    state_before: initial.clone(),
-                });
-            }
+            Err(m) => return Err(bad_state(initial, m)),
+        };
+        let naming = Naming {
+            c,
+            objects: &objects,
+            regions: &regions,
+            grippers: &ctx.grippers,
         };
         // The initial placements convert back to `initial.placements`.
         let start = cs.placements.clone();
@@ -717,20 +749,21 @@ impl SkillGraph {
             cs: &start,
             placements: &initial.placements,
         };
-        let first_only = options.mode == VerifyMode::FirstConflict;
-        let mut prev = match &options.after {
-            Some(a) => match self.index_of(a.as_str()) {
-                Some(i) if c.nodes[i as usize].kind == SkillKind::Semantic => i,
-                _ => NONE,
+        let mut chain = Chain {
+            prev: match &options.after {
+                Some(a) => match self.index_of(a.as_str()) {
+                    Some(i) if c.nodes[i as usize].kind == SkillKind::Semantic => i,
+                    _ => NONE,
+                },
+                None => NONE,
             },
-            None => NONE,
+            moving: options.moving_actions,
         };
-        let check_edges = options.check_edges;
         // The fast path: no trace, stop at the first conflict. It replays
-        // up to the first failing step; the general loop below then
-        // explains that step.
+        // up to the first failing step; the general loop then explains
+        // that step.
         let mut start_at = 0;
-        if first_only && !options.trace {
+        if options.mode == VerifyMode::FirstConflict && !options.trace {
             let words = cs.flags.len();
             let mut hot = Hot::load(&mut cs);
             let failed = replay(
@@ -739,18 +772,12 @@ impl SkillGraph {
                 &plan.steps,
                 &plan.args,
                 &mut hot,
-                &mut prev,
-                check_edges,
+                &mut chain,
+                options.check_edges,
             );
             hot.store(&mut cs, words);
             match failed {
                 None => {
-                    let naming = Naming {
-                        c,
-                        objects: &objects,
-                        regions: &regions,
-                        grippers: &ctx.grippers,
-                    };
                     return Ok(Verified {
                         steps: plan.steps.len(),
                         final_state: self.to_state(&cs, &ctx, &naming, &base),
@@ -760,6 +787,68 @@ impl SkillGraph {
                 Some(k) => start_at = k,
             }
         }
+        let run = self.replay_explained(plan, start_at, cs, chain, options, &naming);
+        if !run.conflicts.is_empty() {
+            let before = run.state_before.unwrap_or(run.last);
+            return Err(Rejection {
+                conflicts: run.conflicts,
+                state_before: self.to_state(&before, &ctx, &naming, &base),
+            });
+        }
+        let states = self.to_states(&run.trace, &ctx, &naming, &base);
+        let final_state = match states.last() {
+            Some(s) => s.clone(),
+            None => self.to_state(&run.last, &ctx, &naming, &base),
+        };
+        Ok(Verified {
+            steps: plan.steps.len(),
+            final_state,
+            trace: states,
+        })
+    }
+
+    /// Converts a trace, each state from the one before (the first from
+    /// `base`).
+    fn to_states(
+        &self,
+        trace: &[CState],
+        ctx: &StateCtx,
+        naming: &Naming<'_>,
+        base: &Base<'_>,
+    ) -> Vec<RobotState> {
+        let mut states: Vec<RobotState> = Vec::with_capacity(trace.len());
+        for (i, t) in trace.iter().enumerate() {
+            let state = match i.checked_sub(1) {
+                Some(j) => {
+                    let prev = Base {
+                        cs: &trace[j].placements,
+                        placements: &states[j].placements,
+                    };
+                    self.to_state(t, ctx, naming, &prev)
+                }
+                None => self.to_state(t, ctx, naming, base),
+            };
+            states.push(state);
+        }
+        states
+    }
+
+    /// The general loop: replays `plan` from step `start_at` in state `cs`
+    /// under the edge rules' `chain`, explaining every conflict (the first
+    /// only in [`VerifyMode::FirstConflict`]) and keeping the trace when
+    /// asked.
+    fn replay_explained(
+        &self,
+        plan: &ResolvedPlan,
+        start_at: usize,
+        mut cs: CState,
+        mut chain: Chain,
+        options: &VerifyOptions,
+        naming: &Naming<'_>,
+    ) -> Replayed {
+        let c = &self.compiled;
+        let first_only = options.mode == VerifyMode::FirstConflict;
+        let check_edges = options.check_edges;
         let mut trace: Vec<CState> = Vec::new();
         if options.trace {
             trace.reserve(plan.steps.len() + 1);
@@ -770,6 +859,7 @@ impl SkillGraph {
         let mut err_cursor = 0usize;
         for (i, st) in plan.steps.iter().enumerate().skip(start_at) {
             if st.node == NONE {
+                // Resolution conflicts; the step changes nothing.
                 let n = step_number(i);
                 while err_cursor < plan.errors.len() && plan.errors[err_cursor].step < n {
                     err_cursor += 1;
@@ -787,7 +877,7 @@ impl SkillGraph {
                 if first_only {
                     break;
                 }
-                prev = NONE;
+                chain.prev = NONE;
                 if options.trace {
                     trace.push(cs.clone());
                 }
@@ -796,27 +886,32 @@ impl SkillGraph {
             let n = &c.nodes[st.node as usize];
             let args = &plan.args[st.args as usize..(st.args + n.params) as usize];
             let semantic = n.kind == SkillKind::Semantic;
-            let edge_ok = !check_edges || prev == NONE || !semantic || c.has_edge(prev, st.node);
-            if !edge_ok || !c.all_hold(n, args, &cs) {
-                let naming = Naming {
-                    c,
-                    objects: &objects,
-                    regions: &regions,
-                    grippers: &ctx.grippers,
-                };
+            let edge_ok =
+                !check_edges || !semantic || chain.prev == NONE || c.has_edge(chain.prev, st.node);
+            let move_ok = !check_edges || !n.moving_action() || chain.moving;
+            if !edge_ok || !move_ok || !c.all_hold(n, args, &cs) {
                 if state_before.is_none() {
                     state_before = Some(cs.clone());
                 }
                 let before = conflicts.len();
+                let rules = Rules {
+                    prev: chain.prev,
+                    edge_ok,
+                    across_actions: i > 0
+                        && c.nodes
+                            .get(plan.steps[i - 1].node as usize)
+                            .is_some_and(|p| p.kind == SkillKind::Action),
+                    move_ok,
+                    moving_allowed: options.moving_actions,
+                };
                 self.explain(
                     i,
                     st.node,
                     n,
                     args,
-                    prev,
-                    edge_ok,
+                    &rules,
                     &cs,
-                    &naming,
+                    naming,
                     first_only,
                     &mut conflicts,
                 );
@@ -825,48 +920,17 @@ impl SkillGraph {
                 }
             }
             c.apply(n, args, &mut cs);
-            prev = if semantic { st.node } else { NONE };
+            chain.after_step(st.node, semantic);
             if options.trace {
                 trace.push(cs.clone());
             }
         }
-        let naming = Naming {
-            c,
-            objects: &objects,
-            regions: &regions,
-            grippers: &ctx.grippers,
-        };
-        if !conflicts.is_empty() {
-            let before = state_before.unwrap_or(cs);
-            return Err(Rejection {
-                conflicts,
-                state_before: self.to_state(&before, &ctx, &naming, &base),
-            });
+        Replayed {
+            conflicts,
+            state_before,
+            trace,
+            last: cs,
         }
-        // Each state of the trace converts from the one before.
-        let mut states: Vec<RobotState> = Vec::with_capacity(trace.len());
-        for (i, t) in trace.iter().enumerate() {
-            let state = match i.checked_sub(1) {
-                Some(j) => {
-                    let prev = Base {
-                        cs: &trace[j].placements,
-                        placements: &states[j].placements,
-                    };
-                    self.to_state(t, &ctx, &naming, &prev)
-                }
-                None => self.to_state(t, &ctx, &naming, &base),
-            };
-            states.push(state);
-        }
-        let final_state = match states.last() {
-            Some(s) => s.clone(),
-            None => self.to_state(&cs, &ctx, &naming, &base),
-        };
-        Ok(Verified {
-            steps: plan.steps.len(),
-            final_state,
-            trace: states,
-        })
     }
 
     #[allow(
@@ -879,8 +943,7 @@ impl SkillGraph {
         ix: u32,
         n: &CNode,
         args: &[u32],
-        prev: u32,
-        edge_ok: bool,
+        rules: &Rules,
         s: &CState,
         naming: &Naming<'_>,
         first_only: bool,
@@ -889,8 +952,15 @@ impl SkillGraph {
         let c = &self.compiled;
         let step = step_number(i);
         let node = self.nodes()[ix as usize].id.as_str();
-        if !edge_ok {
-            let p = self.nodes()[prev as usize].id.as_str();
+        if !rules.edge_ok {
+            let p = self.nodes()[rules.prev as usize].id.as_str();
+            let detail = if rules.across_actions {
+                format!(
+                    "no edge from {p} to {node}; the action steps between them do not replace an edge"
+                )
+            } else {
+                format!("no edge from {p} to {node}")
+            };
             out.push(conflict(
                 step,
                 node,
@@ -898,9 +968,15 @@ impl SkillGraph {
                 "edge".into(),
                 format!("an edge from {p}"),
                 "none".into(),
-                format!("no edge from {p} to {node}"),
+                detail,
                 Vec::new(),
             ));
+            if first_only {
+                return;
+            }
+        }
+        if !rules.move_ok {
+            out.push(self.explain_moving(step, node, n, args, rules, naming));
             if first_only {
                 return;
             }
@@ -916,6 +992,57 @@ impl SkillGraph {
                 return;
             }
         }
+    }
+
+    /// The `moving-action` conflict of an action step that moves the robot
+    /// outside a recovery prefix.
+    fn explain_moving(
+        &self,
+        step: u32,
+        node: &str,
+        n: &CNode,
+        args: &[u32],
+        rules: &Rules,
+        naming: &Naming<'_>,
+    ) -> Conflict {
+        let to = self
+            .compiled
+            .effects(n)
+            .iter()
+            .find_map(|&op| match op {
+                Op::Move(t) => Some(naming.region(term(t, args))),
+                _ => None,
+            })
+            .unwrap_or_else(|| "none".into());
+        let (required, detail) = if rules.moving_allowed {
+            let after = match self.nodes().get(rules.prev as usize) {
+                Some(p) => format!("the semantic step {}", p.id),
+                None => "a semantic step".to_owned(),
+            };
+            (
+                "no move by an action skill after a semantic step".to_owned(),
+                format!(
+                    "moves the robot to {to} after {after}; action skills may move the robot only before the first semantic step of a recovery plan; use a navigation skill"
+                ),
+            )
+        } else {
+            (
+                "no move by an action skill".to_owned(),
+                format!(
+                    "moves the robot to {to}, and action skills may not move the robot in this plan; use a navigation skill"
+                ),
+            )
+        };
+        conflict(
+            step,
+            node,
+            ConflictKind::MovingAction,
+            "region".into(),
+            required,
+            format!("moved to {to}"),
+            detail,
+            Vec::new(),
+        )
     }
 
     #[allow(
@@ -1099,6 +1226,29 @@ impl SkillGraph {
     }
 }
 
+/// What the general loop found.
+struct Replayed {
+    conflicts: Vec<Conflict>,
+    /// The state before the first conflicting step.
+    state_before: Option<CState>,
+    /// `c_0 … c_n` when asked for.
+    trace: Vec<CState>,
+    /// The state after the last step replayed.
+    last: CState,
+}
+
+/// What the edge rules found for one step, for the error path.
+struct Rules {
+    /// The last semantic step before it (or `after`), [`NONE`] for none.
+    prev: u32,
+    edge_ok: bool,
+    /// Action steps stand between `prev` and the step.
+    across_actions: bool,
+    move_ok: bool,
+    /// [`VerifyOptions::moving_actions`].
+    moving_allowed: bool,
+}
+
 /// The compiled initial state's context, for search.
 pub(crate) struct SearchCtx(StateCtx);
 
@@ -1108,10 +1258,334 @@ impl SearchCtx {
     }
 }
 
+/// The rejection of an inconsistent initial state (step 0).
+fn bad_state(initial: &RobotState, m: String) -> Rejection {
+    Rejection {
+        conflicts: vec![conflict(
+            0,
+            "",
+            ConflictKind::BadState,
+            "state".into(),
+            "a consistent state".into(),
+            m.clone(),
+            m,
+            Vec::new(),
+        )],
+        state_before: initial.clone(),
+    }
+}
+
 fn step_number(i: usize) -> u32 {
     u32::try_from(i).map_or(u32::MAX, |i| i.saturating_add(1))
 }
 
 fn cut(s: &str) -> String {
     s.chars().take(80).collect()
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    //! The edge rules on a small graph, in every replay: traced, the
+    //! no-trace fast path (its record loop and its generic-node path) and
+    //! collect-all.
+
+    use super::*;
+    use crate::id::ObjectId;
+    use crate::node::{Delta, ParameterKind, Precondition, SkillNode};
+    use crate::text::parse_plan;
+
+    fn sid(s: &str) -> SkillId {
+        SkillId::new(s).expect("valid")
+    }
+
+    fn node(id: &str, kind: SkillKind, pre: &str, delta: &str, next: &[&str]) -> SkillNode {
+        let n = SkillNode::new(sid(id), kind, id)
+            .with_precondition(pre.parse::<Precondition>().expect("pre"))
+            .with_delta(delta.parse::<Delta>().expect("delta"));
+        match kind {
+            SkillKind::Semantic => n.with_successors(next.iter().map(|s| sid(s)).collect()),
+            SkillKind::Action => n,
+        }
+    }
+
+    /// Regions cupboard and table, one gripper, a cup. `pick-cup` may
+    /// follow itself (a regrasp) but `place` may not follow it: the plan
+    /// must drive first (either way); nothing may be followed by `wave`.
+    /// `place` (a parameter) and `open-gripper` (CLEAR)
+    /// and `return-to` (a parameter) are generic nodes of the fast path;
+    /// the others are records.
+    pub(crate) fn graph() -> SkillGraph {
+        use SkillKind::{Action, Semantic};
+        let to_table = "navigate-from-cupboard-to-table";
+        let to_cupboard = "navigate-from-table-to-cupboard";
+        SkillGraph::new(vec![
+            node(
+                "pick-cup",
+                Semantic,
+                "free(left), here(cup)",
+                "ADD(left, cup)",
+                &["pick-cup", to_table, to_cupboard],
+            ),
+            node(
+                "place",
+                Semantic,
+                "holding(left, $object)",
+                "SUB(left, $object)",
+                &[to_cupboard],
+            )
+            .with_parameter("object", ParameterKind::Object),
+            node(
+                to_table,
+                Semantic,
+                "true",
+                "MOVE(cupboard -> table)",
+                &["place", to_cupboard],
+            ),
+            node(
+                to_cupboard,
+                Semantic,
+                "true",
+                "MOVE(table -> cupboard)",
+                &["pick-cup", to_table],
+            ),
+            node("wave", Semantic, "true", "none", &[]),
+            node("lift", Action, "true", "none", &[]),
+            node("open-gripper", Action, "true", "CLEAR(left)", &[]),
+            node(
+                "return-to-cupboard",
+                Action,
+                "true",
+                "MOVE(* -> cupboard)",
+                &[],
+            ),
+            node("return-to", Action, "true", "MOVE(* -> $region)", &[])
+                .with_parameter("region", ParameterKind::Region),
+        ])
+        .expect("valid graph")
+    }
+
+    pub(crate) fn at_cupboard() -> RobotState {
+        let mut s = RobotState::new(Some(RegionId::new("cupboard").expect("r")), [left()]);
+        s.placements.insert(
+            ObjectId::new("cup").expect("o"),
+            RegionId::new("cupboard").expect("r"),
+        );
+        s
+    }
+
+    pub(crate) fn left() -> GripperId {
+        GripperId::new("left").expect("g")
+    }
+
+    /// Verifies in every replay, asserts they agree, returns the traced
+    /// result.
+    fn verify(
+        g: &SkillGraph,
+        c0: &RobotState,
+        text: &str,
+        opts: &VerifyOptions,
+    ) -> Result<Verified, Rejection> {
+        let plan = parse_plan(text).expect("plan").0;
+        let traced = g.verify_with(c0, &plan, opts);
+        let fast = g.verify_with(c0, &plan, &opts.clone().without_trace());
+        let all = g.verify_with(c0, &plan, &opts.clone().collect_all());
+        let all_fast = g.verify_with(c0, &plan, &opts.clone().collect_all().without_trace());
+        match (&traced, &fast, &all, &all_fast) {
+            (Ok(t), Ok(f), Ok(a), Ok(af)) => {
+                assert_eq!(t.final_state, f.final_state, "{text}");
+                assert_eq!(t, a, "{text}");
+                assert_eq!(f, af, "{text}");
+            }
+            (Err(t), Err(f), Err(a), Err(af)) => {
+                assert_eq!(t, f, "{text}");
+                assert_eq!(a, af, "{text}");
+                assert_eq!(t.conflicts[0], a.conflicts[0], "{text}");
+                assert_eq!(t.state_before, a.state_before, "{text}");
+            }
+            _ => panic!("{text}: the replays disagree: {traced:?} {fast:?} {all:?} {all_fast:?}"),
+        }
+        traced
+    }
+
+    fn first(r: Result<Verified, Rejection>) -> (u32, ConflictKind, String) {
+        let r = r.expect_err("rejected");
+        let c = r.first().expect("a conflict");
+        (c.step, c.kind, c.message.clone())
+    }
+
+    #[test]
+    fn action_steps_do_not_stand_in_for_an_edge() {
+        let g = graph();
+        let c0 = at_cupboard();
+        for opts in [
+            VerifyOptions::default(),
+            VerifyOptions::default().allow_moving_actions(),
+        ] {
+            // pick → place is no edge: a step between them changes nothing.
+            assert_eq!(
+                first(verify(&g, &c0, "pick-cup ; place(object=cup)", &opts)),
+                (
+                    2,
+                    ConflictKind::NotAnEdge,
+                    "step 2 place: no edge from pick-cup to place".into()
+                )
+            );
+            assert_eq!(
+                first(verify(&g, &c0, "pick-cup ; lift ; lift ; place(object=cup)", &opts)),
+                (
+                    4,
+                    ConflictKind::NotAnEdge,
+                    "step 4 place: no edge from pick-cup to place; the action steps between them do not replace an edge".into()
+                )
+            );
+            // The same with a semantic record after action records (the
+            // fast path's own loop, not its generic-node path).
+            assert_eq!(
+                first(verify(&g, &c0, "pick-cup ; lift ; wave", &opts)),
+                (
+                    3,
+                    ConflictKind::NotAnEdge,
+                    "step 3 wave: no edge from pick-cup to wave; the action steps between them do not replace an edge".into()
+                )
+            );
+        }
+    }
+
+    #[test]
+    fn an_action_skill_does_not_drive_after_a_semantic_step() {
+        let g = graph();
+        let c0 = at_cupboard();
+        // Without the option: refused wherever it stands.
+        let opts = VerifyOptions::default();
+        for text in [
+            "pick-cup ; return-to-cupboard ; place(object=cup)",
+            "pick-cup ; return-to(region=table) ; place(object=cup)",
+        ] {
+            let (step, kind, message) = first(verify(&g, &c0, text, &opts));
+            assert_eq!((step, kind), (2, ConflictKind::MovingAction), "{text}");
+            assert!(
+                message.ends_with(
+                    "and action skills may not move the robot in this plan; use a navigation skill"
+                ),
+                "{message}"
+            );
+        }
+        // With it: still refused after a semantic step.
+        let opts = VerifyOptions::default().allow_moving_actions();
+        assert_eq!(
+            first(verify(&g, &c0, "pick-cup ; return-to(region=table) ; place(object=cup)", &opts)),
+            (
+                2,
+                ConflictKind::MovingAction,
+                "step 2 return-to: moves the robot to table after the semantic step pick-cup; action skills may move the robot only before the first semantic step of a recovery plan; use a navigation skill".into()
+            )
+        );
+        let r = verify(&g, &c0, "pick-cup ; lift ; return-to-cupboard", &opts).expect_err("moving");
+        let c = r.first().expect("a conflict");
+        assert_eq!(
+            (c.variable.as_str(), c.required.as_str(), c.held.as_str()),
+            (
+                "region",
+                "no move by an action skill after a semantic step",
+                "moved to cupboard"
+            )
+        );
+    }
+
+    #[test]
+    fn recovery_between_edge_joined_steps_verifies() {
+        let g = graph();
+        let c0 = at_cupboard();
+        let opts = VerifyOptions::default();
+        // Reopen and regrasp: pick-cup → pick-cup is an edge.
+        let ok =
+            verify(&g, &c0, "pick-cup ; open-gripper ; lift ; pick-cup", &opts).expect("regrasp");
+        assert_eq!(ok.steps, 4);
+        let ok = verify(
+            &g,
+            &c0,
+            "pick-cup ; lift ; navigate-from-cupboard-to-table ; lift ; place(object=cup)",
+            &opts,
+        )
+        .expect("actions around the drive");
+        assert_eq!(
+            ok.final_state.placement(&ObjectId::new("cup").expect("o")),
+            Some(&RegionId::new("table").expect("r"))
+        );
+    }
+
+    #[test]
+    fn a_moving_recovery_prefix_needs_the_option() {
+        let g = graph();
+        // Lost, holding the cup.
+        let mut lost = at_cupboard();
+        lost.region = None;
+        lost.placements.clear();
+        lost.set_occupancy(
+            &left(),
+            Occupancy::Holding(ObjectId::new("cup").expect("o")),
+        );
+        let text = "lift ; return-to(region=table) ; place(object=cup)";
+        let (step, kind, _) = first(verify(&g, &lost, text, &VerifyOptions::default()));
+        assert_eq!((step, kind), (2, ConflictKind::MovingAction));
+        let allow = VerifyOptions::default().allow_moving_actions();
+        verify(&g, &lost, text, &allow).expect("a recovery prefix");
+        verify(
+            &g,
+            &lost,
+            "return-to-cupboard ; return-to(region=table) ; place(object=cup)",
+            &allow,
+        )
+        .expect("two moves in the prefix");
+        // `after` seeds the last semantic step but does not end the
+        // prefix; the first semantic step is still checked against it.
+        let after = |n: &str| allow.clone().after(sid(n));
+        verify(&g, &lost, text, &after("navigate-from-cupboard-to-table")).expect("edge to place");
+        assert_eq!(
+            first(verify(&g, &lost, text, &after("pick-cup"))),
+            (
+                3,
+                ConflictKind::NotAnEdge,
+                "step 3 place: no edge from pick-cup to place; the action steps between them do not replace an edge".into()
+            )
+        );
+        // Edge checks off: neither rule applies.
+        let loose = VerifyOptions {
+            check_edges: false,
+            ..VerifyOptions::default()
+        };
+        verify(
+            &g,
+            &at_cupboard(),
+            "pick-cup ; return-to(region=table) ; place(object=cup)",
+            &loose,
+        )
+        .expect("no edge rules");
+    }
+
+    #[test]
+    fn collect_all_goes_on_across_the_rules() {
+        let g = graph();
+        let r = g
+            .verify_with(
+                &at_cupboard(),
+                &parse_plan("pick-cup ; return-to-cupboard ; place(object=cup) ; no-such ; place(object=cup)")
+                    .expect("plan")
+                    .0,
+                &VerifyOptions::default().collect_all(),
+            )
+            .expect_err("rejected");
+        let got: Vec<(u32, ConflictKind)> = r.conflicts.iter().map(|c| (c.step, c.kind)).collect();
+        // After the unknown step the last `place` is not edge-checked (it
+        // may have been a semantic step); it holds nothing, though.
+        assert_eq!(
+            got,
+            vec![
+                (2, ConflictKind::MovingAction),
+                (3, ConflictKind::NotAnEdge),
+                (4, ConflictKind::UnknownSkill),
+                (5, ConflictKind::GripperEmpty),
+            ]
+        );
+    }
 }

@@ -100,8 +100,8 @@ use std::collections::{BTreeMap, HashSet};
 use std::path::Path;
 
 use momastage_ssg::{
-    self as ssg, FlagId, GripperId, ObjectId, Occupancy, RegionId, RobotState, SceneVocabulary,
-    SkillId,
+    self as ssg, FlagId, GripperId, ObjectId, Occupancy, ReceptacleId, RegionId, RobotState,
+    SceneVocabulary, SkillId,
 };
 use serde::Deserialize;
 
@@ -833,6 +833,23 @@ impl Scene {
         for r in &self.receptacles {
             if !self.flags.contains(&r.flag) {
                 v = v.flag(FlagId::new(r.flag.clone())?);
+            }
+            // The contents rest where the robot reaches in.
+            let aliases: Vec<&str> = r.aliases.iter().map(String::as_str).collect();
+            let reach = r.reach_region.as_ref().unwrap_or(&r.region).clone();
+            v = v.receptacle(
+                ReceptacleId::new(r.name.clone())?,
+                &aliases,
+                FlagId::new(r.flag.clone())?,
+                Some(RegionId::new(reach)?),
+            );
+        }
+        for o in &self.objects {
+            if let Some(r) = &o.inside {
+                v = v.inside(
+                    &ObjectId::new(o.name.clone())?,
+                    ReceptacleId::new(r.clone())?,
+                );
             }
         }
         Ok(v)

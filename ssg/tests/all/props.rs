@@ -195,6 +195,76 @@ fn to_plan(nodes: &[SkillNode], raw: &[(usize, usize)]) -> Vec<PlanStep> {
         .collect()
 }
 
+/// A plan that mostly runs: at each step, unless `a % 4 == 0`, a node whose
+/// precondition holds in the reference replay is taken, so the plan gets
+/// past the preconditions and the edge rules decide.
+fn walk_plan(nodes: &[SkillNode], c0: &RobotState, raw: &[(usize, usize)]) -> Vec<PlanStep> {
+    let mut s = c0.clone();
+    let mut plan = Vec::with_capacity(raw.len());
+    for &(n, a) in raw {
+        let steps = to_plan(nodes, &[(n, a)]);
+        // An argument for every parameter (`to_plan` leaves it out when
+        // `a % 5 == 0`).
+        let bound = if a % 5 == 0 { a + 1 } else { a };
+        let runnable: Vec<(usize, PlanStep)> = (0..nodes.len())
+            .map(|k| (k, to_plan(nodes, &[(k, bound)]).remove(0)))
+            .filter(|(k, step)| ref_check(&nodes[*k], step, &s).is_none())
+            .collect();
+        let (node, step) = if a % 4 != 0 && !runnable.is_empty() {
+            let (k, step) = runnable[n % runnable.len()].clone();
+            (Some(k), step)
+        } else {
+            (Some(n).filter(|&n| n < nodes.len()), steps[0].clone())
+        };
+        if let Some(k) = node
+            && step.args.len() == nodes[k].parameters.len()
+            && ref_check(&nodes[k], &step, &s).is_none()
+        {
+            s = ref_apply(&nodes[k], &step, &s);
+        }
+        plan.push(step);
+    }
+    plan
+}
+
+/// `node` without what makes the fast path interpret it (a parameter,
+/// several allowed regions, CLEAR), when the result is still valid: the
+/// fast path's own loop then replays it.
+fn as_record(node: &SkillNode) -> SkillNode {
+    let pre = node.precondition.to_string().replace("$x", "o0");
+    let pre = match (pre.find("in("), pre.find(" | ")) {
+        (Some(a), Some(b)) if a < b => {
+            let end = pre[a..].find(')').map_or(pre.len(), |e| a + e + 1);
+            format!("{}at({}){}", &pre[..a], &pre[a + 3..b], &pre[end..])
+        }
+        _ => pre,
+    };
+    let delta = node.delta.to_string().replace("$x", "o0");
+    let kept: Vec<&str> = delta
+        .split(", ")
+        .filter(|c| !c.starts_with("CLEAR(") && *c != "none")
+        .collect();
+    let delta = if kept.is_empty() {
+        "none".to_owned()
+    } else {
+        kept.join(", ")
+    };
+    let mut out = node.clone();
+    out.parameters.clear();
+    match (pre.parse::<Precondition>(), delta.parse::<Delta>()) {
+        (Ok(p), Ok(d)) => {
+            out.precondition = p;
+            out.delta = d;
+        }
+        _ => return node.clone(),
+    }
+    if validate_nodes(std::slice::from_ref(&out), None).is_empty() {
+        out
+    } else {
+        node.clone()
+    }
+}
+
 // ---- the reference simulation: the documented semantics, written plainly ----
 
 fn resolve(t: &Term, step: &PlanStep) -> String {
@@ -337,14 +407,34 @@ fn ref_apply(node: &SkillNode, step: &PlanStep, s: &RobotState) -> RobotState {
     s
 }
 
+/// The edge rules as the reference reads them: `after` seeds the last
+/// semantic step, action steps leave it alone, and a moving action needs
+/// `moving_actions` and no semantic step before it.
+#[derive(Debug, Clone, Default)]
+struct RefOptions {
+    after: Option<usize>,
+    moving_actions: bool,
+    check_edges: bool,
+}
+
+fn is_moving_action(node: &SkillNode) -> bool {
+    node.kind == SkillKind::Action && node.delta.region.is_some()
+}
+
 fn ref_verify(
     g: &SkillGraph,
     c0: &RobotState,
     plan: &[PlanStep],
+    opts: &RefOptions,
+    nodes: &[SkillNode],
 ) -> Result<Vec<RobotState>, (u32, ConflictKind)> {
     let mut s = c0.clone();
     let mut trace = vec![s.clone()];
-    let mut prev: Option<&SkillNode> = None;
+    let mut prev: Option<&SkillNode> = opts
+        .after
+        .and_then(|a| nodes.get(a))
+        .filter(|n| n.kind == SkillKind::Semantic);
+    let mut semantic_seen = false;
     for (i, step) in plan.iter().enumerate() {
         let n = (i + 1) as u32;
         let Some(node) = g.node(step.node.as_str()) else {
@@ -355,70 +445,128 @@ fn ref_verify(
                 return Err((n, ConflictKind::BadArgument));
             }
         }
-        if let Some(p) = prev
-            && p.kind == SkillKind::Semantic
-            && node.kind == SkillKind::Semantic
-            && !g.has_edge(p.id.as_str(), node.id.as_str())
-        {
-            return Err((n, ConflictKind::NotAnEdge));
+        if opts.check_edges {
+            if let Some(p) = prev
+                && node.kind == SkillKind::Semantic
+                && !g.has_edge(p.id.as_str(), node.id.as_str())
+            {
+                return Err((n, ConflictKind::NotAnEdge));
+            }
+            if is_moving_action(node) && (!opts.moving_actions || semantic_seen) {
+                return Err((n, ConflictKind::MovingAction));
+            }
         }
         if let Some(k) = ref_check(node, step, &s) {
             return Err((n, k));
         }
         s = ref_apply(node, step, &s);
         trace.push(s.clone());
-        prev = Some(node);
+        if node.kind == SkillKind::Semantic {
+            prev = Some(node);
+            semantic_seen = true;
+        }
     }
     Ok(trace)
 }
 
-/// Verification (traced and fast) against the reference simulation.
+/// The verifier's options matching `opts`.
+fn verify_options(opts: &RefOptions, nodes: &[SkillNode]) -> momastage_ssg::VerifyOptions {
+    let mut v = momastage_ssg::VerifyOptions {
+        check_edges: opts.check_edges,
+        ..momastage_ssg::VerifyOptions::default()
+    };
+    if let Some(a) = opts.after.and_then(|a| nodes.get(a)) {
+        v = v.after(a.id.clone());
+    }
+    if opts.moving_actions {
+        v = v.allow_moving_actions();
+    }
+    v
+}
+
+/// Verification against the reference simulation, under every mix of the
+/// edge options: the traced replay, the no-trace fast path and
+/// collect-all agree with each other and with the reference.
 fn agrees_with_reference(
     g: &SkillGraph,
     nodes: &[SkillNode],
     c0: &RobotState,
     raw: &[(usize, usize)],
+    after: Option<usize>,
 ) -> Result<(), TestCaseError> {
-    let plan = to_plan(nodes, raw);
-    let got = g.verify(c0, &plan);
-    let want = ref_verify(g, c0, &plan);
-    // The no-trace fast path must agree with the traced replay.
-    let fast = g.verify_with(
-        c0,
-        &plan,
-        &momastage_ssg::VerifyOptions::default().without_trace(),
-    );
-    match (&got, &fast) {
-        (Ok(a), Ok(b)) => prop_assert_eq!(&a.final_state, &b.final_state),
-        (Err(a), Err(b)) => prop_assert_eq!(a, b),
-        (a, b) => prop_assert!(false, "traced {:?} vs fast {:?}", a, b),
-    }
-    // So must it with edges unchecked.
-    let loose = momastage_ssg::VerifyOptions {
-        check_edges: false,
-        ..momastage_ssg::VerifyOptions::default()
-    };
-    let traced = g.verify_with(c0, &plan, &loose);
-    let fast = g.verify_with(c0, &plan, &loose.clone().without_trace());
-    match (&traced, &fast) {
-        (Ok(a), Ok(b)) => prop_assert_eq!(&a.final_state, &b.final_state),
-        (Err(a), Err(b)) => {
-            prop_assert_eq!(a, b);
-            prop_assert!(a.conflicts[0].kind != ConflictKind::NotAnEdge);
+    plan_agrees_with_reference(g, nodes, c0, &to_plan(nodes, raw), after)
+}
+
+fn plan_agrees_with_reference(
+    g: &SkillGraph,
+    nodes: &[SkillNode],
+    c0: &RobotState,
+    plan: &[PlanStep],
+    after: Option<usize>,
+) -> Result<(), TestCaseError> {
+    for (check_edges, moving_actions, after) in [
+        (true, false, None),
+        (true, true, None),
+        (true, false, after),
+        (true, true, after),
+        (false, false, after),
+    ] {
+        let opts = RefOptions {
+            after,
+            moving_actions,
+            check_edges,
+        };
+        let v = verify_options(&opts, nodes);
+        let traced = g.verify_with(c0, plan, &v);
+        let fast = g.verify_with(c0, plan, &v.clone().without_trace());
+        let all = g.verify_with(c0, plan, &v.clone().collect_all());
+        let want = ref_verify(g, c0, plan, &opts, nodes);
+        // The no-trace fast path must agree with the traced replay.
+        match (&traced, &fast) {
+            (Ok(a), Ok(b)) => prop_assert_eq!(&a.final_state, &b.final_state),
+            (Err(a), Err(b)) => prop_assert_eq!(a, b),
+            (a, b) => prop_assert!(false, "traced {:?} vs fast {:?} with {:?}", a, b, opts),
         }
-        (a, b) => prop_assert!(false, "traced {:?} vs fast {:?} without edges", a, b),
-    }
-    match (got, want) {
-        (Ok(v), Ok(trace)) => {
-            prop_assert_eq!(&v.trace, &trace);
-            prop_assert_eq!(v.final_state, trace.last().cloned().unwrap_or_default());
+        // Collect-all starts with the same conflict.
+        match (&traced, &all) {
+            (Ok(a), Ok(b)) => prop_assert_eq!(a, b),
+            (Err(a), Err(b)) => {
+                prop_assert_eq!(&a.conflicts[0], &b.conflicts[0], "{:?}", opts);
+                prop_assert_eq!(&a.state_before, &b.state_before);
+            }
+            (a, b) => prop_assert!(false, "traced {:?} vs all {:?} with {:?}", a, b, opts),
         }
-        (Err(r), Err((step, kind))) => {
-            let c = &r.conflicts[0];
-            prop_assert_eq!((c.step, c.kind), (step, kind), "{}", c.message);
-            prop_assert_eq!(r.conflicts.len(), 1);
+        match (traced, want) {
+            (Ok(v), Ok(trace)) => {
+                prop_assert_eq!(&v.trace, &trace);
+                prop_assert_eq!(v.final_state, trace.last().cloned().unwrap_or_default());
+            }
+            (Err(r), Err((step, kind))) => {
+                let c = &r.conflicts[0];
+                prop_assert_eq!(
+                    (c.step, c.kind),
+                    (step, kind),
+                    "{} with {:?}",
+                    c.message,
+                    opts
+                );
+                prop_assert_eq!(r.conflicts.len(), 1);
+                if !check_edges {
+                    prop_assert!(
+                        c.kind != ConflictKind::NotAnEdge && c.kind != ConflictKind::MovingAction
+                    );
+                }
+            }
+            (got, want) => {
+                prop_assert!(
+                    false,
+                    "verify {:?} vs reference {:?} with {:?}",
+                    got,
+                    want,
+                    opts
+                );
+            }
         }
-        (got, want) => prop_assert!(false, "verify {:?} vs reference {:?}", got, want),
     }
     Ok(())
 }
@@ -440,13 +588,36 @@ proptest! {
     }
 
     #[test]
-    fn verification_agrees_with_reference(nodes in arb_nodes(6), c0 in arb_state(), raw in arb_plan(6)) {
+    fn verification_agrees_with_reference(nodes in arb_nodes(6), c0 in arb_state(), raw in arb_plan(6), after in prop::option::of(0usize..6)) {
         let g = SkillGraph::new(nodes.clone()).expect("valid");
-        agrees_with_reference(&g, &nodes, &c0, &raw)?;
+        agrees_with_reference(&g, &nodes, &c0, &raw, after)?;
     }
 
     #[test]
-    fn verification_agrees_with_reference_past_the_first_grippers_and_flags(nodes in arb_nodes(6), c0 in arb_state(), raw in arb_plan(6)) {
+    fn verification_agrees_with_reference_on_plans_that_run(mut nodes in arb_nodes(6), c0 in arb_state(), raw in arb_plan(6), after in prop::option::of(0usize..6), mask in any::<u64>(), records in any::<bool>()) {
+        // Declared successors everywhere: on a plan that runs, derived
+        // edges almost always exist, so the edge rules would rarely bite.
+        // Half the graphs are all records of the fast path, whose loop
+        // then replays the whole plan.
+        let n = nodes.len();
+        if records {
+            nodes = nodes.iter().map(as_record).collect();
+        }
+        for (k, node) in nodes.iter_mut().enumerate() {
+            node.successors = Some(
+                (0..n)
+                    .filter(|j| mask & (1 << ((k * 8 + j) % 64)) != 0)
+                    .map(|j| sid(&format!("n{j}")))
+                    .collect(),
+            );
+        }
+        let g = SkillGraph::new(nodes.clone()).expect("valid");
+        let plan = walk_plan(&nodes, &c0, &raw);
+        plan_agrees_with_reference(&g, &nodes, &c0, &plan, after)?;
+    }
+
+    #[test]
+    fn verification_agrees_with_reference_past_the_first_grippers_and_flags(nodes in arb_nodes(6), c0 in arb_state(), raw in arb_plan(6), after in prop::option::of(0usize..6)) {
         // A first node naming two other grippers and 63 other flags puts
         // g0 in the last gripper slot of the verification fast path and g1
         // past it, f0 in the last bit of the first flag word and f1 past it.
@@ -461,7 +632,7 @@ proptest! {
         let mut all = vec![filler];
         all.extend(nodes.iter().cloned());
         let g = SkillGraph::new(all).expect("valid");
-        agrees_with_reference(&g, &nodes, &c0, &raw)?;
+        agrees_with_reference(&g, &nodes, &c0, &raw, after)?;
     }
 
     #[test]
@@ -513,9 +684,19 @@ proptest! {
     }
 
     #[test]
-    fn search_results_verify(nodes in arb_nodes(6), c0 in arb_state(), goal in 0usize..9, target in 0usize..6) {
+    fn search_results_verify(nodes in arb_nodes(6), c0 in arb_state(), goal in 0usize..9, target in 0usize..6, after in prop::option::of(0usize..6), moving in any::<bool>()) {
         let g = SkillGraph::new(nodes.clone()).expect("valid");
-        let opts = SearchOptions::default().max_depth(6).max_expansions(3_000);
+        // Search and verification under the same edge options.
+        let mut opts = SearchOptions::default().max_depth(6).max_expansions(3_000);
+        let mut vopts = momastage_ssg::VerifyOptions::default();
+        if let Some(a) = after.and_then(|a| nodes.get(a)) {
+            opts = opts.after(a.id.clone());
+            vopts = vopts.after(a.id.clone());
+        }
+        if moving {
+            opts = opts.allow_moving_actions();
+            vopts = vopts.allow_moving_actions();
+        }
         let goals = match goal {
             0..=2 => vec![Goal::RobotAt(rid(REGIONS[goal]))],
             3..=5 => vec![Goal::ObjectAt(Placement { object: oid(OBJECTS[goal - 3]), region: rid(REGIONS[0]) })],
@@ -523,7 +704,7 @@ proptest! {
             _ => vec![Goal::Flag(momastage_ssg::FlagValue { flag: fid("f0"), value: true }), Goal::RobotAt(rid("r1"))],
         };
         if let Ok(p) = g.plan_to_goals(&c0, &goals, &opts) {
-            let v = g.verify(&c0, &p);
+            let v = g.verify_with(&c0, &p, &vopts);
             prop_assert!(v.is_ok(), "{p}\n{:?}", v.err());
             let v = v.expect("ok");
             prop_assert!(goals.iter().all(|x| x.holds(&v.final_state)));
@@ -536,7 +717,7 @@ proptest! {
         if let Ok(b) = g.bridge(&c0, &step, &opts) {
             let mut full = b.0.clone();
             full.push(step);
-            let v = g.verify(&c0, &full);
+            let v = g.verify_with(&c0, &full, &vopts);
             prop_assert!(v.is_ok(), "{}\n{:?}", Plan(full), v.err());
         }
     }

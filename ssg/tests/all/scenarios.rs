@@ -86,18 +86,51 @@ fn action_skills_splice_between_semantic_ones() {
         .verify(&c0, &plan("left-arm-pick-cup\nleft-arm-pick-bowl"))
         .expect_err("no edge");
     assert_eq!(r.first().map(|c| c.kind), Some(ConflictKind::NotAnEdge));
-    // ... but an action skill that frees the gripper may sit between them.
-    let ok = g
+    // ... and action skills between them do not make one: the edge is
+    // checked across them.
+    let r = g
         .verify(
             &c0,
             &plan("left-arm-pick-cup\nopen-gripper-left\nretract-arm-left\nleft-arm-pick-bowl"),
         )
+        .expect_err("no edge across actions");
+    assert_eq!(
+        r.first().map(|c| c.message.as_str()),
+        Some(
+            "step 4 left-arm-pick-bowl: no edge from left-arm-pick-cup to left-arm-pick-bowl; the action steps between them do not replace an edge"
+        )
+    );
+    // Where the edge exists, an action skill that frees the gripper may
+    // sit between the two semantic steps.
+    let ok = g
+        .verify(
+            &c0,
+            &plan("left-arm-pick-cup\nopen-gripper-left\nretract-arm-left\nright-arm-pick-bowl"),
+        )
         .expect("accepted");
     assert_eq!(
-        ok.final_state.occupancy(&gid("left")),
+        ok.final_state.occupancy(&gid("right")),
         Some(&Occupancy::Holding(oid("bowl")))
     );
     assert_eq!(ok.final_state.placement(&oid("cup")), Some(&rid("pantry")));
+    // An action skill that moves the robot is no navigation skill: not
+    // after a semantic step, even with moving actions allowed.
+    let steps = plan("left-arm-pick-cup\nreturn-to-dining-table\nleft-arm-place-cup");
+    for opts in [
+        VerifyOptions::default(),
+        VerifyOptions::default().allow_moving_actions(),
+    ] {
+        let r = g
+            .verify_with(&c0, &steps, &opts)
+            .expect_err("moving action");
+        let c = r.first().expect("a conflict");
+        assert_eq!(
+            (c.step, c.kind),
+            (2, ConflictKind::MovingAction),
+            "{}",
+            c.message
+        );
+    }
 }
 
 #[test]
@@ -247,14 +280,38 @@ fn full_plan_to_goals() {
         ),
         "{e:?}"
     );
+    // Action skills alone cannot drive: moving actions are off by default.
+    let e = g.plan_to_goals(&lost, &at_pantry, &SearchOptions::default());
+    assert!(
+        matches!(
+            e,
+            Err(Error::NoPath {
+                reason: NoPathReason::Exhausted,
+                ..
+            })
+        ),
+        "{e:?}"
+    );
     let p = g
-        .plan_to_goals(&lost, &at_pantry, &SearchOptions::default())
-        .expect("with actions");
+        .plan_to_goals(
+            &lost,
+            &at_pantry,
+            &SearchOptions::default().allow_moving_actions(),
+        )
+        .expect("with a moving recovery prefix");
     assert_eq!(
         p.to_string(),
         "return-to-dining-table\nnavigate-from-dining-table-to-pantry"
     );
-    g.verify(&lost, &p).expect("verifies");
+    g.verify_with(&lost, &p, &VerifyOptions::default().allow_moving_actions())
+        .expect("verifies as a recovery prefix");
+    let r = g.verify(&lost, &p).expect_err("not without the option");
+    assert_eq!(
+        r.first().map(|c| c.message.as_str()),
+        Some(
+            "step 1 return-to-dining-table: moves the robot to dining-table, and action skills may not move the robot in this plan; use a navigation skill"
+        )
+    );
     let e = g.plan_to_goals(&c0, &goals, &SearchOptions::default().max_depth(2));
     assert!(
         matches!(
@@ -562,11 +619,13 @@ fn fast_replay_at_the_gripper_and_flag_limits() {
     let mut c0 = RobotState::new(Some(rid("table")), [gid("left"), gid("right")]);
     c0.placements.insert(oid("cup"), rid("table"));
     c0.placements.insert(oid("plate"), rid("table"));
-    let fast = VerifyOptions::default().without_trace();
+    // Every node is an action: `go-shelf` moves in a recovery prefix.
+    let traced_opts = VerifyOptions::default().allow_moving_actions();
+    let fast = traced_opts.clone().without_trace();
 
     let steps =
         plan("set-a\nset-b\nleft-pick-cup\nright-pick-plate\ncheck-all\ngo-shelf\nleft-place-cup");
-    let traced = g.verify(&c0, &steps).expect("accepted");
+    let traced = g.verify_with(&c0, &steps, &traced_opts).expect("accepted");
     let quick = g.verify_with(&c0, &steps, &fast).expect("accepted");
     assert_eq!(quick.final_state, traced.final_state);
     let end = &traced.final_state;
@@ -612,7 +671,7 @@ fn fast_replay_at_the_gripper_and_flag_limits() {
         ),
     ] {
         let steps = plan(text);
-        let traced = g.verify(&c0, &steps).expect_err(text);
+        let traced = g.verify_with(&c0, &steps, &traced_opts).expect_err(text);
         let quick = g.verify_with(&c0, &steps, &fast).expect_err(text);
         assert_eq!(quick, traced, "{text}");
         let c = traced.first().expect("a conflict");
