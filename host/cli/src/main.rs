@@ -58,7 +58,7 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {}", report::error_chain(&e));
+            eprintln!("error: {}", report::error_chain(e.as_ref()));
             ExitCode::FAILURE
         }
     }

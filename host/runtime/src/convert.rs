@@ -3,10 +3,21 @@
 //! Names are validated on the way in; a bad name becomes an error naming
 //! the node and the field, like every other metadata problem.
 
-use anyhow::{Result, anyhow};
 use momastage_ssg as ssg;
 
 use crate::bindings::wit;
+
+/// A name the skill-state graph refuses, naming the node and the field;
+/// the loader reports it as [`crate::Error::Metadata`].
+#[derive(Debug, thiserror::Error)]
+#[error("{node} {field}: {error}")]
+pub(crate) struct BadName {
+    node: String,
+    field: String,
+    error: ssg::Error,
+}
+
+type Result<T, E = BadName> = std::result::Result<T, E>;
 
 fn name<T>(
     node: &str,
@@ -14,7 +25,11 @@ fn name<T>(
     value: &str,
     make: impl FnOnce(String) -> ssg::Result<T>,
 ) -> Result<T> {
-    make(value.to_owned()).map_err(|e| anyhow!("{node} {field}: {e}"))
+    make(value.to_owned()).map_err(|error| BadName {
+        node: node.to_owned(),
+        field: field.to_owned(),
+        error,
+    })
 }
 
 fn term(t: &wit::Term) -> ssg::Term {
@@ -28,7 +43,7 @@ fn term(t: &wit::Term) -> ssg::Term {
 ///
 /// # Errors
 /// A malformed id or name, naming the node and the field.
-pub fn node_from_wit(n: &wit::SkillNode) -> Result<ssg::SkillNode> {
+pub(crate) fn node_from_wit(n: &wit::SkillNode) -> Result<ssg::SkillNode> {
     let id = name(&n.id, "id", &n.id, ssg::SkillId::new)?;
     let label = n.id.as_str();
     let kind = match n.kind {

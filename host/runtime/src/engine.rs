@@ -20,10 +20,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use anyhow::{Context, Result};
 use wasmtime::component::Component;
 use wasmtime::{Config, Engine, InstanceAllocationStrategy, PoolingAllocationConfig};
 
+use crate::error::{Error, Result};
 use crate::limits::Limits;
 
 /// Bytes of each memory slot kept resident between instances.
@@ -160,7 +160,8 @@ impl Runtime {
             },
             None => (on_demand(&limits)?, false),
         };
-        let ticker = Ticker::start(engine.clone()).context("starting the epoch thread")?;
+        let ticker =
+            Ticker::start(engine.clone()).map_err(|source| Error::EpochThread { source })?;
         let cache = options
             .cache_dir
             .map(|dir| CompileCache::new(dir, &engine).with_budget(options.cache_budget));
@@ -195,8 +196,14 @@ impl Runtime {
     /// the component and whether it came from the cache.
     ///
     /// # Errors
-    /// When the bytes are not a valid component.
+    /// [`Error::Compile`] when the bytes are not a valid component.
     pub fn compile(&self, bytes: &[u8]) -> Result<(Component, bool)> {
+        self.compile_component(bytes).map_err(Error::Compile)
+    }
+
+    /// [`Runtime::compile`] with wasmtime's error, for the loader to name
+    /// the file.
+    pub(crate) fn compile_component(&self, bytes: &[u8]) -> wasmtime::Result<(Component, bool)> {
         match &self.cache {
             Some(cache) => cache.get_or_compile(&self.engine, bytes),
             None => Ok((Component::new(&self.engine, bytes)?, false)),
@@ -211,9 +218,7 @@ impl Runtime {
 }
 
 fn on_demand(limits: &Limits) -> Result<Engine> {
-    Engine::new(&engine_config(limits, None))
-        .map_err(anyhow::Error::from)
-        .context("configuring the wasmtime engine")
+    Engine::new(&engine_config(limits, None)).map_err(|source| Error::Engine { source })
 }
 
 impl Drop for Runtime {
@@ -357,7 +362,7 @@ impl CompileCache {
         PathBuf::from(".momastage").join("cache")
     }
 
-    fn get_or_compile(&self, engine: &Engine, bytes: &[u8]) -> Result<(Component, bool)> {
+    fn get_or_compile(&self, engine: &Engine, bytes: &[u8]) -> wasmtime::Result<(Component, bool)> {
         let path = self.path_for(bytes);
         if path.is_file() {
             if let Some(c) = load_entry(engine, &path) {
@@ -375,9 +380,9 @@ impl CompileCache {
         Ok((component, false))
     }
 
-    fn store(&self, path: &Path, component: &Component) -> Result<()> {
+    fn store(&self, path: &Path, component: &Component) -> std::io::Result<()> {
         std::fs::create_dir_all(&self.dir)?;
-        let bytes = component.serialize()?;
+        let bytes = component.serialize().map_err(std::io::Error::other)?;
         static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
         let seq = SEQ.fetch_add(1, Ordering::Relaxed);
         let tmp = path.with_extension(format!("tmp{}-{seq}", std::process::id()));

@@ -49,102 +49,15 @@
 //! read the robot's clock (see `crate::sandbox`). `wasi:http` is the `http`
 //! capability, for adapters only. Anything else is refused.
 
-use std::collections::{BTreeMap, BTreeSet};
-use std::fmt;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, anyhow};
 use serde::{Deserialize, Serialize};
 
 use crate::bindings;
+pub use crate::capability::{Capability, CapabilitySet, Refusal, Why};
+use crate::error::{Error, Result};
 use crate::world::PluginKind;
-
-/// An interface a plugin may be granted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Capability {
-    Arm,
-    Gripper,
-    Base,
-    Perception,
-    Policy,
-    Clock,
-    Log,
-    /// `wasi:http/outgoing-handler` and `wasi:http/types` (adapters).
-    Http,
-}
-
-impl Capability {
-    /// Every capability, in order.
-    pub const ALL: [Capability; 8] = [
-        Capability::Arm,
-        Capability::Gripper,
-        Capability::Base,
-        Capability::Perception,
-        Capability::Policy,
-        Capability::Clock,
-        Capability::Log,
-        Capability::Http,
-    ];
-
-    /// The short name used in manifests and grants.
-    #[must_use]
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Capability::Arm => "arm",
-            Capability::Gripper => "gripper",
-            Capability::Base => "base",
-            Capability::Perception => "perception",
-            Capability::Policy => "policy",
-            Capability::Clock => "clock",
-            Capability::Log => "log",
-            Capability::Http => "http",
-        }
-    }
-
-    /// The capability with short name `name`.
-    #[must_use]
-    pub fn from_name(name: &str) -> Option<Capability> {
-        Capability::ALL.into_iter().find(|c| c.as_str() == name)
-    }
-
-    /// The capabilities a component of `kind` may have.
-    #[must_use]
-    pub fn of_world(kind: PluginKind) -> &'static [Capability] {
-        match kind {
-            PluginKind::Skill => &[
-                Capability::Arm,
-                Capability::Gripper,
-                Capability::Base,
-                Capability::Perception,
-                Capability::Policy,
-                Capability::Clock,
-                Capability::Log,
-            ],
-            PluginKind::Adapter => &[Capability::Http, Capability::Log, Capability::Clock],
-        }
-    }
-}
-
-impl fmt::Display for Capability {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// A set of capabilities, in order.
-pub type CapabilitySet = BTreeSet<Capability>;
-
-fn list(set: &CapabilitySet) -> String {
-    if set.is_empty() {
-        "nothing".to_owned()
-    } else {
-        set.iter()
-            .map(|c| c.as_str())
-            .collect::<Vec<_>>()
-            .join(", ")
-    }
-}
 
 /// What a plugin declares about itself in `<stem>.toml` beside its
 /// component.
@@ -169,12 +82,17 @@ impl Manifest {
     /// Parse manifest text; `origin` names it in errors.
     ///
     /// # Errors
-    /// Invalid TOML, an unknown key or capability, an empty name.
+    /// [`Error::Manifest`]: invalid TOML, an unknown key or capability, an
+    /// empty name.
     pub fn parse(text: &str, origin: &str) -> Result<Manifest> {
-        let m: Manifest = toml::from_str(text)
-            .map_err(|e| anyhow!("manifest {origin}: {}", e.message().trim()))?;
+        let invalid = |problem: String| Error::Manifest {
+            origin: origin.to_owned(),
+            problem,
+        };
+        let m: Manifest =
+            toml::from_str(text).map_err(|e| invalid(e.message().trim().to_owned()))?;
         if m.name.trim().is_empty() {
-            return Err(anyhow!("manifest {origin}: name is empty"));
+            return Err(invalid("name is empty".to_owned()));
         }
         Ok(m)
     }
@@ -182,23 +100,19 @@ impl Manifest {
     /// The manifest of `component`.
     ///
     /// # Errors
-    /// When there is none beside it, or it does not parse.
+    /// [`Error::NoManifest`] when there is none beside it,
+    /// [`Error::ReadManifest`] when it cannot be read, and
+    /// [`Error::Manifest`] when it does not parse.
     pub fn for_component(component: &Path) -> Result<Manifest> {
         let path = Manifest::path_for(component);
-        let shown = path.file_name().map_or_else(
-            || path.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return Err(anyhow!(
-                    "no manifest: {shown} must sit beside the component and declare the interfaces it needs"
-                ));
+                return Err(Error::NoManifest { path });
             }
-            Err(e) => return Err(e).with_context(|| format!("cannot read manifest {shown}")),
+            Err(source) => return Err(Error::ReadManifest { path, source }),
         };
-        Manifest::parse(&text, &shown)
+        Manifest::parse(&text, &crate::error::file_name(&path))
     }
 }
 
@@ -306,66 +220,6 @@ pub enum ImportClass {
     /// A WASI 0.2 interface linked inert.
     InertWasi,
 }
-
-/// Why an import cannot be linked.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Why {
-    /// Not an interface a component of this world may import.
-    OutsideWorld(PluginKind),
-    /// A contract interface of another version.
-    OtherVersion,
-    /// The manifest does not declare it.
-    NotDeclared { declared: CapabilitySet },
-    /// Declared, but the operator did not grant it.
-    NotGranted { granted: CapabilitySet },
-    /// The manifest declares a capability the world does not have.
-    DeclaredOutsideWorld(PluginKind),
-}
-
-/// A plugin the granter refuses, naming the plugin and the interface.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Refusal {
-    pub plugin: String,
-    /// The import's full name (`momastage:platform/base@0.1.0`), or the
-    /// capability's short name for a declaration.
-    pub interface: String,
-    pub why: Why,
-}
-
-impl fmt::Display for Refusal {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let (p, i) = (&self.plugin, &self.interface);
-        match &self.why {
-            Why::OutsideWorld(kind) => write!(
-                f,
-                "plugin {p} imports {i}, which a component of the {} world may not import",
-                kind.world()
-            ),
-            Why::OtherVersion => write!(
-                f,
-                "plugin {p} imports {i}, but this host implements momastage:platform@{}",
-                bindings::CONTRACT_VERSION
-            ),
-            Why::NotDeclared { declared } => write!(
-                f,
-                "plugin {p} imports {i}, which its manifest does not declare (it declares {})",
-                list(declared)
-            ),
-            Why::NotGranted { granted } => write!(
-                f,
-                "plugin {p} imports {i}, which the host configuration does not grant it (granted: {}; see [grants.{p}])",
-                list(granted)
-            ),
-            Why::DeclaredOutsideWorld(kind) => write!(
-                f,
-                "plugin {p} declares {i}, which a component of the {} world cannot have",
-                kind.world()
-            ),
-        }
-    }
-}
-
-impl std::error::Error for Refusal {}
 
 /// The WASI 0.2 packages linked inert.
 const INERT_WASI: [&str; 6] = [

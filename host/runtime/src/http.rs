@@ -134,21 +134,24 @@ impl Credential {
     /// The credential for requests to `endpoint`'s scheme, host and port.
     ///
     /// # Errors
-    /// When the endpoint has no `http`/`https` scheme or host, or the
-    /// secret cannot be a header value (a newline, say).
+    /// What is wrong, in a sentence, when the endpoint has no
+    /// `http`/`https` scheme or host, or the secret cannot be a header
+    /// value (a newline, say).
     pub fn for_endpoint(
         endpoint: &http::Uri,
         scheme: AuthScheme,
         secret: impl Into<String>,
-    ) -> anyhow::Result<Credential> {
+    ) -> Result<Credential, String> {
         let secret = secret.into();
         let host = endpoint
             .host()
-            .ok_or_else(|| anyhow::anyhow!("endpoint {endpoint} has no host"))?;
+            .ok_or_else(|| format!("endpoint {endpoint} has no host"))?;
         let port = effective_port(endpoint)
-            .ok_or_else(|| anyhow::anyhow!("endpoint {endpoint} is neither http nor https"))?;
+            .ok_or_else(|| format!("endpoint {endpoint} is neither http nor https"))?;
         if scheme.value(&secret).is_none() {
-            anyhow::bail!("the credential for {endpoint} is not a valid header value");
+            return Err(format!(
+                "the credential for {endpoint} is not a valid header value"
+            ));
         }
         Ok(Credential {
             https: endpoint.scheme_str() == Some("https"),

@@ -30,21 +30,47 @@
 //!
 //! 1. `bindings` (the code generated from the WIT contract, private to
 //!    this crate) and [`http`] (the outbound HTTP policy);
-//! 2. `convert` (between WIT and SSG types, private), [`limits`] (store and call
-//!    limits, the bookkeeping of one call) and [`world`] (the two plugin
-//!    kinds);
+//! 2. `convert` (between WIT and SSG types, private), [`limits`] (store
+//!    and call limits, the bookkeeping of one call) and [`world`] (the two
+//!    plugin kinds);
 //! 3. [`caps`] (the [`caps::Robot`] backend over the host's own values,
-//!    and the capability interfaces, which convert at the linker's edge), [`engine`] (the engine and compile cache) and
-//!    [`grants`] (manifests and the granter);
-//! 4. [`sandbox`]: the one linker builder and store constructor, and
+//!    and the capability interfaces, which convert at the linker's edge)
+//!    and [`capability`] (the interfaces a plugin may be granted, and
+//!    refusals);
+//! 4. [`contract`] (the adapter interface as host-owned types) and the
+//!    crate's [`Error`] (module `error`), which names every failure of the
+//!    layers above it;
+//! 5. [`engine`] (the engine and compile cache) and [`grants`] (manifests
+//!    and the granter);
+//! 6. [`sandbox`]: the one linker builder and store constructor, and
 //!    arming calls;
-//! 5. [`plugin`]: loading and validating components;
-//! 6. [`adapter`] (calls into adapters, over the host-owned
-//!    [`adapter::contract`]) and [`update`] (a validated change
+//! 7. [`plugin`]: loading and validating components;
+//! 8. [`adapter`] (calls into adapters) and [`update`] (a validated change
 //!    of the plugin set);
-//! 7. [`skills`]: calls into skills, and swapping in an update;
-//! 8. [`reload`]: the reloader and the folder watcher that produce
-//!    updates.
+//! 9. [`skills`]: calls into skills, and swapping in an update;
+//! 10. [`reload`]: the reloader and the folder watcher that produce
+//!     updates.
+//!
+//! # Errors
+//!
+//! Every fallible function returns [`Result`], whose [`Error`] names what
+//! failed and where — the file, the plugin, the adapter — with its causes
+//! as a chain of sources. `{:#}` prints the error and its causes, as
+//! anyhow does; [`error_chain`] prints it, or any error, on one line
+//! without a cause its parent already said:
+//!
+//! ```
+//! use momastage_runtime::{adapter::AdapterConfig, error_chain};
+//! let config = AdapterConfig {
+//!     endpoint: Some("http://127.0.0.1:8080/v1".into()),
+//!     api_key_env: Some("LOCAL_LLM_KEY".into()),
+//!     ..AdapterConfig::default()
+//! };
+//! let err = config.policy("local", "openai-compatible", &|_| None).unwrap_err();
+//! let line = "the environment variable LOCAL_LLM_KEY (adapters.local.api-key-env) is not set";
+//! assert_eq!(format!("{err:#}"), line);
+//! assert_eq!(error_chain(&err), line);
+//! ```
 
 // The generated WIT bindings are private to this crate: no public
 // signature may name one of their types.
@@ -52,10 +78,12 @@
 
 pub mod adapter;
 mod bindings;
+pub mod capability;
 pub mod caps;
+pub mod contract;
 mod convert;
 pub mod engine;
-mod errors;
+mod error;
 pub mod grants;
 pub mod http;
 pub mod limits;
@@ -66,4 +94,4 @@ pub mod skills;
 pub mod update;
 pub mod world;
 
-pub use errors::error_chain;
+pub use error::{Error, Result, error_chain};

@@ -14,7 +14,6 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use anyhow::{Context, Result, anyhow, bail};
 use momastage_ssg as ssg;
 use serde::Serialize;
 use wasmtime::component::{Component, InstancePre};
@@ -24,6 +23,7 @@ use crate::bindings::{adapter, skill, wit};
 use crate::caps::{Detached, PluginState, Robot};
 use crate::convert::node_from_wit;
 use crate::engine::Runtime;
+use crate::error::{Error, Result};
 use crate::grants::{CapabilitySet, Grants, Manifest};
 use crate::http::HttpPolicy;
 use crate::limits::{CallSpec, Limits};
@@ -160,11 +160,13 @@ impl<'r> Loader<'r> {
     /// Load every `*.wasm` file directly in `dir`, in name order.
     ///
     /// # Errors
-    /// Only when the folder itself cannot be read; each component's own
-    /// problems are [`LoadFailure`]s in the report.
+    /// Only [`Error::ReadFolder`], when the folder itself cannot be read;
+    /// each component's own problems are [`LoadFailure`]s in the report.
     pub fn load_dir(&self, dir: &Path, scene: Option<&Scene>) -> Result<LoadReport> {
-        let entries = std::fs::read_dir(dir)
-            .with_context(|| format!("cannot read plugin folder {}", dir.display()))?;
+        let entries = std::fs::read_dir(dir).map_err(|source| Error::ReadFolder {
+            path: dir.to_owned(),
+            source,
+        })?;
         let mut files: Vec<PathBuf> = entries
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.extension().is_some_and(|x| x == "wasm") && p.is_file())
@@ -206,7 +208,7 @@ impl<'r> Loader<'r> {
                 }
                 Err(e) => report.failures.push(LoadFailure {
                     file: file.clone(),
-                    reason: one_line(&e),
+                    reason: single_line(&format!("{e:#}")),
                 }),
             }
         }
@@ -252,10 +254,16 @@ impl<'r> Loader<'r> {
     /// The component in `file`, compiled through the cache, and whether
     /// it came from the cache.
     fn compile(&self, file: &Path) -> Result<(Component, bool)> {
-        let bytes = std::fs::read(file).context("cannot read the file")?;
+        let bytes = std::fs::read(file).map_err(|source| Error::ReadComponent {
+            path: file.to_owned(),
+            source,
+        })?;
         self.runtime
-            .compile(&bytes)
-            .map_err(|e| anyhow!("not a valid WebAssembly component: {}", root_cause(&e)))
+            .compile_component(&bytes)
+            .map_err(|error| Error::NotAComponent {
+                path: file.to_owned(),
+                error,
+            })
     }
 
     /// What the linker provides: the capabilities the component imports,
@@ -267,13 +275,14 @@ impl<'r> Loader<'r> {
         imports: &[String],
     ) -> Result<CapabilitySet> {
         let granted = self.grants.granted(&manifest.name, &manifest.capabilities);
-        Ok(crate::grants::grant(
+        crate::grants::grant(
             &manifest.name,
             kind,
             &manifest.capabilities,
             &granted,
             imports,
-        )?)
+        )
+        .map_err(Error::Refused)
     }
 
     /// The component linked against a sandbox linker providing
@@ -286,7 +295,7 @@ impl<'r> Loader<'r> {
         let linker = sandbox::linker(self.runtime.engine(), capabilities)?;
         linker
             .instantiate_pre(component)
-            .map_err(|e| anyhow!("cannot link: {}", root_cause(&e)))
+            .map_err(|error| Error::Unlinkable { error })
     }
 }
 
@@ -309,7 +318,8 @@ fn describe_skill(
     stem: &str,
     vocabulary: Option<&ssg::SceneVocabulary>,
 ) -> Result<(PluginInfo, Vec<ssg::SkillNode>)> {
-    let instance = skill::SkillPre::new(pre)?
+    let instance = skill::SkillPre::new(pre)
+        .map_err(Error::Bindings)?
         .instantiate(&mut *store)
         .map_err(|e| call_error(store, &e))?;
     let ctx = scene_context(scene, stem);
@@ -317,8 +327,9 @@ fn describe_skill(
     let described = instance
         .momastage_platform_skill_plugin()
         .call_describe(&mut *store, &ctx);
-    let described = finish(store, described)?
-        .map_err(|msg| anyhow!("describe failed: {}", single_line(&msg)))?;
+    let described = finish(store, described)?.map_err(|msg| Error::DescribeFailed {
+        message: single_line(&msg),
+    })?;
     check_description(&described)?;
     let nodes = validated_nodes(&described.nodes, vocabulary)?;
     let p = described.plugin;
@@ -340,7 +351,7 @@ fn validated_nodes(
 ) -> Result<Vec<ssg::SkillNode>> {
     let mut nodes = Vec::with_capacity(described.len());
     for n in described {
-        nodes.push(node_from_wit(n).map_err(|e| anyhow!("invalid metadata: {e}"))?);
+        nodes.push(node_from_wit(n).map_err(|e| Error::Metadata(e.to_string()))?);
     }
     let findings = ssg::validate_nodes(&nodes, vocabulary);
     if let Some(first) = findings.first() {
@@ -349,7 +360,7 @@ fn validated_nodes(
         } else {
             String::new()
         };
-        bail!("invalid metadata: {first}{more}");
+        return Err(Error::Metadata(format!("{first}{more}")));
     }
     Ok(nodes)
 }
@@ -360,7 +371,8 @@ fn describe_adapter(
     store: &mut Store<PluginState>,
     limits: &Limits,
 ) -> Result<PluginInfo> {
-    let instance = adapter::VlmAdapterPre::new(pre)?
+    let instance = adapter::VlmAdapterPre::new(pre)
+        .map_err(Error::Bindings)?
         .instantiate(&mut *store)
         .map_err(|e| call_error(store, &e))?;
     sandbox::begin_call(store, &CallSpec::describe(limits));
@@ -384,19 +396,18 @@ fn check_info(info: &PluginInfo, manifest_name: &str, stem: &str) -> Result<()> 
         ("description", &info.description),
     ] {
         if text.len() > MAX_TEXT {
-            bail!(
+            return Err(Error::TooLarge(format!(
                 "describe returned a {}-byte plugin {field} (at most {MAX_TEXT} bytes)",
                 text.len()
-            );
+            )));
         }
     }
     if info.name != manifest_name {
-        bail!(
-            "manifest {}.toml names plugin {} but the component describes itself as {}",
-            stem,
-            manifest_name,
-            single_line(&info.name)
-        );
+        return Err(Error::NameMismatch {
+            stem: stem.to_owned(),
+            manifest: manifest_name.to_owned(),
+            described: single_line(&info.name),
+        });
     }
     Ok(())
 }
@@ -406,15 +417,15 @@ fn check_info(info: &PluginInfo, manifest_name: &str, stem: &str) -> Result<()> 
 fn finish<T>(store: &Store<PluginState>, r: wasmtime::Result<T>) -> Result<T> {
     match r {
         Ok(v) => match sandbox::overrun(store) {
-            Some(f) => Err(anyhow!(f.message)),
+            Some(f) => Err(Error::Call(f)),
             None => Ok(v),
         },
         Err(e) => Err(call_error(store, &e)),
     }
 }
 
-fn call_error(store: &Store<PluginState>, e: &wasmtime::Error) -> anyhow::Error {
-    anyhow!(sandbox::failure(store, e).message)
+fn call_error(store: &Store<PluginState>, e: &wasmtime::Error) -> Error {
+    Error::Call(sandbox::failure(store, e))
 }
 
 /// `describe` must not return more than the host will hold: at most
@@ -424,10 +435,10 @@ fn check_description(
     d: &skill::exports::momastage::platform::skill_plugin::Description,
 ) -> Result<()> {
     if d.nodes.len() > MAX_NODES {
-        bail!(
+        return Err(Error::TooLarge(format!(
             "describe returned {} nodes; a plugin may serve at most {MAX_NODES}",
             d.nodes.len()
-        );
+        )));
     }
     for n in &d.nodes {
         check_node(n)?;
@@ -523,10 +534,10 @@ fn check_delta(node: &str, d: &wit::Delta) -> Result<()> {
 /// A text of node `node` is at most [`MAX_TEXT`] bytes.
 fn check_text(node: &str, field: &str, t: &str) -> Result<()> {
     if t.len() > MAX_TEXT {
-        bail!(
+        return Err(Error::TooLarge(format!(
             "describe returned a {}-byte {field} for node {node} (at most {MAX_TEXT} bytes)",
             t.len()
-        );
+        )));
     }
     Ok(())
 }
@@ -534,7 +545,9 @@ fn check_text(node: &str, field: &str, t: &str) -> Result<()> {
 /// A list of node `node` has at most `max` entries.
 fn check_list(node: &str, field: &str, len: usize, max: usize) -> Result<()> {
     if len > max {
-        bail!("describe returned {len} {field} for node {node} (at most {max})");
+        return Err(Error::TooLarge(format!(
+            "describe returned {len} {field} for node {node} (at most {max})"
+        )));
     }
     Ok(())
 }
@@ -590,14 +603,6 @@ pub(crate) fn scene_context(
     }
 }
 
-fn root_cause(e: &impl std::fmt::Display) -> String {
-    single_line(&format!("{e:#}"))
-}
-
 fn single_line(s: &str) -> String {
     sandbox::one_line(s)
-}
-
-fn one_line(e: &anyhow::Error) -> String {
-    single_line(&format!("{e:#}"))
 }

@@ -34,11 +34,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
 use momastage_ssg as ssg;
 use notify::Watcher as _;
 
 use crate::engine::Runtime;
+use crate::error::{At as _, Error, Result};
 use crate::plugin::{LoadedPlugin, Loader, PluginKind};
 use momastage_scene::Scene;
 
@@ -129,7 +129,7 @@ impl<'r> Reloader<'r> {
             Some(s) => s.graph_builder(nodes)?.build(),
             None => ssg::SkillGraph::builder().nodes(nodes).build(),
         }
-        .context("the skill-state graph of the new plugin set")
+        .at(|| "the skill-state graph of the new plugin set".to_owned())
     }
 
     /// Reload after `paths` changed (written, created or removed). Returns
@@ -253,7 +253,7 @@ fn node_changes(
 /// 100 ms) or the receiver is dropped. Run it on its own thread.
 ///
 /// # Errors
-/// When the folder cannot be watched.
+/// [`Error::Watch`] when the folder cannot be watched.
 pub fn watch(
     mut reloader: Reloader<'_>,
     dir: &Path,
@@ -261,11 +261,14 @@ pub fn watch(
     stop: &AtomicBool,
 ) -> Result<()> {
     let (tx, rx) = std::sync::mpsc::channel();
-    let mut watcher = notify::recommended_watcher(tx)
-        .with_context(|| format!("cannot watch {}", dir.display()))?;
+    let cannot_watch = |source| Error::Watch {
+        path: dir.to_owned(),
+        source,
+    };
+    let mut watcher = notify::recommended_watcher(tx).map_err(cannot_watch)?;
     watcher
         .watch(dir, notify::RecursiveMode::NonRecursive)
-        .with_context(|| format!("cannot watch {}", dir.display()))?;
+        .map_err(cannot_watch)?;
     while !stop.load(Ordering::SeqCst) {
         let Some((paths, since)) = next_batch(&rx, stop) else {
             continue;

@@ -31,7 +31,6 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-use anyhow::Result;
 use wasmtime::component::{HasSelf, Linker};
 use wasmtime::{Engine, Store, UpdateDeadline};
 
@@ -40,6 +39,7 @@ use crate::bindings::skill::momastage::platform::{
 };
 use crate::caps::{CallControl, PluginState, Robot};
 use crate::engine::Runtime;
+use crate::error::{Error, Result};
 use crate::grants::Capability;
 use crate::http::HttpPolicy;
 
@@ -60,8 +60,15 @@ pub const BUDGET_GRACE: Duration = Duration::from_millis(250);
 /// runner and the adapter runner all use it.
 ///
 /// # Errors
-/// When a definition clashes (a host bug).
+/// [`Error::Linker`] when a definition clashes (a host bug).
 pub fn linker(engine: &Engine, capabilities: &BTreeSet<Capability>) -> Result<Linker<PluginState>> {
+    build_linker(engine, capabilities).map_err(Error::Linker)
+}
+
+fn build_linker(
+    engine: &Engine,
+    capabilities: &BTreeSet<Capability>,
+) -> wasmtime::Result<Linker<PluginState>> {
     let mut l: Linker<PluginState> = Linker::new(engine);
     wasmtime_wasi::p2::add_to_linker_sync(&mut l)?;
     crate::caps::shadow_monotonic_clock(&mut l)?;

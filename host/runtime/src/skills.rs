@@ -7,7 +7,6 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use anyhow::{Context, Result};
 use momastage_ssg as ssg;
 use serde::Serialize;
 use wasmtime::Store;
@@ -16,6 +15,7 @@ use crate::bindings::skill;
 use crate::bindings::wit;
 use crate::caps::{LogLine, PluginState, Robot};
 use crate::engine::Runtime;
+use crate::error::{Error, Result};
 use crate::grants::CapabilitySet;
 use crate::http::HttpPolicy;
 use crate::limits::{CallFailure, CallSpec, Limits};
@@ -73,17 +73,26 @@ impl StepOutcome {
 /// linked with exactly the capabilities it was granted.
 ///
 /// # Errors
-/// When the component does not link (a host bug: loading linked it).
+/// [`Error::SkillLink`] when the component does not link (a host bug:
+/// loading linked it), [`Error::Linker`] when the linker cannot be built.
 pub fn skill_pre(runtime: &Runtime, plugin: &LoadedPlugin) -> Result<SkillPre> {
     let linker = sandbox::linker(runtime.engine(), &plugin.capabilities)?;
-    let pre = linker
+    link(&linker, plugin)
+}
+
+/// `plugin`'s component linked by `linker`, as a skill.
+fn link(
+    linker: &wasmtime::component::Linker<PluginState>,
+    plugin: &LoadedPlugin,
+) -> Result<SkillPre> {
+    linker
         .instantiate_pre(&plugin.component)
-        .map_err(anyhow::Error::from)
-        .with_context(|| format!("linking plugin {}", plugin.info.name))?;
-    skill::SkillPre::new(pre)
+        .and_then(skill::SkillPre::new)
         .map(SkillPre)
-        .map_err(anyhow::Error::from)
-        .with_context(|| format!("linking plugin {}", plugin.info.name))
+        .map_err(|source| Error::SkillLink {
+            plugin: plugin.info.name.clone(),
+            source,
+        })
 }
 
 /// A skill component linked with its granted capabilities, ready to be
@@ -306,15 +315,7 @@ fn slot_for(runtime: &Runtime, linkers: &mut Linkers, p: &LoadedPlugin) -> Resul
             v.insert(sandbox::linker(runtime.engine(), &p.capabilities)?)
         }
     };
-    let pre = skill::SkillPre::new(
-        linker
-            .instantiate_pre(&p.component)
-            .map_err(anyhow::Error::from)
-            .with_context(|| format!("linking plugin {}", p.info.name))?,
-    )
-    .map(SkillPre)
-    .map_err(anyhow::Error::from)
-    .with_context(|| format!("linking plugin {}", p.info.name))?;
+    let pre = link(linker, p)?;
     Ok(PluginSlot {
         name: p.info.name.clone(),
         file: p.file.clone(),
@@ -348,7 +349,8 @@ impl<'r> SkillRunner<'r> {
     /// linked with exactly the capabilities it was granted at load.
     ///
     /// # Errors
-    /// When a plugin cannot be linked (a host bug: loading already linked it).
+    /// [`Error::SkillLink`] when a plugin cannot be linked (a host bug:
+    /// loading already linked it).
     pub fn new(
         runtime: &'r Runtime,
         plugins: &[LoadedPlugin],
@@ -385,7 +387,8 @@ impl<'r> SkillRunner<'r> {
     /// dropped, the others keep their live instances.
     ///
     /// # Errors
-    /// When a new component cannot be linked; the runner is unchanged then.
+    /// [`Error::SkillLink`] when a new component cannot be linked; the
+    /// runner is unchanged then.
     pub fn apply(&mut self, update: &Update) -> Result<()> {
         let skills: Vec<&LoadedPlugin> = update
             .plugins

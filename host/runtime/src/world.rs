@@ -5,7 +5,6 @@
 //! [`crate::grants`]) and how it is loaded and called, so it sits below
 //! both the granter and the loader.
 
-use anyhow::{Result, bail};
 use serde::Serialize;
 
 use crate::bindings;
@@ -29,12 +28,40 @@ impl PluginKind {
     }
 }
 
+/// Why a component's exports name no world of this contract.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Unclassified {
+    /// It exports neither world's interface.
+    #[error(
+        "wrong world: exports {}; a skill exports {} and an adapter {}",
+        nothing_or(exports),
+        bindings::SKILL_EXPORT,
+        bindings::ADAPTER_EXPORT
+    )]
+    WrongWorld { exports: Vec<String> },
+    /// It exports a world's interface of another contract version.
+    #[error(
+        "built for another contract version: exports {export}, this host implements momastage:platform@{}",
+        bindings::CONTRACT_VERSION
+    )]
+    OtherContract { export: String },
+}
+
+fn nothing_or(exports: &[String]) -> String {
+    if exports.is_empty() {
+        "nothing".to_owned()
+    } else {
+        exports.join(", ")
+    }
+}
+
 /// The world of a component that exports `exports`.
 ///
 /// # Errors
-/// When it exports neither world's interface, naming what it exports, or
-/// the interface of another contract version.
-pub fn classify(exports: &[String]) -> Result<PluginKind> {
+/// [`Unclassified::WrongWorld`] when it exports neither world's interface,
+/// naming what it exports; [`Unclassified::OtherContract`] for the
+/// interface of another contract version.
+pub fn classify(exports: &[String]) -> Result<PluginKind, Unclassified> {
     if exports.iter().any(|e| e == bindings::SKILL_EXPORT) {
         return Ok(PluginKind::Skill);
     }
@@ -46,21 +73,11 @@ pub fn classify(exports: &[String]) -> Result<PluginKind> {
             || e.starts_with("momastage:platform/adapter@")
     });
     if let Some(e) = other_version {
-        bail!(
-            "built for another contract version: exports {e}, this host implements momastage:platform@{}",
-            bindings::CONTRACT_VERSION
-        );
+        return Err(Unclassified::OtherContract { export: e.clone() });
     }
-    let shown = if exports.is_empty() {
-        "nothing".to_owned()
-    } else {
-        exports.join(", ")
-    };
-    bail!(
-        "wrong world: exports {shown}; a skill exports {} and an adapter {}",
-        bindings::SKILL_EXPORT,
-        bindings::ADAPTER_EXPORT
-    )
+    Err(Unclassified::WrongWorld {
+        exports: exports.to_vec(),
+    })
 }
 
 #[cfg(test)]
@@ -76,5 +93,11 @@ mod tests {
         );
         let err = classify(&["momastage:platform/skill-plugin@0.9.0".to_owned()]).unwrap_err();
         assert!(err.to_string().contains("another contract version"));
+        let err = classify(&[]).unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("wrong world: exports nothing; "),
+            "{err}"
+        );
     }
 }

@@ -39,7 +39,7 @@
 //! use momastage_runtime::adapter::contract::PlanRequest;
 //! # fn main() {}
 //! // `request` comes from `momastage_core::prompt::plan_request`.
-//! fn plan_once(request: &PlanRequest) -> anyhow::Result<()> {
+//! fn plan_once(request: &PlanRequest) -> momastage_runtime::Result<()> {
 //! let runtime = Runtime::new(None)?;
 //! let report = Loader::new(&runtime)?.load_dir("plugins".as_ref(), None)?;
 //! let plugin = momastage_runtime::adapter::find(&report, "offline").expect("built");
@@ -54,22 +54,22 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 use wasmtime::{Engine, Store};
 
 use crate::bindings::adapter::{VlmAdapter, VlmAdapterPre};
 use crate::caps::{Detached, LogLine, PluginState};
 use crate::engine::Runtime;
+use crate::error::{At as _, Error, Result};
 use crate::http::{
     AuthScheme, Credential, DEFAULT_CONNECT_TIMEOUT, DEFAULT_MAX_RESPONSE_BYTES, HttpEvent,
     HttpPolicy,
 };
-use crate::limits::{CallSpec, Limits};
+use crate::limits::{CallFailure, CallSpec, FailureKind, Limits};
 use crate::plugin::{LoadReport, LoadedPlugin, PluginKind};
 use crate::sandbox;
 
-pub mod contract;
+pub use crate::contract;
 mod wire;
 
 use crate::bindings::adapter::exports::momastage::platform::adapter::Setting;
@@ -173,8 +173,10 @@ impl AdapterConfig {
     /// `env`.
     ///
     /// # Errors
-    /// An endpoint that is not a URL, `api-key-env` without an endpoint, or
-    /// a variable that is not set.
+    /// [`Error::Config`] for an endpoint that is not a URL or
+    /// `api-key-env` without an endpoint, [`Error::KeyNotSet`] for a
+    /// variable that is not set, and a key that cannot be sent
+    /// ([`Error::At`] the `api-key-env` setting).
     pub fn policy(
         &self,
         name: &str,
@@ -187,7 +189,9 @@ impl AdapterConfig {
                     .ok()
                     .filter(|u| u.host().is_some())
                     .ok_or_else(|| {
-                        anyhow!("adapters.{name}.endpoint {e:?} is not an http(s) URL")
+                        Error::Config(format!(
+                            "adapters.{name}.endpoint {e:?} is not an http(s) URL"
+                        ))
                     })?,
             ),
             None => None,
@@ -212,13 +216,16 @@ impl AdapterConfig {
             );
         if let Some(var) = &self.api_key_env {
             let Some(uri) = &endpoint else {
-                bail!(
+                return Err(Error::Config(format!(
                     "adapters.{name}.api-key-env is set but there is no endpoint to send the key to"
-                );
+                )));
             };
-            let secret = env(var).filter(|s| !s.is_empty()).ok_or_else(|| {
-                anyhow!("the environment variable {var} (adapters.{name}.api-key-env) is not set")
-            })?;
+            let secret = env(var)
+                .filter(|s| !s.is_empty())
+                .ok_or_else(|| Error::KeyNotSet {
+                    var: var.clone(),
+                    adapter: name.to_owned(),
+                })?;
             let scheme = self.auth.unwrap_or(if plugin == "gemini" {
                 AuthScheme::GoogApiKey
             } else {
@@ -226,7 +233,8 @@ impl AdapterConfig {
             });
             policy = policy.with_credential(
                 Credential::for_endpoint(uri, scheme, secret)
-                    .with_context(|| format!("adapters.{name}.api-key-env"))?,
+                    .map_err(Error::Config)
+                    .at(|| format!("adapters.{name}.api-key-env"))?,
             );
         }
         Ok(policy)
@@ -335,9 +343,11 @@ impl Adapter {
     /// instantiate, `describe`, `configure`.
     ///
     /// # Errors
-    /// A component that is not an adapter or does not link, a bad
-    /// configuration (naming the field), a missing key variable, and a
-    /// `configure` that fails or traps — each naming the adapter.
+    /// A component that is not an adapter ([`Error::NotAnAdapter`]) or
+    /// does not link ([`Error::AdapterLink`]), a bad configuration or a
+    /// missing key variable ([`Error::At`] the adapter, naming the field),
+    /// and a `configure` that fails ([`Error::ConfigureFailed`]) or traps
+    /// ([`Error::AdapterCall`]) — each naming the adapter.
     pub fn start_with_env(
         runtime: &Runtime,
         plugin: &LoadedPlugin,
@@ -346,16 +356,16 @@ impl Adapter {
         env: &dyn Fn(&str) -> Option<String>,
     ) -> Result<Adapter> {
         if plugin.kind != PluginKind::Adapter {
-            bail!(
-                "adapter {name}: {} is a {} component, not an adapter",
-                plugin.file.display(),
-                plugin.kind.world()
-            );
+            return Err(Error::NotAnAdapter {
+                adapter: name.to_owned(),
+                file: plugin.file.clone(),
+                kind: plugin.kind,
+            });
         }
         let plugin_name = plugin.info.name.clone();
         let policy = config
             .policy(name, &plugin_name, env)
-            .with_context(|| format!("adapter {name}"))?;
+            .at(|| format!("adapter {name}"))?;
         Adapter::on(
             plugin,
             Setup {
@@ -372,15 +382,14 @@ impl Adapter {
     /// An adapter set up as `setup` says on `plugin`: linked,
     /// instantiated, described and configured.
     fn on(plugin: &LoadedPlugin, setup: Setup) -> Result<Adapter> {
-        let name = &setup.name;
-        let pre = VlmAdapterPre::new(
-            sandbox::linker(&setup.engine, &plugin.capabilities)?
-                .instantiate_pre(&plugin.component)
-                .map_err(anyhow::Error::from)
-                .with_context(|| {
-                    format!("adapter {name}: cannot link {}", plugin.file.display())
-                })?,
-        )?;
+        let pre = sandbox::linker(&setup.engine, &plugin.capabilities)?
+            .instantiate_pre(&plugin.component)
+            .map_err(|source| Error::AdapterLink {
+                adapter: setup.name.clone(),
+                file: plugin.file.clone(),
+                source,
+            })?;
+        let pre = VlmAdapterPre::new(pre).map_err(Error::Bindings)?;
         let mut adapter = Adapter {
             info: AdapterInfo {
                 name: plugin.info.name.clone(),
@@ -464,43 +473,54 @@ impl Adapter {
     }
 
     fn ensure_live(&mut self) -> Result<&mut Live> {
-        if self.live.is_none() {
-            let name = &self.name;
-            let mut store = self.new_store();
-            let instance = self
-                .pre
-                .instantiate(&mut store)
-                .map_err(|e| anyhow!("adapter {name}: {}", sandbox::failure(&store, &e)))?;
-            let iface = instance.momastage_platform_adapter();
-            sandbox::begin_call(&mut store, &CallSpec::describe(&self.limits));
-            let info = iface
-                .call_describe(&mut store)
-                .map_err(|e| anyhow!("adapter {name}: {}", sandbox::failure(&store, &e)))?;
-            let mut configure = CallSpec::describe(&self.limits);
-            configure.label = "configure".to_owned();
-            sandbox::begin_call(&mut store, &configure);
-            self.info.accepts_images = info.accepts_images;
-            self.info.wants_full_graph = info.wants_full_graph;
-            let settings: Vec<Setting> = self
-                .settings
-                .iter()
-                .map(|(key, value)| Setting {
-                    key: key.clone(),
-                    value: value.clone(),
-                })
-                .collect();
-            iface
-                .call_configure(&mut store, &settings)
-                .map_err(|e| anyhow!("adapter {name}: {}", sandbox::failure(&store, &e)))?
-                .map_err(|e| anyhow!("adapter {name}: configure failed: {}", wire::error(e)))?;
-            sandbox::end_call(&mut store);
-            let _ = self.policy.log.take();
-            store.data_mut().logs.clear();
-            self.live = Some(Live { store, instance });
-        }
-        self.live
-            .as_mut()
-            .ok_or_else(|| anyhow!("adapter {}: no instance", self.name))
+        let live = match self.live.take() {
+            Some(live) => live,
+            None => self.start_instance()?,
+        };
+        Ok(self.live.insert(live))
+    }
+
+    /// A fresh instance, described and configured.
+    fn start_instance(&mut self) -> Result<Live> {
+        let name = self.name.clone();
+        let trapped = |store: &Store<PluginState>, e: &wasmtime::Error| Error::AdapterCall {
+            adapter: name.clone(),
+            failure: sandbox::failure(store, e),
+        };
+        let mut store = self.new_store();
+        let instance = self
+            .pre
+            .instantiate(&mut store)
+            .map_err(|e| trapped(&store, &e))?;
+        let iface = instance.momastage_platform_adapter();
+        sandbox::begin_call(&mut store, &CallSpec::describe(&self.limits));
+        let info = iface
+            .call_describe(&mut store)
+            .map_err(|e| trapped(&store, &e))?;
+        let mut configure = CallSpec::describe(&self.limits);
+        configure.label = "configure".to_owned();
+        sandbox::begin_call(&mut store, &configure);
+        self.info.accepts_images = info.accepts_images;
+        self.info.wants_full_graph = info.wants_full_graph;
+        let settings: Vec<Setting> = self
+            .settings
+            .iter()
+            .map(|(key, value)| Setting {
+                key: key.clone(),
+                value: value.clone(),
+            })
+            .collect();
+        iface
+            .call_configure(&mut store, &settings)
+            .map_err(|e| trapped(&store, &e))?
+            .map_err(|e| Error::ConfigureFailed {
+                adapter: name.clone(),
+                error: wire::error(e),
+            })?;
+        sandbox::end_call(&mut store);
+        let _ = self.policy.log.take();
+        store.data_mut().logs.clear();
+        Ok(Live { store, instance })
     }
 
     fn run<T>(
@@ -538,8 +558,13 @@ impl Adapter {
             Err(_) => {
                 // The instance is in an unknown state: drop it.
                 self.live = None;
-                let f = failure.map_or_else(|| format!("{what} failed"), |f| f.message);
-                bail!("adapter {name}: {f}")
+                Err(Error::AdapterCall {
+                    adapter: name,
+                    failure: failure.unwrap_or_else(|| CallFailure {
+                        kind: FailureKind::Trap,
+                        message: format!("{what} failed"),
+                    }),
+                })
             }
         }
     }
@@ -548,9 +573,9 @@ impl Adapter {
     /// them.
     ///
     /// # Errors
-    /// Only a trap or an overrun of the deadline (the instance is then
-    /// replaced on the next call); an adapter's own error is in
-    /// [`Call::result`].
+    /// Only [`Error::AdapterCall`], for a trap or an overrun of the
+    /// deadline (the instance is then replaced on the next call); an
+    /// adapter's own error is in [`Call::result`].
     pub fn plan(&mut self, request: &PlanRequest) -> Result<Call<Proposal>> {
         let stripped;
         let request = if !self.info.accepts_images && !request.images.is_empty() {
