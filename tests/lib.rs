@@ -97,6 +97,8 @@ pub struct LoggedRun {
     pub events: Vec<(String, serde_json::Value)>,
     /// The verdict of each plan attempt, in order.
     pub verdicts: Vec<String>,
+    /// The report the run ended with (JSON), once it has ended.
+    pub summary: Option<serde_json::Value>,
 }
 
 /// The newest run in `db`.
@@ -115,6 +117,7 @@ pub fn newest_run(db: &Path) -> LoggedRun {
             .map(|(k, b)| (k, serde_json::from_str(&b).expect("event JSON")))
             .collect(),
         verdicts: attempts.into_iter().map(|a| a.verdict).collect(),
+        summary: db.summary(newest.id).expect("summary"),
     }
 }
 

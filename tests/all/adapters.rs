@@ -5,7 +5,7 @@
 use std::sync::OnceLock;
 use std::time::Duration;
 
-use momastage_core::prompt::{self, PlanContext};
+use momastage_core::prompt::{self, PlanContext, PromptProfile};
 use momastage_runtime::adapter::contract::{AdapterError, GraphForm, PlanRequest, Proposal};
 use momastage_runtime::adapter::{self, Adapter, AdapterConfig, Call};
 use momastage_runtime::caps::{Image, ImageEncoding};
@@ -42,7 +42,7 @@ fn loaded() -> &'static (Runtime, LoadReport) {
     })
 }
 
-fn start(plugin_name: &str, config: &AdapterConfig) -> anyhow::Result<Adapter> {
+fn start(plugin_name: &str, config: &AdapterConfig) -> momastage_runtime::Result<Adapter> {
     let (runtime, report) = loaded();
     let p = adapter::find(report, plugin_name).expect("adapter loaded");
     Adapter::start_with_env(runtime, p, plugin_name, config, &env)
@@ -130,6 +130,9 @@ fn request(
         repair: false,
         images,
         scene_graph: None,
+        // The offline planner is an oracle: it gets the state and goals.
+        profile: PromptProfile::Paper,
+        oracle: true,
     })
 }
 
@@ -269,17 +272,11 @@ fn offline_reads_simple_instructions_and_refuses_the_rest() {
         }
         other => panic!("expected needs-language-model, got {other:?}"),
     }
-    match a
-        .plan(&request(
-            &g,
-            GraphForm::Topology,
-            "go to the pantry",
-            &[],
-            &[],
-        ))
-        .expect("no trap")
-        .result
-    {
+    // A request built for a model (not an oracle), in the topology form,
+    // carries no P and Δ: the offline planner says it needs them.
+    let mut topology = request(&g, GraphForm::Topology, "go to the pantry", &[], &[]);
+    topology.nodes.clear();
+    match a.plan(&topology).expect("no trap").result {
         Err(AdapterError::Refused(m)) => assert!(m.contains("full graph"), "{m}"),
         other => panic!("expected refused, got {other:?}"),
     }
@@ -311,6 +308,8 @@ fn offline_navigates_the_kitchen_with_the_bundled_skills() {
         repair: false,
         images: &[],
         scene_graph: None,
+        profile: PromptProfile::Paper,
+        oracle: true,
     });
     let p = adapter::find(&report, "offline").expect("offline in plugins/");
     let mut a = Adapter::start(runtime, p, "offline", &AdapterConfig::default()).expect("start");

@@ -142,7 +142,7 @@ fn a_skill_reloaded_mid_run_serves_the_next_step_and_a_broken_reload_leaves_it_s
     );
     let sim = setup::simulated(&scene, &SimSetup::default()).expect("simulated robot");
     let robot: Arc<dyn Robot> = sim.robot.clone();
-    let c0 = session::initial_state(robot.as_ref(), &scene);
+    let c0 = session::initial_state(robot.as_ref(), &scene).expect("initial state");
     let mut runner =
         SkillRunner::new(&runtime, &plugins, robot.clone(), Some(&scene)).expect("runner");
     let mut reloads = Scripted {
@@ -398,6 +398,9 @@ fn an_adapter_changed_mid_run_answers_the_next_replan_and_a_broken_one_leaves_it
         instruction: task.instruction.clone(),
         ground_truth: None,
         world: Some(&*sim.world),
+        profile: momastage_core::prompt::PromptProfile::Paper,
+        robot: None,
+        backoff: std::time::Duration::ZERO,
         log: Vec::new(),
     };
 
@@ -410,7 +413,7 @@ fn an_adapter_changed_mid_run_answers_the_next_replan_and_a_broken_one_leaves_it
     assert_eq!(planner.set_adapter(&other[0]), Ok(false));
 
     let robot: Arc<dyn Robot> = sim.robot.clone();
-    let c0 = session::initial_state(robot.as_ref(), &scene);
+    let c0 = session::initial_state(robot.as_ref(), &scene).expect("initial state");
     let mut runner =
         SkillRunner::new(&runtime, &report.plugins, robot.clone(), Some(&scene)).expect("runner");
     let fresh = std::fs::read(&offline).expect("read");

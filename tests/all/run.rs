@@ -117,6 +117,66 @@ fn a_force_limit_ends_the_run_with_nothing_replanned() {
     assert_eq!(finished, 1, "nothing runs after the FLE");
     let (_, end) = events.last().expect("events");
     assert_eq!(end["end"]["end"], "force-limit");
+    let summary = newest_run(&db).summary.expect("summary");
+    assert_eq!(summary["terminal"], "FLE");
+}
+
+/// The paper's GT sequencing is open loop: the first deviation ends it.
+#[test]
+fn the_ground_truth_open_loop_stops_at_its_first_deviation() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let out = run(
+        &db,
+        &[
+            "--task",
+            "easy-plate-to-cupboard",
+            "--method",
+            "gt",
+            "--force",
+            "grasp-miss@0",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let run = newest_run(&db);
+    assert_eq!(run.status, "failed");
+    let finished = run
+        .events
+        .iter()
+        .filter(|(k, _)| k == "step-finished")
+        .count();
+    assert_eq!(finished, 1, "nothing runs after the first deviation");
+    assert!(
+        !run.events
+            .iter()
+            .any(|(k, _)| k == "replanned" || k == "retry")
+    );
+    let summary = run.summary.expect("summary");
+    assert_eq!(summary["deviations"], 1);
+    assert_eq!(summary["terminal"], "TLE");
+    // `gt-closed` recovers from the same miss.
+    let db = dir.path().join("closed.sqlite");
+    let out = run_args(&db, "gt-closed");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    assert_eq!(newest_run(&db).status, "succeeded");
+}
+
+fn run_args(db: &Path, method: &str) -> Output {
+    run(
+        db,
+        &[
+            "--task",
+            "easy-plate-to-cupboard",
+            "--method",
+            method,
+            "--force",
+            "grasp-miss@0",
+        ],
+    )
 }
 
 #[test]

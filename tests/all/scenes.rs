@@ -470,6 +470,51 @@ fn every_builtin_scene_loads_every_plugin() {
     }
 }
 
+/// Topology extraction keeps what each task needs: for every task of
+/// every bundled scene, the semantic steps of its ground truth lie inside
+/// the subgraph extracted from its instruction, and the ground truth
+/// verifies on a graph of the extracted nodes (with every action skill)
+/// alone.
+#[test]
+fn every_ground_truth_lies_inside_its_extracted_topology() {
+    for (name, _) in BUILTIN {
+        let scene = builtin(name);
+        let g = graph(&scene);
+        let vocabulary = scene.vocabulary().expect("vocabulary");
+        let c0 = scene.initial_state().expect("initial state");
+        for task in scene.tasks() {
+            let topology = g.extract_topology(&task.instruction, &vocabulary, c0.region.as_ref());
+            let kept: std::collections::BTreeSet<&str> =
+                topology.nodes.iter().map(|n| n.as_str()).collect();
+            let plan = task.ground_truth().expect("ground truth");
+            let missing: Vec<&str> = plan
+                .iter()
+                .map(|s| s.node.as_str())
+                .filter(|n| node(&g, n).kind == SkillKind::Semantic && !kept.contains(n))
+                .collect();
+            assert!(
+                missing.is_empty(),
+                "{name} {}: {missing:?} are outside the topology extracted from {:?}",
+                task.id,
+                task.instruction
+            );
+            let sub: Vec<SkillNode> = g
+                .nodes()
+                .iter()
+                .filter(|n| n.kind == SkillKind::Action || kept.contains(n.id.as_str()))
+                .cloned()
+                .collect();
+            let sub = scene
+                .graph_builder(sub)
+                .expect("builder")
+                .build()
+                .unwrap_or_else(|e| panic!("{name} {}: the subgraph does not build: {e}", task.id));
+            sub.verify(&c0, &plan)
+                .unwrap_or_else(|r| panic!("{name} {}: on the subgraph: {r}", task.id));
+        }
+    }
+}
+
 mod execution {
     //! Ground truths executed open loop on the simulated robot with the
     //! real skill components: the simulated world, not the symbolic

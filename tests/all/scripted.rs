@@ -61,6 +61,27 @@ fn model(plans: Vec<String>) -> (Server, Arc<Mutex<Vec<String>>>) {
     (server, prompts)
 }
 
+/// As [`model`], but scene checks are answered from `checks` in order
+/// ("holds" once they run out).
+fn model_with_checks(plans: Vec<String>, checks: Vec<bool>) -> Server {
+    let asked = Arc::new(Mutex::new((0usize, 0usize)));
+    Server::respond(move |seen, _| {
+        let mut n = asked.lock().expect("counts");
+        if is_check(seen) {
+            let holds = checks.get(n.1).copied().unwrap_or(true);
+            n.1 += 1;
+            return chat(&if holds {
+                r#"{"holds":true,"explanation":"the scene shows it"}"#.to_owned()
+            } else {
+                r#"{"holds":false,"explanation":"the door is still shut"}"#.to_owned()
+            });
+        }
+        let i = n.0.min(plans.len() - 1);
+        n.0 += 1;
+        chat(&plans[i])
+    })
+}
+
 fn run(db: &Path, server: &Server, args: &[&str]) -> Output {
     let dir = db.parent().expect("db dir");
     let config = dir.join("momastage.toml");
@@ -153,14 +174,13 @@ fn an_invalid_proposal_is_rejected_with_its_structured_error_and_the_repair_runs
         "{}",
         prompts[1]
     );
-    // With a bridge the SSG search found to the offending step.
-    assert!(
-        prompts[1].contains(
-            "suggestion: replace step 1 with left-arm-pick-blue-plate, navigate-from-dining-table-to-cupboard"
-        ),
-        "{}",
-        prompts[1]
-    );
+    // The paper's profile: the structured error and nothing the model
+    // could not have seen — no repair hint, no symbolic state, no goals.
+    for p in &prompts {
+        for hidden in ["suggestion:", "Current state:", "Goals:"] {
+            assert!(!p.contains(hidden), "{hidden} in\n{p}");
+        }
+    }
     // Only the repaired plan moved the robot.
     assert_eq!(nodes_run(&log.events), GROUND_TRUTH);
     assert!(stdout.contains("goals met: 3 of 3"), "{stdout}");
@@ -226,4 +246,120 @@ fn sayplan_repairs_from_the_scene_graph_and_the_host_refuses_what_the_embodiment
         reason.contains("left gripper holds blue-plate, requires free"),
         "{reason}"
     );
+}
+
+/// The paper's closed loop: a scene check that says the fridge did not
+/// open is a deviation, recovered from c_obs (where the fridge is still
+/// shut) by running the opener again.
+#[test]
+fn a_failed_semantic_check_is_recovered_from_what_was_observed() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let gt = [
+        "navigate-from-dining-table-to-fridge-front",
+        "open-fridge",
+        "navigate-from-fridge-front-to-fridge",
+        "pick-yogurt",
+        "navigate-from-fridge-to-dining-table",
+        "place-yogurt",
+        "navigate-from-dining-table-to-fridge-front",
+        "close-fridge",
+    ];
+    let server = model_with_checks(vec![plan_json(&gt)], vec![false]);
+    let out = run(
+        &db,
+        &server,
+        &["--scene", "set-table-per-object", "--task", "fetch-yogurt"],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let log = newest_run(&db);
+    assert_eq!(
+        log.status,
+        "succeeded",
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let deviation = log
+        .events
+        .iter()
+        .find(|(k, _)| k == "deviation")
+        .map(|(_, v)| v)
+        .expect("a deviation");
+    assert_eq!(deviation["node"], "open-fridge");
+    let m = deviation["mismatches"][0].as_str().unwrap_or_default();
+    assert!(
+        m.starts_with("semantic check: the scene does not show it"),
+        "{m}"
+    );
+    let opened = nodes_run(&log.events)
+        .iter()
+        .filter(|n| *n == "open-fridge")
+        .count();
+    assert_eq!(opened, 2, "the opener ran again");
+    let summary = log.summary.expect("summary");
+    assert_eq!(summary["deviations"], 1);
+    assert!(summary["terminal"].is_null());
+}
+
+/// VLM-Direct is unverified: a skill the model made up is recorded and
+/// fails the run at its step, nothing having moved for it.
+#[test]
+fn vlm_direct_runs_a_made_up_skill_as_the_failure_it_is() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let (server, prompts) = model(vec![plan_json(&[
+        "left-arm-pick-blue-plate",
+        "teleport-to-cupboard",
+        "left-arm-place-blue-plate",
+    ])]);
+    let out = run(
+        &db,
+        &server,
+        &["--task", "easy-plate-to-cupboard", "--method", "vlm-direct"],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let log = newest_run(&db);
+    assert_eq!(log.status, "failed");
+    assert_eq!(nodes_run(&log.events), ["left-arm-pick-blue-plate"]);
+    let deviation = log
+        .events
+        .iter()
+        .find(|(k, _)| k == "deviation")
+        .map(|(_, v)| v)
+        .expect("a deviation");
+    assert_eq!(deviation["node"], "teleport-to-cupboard");
+    // The schema the model was given did not enumerate the ids.
+    let prompts = prompts.lock().expect("prompts").clone();
+    assert_eq!(prompts.len(), 1);
+    // The plan's verdict records what verification would have said.
+    assert!(
+        log.verdicts[0].contains("unknown-skill") || log.verdicts[0].contains("unknown skill"),
+        "{:?}",
+        log.verdicts
+    );
+}
+
+/// An unverified plan that drives away before picking: the place is
+/// blocked by its unmet precondition — PTF.
+#[test]
+fn an_open_loop_step_blocked_by_its_precondition_is_ptf() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let (server, _) = model(vec![plan_json(&[
+        "navigate-from-dining-table-to-cupboard",
+        "left-arm-place-blue-plate",
+    ])]);
+    let out = run(
+        &db,
+        &server,
+        &["--task", "easy-plate-to-cupboard", "--method", "vlm-direct"],
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let log = newest_run(&db);
+    assert_eq!(log.status, "failed");
+    assert_eq!(
+        nodes_run(&log.events),
+        ["navigate-from-dining-table-to-cupboard"]
+    );
+    assert_eq!(log.summary.expect("summary")["terminal"], "PTF");
 }

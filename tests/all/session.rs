@@ -143,9 +143,7 @@ fn a_session_without_a_robot_plans_but_does_not_run() {
         .open()
         .expect("session");
     let task = Task::from_scene(session.scene(), "easy-plate-to-cupboard").expect("task");
-    let out = session
-        .plan(&task, momastage_core::planner::Method::Momastage, 3)
-        .expect("plan");
+    let out = session.plan(&task, &RunOptions::default()).expect("plan");
     assert!(out.planned.plan.is_some() && out.planned.verified);
     let err = session
         .start_run(&task, RunOptions::default())

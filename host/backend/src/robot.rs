@@ -30,6 +30,27 @@ const JOINT_TOL: f64 = 2e-3;
 const STILL_SPEED: f64 = 1e-3;
 /// Below this change per poll the jaws are still, m.
 const JAW_STILL: f64 = 2e-5;
+/// The oldest arm or gripper reading handed out: the Piper reports at
+/// 200 Hz, so a reading older than this means the arm fell silent.
+pub const ARM_READING_MAX_AGE: Duration = Duration::from_millis(100);
+/// The oldest odometry handed out (the Tracer reports at 50 Hz).
+pub const BASE_READING_MAX_AGE: Duration = Duration::from_millis(200);
+
+/// `Ok` when a reading of `what` is `age` old and no older than `max`;
+/// otherwise `unavailable`, naming the device and how old it is.
+fn fresh(what: &str, age: Option<Duration>, max: Duration) -> Result<(), CapabilityError> {
+    match age {
+        Some(a) if a <= max => Ok(()),
+        Some(a) => Err(CapabilityError::Unavailable(format!(
+            "{what}: the last reading is {} ms old (at most {} ms is accepted)",
+            a.as_millis(),
+            max.as_millis()
+        ))),
+        None => Err(CapabilityError::Unavailable(format!(
+            "{what}: no reading has arrived"
+        ))),
+    }
+}
 
 /// Lets the simulated world react to what the robot is told to do.
 pub trait WorldHooks: Send + Sync {
@@ -157,7 +178,14 @@ impl DriverRobot {
             .unwrap_or_default()
     }
 
-    fn arm_state_of(&self, a: &drv::Arm) -> ArmState {
+    /// The arm's state, refused when its joint reading is missing or
+    /// stale.
+    fn arm_state_of(&self, a: &drv::Arm) -> Result<ArmState, CapabilityError> {
+        fresh(
+            &format!("arm {}", a.name()),
+            a.joints_age(),
+            ARM_READING_MAX_AGE,
+        )?;
         let s = a.state();
         let target = self.target(a.name());
         let velocities: Vec<f64> = s.motors.iter().map(|m| m.speed).collect();
@@ -169,7 +197,7 @@ impl DriverRobot {
                     .any(|(t, q)| (t - q).abs() > JOINT_TOL)
             });
         let alarms = drv::Arm::alarms_of(&s);
-        ArmState {
+        Ok(ArmState {
             positions: s.joints.to_vec(),
             velocities,
             efforts,
@@ -184,12 +212,18 @@ impl DriverRobot {
             enabled: a.is_fresh() && s.motors.iter().all(|m| m.status.enabled()),
             moving,
             alarms,
-        }
+        })
     }
 
+    /// The gripper's reading, refused when it is missing or stale.
     fn reading(&self, name: &str) -> Result<GripperReading, CapabilityError> {
         let g = self.gripper(name)?;
         let r = g.reading();
+        fresh(
+            &format!("{name} gripper"),
+            r.age(self.robot.now()),
+            ARM_READING_MAX_AGE,
+        )?;
         let mut last = self.last_jaw.lock().unwrap_or_else(PoisonError::into_inner);
         let prev = last.insert(name.to_owned(), r.width);
         Ok(GripperReading {
@@ -308,16 +342,13 @@ impl Robot for DriverRobot {
         let start = self.robot.now();
         let mut still = 0;
         loop {
-            let s = self.arm_state_of(&a);
+            let s = self.arm_state_of(&a)?;
             if s.alarms.iter().any(|x| x.contains("collision")) {
                 let _ = a.hold();
                 return Err(CapabilityError::ForceLimit(format!(
                     "arm {arm}: collision protection tripped ({})",
                     s.alarms.join(", ")
                 )));
-            }
-            if !a.is_fresh() {
-                return Err(CapabilityError::Unavailable(format!("arm {arm} is silent")));
             }
             still = if s.moving { 0 } else { still + 1 };
             if still >= 3 {
@@ -338,7 +369,7 @@ impl Robot for DriverRobot {
 
     fn arm_state(&self, arm: &str) -> Result<ArmState, CapabilityError> {
         let a = self.arm(arm)?;
-        Ok(self.arm_state_of(&a))
+        self.arm_state_of(&a)
     }
 
     fn grippers(&self) -> Vec<String> {
@@ -410,11 +441,7 @@ impl Robot for DriverRobot {
 
     fn base_odometry(&self) -> Result<OdometryReading, CapabilityError> {
         let b = self.robot.base();
-        if !b.is_fresh() {
-            return Err(CapabilityError::Unavailable(
-                "the base is silent".to_owned(),
-            ));
-        }
+        fresh("the base", b.odometry_age(), BASE_READING_MAX_AGE)?;
         let p = b.pose();
         let t = b.twist();
         Ok(OdometryReading {

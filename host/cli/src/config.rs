@@ -235,7 +235,9 @@ impl HostConfig {
     /// # Errors
     /// Invalid sandbox settings, or an engine that does not start.
     pub fn runtime(&self, cache: bool) -> Result<Runtime> {
-        Runtime::with_options(self.runtime_options(cache.then(CompileCache::default_dir))?)
+        Ok(Runtime::with_options(
+            self.runtime_options(cache.then(CompileCache::default_dir))?,
+        )?)
     }
 
     /// A session builder with this configuration's engine settings,

@@ -16,6 +16,7 @@ use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use momastage_core::planner::{Method, Model, Planner};
+use momastage_core::prompt::PromptProfile;
 use momastage_core::session;
 use momastage_runtime::adapter::contract::{
     CheckRequest, PlanRequest, PlanStep, Proposal, Usage, Verdict,
@@ -46,7 +47,7 @@ impl Model for Recorded {
     fn info(&self) -> &AdapterInfo {
         &self.info
     }
-    fn plan(&mut self, _request: &PlanRequest) -> anyhow::Result<Call<Proposal>> {
+    fn plan(&mut self, _request: &PlanRequest) -> momastage_runtime::Result<Call<Proposal>> {
         let steps = &self.replies[self.next % self.replies.len()];
         self.next += 1;
         let usage = Usage {
@@ -74,8 +75,8 @@ impl Model for Recorded {
             http: Vec::new(),
         })
     }
-    fn check(&mut self, _request: &CheckRequest) -> anyhow::Result<Call<Verdict>> {
-        anyhow::bail!("not used")
+    fn check(&mut self, _request: &CheckRequest) -> momastage_runtime::Result<Call<Verdict>> {
+        Err(momastage_runtime::Error::Config("not used".into()))
     }
 }
 
@@ -90,12 +91,12 @@ impl Model for Capture {
     fn info(&self) -> &AdapterInfo {
         &self.info
     }
-    fn plan(&mut self, request: &PlanRequest) -> anyhow::Result<Call<Proposal>> {
+    fn plan(&mut self, request: &PlanRequest) -> momastage_runtime::Result<Call<Proposal>> {
         self.request = Some(request.clone());
-        anyhow::bail!("captured")
+        Err(momastage_runtime::Error::Config("captured".into()))
     }
-    fn check(&mut self, _request: &CheckRequest) -> anyhow::Result<Call<Verdict>> {
-        anyhow::bail!("not used")
+    fn check(&mut self, _request: &CheckRequest) -> momastage_runtime::Result<Call<Verdict>> {
+        Err(momastage_runtime::Error::Config("not used".into()))
     }
 }
 
@@ -142,6 +143,9 @@ fn bench(c: &mut Criterion) {
                     instruction: task.instruction.clone(),
                     ground_truth: None,
                     world: None,
+                    profile: PromptProfile::Paper,
+                    robot: None,
+                    backoff: Duration::ZERO,
                     log: Vec::new(),
                 };
                 let p = planner.plan_task(black_box(&c0), black_box(&goals));
@@ -169,6 +173,9 @@ fn bench(c: &mut Criterion) {
         instruction: task.instruction.clone(),
         ground_truth: None,
         world: None,
+        profile: PromptProfile::Paper,
+        robot: None,
+        backoff: Duration::ZERO,
         log: Vec::new(),
     };
     let _ = planner.plan_task(&c0, &goals);

@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use crate::events::{Event, EventSink, RunEnd};
 pub use crate::planner::Attempt;
+use crate::prompt::PromptProfile;
 
 const SCHEMA: &str = "
 CREATE TABLE IF NOT EXISTS runs (
@@ -65,6 +66,17 @@ CREATE TABLE IF NOT EXISTS snapshots (
     PRIMARY KEY (run_id, seq)
 );
 ";
+
+/// Changes to [`SCHEMA`], in order: migration `i` takes a database from
+/// `user_version` `i + 1` to `i + 2` (a new database starts at 1).
+const MIGRATIONS: &[&str] = &[
+    // 2: each attempt's prompt profile, whether an oracle made it, and the
+    // adapter's log lines and HTTP exchanges (JSON lists of strings).
+    "ALTER TABLE attempts ADD COLUMN profile TEXT;
+     ALTER TABLE attempts ADD COLUMN oracle INTEGER NOT NULL DEFAULT 0;
+     ALTER TABLE attempts ADD COLUMN logs TEXT NOT NULL DEFAULT '[]';
+     ALTER TABLE attempts ADD COLUMN http TEXT NOT NULL DEFAULT '[]';",
+];
 
 /// One run with its events (kind, JSON body) and attempts, in order.
 pub type RunRecord = (RunRow, Vec<(String, String)>, Vec<Attempt>);
@@ -127,6 +139,7 @@ impl RunDb {
         )?;
         conn.execute_batch(SCHEMA)
             .with_context(|| format!("{} is not a run database", path.display()))?;
+        migrate(&conn).with_context(|| format!("upgrading run database {}", path.display()))?;
         let db = RunDb {
             conn,
             path: path.to_owned(),
@@ -202,7 +215,10 @@ impl RunDb {
     pub fn attempt(&self, run: i64, a: &Attempt) -> Result<()> {
         let seq = self.next_seq("attempts", run)?;
         self.conn.execute(
-            "INSERT INTO attempts VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+            "INSERT INTO attempts (run_id, seq, purpose, prompt, reply, prompt_tokens,
+                 completion_tokens, reasoning_tokens, latency_ms, verdict, profile, oracle, logs,
+                 http)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)",
             params![
                 run,
                 seq,
@@ -213,7 +229,11 @@ impl RunDb {
                 a.completion_tokens,
                 a.reasoning_tokens,
                 a.latency_ms,
-                a.verdict
+                a.verdict,
+                a.profile.map(PromptProfile::as_str),
+                a.oracle,
+                serde_json::to_string(&a.logs)?,
+                serde_json::to_string(&a.http)?
             ],
         )?;
         Ok(())
@@ -297,6 +317,25 @@ impl RunDb {
         Ok(rows)
     }
 
+    /// A run's summary (the report it ended with), when it has ended.
+    ///
+    /// # Errors
+    /// On a database error, or a summary that is not JSON.
+    pub fn summary(&self, run: i64) -> Result<Option<serde_json::Value>> {
+        let text: Option<Option<String>> = self
+            .conn
+            .query_row(
+                "SELECT summary FROM runs WHERE id = ?1",
+                params![run],
+                |r| r.get(0),
+            )
+            .optional()?;
+        Ok(match text.flatten() {
+            Some(t) => Some(serde_json::from_str(&t)?),
+            None => None,
+        })
+    }
+
     /// One run and its events (kind, JSON body) and attempts, in order.
     ///
     /// # Errors
@@ -314,7 +353,8 @@ impl RunDb {
             .collect::<rusqlite::Result<_>>()?;
         let mut stmt = self.conn.prepare(
             "SELECT purpose, prompt, reply, prompt_tokens, completion_tokens, reasoning_tokens,
-                    latency_ms, verdict FROM attempts WHERE run_id = ?1 ORDER BY seq",
+                    latency_ms, verdict, profile, oracle, logs, http FROM attempts
+             WHERE run_id = ?1 ORDER BY seq",
         )?;
         let attempts = stmt
             .query_map(params![run], |r| {
@@ -327,6 +367,12 @@ impl RunDb {
                     reasoning_tokens: r.get(5)?,
                     latency_ms: r.get(6)?,
                     verdict: r.get(7)?,
+                    profile: r
+                        .get::<_, Option<String>>(8)?
+                        .and_then(|p| p.parse::<PromptProfile>().ok()),
+                    oracle: r.get(9)?,
+                    logs: json_list(&r.get::<_, String>(10)?),
+                    http: json_list(&r.get::<_, String>(11)?),
                 })
             })?
             .collect::<rusqlite::Result<_>>()?;
@@ -370,6 +416,27 @@ impl EventSink for DbSink<'_> {
             self.error = Some(format!("{e:#}"));
         }
     }
+}
+
+/// A JSON list of strings as stored; a malformed one reads as empty.
+fn json_list(text: &str) -> Vec<String> {
+    serde_json::from_str(text).unwrap_or_default()
+}
+
+/// Brings a database created by an older host up to [`MIGRATIONS`], in
+/// one transaction.
+fn migrate(conn: &Connection) -> rusqlite::Result<()> {
+    let version: i64 = conn.query_row("PRAGMA user_version", [], |r| r.get(0))?;
+    let version = usize::try_from(version.max(1)).unwrap_or(1);
+    if version > MIGRATIONS.len() {
+        return Ok(());
+    }
+    let tx = conn.unchecked_transaction()?;
+    for m in &MIGRATIONS[version - 1..] {
+        tx.execute_batch(m)?;
+    }
+    tx.execute_batch(&format!("PRAGMA user_version = {}", MIGRATIONS.len() + 1))?;
+    tx.commit()
 }
 
 #[cfg(test)]

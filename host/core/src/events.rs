@@ -47,6 +47,13 @@ pub enum Event {
         holds: bool,
         explanation: String,
     },
+    /// A semantic check that could not be answered (the adapter failed or
+    /// erred): the step stands on proprioception alone.
+    Unconfirmed {
+        index: usize,
+        node: String,
+        reason: String,
+    },
     Deviation {
         index: usize,
         node: String,
@@ -128,6 +135,36 @@ impl RunEnd {
     }
 }
 
+/// Why a failed run ended, in the paper's taxonomy of terminal failures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+pub enum TerminalCause {
+    /// Force limit exceeded: a collision or an overload, terminal at once.
+    #[serde(rename = "FLE")]
+    Fle,
+    /// Time limit exceeded: a skill did not reach its outcome within its
+    /// budget — it timed out, or ended without the outcome (a missed grasp,
+    /// a blocked path, a scene that does not show the result) and the run
+    /// could not recover.
+    #[serde(rename = "TLE")]
+    Tle,
+    /// Precondition-triggered failure: a step was blocked because an
+    /// earlier failure left its precondition unmet.
+    #[serde(rename = "PTF")]
+    Ptf,
+}
+
+impl TerminalCause {
+    /// `FLE`, `TLE` or `PTF`.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TerminalCause::Fle => "FLE",
+            TerminalCause::Tle => "TLE",
+            TerminalCause::Ptf => "PTF",
+        }
+    }
+}
+
 /// The summary of a run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunReport {
@@ -139,5 +176,11 @@ pub struct RunReport {
     pub deviations: usize,
     pub replans: usize,
     pub semantic_checks: usize,
+    /// Semantic checks that could not be answered.
+    pub unconfirmed: usize,
+    /// Why the run failed; `None` when it succeeded, was cancelled, or
+    /// ended for a reason outside the taxonomy (no plan, a plugin that is
+    /// no longer served).
+    pub terminal: Option<TerminalCause>,
     pub final_state: ssg::RobotState,
 }

@@ -7,6 +7,11 @@
 //! expected state when proprioception agrees with it, and otherwise left
 //! for a semantic check.
 //!
+//! A reading that fails — the device is silent, or its last reading is
+//! older than the backend accepts — confirms nothing: it is a mismatch
+//! (`no feedback`), so the step deviates. Only a gripper the robot does
+//! not sense at all leaves its outcome to a semantic check.
+//!
 //! The same rule reads the initial state `c_0` before a run
 //! ([`initial_state`]): the region from odometry, a gripper that reads
 //! loaded as holding an object the monitor cannot name.
@@ -20,12 +25,17 @@ use momastage_scene::Scene;
 /// The initial symbolic state: read from proprioception (region from
 /// odometry, grippers from width and effort), with the scene's object
 /// placements.
-#[must_use]
-pub fn initial_state(robot: &dyn Robot, scene: &Scene) -> ssg::RobotState {
-    let region = robot
+///
+/// # Errors
+/// A reading that fails (the base or a gripper the robot senses is silent,
+/// or its reading is stale): a run does not start from a state nobody
+/// observed.
+pub fn initial_state(robot: &dyn Robot, scene: &Scene) -> Result<ssg::RobotState, String> {
+    let odometry = robot
         .base_odometry()
-        .ok()
-        .and_then(|o| scene.region_at(o.pose.x, o.pose.y))
+        .map_err(|e| format!("cannot read the initial state: base: {e}"))?;
+    let region = scene
+        .region_at(odometry.pose.x, odometry.pose.y)
         .and_then(|r| ssg::RegionId::new(r.name.clone()).ok());
     let grippers = scene
         .embodiment
@@ -40,15 +50,22 @@ pub fn initial_state(robot: &dyn Robot, scene: &Scene) -> ssg::RobotState {
             state.placements.insert(id, r);
         }
     }
+    let sensed = robot.grippers();
     for g in &scene.embodiment.grippers {
-        if let (Ok(r), Ok(id)) = (robot.gripper_state(g), ssg::GripperId::new(g.clone()))
+        if !sensed.contains(g) {
+            continue;
+        }
+        let r = robot
+            .gripper_state(g)
+            .map_err(|e| format!("cannot read the initial state: {g} gripper: {e}"))?;
+        if let Ok(id) = ssg::GripperId::new(g.clone())
             && r.width > OCCUPIED_WIDTH
             && r.effort > OCCUPIED_EFFORT
         {
             state.set_occupancy(&id, ssg::Occupancy::Holding(unknown_object()));
         }
     }
-    state
+    Ok(state)
 }
 
 /// A closed gripper wider than this holds something, metres.
@@ -80,6 +97,9 @@ pub struct Observation {
     pub mismatches: Vec<String>,
     /// Parts of the expected outcome proprioception cannot confirm.
     pub unconfirmed: Vec<String>,
+    /// Devices whose reading failed or was stale (each also a mismatch):
+    /// `c_obs` is then not an observation at all.
+    pub no_feedback: Vec<String>,
 }
 
 impl Observation {
@@ -102,20 +122,37 @@ pub fn observe(
     let mut state = expected.clone();
     let mut mismatches = Vec::new();
     let mut unconfirmed = Vec::new();
+    let mut no_feedback = Vec::new();
     let mut senses = Vec::new();
 
-    let base = robot
-        .base_odometry()
-        .ok()
-        .map(|o| (o.pose.x, o.pose.y, o.pose.theta));
+    let base = match robot.base_odometry() {
+        Ok(o) => Some((o.pose.x, o.pose.y, o.pose.theta)),
+        Err(e) => {
+            // A failed or stale read confirms nothing.
+            mismatches.push(format!("base: no feedback ({e})"));
+            no_feedback.push("base".to_owned());
+            None
+        }
+    };
     state.region = observed_region(scene, base, expected, &mut mismatches);
 
-    // Occupancy from width and effort.
+    // Occupancy from width and effort. A gripper the robot does not sense
+    // at all leaves its outcome unconfirmed (for a semantic check); one it
+    // senses but whose read fails or is stale is a deviation.
+    let sensed = robot.grippers();
     for g in &expected.grippers {
         let name = g.gripper.as_str();
-        let Ok(r) = robot.gripper_state(name) else {
-            unconfirmed.push(format!("{name} gripper: no reading"));
+        if !sensed.iter().any(|s| s == name) {
+            unconfirmed.push(format!("{name} gripper: not sensed"));
             continue;
+        }
+        let r = match robot.gripper_state(name) {
+            Ok(r) => r,
+            Err(e) => {
+                mismatches.push(format!("{name} gripper: no feedback ({e})"));
+                no_feedback.push(format!("{name} gripper"));
+                continue;
+            }
         };
         let sense = GripperSense {
             gripper: name.to_owned(),
@@ -132,6 +169,7 @@ pub fn observe(
         base,
         mismatches,
         unconfirmed,
+        no_feedback,
     }
 }
 
@@ -142,7 +180,12 @@ fn observed_region(
     expected: &ssg::RobotState,
     mismatches: &mut Vec<String>,
 ) -> Option<ssg::RegionId> {
-    let region = base.and_then(|(x, y, _)| scene.region_at(x, y).map(|r| r.name.clone()));
+    let Some((x, y, _)) = base else {
+        // No odometry: where the robot is is not known (the mismatch is
+        // already noted).
+        return None;
+    };
+    let region = scene.region_at(x, y).map(|r| r.name.clone());
     let region_id = region.clone().and_then(|r| ssg::RegionId::new(r).ok());
     if region_id != expected.region {
         mismatches.push(format!(

@@ -9,9 +9,9 @@ use momastage_ssg as ssg;
 use serde::Serialize;
 
 use crate::observe::SceneObserver;
-use crate::prompt::{self, PlanContext, RejectedProposal};
+use crate::prompt::{self, PlanContext, PromptProfile, RejectedProposal};
 use momastage_runtime::adapter::contract::{
-    CheckRequest, GraphForm, PlanRequest, Proposal, Verdict,
+    AdapterError, CheckRequest, GraphForm, PlanRequest, Proposal, Verdict,
 };
 use momastage_runtime::adapter::{Adapter, AdapterInfo, Call};
 
@@ -19,10 +19,16 @@ use momastage_runtime::adapter::{Adapter, AdapterInfo, Call};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {
-    /// Task-relevant topology only, SSG verification, repair from the
-    /// structured errors; closed-loop execution.
+    /// The paper's method: the task-relevant topology only, SSG
+    /// verification, repair from the structured errors; closed-loop
+    /// execution.
     Momastage,
-    /// The full SSG (every node's P and Δ) exposed, verify, repair.
+    /// `momastage` with a symbolic bridge: before asking the model to
+    /// repair a rejected plan, the host tries the SSG search's bridge and
+    /// accepts a bridged plan that verifies, with no model call.
+    MomastageBridge,
+    /// The full SSG (every node's P and Δ) exposed, verify, repair
+    /// (MoMaStage* of the paper's ablation).
     MomastageFull,
     /// A flat skill list, one proposal, no verification; open loop.
     VlmDirect,
@@ -34,19 +40,25 @@ pub enum Method {
     /// replanning from a scene-graph simulator's feedback (which knows
     /// locations, not the embodiment); open loop.
     Sayplan,
-    /// The task's ground-truth sequence.
+    /// The task's ground-truth sequence, open loop: the paper's
+    /// human-authored reference, which stops at its first deviation.
     Gt,
+    /// The ground-truth sequence in the closed loop, replanning with the
+    /// `momastage` planner after a deviation.
+    GtClosed,
 }
 
 impl Method {
     /// Every method, in the order the evaluation reports them.
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 8] = [
         Method::Momastage,
+        Method::MomastageBridge,
         Method::MomastageFull,
         Method::VlmDirect,
         Method::Deco,
         Method::Sayplan,
         Method::Gt,
+        Method::GtClosed,
     ];
 
     /// The method's name.
@@ -54,11 +66,13 @@ impl Method {
     pub fn as_str(self) -> &'static str {
         match self {
             Method::Momastage => "momastage",
+            Method::MomastageBridge => "momastage-bridge",
             Method::MomastageFull => "momastage-full",
             Method::VlmDirect => "vlm-direct",
             Method::Deco => "deco",
             Method::Sayplan => "sayplan",
             Method::Gt => "gt",
+            Method::GtClosed => "gt-closed",
         }
     }
 
@@ -66,14 +80,31 @@ impl Method {
     /// and its runs recover from deviations. The others run open loop.
     #[must_use]
     pub fn closed_loop(self) -> bool {
-        matches!(self, Method::Momastage | Method::MomastageFull | Method::Gt)
+        matches!(
+            self,
+            Method::Momastage | Method::MomastageBridge | Method::MomastageFull | Method::GtClosed
+        )
     }
 
-    fn form(self) -> GraphForm {
+    /// The skill representation the method's prompts carry.
+    #[must_use]
+    pub fn form(self) -> GraphForm {
         match self {
-            Method::Momastage | Method::Deco | Method::Gt => GraphForm::Topology,
+            Method::Momastage
+            | Method::MomastageBridge
+            | Method::Deco
+            | Method::Gt
+            | Method::GtClosed => GraphForm::Topology,
             Method::MomastageFull => GraphForm::Full,
             Method::VlmDirect | Method::Sayplan => GraphForm::Flat,
+        }
+    }
+
+    /// The verified method the closed loop replans with.
+    fn replanning(self) -> Method {
+        match self {
+            Method::MomastageFull | Method::MomastageBridge => self,
+            _ => Method::Momastage,
         }
     }
 }
@@ -83,10 +114,10 @@ pub trait Model {
     fn info(&self) -> &AdapterInfo;
     /// # Errors
     /// As [`Adapter::plan`].
-    fn plan(&mut self, request: &PlanRequest) -> anyhow::Result<Call<Proposal>>;
+    fn plan(&mut self, request: &PlanRequest) -> momastage_runtime::Result<Call<Proposal>>;
     /// # Errors
     /// As [`Adapter::check`].
-    fn check(&mut self, request: &CheckRequest) -> anyhow::Result<Call<Verdict>>;
+    fn check(&mut self, request: &CheckRequest) -> momastage_runtime::Result<Call<Verdict>>;
     /// Restart on `plugin`, a new version of this model's component;
     /// `false` when `plugin` is another model's (left alone).
     ///
@@ -95,7 +126,7 @@ pub trait Model {
     fn replace(
         &mut self,
         plugin: &momastage_runtime::plugin::LoadedPlugin,
-    ) -> anyhow::Result<bool> {
+    ) -> momastage_runtime::Result<bool> {
         let _ = plugin;
         Ok(false)
     }
@@ -105,26 +136,32 @@ impl Model for Adapter {
     fn info(&self) -> &AdapterInfo {
         Adapter::info(self)
     }
-    fn plan(&mut self, request: &PlanRequest) -> anyhow::Result<Call<Proposal>> {
+    fn plan(&mut self, request: &PlanRequest) -> momastage_runtime::Result<Call<Proposal>> {
         Adapter::plan(self, request)
     }
-    fn check(&mut self, request: &CheckRequest) -> anyhow::Result<Call<Verdict>> {
+    fn check(&mut self, request: &CheckRequest) -> momastage_runtime::Result<Call<Verdict>> {
         Adapter::check(self, request)
     }
     fn replace(
         &mut self,
         plugin: &momastage_runtime::plugin::LoadedPlugin,
-    ) -> anyhow::Result<bool> {
+    ) -> momastage_runtime::Result<bool> {
         Adapter::replace(self, plugin)
     }
 }
 
-/// One call to the model — a plan, repair, replan or scene check — as
-/// the run log records it.
+/// One call to the model — a plan, repair, replan or scene check — or
+/// one symbolic bridge of `momastage-bridge`, as the run log records it.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Attempt {
-    /// `plan`, `repair`, `replan` or `check`.
+    /// `plan`, `plan fragment`, `replan`, `check` or `bridge` (no model
+    /// call).
     pub purpose: String,
+    /// The prompt profile the request was built with (none for a bridge).
+    pub profile: Option<PromptProfile>,
+    /// The adapter is an oracle (it read the full SSG): its plans say
+    /// nothing about a model's planning.
+    pub oracle: bool,
     pub prompt: String,
     pub reply: String,
     pub prompt_tokens: Option<u32>,
@@ -133,6 +170,10 @@ pub struct Attempt {
     pub latency_ms: f64,
     /// `accepted`, or the verification error / adapter error.
     pub verdict: String,
+    /// What the adapter logged during the call, `level: message`.
+    pub logs: Vec<String>,
+    /// Its HTTP exchanges, one line each (method, URL, outcome).
+    pub http: Vec<String>,
 }
 
 /// The outcome of a planning round.
@@ -175,6 +216,14 @@ pub struct Planner<'p> {
     pub ground_truth: Option<Vec<ssg::PlanStep>>,
     /// The simulator's structured observation for scene checks.
     pub world: Option<&'p dyn SceneObserver>,
+    /// What the prompts carry beyond the method's representation.
+    pub profile: PromptProfile,
+    /// The robot whose head camera frame goes with planning requests, for
+    /// adapters that take images.
+    pub robot: Option<&'p dyn momastage_runtime::caps::Robot>,
+    /// The first wait after a transient adapter failure (it doubles with
+    /// each failure in a row, up to ten times this).
+    pub backoff: std::time::Duration,
     /// Attempts made through [`crate::executor::Replanner`], drained by the
     /// caller into the run log.
     pub log: Vec<Attempt>,
@@ -236,6 +285,79 @@ enum Judge<'o> {
     Nothing,
 }
 
+/// Why a call gave no proposal, and what the round does next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum NoProposal {
+    /// A transient failure (a trap, a timeout, the network, 429, 5xx):
+    /// back off, then the next attempt; `Retry-After` when given.
+    Retry(Option<std::time::Duration>),
+    /// A reply that was no plan: the next attempt at once.
+    Again,
+    /// The adapter cannot plan this at all: the round ends.
+    Stop,
+}
+
+/// A call's latency, usage, logs and HTTP exchanges, into `attempt`.
+fn record_call<T>(attempt: &mut Attempt, call: &Call<T>) {
+    attempt.latency_ms = call.latency.as_secs_f64() * 1e3;
+    if let Some(u) = call.usage {
+        attempt.prompt_tokens = Some(u.prompt_tokens);
+        attempt.completion_tokens = Some(u.completion_tokens);
+        attempt.reasoning_tokens = u.reasoning_tokens;
+    }
+    attempt.logs = call
+        .logs
+        .iter()
+        .map(|l| format!("{}: {}", l.level, l.message))
+        .collect();
+    attempt.http = call.http.iter().map(ToString::to_string).collect();
+}
+
+/// A repair the SSG search found for a rejected plan's first conflict.
+#[derive(Debug, Clone, PartialEq, Eq)]
+enum Fix {
+    /// Insert `steps` before step `at + 1`.
+    Insert {
+        at: usize,
+        steps: Vec<ssg::PlanStep>,
+    },
+    /// Replace steps 1..=`upto` with `steps`.
+    Replace {
+        upto: usize,
+        steps: Vec<ssg::PlanStep>,
+    },
+}
+
+impl Fix {
+    /// The fix in words, e.g. "insert navigate-to-pantry before step 2".
+    fn text(&self) -> String {
+        let list = |p: &[ssg::PlanStep]| steps_text(p).replace(" ; ", ", ");
+        match self {
+            Fix::Insert { at, steps } => format!("insert {} before step {}", list(steps), at + 1),
+            Fix::Replace { upto, steps } => replace_text(*upto, &list(steps)),
+        }
+    }
+
+    /// The plan with the fix applied.
+    fn apply(&self, plan: &[ssg::PlanStep]) -> Vec<ssg::PlanStep> {
+        match self {
+            Fix::Insert { at, steps } => {
+                let at = (*at).min(plan.len());
+                let mut out = plan[..at].to_vec();
+                out.extend(steps.iter().cloned());
+                out.extend(plan[at..].iter().cloned());
+                out
+            }
+            Fix::Replace { upto, steps } => {
+                let upto = (*upto).min(plan.len());
+                let mut out = steps.clone();
+                out.extend(plan[upto..].iter().cloned());
+                out
+            }
+        }
+    }
+}
+
 /// One round's request inputs.
 struct Round<'a> {
     form: GraphForm,
@@ -250,21 +372,43 @@ struct Round<'a> {
 
 impl Planner<'_> {
     fn form(&self, method: Method) -> GraphForm {
-        if self.adapter.info().wants_full_graph {
-            // A symbolic planner cannot plan without P and Δ.
-            GraphForm::Full
-        } else {
-            method.form()
+        method.form()
+    }
+
+    /// Whether the adapter is an oracle (a symbolic planner that reads the
+    /// full SSG).
+    fn oracle(&self) -> bool {
+        self.adapter.info().wants_full_graph
+    }
+
+    /// The visual observation of a planning request: the head camera's
+    /// frame (else the first camera's), when the adapter takes images.
+    fn observation(&self) -> Vec<momastage_runtime::caps::Image> {
+        let Some(robot) = self.robot.filter(|_| self.adapter.info().accepts_images) else {
+            return Vec::new();
+        };
+        let cameras = robot.cameras();
+        let camera = cameras
+            .iter()
+            .find(|c| c.as_str() == "head")
+            .or_else(|| cameras.first());
+        match camera.map(|c| robot.capture(c)) {
+            Some(Ok(frame)) => vec![frame],
+            Some(Err(e)) => {
+                tracing::warn!(error = %e, "no camera frame for the planning request");
+                Vec::new()
+            }
+            None => Vec::new(),
         }
     }
 
     /// The task plan of the configured method from `state` toward `goals`.
     pub fn plan_task(&mut self, state: &ssg::RobotState, goals: &[ssg::Goal]) -> Planned {
         match self.method {
-            Method::Momastage | Method::MomastageFull => {
+            Method::Momastage | Method::MomastageBridge | Method::MomastageFull => {
                 self.plan(state, goals, false, None, "plan")
             }
-            Method::Gt => self.ground_truth(state),
+            Method::Gt | Method::GtClosed => self.ground_truth(state),
             Method::VlmDirect => {
                 let instruction = self.instruction.clone();
                 let round = Round {
@@ -384,16 +528,36 @@ impl Planner<'_> {
     fn round(&mut self, r: &Round<'_>, judge: Judge<'_>) -> Planned {
         let mut rejected: Vec<RejectedProposal> = Vec::new();
         let mut out = Planned::none();
+        let images = self.observation();
+        let mut failures = 0;
         for _ in 0..r.attempts.max(1) {
-            let request = self.round_request(r, &rejected);
+            let request = self.round_request(r, &rejected, &images);
             let mut attempt = Attempt {
                 purpose: r.purpose.to_owned(),
+                profile: Some(self.profile),
+                oracle: self.oracle(),
                 prompt: format!("{}\n\n{}", request.prompt.system, request.prompt.user),
                 ..Attempt::default()
             };
-            let Some(proposal) = self.propose(&request, &mut attempt) else {
-                out.attempts.push(attempt);
-                break;
+            let proposal = match self.propose(&request, &mut attempt) {
+                Ok(p) => {
+                    failures = 0;
+                    p
+                }
+                Err(NoProposal::Stop) => {
+                    out.attempts.push(attempt);
+                    break;
+                }
+                Err(NoProposal::Again) => {
+                    out.attempts.push(attempt);
+                    continue;
+                }
+                Err(NoProposal::Retry(after)) => {
+                    out.attempts.push(attempt);
+                    failures += 1;
+                    self.back_off(failures, after);
+                    continue;
+                }
             };
             attempt.reply = proposal.reply.clone();
             let steps = match prompt::proposed_steps(&proposal.steps) {
@@ -414,11 +578,21 @@ impl Planner<'_> {
                 out.plan = Some(steps);
                 break;
             }
+            out.attempts.push(attempt);
+            if let Judge::Ssg(opts) = judge
+                && self.method == Method::MomastageBridge
+                && let Some(plan) = self.bridged(r, opts, &steps, &conflicts, &mut out)
+            {
+                out.plan = Some(plan);
+                break;
+            }
+            // The hint is shown in the enriched profile only.
             let suggestion = match judge {
-                Judge::Ssg(opts) => self.suggest(r, opts, &steps, &conflicts),
+                Judge::Ssg(opts) if self.profile == PromptProfile::Enriched => {
+                    self.fix(r, opts, &steps, &conflicts).map(|f| f.text())
+                }
                 _ => None,
             };
-            out.attempts.push(attempt);
             rejected.push(RejectedProposal {
                 steps,
                 conflicts,
@@ -428,7 +602,12 @@ impl Planner<'_> {
         out
     }
 
-    fn round_request(&self, r: &Round<'_>, rejected: &[RejectedProposal]) -> PlanRequest {
+    fn round_request(
+        &self,
+        r: &Round<'_>,
+        rejected: &[RejectedProposal],
+        images: &[momastage_runtime::caps::Image],
+    ) -> PlanRequest {
         prompt::plan_request(&PlanContext {
             graph: &self.graph,
             vocabulary: Some(self.vocabulary),
@@ -438,33 +617,129 @@ impl Planner<'_> {
             state: r.state,
             rejected,
             repair: r.repair,
-            images: &[],
+            images,
             scene_graph: r.scene_graph,
+            profile: self.profile,
+            oracle: self.oracle(),
         })
     }
 
-    /// The adapter's proposal, with its latency and usage in `attempt`;
-    /// `None`, with the verdict set, when the adapter failed or erred.
-    fn propose(&mut self, request: &PlanRequest, attempt: &mut Attempt) -> Option<Proposal> {
+    /// `momastage-bridge`: the SSG search's fix for the first conflict,
+    /// applied and verified, a few times over; the verified plan, or
+    /// `None` for the model to repair. Each try is a `bridge` attempt (no
+    /// model call); a plan it accepts leaves its trace in `out`.
+    fn bridged(
+        &self,
+        r: &Round<'_>,
+        opts: &ssg::VerifyOptions,
+        steps: &[ssg::PlanStep],
+        conflicts: &[ssg::Conflict],
+        out: &mut Planned,
+    ) -> Option<Vec<ssg::PlanStep>> {
+        const TRIES: usize = 3;
+        let mut candidate = steps.to_vec();
+        let mut conflicts = conflicts.to_vec();
+        for _ in 0..TRIES {
+            let start = std::time::Instant::now();
+            let Some(fix) = self.fix(r, opts, &candidate, &conflicts) else {
+                out.attempts.push(Attempt {
+                    purpose: "bridge".into(),
+                    verdict: "no bridge: the SSG search found none; the model repairs".into(),
+                    latency_ms: start.elapsed().as_secs_f64() * 1e3,
+                    ..Attempt::default()
+                });
+                return None;
+            };
+            candidate = fix.apply(&candidate);
+            let mut attempt = Attempt {
+                purpose: "bridge".into(),
+                reply: format!("{}: {}", fix.text(), steps_text(&candidate)),
+                ..Attempt::default()
+            };
+            let verdict = self.graph.verify_with(r.state, &candidate, opts);
+            attempt.latency_ms = start.elapsed().as_secs_f64() * 1e3;
+            match verdict {
+                // A bridge is the host's own repair: it must also reach
+                // the goals it knows.
+                Ok(v) if !r.goals.iter().all(|g| g.holds(&v.final_state)) => {
+                    attempt.verdict = "rejected: the bridged plan verifies but misses the goals; \
+                                       the model repairs"
+                        .to_owned();
+                    out.attempts.push(attempt);
+                    return None;
+                }
+                Ok(v) => {
+                    attempt.verdict = format!("accepted: {}", steps_text(&candidate));
+                    out.attempts.push(attempt);
+                    out.trace = v.trace;
+                    out.verified = true;
+                    return Some(candidate);
+                }
+                Err(rej) => {
+                    attempt.verdict = format!("rejected: {rej}");
+                    out.attempts.push(attempt);
+                    conflicts = rej.conflicts;
+                }
+            }
+        }
+        None
+    }
+
+    /// The adapter's proposal, with its latency, usage, logs and HTTP
+    /// exchanges in `attempt`; otherwise, with the verdict set, whether the
+    /// round may try again.
+    fn propose(
+        &mut self,
+        request: &PlanRequest,
+        attempt: &mut Attempt,
+    ) -> Result<Proposal, NoProposal> {
+        let start = std::time::Instant::now();
         let call = match self.adapter.plan(request) {
             Ok(c) => c,
             Err(e) => {
+                // A trap or an overrun: the instance is replaced on the
+                // next call.
+                attempt.latency_ms = start.elapsed().as_secs_f64() * 1e3;
                 attempt.verdict = format!("adapter failed: {e:#}");
-                return None;
+                return Err(NoProposal::Retry(None));
             }
         };
-        attempt.latency_ms = call.latency.as_secs_f64() * 1e3;
-        if let Some(u) = call.usage {
-            attempt.prompt_tokens = Some(u.prompt_tokens);
-            attempt.completion_tokens = Some(u.completion_tokens);
-            attempt.reasoning_tokens = u.reasoning_tokens;
-        }
-        match call.result {
-            Ok(p) => Some(p),
-            Err(e) => {
-                attempt.verdict = format!("adapter error: {}", e);
-                None
+        record_call(attempt, &call);
+        call.result.map_err(|e| {
+            attempt.verdict = format!("adapter error: {e}");
+            match e {
+                AdapterError::RateLimited(after) => {
+                    NoProposal::Retry(after.map(|s| std::time::Duration::from_secs(s.into())))
+                }
+                AdapterError::HttpStatus(f) if f.status >= 500 => NoProposal::Retry(None),
+                AdapterError::Timeout | AdapterError::Network(_) => NoProposal::Retry(None),
+                // The reply was read and was no plan: ask again.
+                AdapterError::MalformedReply(_) | AdapterError::EmptyPlan => NoProposal::Again,
+                AdapterError::NotConfigured(_)
+                | AdapterError::NeedsLanguageModel(_)
+                | AdapterError::HttpStatus(_)
+                | AdapterError::Refused(_) => NoProposal::Stop,
             }
+        })
+    }
+
+    /// Waits before the next attempt after `n` failed calls in a row: the
+    /// back end's `Retry-After` when it gave one, else exponential from
+    /// [`Planner::backoff`], both capped at ten times it.
+    fn back_off(&self, n: u32, after: Option<std::time::Duration>) {
+        let cap = self.backoff.saturating_mul(10);
+        let wait = after
+            .unwrap_or_else(|| {
+                self.backoff
+                    .saturating_mul(1 << n.min(10).saturating_sub(1))
+            })
+            .min(cap);
+        if !wait.is_zero() {
+            tracing::info!(
+                wait_ms = wait.as_millis() as u64,
+                "backing off before the next attempt"
+            );
+            std::thread::sleep(wait);
         }
     }
 
@@ -503,26 +778,30 @@ impl Planner<'_> {
         }
     }
 
-    /// A repair hint from the SSG search for the first conflict, at step
-    /// k: the shorter of a bridge inserted before step k (from the state
-    /// the plan reached there) and a new opening that replaces steps
-    /// 1..k-1 (from the start). Bounded small: it only helps the model.
-    fn suggest(
+    /// The SSG search's fix for the first conflict, at step k: the
+    /// shorter of a bridge inserted before step k (from the state the plan
+    /// reached there) and a new opening that replaces steps 1..k-1 (from
+    /// the start). Bounded small.
+    fn fix(
         &self,
         r: &Round<'_>,
         opts: &ssg::VerifyOptions,
         steps: &[ssg::PlanStep],
         conflicts: &[ssg::Conflict],
-    ) -> Option<String> {
+    ) -> Option<Fix> {
         let first = conflicts.iter().map(|c| c.step).min()?;
         let k = usize::try_from(first).ok()?.checked_sub(1)?;
         let target = steps.get(k)?;
         self.graph.node(target.node.as_str())?;
-        let bridge = |from: &ssg::RobotState, after: Option<ssg::SkillId>| {
+        // A bridge at the start of the plan is a recovery prefix: in a
+        // repair its action skills may move the robot; one inserted after
+        // a semantic step may not.
+        let bridge = |from: &ssg::RobotState, after: Option<ssg::SkillId>, prefix: bool| {
             let search = ssg::SearchOptions {
                 max_depth: 6,
                 max_expansions: 5_000,
                 actions: r.repair,
+                moving_actions: r.repair && prefix,
                 after,
                 ..ssg::SearchOptions::default()
             };
@@ -532,26 +811,38 @@ impl Planner<'_> {
                 .map(|p| p.0)
                 .filter(|p| !p.is_empty())
         };
-        let from_start = bridge(r.state, opts.after.clone());
+        let from_start = bridge(r.state, opts.after.clone(), true);
         let inserted = if k == 0 {
             None
         } else {
             let prefix = ssg::VerifyOptions {
                 after: opts.after.clone(),
+                moving_actions: opts.moving_actions,
                 ..ssg::VerifyOptions::default()
             }
             .without_trace();
+            // The edge into the bridge is from the last semantic step
+            // before it (action steps do not stand in for edges).
+            let last_semantic = steps[..k]
+                .iter()
+                .rev()
+                .find(|s| {
+                    self.graph
+                        .node(s.node.as_str())
+                        .is_some_and(|n| n.kind == ssg::SkillKind::Semantic)
+                })
+                .map(|s| s.node.clone())
+                .or_else(|| opts.after.clone());
             self.graph
                 .verify_with(r.state, &steps[..k], &prefix)
                 .ok()
-                .and_then(|v| bridge(&v.final_state, Some(steps[k - 1].node.clone())))
+                .and_then(|v| bridge(&v.final_state, last_semantic, false))
         };
-        let list = |p: &[ssg::PlanStep]| steps_text(p).replace(" ; ", ", ");
         match (inserted, from_start) {
-            (Some(i), Some(s)) if s.len() < i.len() => Some(replace_text(k, &list(&s))),
-            (Some(i), _) => Some(format!("insert {} before step {}", list(&i), k + 1)),
-            (None, Some(s)) if k > 0 => Some(replace_text(k, &list(&s))),
-            (None, Some(s)) => Some(format!("insert {} before step 1", list(&s))),
+            (Some(i), Some(s)) if s.len() < i.len() => Some(Fix::Replace { upto: k, steps: s }),
+            (Some(i), _) => Some(Fix::Insert { at: k, steps: i }),
+            (None, Some(s)) if k > 0 => Some(Fix::Replace { upto: k, steps: s }),
+            (None, Some(s)) => Some(Fix::Insert { at: 0, steps: s }),
             (None, None) => None,
         }
     }
@@ -569,13 +860,12 @@ impl Planner<'_> {
         after: Option<&ssg::SkillId>,
         purpose: &str,
     ) -> Planned {
-        let method = if self.method == Method::MomastageFull {
-            Method::MomastageFull
-        } else {
-            Method::Momastage
-        };
+        let method = self.method.replanning();
+        // A replan with action skills may open with a recovery prefix that
+        // moves the robot.
         let opts = ssg::VerifyOptions {
             after: after.cloned(),
+            moving_actions: repair,
             ..ssg::VerifyOptions::default()
         }
         .collect_all();
@@ -650,18 +940,15 @@ impl crate::executor::Replanner for Planner<'_> {
         );
         let mut attempt = Attempt {
             purpose: "check".to_owned(),
+            profile: Some(self.profile),
+            oracle: self.oracle(),
             prompt: format!("{}\n\n{}", request.prompt.system, request.prompt.user),
             ..Attempt::default()
         };
         let result = match self.adapter.check(&request) {
             Err(e) => Err(format!("{e:#}")),
             Ok(call) => {
-                attempt.latency_ms = call.latency.as_secs_f64() * 1e3;
-                if let Some(u) = call.usage {
-                    attempt.prompt_tokens = Some(u.prompt_tokens);
-                    attempt.completion_tokens = Some(u.completion_tokens);
-                    attempt.reasoning_tokens = u.reasoning_tokens;
-                }
+                record_call(&mut attempt, &call);
                 call.result
                     .map(|v| (v.holds, v.explanation))
                     .map_err(|e| e.to_string())

@@ -1,11 +1,27 @@
 //! The request content every adapter gets, built from the SSG: the
 //! instruction, the graph as text (task-relevant topology, the full SSG for
-//! the ablation, or a flat skill list), the vocabulary, the current state
-//! in words, earlier verification errors when repairing, and the images.
+//! the ablation, or a flat skill list), the vocabulary, earlier
+//! verification errors when repairing, and the images.
 //!
-//! The text is the same for every adapter; the structured fields
-//! (vocabulary, edges, nodes, state, goals) carry the same facts for
-//! adapters that plan symbolically.
+//! # Prompt profiles
+//!
+//! - [`PromptProfile::Paper`] (the default) gives the model what the paper
+//!   gives it: the instruction, the visual observation and the method's
+//!   skill representation — and, when repairing, the structured errors
+//!   (step, variable, required, held). Neither the symbolic state nor the
+//!   task's goals appear in the text.
+//! - [`PromptProfile::Enriched`] adds the symbolic current state, the
+//!   structured goals and a repair hint from the SSG search: more than the
+//!   paper's model sees, offered as an option and recorded as such.
+//!
+//! The text is the same for every adapter. The structured fields carry the
+//! vocabulary and edges of the method's representation; the symbolic
+//! fields — every node's P and Δ, the state and the goals — go only where
+//! the text has them (the full-graph form, the enriched profile) or to an
+//! oracle adapter (one that says `wants-full-graph`, like the offline
+//! planner): an oracle reads the full SSG through the host, but the prompt
+//! of the method under test is never changed for it, and its attempts are
+//! recorded as `oracle`.
 
 use std::fmt::Write as _;
 
@@ -35,13 +51,58 @@ pub const CHECK_SYSTEM: &str = "You check whether a robot skill achieved its exp
 judging from the observation. Reply with JSON only, of the form \
 {\"holds\":true|false,\"explanation\":\"<one sentence>\"}.";
 
+/// What the model is told beyond the method's skill representation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PromptProfile {
+    /// The paper's inputs: instruction, visual observation, the skill
+    /// representation, and structured errors when repairing.
+    #[default]
+    Paper,
+    /// The paper's inputs plus the symbolic state, the goals and a repair
+    /// hint from the SSG search.
+    Enriched,
+}
+
+impl PromptProfile {
+    /// Every profile.
+    pub const ALL: [PromptProfile; 2] = [PromptProfile::Paper, PromptProfile::Enriched];
+
+    /// Its name.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PromptProfile::Paper => "paper",
+            PromptProfile::Enriched => "enriched",
+        }
+    }
+}
+
+impl std::fmt::Display for PromptProfile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for PromptProfile {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<PromptProfile, String> {
+        PromptProfile::ALL
+            .into_iter()
+            .find(|p| p.as_str() == s)
+            .ok_or_else(|| format!("unknown prompt profile {s:?} (profiles: paper, enriched)"))
+    }
+}
+
 /// A proposal verification rejected, with its conflicts.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RejectedProposal {
     pub steps: Vec<ssg::PlanStep>,
     pub conflicts: Vec<ssg::Conflict>,
     /// A repair hint from the SSG search, e.g. "insert
-    /// navigate-to-pantry before step 2".
+    /// navigate-to-pantry before step 2"; shown only in the enriched
+    /// profile.
     pub suggestion: Option<String>,
 }
 
@@ -64,6 +125,10 @@ pub struct PlanContext<'a> {
     /// A scene-graph description to include (`sayplan`); its rejections
     /// then come from the scene-graph simulator rather than verification.
     pub scene_graph: Option<&'a str>,
+    pub profile: PromptProfile,
+    /// The adapter is an oracle: it gets the symbolic fields whatever the
+    /// text shows.
+    pub oracle: bool,
 }
 
 /// Build the planning request.
@@ -93,11 +158,25 @@ pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
         vocabulary,
         edges,
         nodes,
-        state: ctx.state.clone(),
-        goals: ctx.goals.to_vec(),
+        state: if symbolic(ctx) {
+            ctx.state.clone()
+        } else {
+            ssg::RobotState::default()
+        },
+        goals: if symbolic(ctx) {
+            ctx.goals.to_vec()
+        } else {
+            Vec::new()
+        },
         rejected: ctx.rejected.iter().map(rejected).collect(),
         images: ctx.images.to_vec(),
     }
+}
+
+/// Whether the structured state and goals go with the request: when the
+/// text shows them, or to an oracle.
+fn symbolic(ctx: &PlanContext<'_>) -> bool {
+    ctx.oracle || ctx.profile == PromptProfile::Enriched
 }
 
 fn is_semantic(n: &ssg::SkillNode) -> bool {
@@ -199,9 +278,9 @@ fn vocabulary_edges(ctx: &PlanContext<'_>, ids: &[&ssg::SkillId]) -> Vec<Edge> {
         .collect()
 }
 
-/// The vocabulary's nodes in full, for the full graph form only.
+/// The vocabulary's nodes in full, for the full graph form and oracles.
 fn vocabulary_nodes(ctx: &PlanContext<'_>, ids: &[&ssg::SkillId]) -> Vec<ssg::SkillNode> {
-    if ctx.form != GraphForm::Full {
+    if ctx.form != GraphForm::Full && !ctx.oracle {
         return Vec::new();
     }
     ctx.graph
@@ -212,16 +291,20 @@ fn vocabulary_nodes(ctx: &PlanContext<'_>, ids: &[&ssg::SkillId]) -> Vec<ssg::Sk
         .collect()
 }
 
-/// The user prompt: instruction, state, scene graph, goals, the graph text
-/// and the earlier rejected proposals.
+/// The user prompt: instruction, scene graph, the graph text and the
+/// earlier rejected proposals; the state and goals in the enriched
+/// profile.
 fn plan_user_prompt(ctx: &PlanContext<'_>, text: &str) -> String {
+    let enriched = ctx.profile == PromptProfile::Enriched;
     let mut user = String::new();
     let _ = writeln!(user, "Instruction: {}\n", ctx.instruction.trim());
-    let _ = writeln!(user, "Current state: {}\n", describe_state(ctx.state));
+    if enriched {
+        let _ = writeln!(user, "Current state: {}\n", describe_state(ctx.state));
+    }
     if let Some(sg) = ctx.scene_graph {
         let _ = writeln!(user, "{}\n", sg.trim_end());
     }
-    if !ctx.goals.is_empty() {
+    if enriched && !ctx.goals.is_empty() {
         let goals: Vec<String> = ctx.goals.iter().map(describe_goal).collect();
         let _ = writeln!(user, "Goals: {}\n", goals.join("; "));
     }
@@ -250,7 +333,11 @@ fn write_rejected(ctx: &PlanContext<'_>, user: &mut String) {
         for c in &r.conflicts {
             let _ = writeln!(user, "  - {}", c.message);
         }
-        if let Some(hint) = &r.suggestion {
+        if let Some(hint) = r
+            .suggestion
+            .as_ref()
+            .filter(|_| ctx.profile == PromptProfile::Enriched)
+        {
             let _ = writeln!(user, "  suggestion: {hint}");
         }
     }
@@ -416,6 +503,8 @@ mod tests {
             repair: false,
             images: &[],
             scene_graph: None,
+            profile: PromptProfile::Enriched,
+            oracle: false,
         };
         let r = plan_request(&ctx);
         assert!(r.prompt.user.contains("Instruction: pick the cup"));

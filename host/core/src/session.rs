@@ -17,6 +17,7 @@ use crate::db::{DbSink, RunDb};
 use crate::executor::{Event, EventSink, ExecOptions, Executor, Reloads, RunReport};
 use crate::observe::SceneObserver;
 use crate::planner::{Attempt, Method, Planned, Planner};
+use crate::prompt::PromptProfile;
 
 use momastage_runtime::caps::Robot;
 use momastage_runtime::engine::Runtime;
@@ -274,10 +275,15 @@ impl Task {
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunOptions {
     pub method: Method,
+    /// What the prompts carry beyond the method's representation.
+    pub profile: PromptProfile,
     /// Proposals verified per planning round before giving up.
     pub max_attempts: usize,
     /// Deviations recovered before giving up.
     pub max_recoveries: usize,
+    /// The first wait after a transient adapter failure (429, 5xx, a
+    /// timeout); it doubles with each failure in a row.
+    pub retry_backoff: std::time::Duration,
     /// Watch the plugin folder and swap changed skills and the adapter in
     /// between steps.
     pub watch: bool,
@@ -287,8 +293,10 @@ impl Default for RunOptions {
     fn default() -> Self {
         RunOptions {
             method: Method::Momastage,
+            profile: PromptProfile::Paper,
             max_attempts: 3,
             max_recoveries: ExecOptions::default().max_recoveries,
+            retry_backoff: std::time::Duration::from_secs(1),
             watch: false,
         }
     }
@@ -382,27 +390,30 @@ impl Session {
                 self.plugins_dir.display()
             )
         })?;
-        Adapter::start(&self.runtime, loaded, name, config)
+        Ok(Adapter::start(&self.runtime, loaded, name, config)?)
     }
 
-    /// The planner over this session's graph for `task`, asking `adapter`.
+    /// The planner over this session's graph for `task`, asking `adapter`;
+    /// `backend` gives its camera frames and scene observations.
     fn planner<'a>(
         &'a self,
         adapter: &'a mut Adapter,
         task: &Task,
-        method: Method,
-        max_attempts: usize,
-        world: Option<&'a dyn SceneObserver>,
+        options: &RunOptions,
+        backend: Option<&'a Backend>,
     ) -> Planner<'a> {
         Planner {
             graph: self.graph.clone(),
             vocabulary: &self.vocabulary,
             adapter,
-            method,
-            max_attempts,
+            method: options.method,
+            max_attempts: options.max_attempts,
             instruction: task.instruction.clone(),
             ground_truth: task.ground_truth.clone(),
-            world,
+            world: backend.and_then(|b| b.world.as_deref()),
+            profile: options.profile,
+            backoff: options.retry_backoff,
+            robot: backend.map(|b| b.robot.as_ref() as &dyn momastage_runtime::caps::Robot),
             log: Vec::new(),
         }
     }
@@ -414,11 +425,11 @@ impl Session {
     /// The adapter does not start, or the scene's initial state does not
     /// build. A round that finds no plan is not an error: its
     /// [`Planned::plan`] is `None`.
-    pub fn plan(&self, task: &Task, method: Method, max_attempts: usize) -> Result<PlanOutcome> {
+    pub fn plan(&self, task: &Task, options: &RunOptions) -> Result<PlanOutcome> {
         let c0 = self.scene.initial_state()?;
         let mut adapter = self.start_adapter()?;
         let planned = self
-            .planner(&mut adapter, task, method, max_attempts, None)
+            .planner(&mut adapter, task, options, None)
             .plan_task(&c0, &task.goals);
         Ok(PlanOutcome {
             initial: c0,
@@ -438,7 +449,7 @@ impl Session {
         let Some(backend) = &self.backend else {
             bail!("this session has no robot: open it with `SessionBuilder::robot`");
         };
-        let c0 = initial_state(backend.robot.as_ref(), &self.scene);
+        let c0 = initial_state(backend.robot.as_ref(), &self.scene).map_err(|e| anyhow!(e))?;
         let log = match &self.run_log {
             Some(db) => {
                 let id = db.start_run(
@@ -553,9 +564,8 @@ impl<'s> Run<'s> {
         self.session.planner(
             &mut self.adapter,
             &self.task,
-            self.options.method,
-            self.options.max_attempts,
-            self.backend.world.as_deref(),
+            &self.options,
+            Some(self.backend),
         )
     }
 
@@ -650,9 +660,8 @@ impl<'s> Run<'s> {
         let mut planner = self.session.planner(
             &mut self.adapter,
             &self.task,
-            self.options.method,
-            self.options.max_attempts,
-            self.backend.world.as_deref(),
+            &self.options,
+            Some(self.backend),
         );
         let mut exec = Executor {
             runner: &mut self.runner,

@@ -23,14 +23,21 @@ use crate::http::Request;
 use crate::reply;
 use crate::settings::ModelSettings;
 use crate::types::{
-    AdapterError, CheckRequest, Image, Malformed, PlanRequest, Prompt, Proposal, Setting, Usage,
-    Verdict, VocabularyEntry,
+    AdapterError, CheckRequest, GraphForm, Image, Malformed, PlanRequest, Prompt, Proposal,
+    Setting, Usage, Verdict, VocabularyEntry,
 };
 
 /// What the reply must hold: a plan over this vocabulary, or a verdict.
 #[derive(Debug, Clone, Copy)]
 pub enum Wanted<'a> {
-    Plan(&'a [VocabularyEntry]),
+    /// A plan. `enumerate`: the reply schema lists the vocabulary's ids,
+    /// so the model cannot name another skill — off for a flat skill list
+    /// (`vlm-direct`, `sayplan`), whose unknown skills are failures the
+    /// host counts.
+    Plan {
+        vocabulary: &'a [VocabularyEntry],
+        enumerate: bool,
+    },
     Verdict,
 }
 
@@ -41,6 +48,8 @@ pub struct Reply {
     pub text: String,
     pub usage: Usage,
     pub model: String,
+    /// The back end stopped the reply at max-tokens.
+    pub truncated: bool,
 }
 
 /// One chat-model API.
@@ -154,9 +163,12 @@ impl<A: ChatApi> VlmAdapter for Chat<A> {
         let r = self.ask(
             &request.prompt,
             &request.images,
-            Wanted::Plan(&request.vocabulary),
+            Wanted::Plan {
+                vocabulary: &request.vocabulary,
+                enumerate: request.graph_form != GraphForm::Flat,
+            },
         )?;
-        let steps = reply::parse_plan(&r.text)?;
+        let steps = reply::parse_plan(&r.text).map_err(|e| truncation(e, &r))?;
         Ok(Proposal {
             steps,
             usage: r.usage,
@@ -167,12 +179,27 @@ impl<A: ChatApi> VlmAdapter for Chat<A> {
 
     fn check(&mut self, request: &CheckRequest) -> Result<Verdict, AdapterError> {
         let r = self.ask(&request.prompt, &request.images, Wanted::Verdict)?;
-        let (holds, explanation) = reply::parse_verdict(&r.text)?;
+        let (holds, explanation) = reply::parse_verdict(&r.text).map_err(|e| truncation(e, &r))?;
         Ok(Verdict {
             holds,
             explanation,
             usage: r.usage,
         })
+    }
+}
+
+/// A reply that does not parse because the back end cut it off at
+/// max-tokens says so, rather than what the cut left malformed.
+fn truncation(e: AdapterError, r: &Reply) -> AdapterError {
+    match e {
+        AdapterError::MalformedReply(m) if r.truncated => malformed(
+            format!(
+                "truncated: the reply stopped at max-tokens before it ended ({})",
+                m.reason
+            ),
+            &r.text,
+        ),
+        e => e,
     }
 }
 

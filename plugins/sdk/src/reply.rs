@@ -206,7 +206,7 @@ fn parameter_names(vocabulary: &[VocabularyEntry]) -> Vec<String> {
 /// required, no extra properties) for a plan over `vocabulary`. Node ids
 /// are an enum; each parameter name is a nullable string.
 #[must_use]
-pub fn plan_json_schema(vocabulary: &[VocabularyEntry]) -> Value {
+pub fn plan_json_schema(vocabulary: &[VocabularyEntry], enumerate: bool) -> Value {
     let params = parameter_names(vocabulary);
     let mut props = Map::new();
     for p in &params {
@@ -214,7 +214,7 @@ pub fn plan_json_schema(vocabulary: &[VocabularyEntry]) -> Value {
     }
     let ids: Vec<&str> = vocabulary.iter().map(|e| e.id.as_str()).collect();
     let mut node = json!({ "type": "string" });
-    if !ids.is_empty() {
+    if enumerate && !ids.is_empty() {
         node["enum"] = json!(ids);
     }
     json!({
@@ -259,11 +259,11 @@ pub fn verdict_json_schema() -> Value {
 
 /// A plan schema in the OpenAPI subset Gemini's `responseSchema` takes.
 #[must_use]
-pub fn plan_openapi_schema(vocabulary: &[VocabularyEntry]) -> Value {
+pub fn plan_openapi_schema(vocabulary: &[VocabularyEntry], enumerate: bool) -> Value {
     let params = parameter_names(vocabulary);
     let ids: Vec<&str> = vocabulary.iter().map(|e| e.id.as_str()).collect();
     let mut node = json!({ "type": "STRING" });
-    if !ids.is_empty() {
+    if enumerate && !ids.is_empty() {
         node["format"] = json!("enum");
         node["enum"] = json!(ids);
     }

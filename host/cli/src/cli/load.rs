@@ -130,9 +130,9 @@ fn watch(
             }
         }
         stop.store(true, Ordering::SeqCst);
-        watcher
+        Ok(watcher
             .join()
-            .map_err(|_| anyhow::anyhow!("the watcher thread failed"))?
+            .map_err(|_| anyhow::anyhow!("the watcher thread failed"))??)
     })
 }
 

@@ -24,7 +24,7 @@ pub fn run(a: &TaskArgs) -> Result<ExitCode> {
     let PlanOutcome {
         initial: c0,
         planned: p,
-    } = session.plan(&task, a.method, a.max_attempts)?;
+    } = session.plan(&task, &a.options())?;
     println!("instruction: {}", task.instruction);
     println!("from: {}", state_text(&c0));
     print_attempts(&p.attempts);
@@ -44,7 +44,7 @@ pub fn run(a: &TaskArgs) -> Result<ExitCode> {
             }
             println!(
                 "cost: {} model calls, {tokens} tokens, {latency:.1} ms",
-                p.attempts.len()
+                p.attempts.iter().filter(|x| x.purpose != "bridge").count()
             );
             Ok(ExitCode::SUCCESS)
         }

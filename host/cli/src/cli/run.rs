@@ -133,6 +133,7 @@ impl EventSink for LiveSink {
                     if *holds { "holds" } else { "does not hold" }
                 );
             }
+            Event::Unconfirmed { reason, .. } => println!("        unconfirmed: {reason}"),
             Event::Deviation {
                 mismatches,
                 failure,
@@ -298,10 +299,9 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let mut run = session.start_run(
         &task,
         RunOptions {
-            method: a.task.method,
-            max_attempts: a.task.max_attempts,
             max_recoveries: a.max_recoveries,
             watch: a.watch,
+            ..a.task.options()
         },
     )?;
     let robot = session

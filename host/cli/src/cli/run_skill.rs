@@ -48,7 +48,7 @@ pub fn run(a: &RunSkillArgs) -> Result<ExitCode> {
         .cloned()
         .ok_or_else(|| anyhow!("the session has no robot"))?;
     let world = session.world();
-    let before = session::initial_state(robot.as_ref(), scene);
+    let before = session::initial_state(robot.as_ref(), scene).map_err(|e| anyhow!(e))?;
     println!("state before: {}", state_text(&before));
     let expected = match graph.verify(&before, std::slice::from_ref(&step)) {
         Ok(v) => v.final_state,

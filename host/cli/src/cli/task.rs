@@ -8,7 +8,8 @@ use clap::Args;
 use momastage_core::monitor::state_text;
 use momastage_core::planner::Attempt;
 use momastage_core::planner::Method;
-use momastage_core::session::Task;
+use momastage_core::prompt::PromptProfile;
+use momastage_core::session::{RunOptions, Task};
 use momastage_scene::{DEFAULT_SCENE, Scene};
 use momastage_ssg as ssg;
 
@@ -28,6 +29,12 @@ pub struct TaskArgs {
     /// The planning strategy.
     #[arg(long, default_value_t = Method::Momastage, value_parser = method_names())]
     pub method: Method,
+    /// What the prompts carry beyond the method's skill representation:
+    /// `paper` (instruction, camera frame, representation, structured
+    /// errors) or `enriched` (also the symbolic state, the goals and a
+    /// repair hint).
+    #[arg(long, default_value_t = PromptProfile::Paper, value_parser = profile_names())]
+    pub prompt_profile: PromptProfile,
     /// The adapter that plans: a table of the configuration's `[adapters]`
     /// or, without one, an adapter plugin by name.
     #[arg(long, default_value = "offline")]
@@ -42,6 +49,19 @@ pub struct TaskArgs {
     /// Proposals verified per planning round before giving up.
     #[arg(long, default_value_t = 3)]
     pub max_attempts: usize,
+}
+
+impl TaskArgs {
+    /// The run options these arguments set (the rest as default).
+    #[must_use]
+    pub fn options(&self) -> RunOptions {
+        RunOptions {
+            method: self.method,
+            profile: self.prompt_profile,
+            max_attempts: self.max_attempts,
+            ..RunOptions::default()
+        }
+    }
 }
 
 /// The task `a` names, of `scene`.
@@ -76,14 +96,34 @@ pub fn print_attempts(attempts: &[Attempt]) {
             (Some(p), Some(c)) => format!(", {p}+{c} tokens"),
             _ => String::new(),
         };
+        let mut tags = vec![a.purpose.clone()];
+        if let Some(p) = a.profile {
+            tags.push(format!("{p} prompt"));
+        }
+        if a.oracle {
+            tags.push("oracle".to_owned());
+        }
         println!(
             "  attempt {} ({}, {:.1} ms{tokens}): {}",
             i + 1,
-            a.purpose,
+            tags.join(", "),
             a.latency_ms,
             a.verdict
         );
+        for l in &a.logs {
+            println!("      log {l}");
+        }
+        for h in &a.http {
+            println!("      http {h}");
+        }
     }
+}
+
+/// The `--prompt-profile` values, listed in `--help`.
+fn profile_names() -> impl clap::builder::TypedValueParser<Value = PromptProfile> {
+    use clap::builder::TypedValueParser as _;
+    clap::builder::PossibleValuesParser::new(PromptProfile::ALL.map(PromptProfile::as_str))
+        .try_map(|s: String| s.parse::<PromptProfile>())
 }
 
 /// The `--method` values, listed in `--help`.

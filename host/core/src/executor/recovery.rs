@@ -18,6 +18,7 @@ use momastage_ssg as ssg;
 
 use super::run::{Running, Turn, step_text};
 use super::{Event, RunEnd};
+use crate::events::TerminalCause;
 use crate::monitor::{self, Observation};
 
 impl Running<'_, '_> {
@@ -28,6 +29,7 @@ impl Running<'_, '_> {
         &mut self,
         node: &ssg::SkillId,
         failure: Option<FailureKind>,
+        cause: Option<TerminalCause>,
         mismatches: Vec<String>,
         no_recovery: impl FnOnce() -> String,
     ) -> Turn {
@@ -38,6 +40,7 @@ impl Running<'_, '_> {
             mismatches,
         });
         self.deviations += 1;
+        self.cause = cause;
         if !self.ex.options.recover {
             return ControlFlow::Break(RunEnd::Failed(no_recovery()));
         }
@@ -55,21 +58,52 @@ impl Running<'_, '_> {
     /// replanned from the state as it is.
     pub(super) fn refused(&mut self, step: &ssg::PlanStep, rej: &ssg::Rejection) -> Turn {
         let number = self.index + 1;
-        self.deviate(&step.node, None, vec![rej.to_string()], || {
-            let lead = format!("step 1 {}: ", step.node);
-            let why: Vec<&str> = rej
-                .conflicts
-                .iter()
-                .map(|c| c.message.strip_prefix(&lead).unwrap_or(&c.message))
-                .collect();
-            format!(
-                "step {number} {} refused, its precondition does not hold: {}",
-                step.node,
-                why.join("; ")
-            )
-        })?;
+        self.deviate(
+            &step.node,
+            None,
+            Some(TerminalCause::Ptf),
+            vec![rej.to_string()],
+            || {
+                let lead = format!("step 1 {}: ", step.node);
+                let why: Vec<&str> = rej
+                    .conflicts
+                    .iter()
+                    .map(|c| c.message.strip_prefix(&lead).unwrap_or(&c.message))
+                    .collect();
+                format!(
+                    "step {number} {} refused, its precondition does not hold: {}",
+                    step.node,
+                    why.join("; ")
+                )
+            },
+        )?;
         let context = format!("step {number} {} refused", step.node);
         self.replan(self.state.clone(), Vec::new(), &context)
+    }
+
+    /// The next step names no node of the graph: a skill an unverified
+    /// plan made up, or one a reload took away. A deviation that nothing
+    /// recovers; the run ends at this step, nothing having moved for it.
+    pub(super) fn unknown_skill(&mut self, step: &ssg::PlanStep) -> Turn {
+        let number = self.index + 1;
+        let why = format!(
+            "step {number} {}: the graph has no such skill (the plan names an unknown skill, or a \
+             reload removed it)",
+            step.node
+        );
+        self.sink.event(&Event::Deviation {
+            index: self.index,
+            node: step.node.to_string(),
+            failure: None,
+            mismatches: vec![why.clone()],
+        });
+        self.deviations += 1;
+        self.cause = None;
+        ControlFlow::Break(if self.ex.options.recover {
+            RunEnd::Unrecoverable(why)
+        } else {
+            RunEnd::Failed(why)
+        })
     }
 
     /// Nothing left to run: the run succeeded if every goal holds,
@@ -111,12 +145,28 @@ impl Running<'_, '_> {
         } else {
             obs.mismatches.clone()
         };
-        self.deviate(&step.node, outcome.failure, mismatches, || {
+        // A device that gave no feedback is outside the taxonomy: nothing
+        // says the skill failed.
+        let cause = match outcome.failure {
+            Some(FailureKind::ForceLimit) => Some(TerminalCause::Fle),
+            _ if outcome.ok() && !obs.no_feedback.is_empty() => None,
+            _ => Some(TerminalCause::Tle),
+        };
+        self.deviate(&step.node, outcome.failure, cause, mismatches, || {
             format!(
                 "step {index} {} deviated and the method does not recover",
                 step.node
             )
         })?;
+        if !obs.no_feedback.is_empty() {
+            // Nothing was observed: replanning from a guess could move the
+            // robot on a state nobody saw.
+            return ControlFlow::Break(RunEnd::Unrecoverable(format!(
+                "step {index} {}: no feedback from the {}: the outcome cannot be observed",
+                step.node,
+                obs.no_feedback.join(", ")
+            )));
+        }
         let prefix = self.recovery_prefix(node, outcome.failure, &obs);
         let observed = obs.state;
         if prefix.is_empty() {
@@ -155,11 +205,11 @@ impl Running<'_, '_> {
         let from = if prefix.is_empty() {
             base.clone()
         } else {
-            match self
-                .ex
-                .graph
-                .verify_with(&base, &prefix, &ssg::VerifyOptions::default())
-            {
+            match self.ex.graph.verify_with(
+                &base,
+                &prefix,
+                &ssg::VerifyOptions::default().allow_moving_actions(),
+            ) {
                 Ok(v) => v.final_state,
                 Err(_) => {
                     return unrecoverable(format!(
@@ -168,10 +218,17 @@ impl Running<'_, '_> {
                 }
             }
         };
-        let after = prefix
-            .last()
-            .map(|s| s.node.clone())
-            .or_else(|| self.last_done.clone());
+        // Without a prefix the replan continues the chain of completed
+        // steps: its first semantic step must follow the last completed one
+        // by an edge. A recovery prefix restarts the chain from what was
+        // observed (the paper's c_obs as the new initial state): the
+        // corrective plan is judged from the state after the prefix, with
+        // no edge into it; within it, edges hold as everywhere.
+        let after = if prefix.is_empty() {
+            self.last_done.clone()
+        } else {
+            None
+        };
         let plan = match self.planner.replan(&from, self.goals, after.as_ref()) {
             Ok(p) if p.is_empty() && !self.goals_hold(&from) => {
                 return unrecoverable(format!(
@@ -187,11 +244,11 @@ impl Running<'_, '_> {
         let mut corrective = prefix;
         let spliced = corrective.len();
         corrective.extend(plan);
-        if let Err(rej) = self
-            .ex
-            .graph
-            .verify_with(&base, &corrective, &self.verify_after())
-        {
+        let judged = ssg::VerifyOptions {
+            after: after.clone(),
+            ..self.verify_after()
+        };
+        if let Err(rej) = self.ex.graph.verify_with(&base, &corrective, &judged) {
             return unrecoverable(format!(
                 "{context}: the corrective plan does not verify: {rej}"
             ));
@@ -207,17 +264,19 @@ impl Running<'_, '_> {
         ControlFlow::Continue(())
     }
 
-    /// The action skills that reset what a failed step left behind.
+    /// The action skills that reset what a failed step left behind, named
+    /// by the graph: for each gripper, the action node that opens it (see
+    /// [`opener`]).
     fn recovery_prefix(
         &self,
         node: &ssg::SkillNode,
         failure: Option<FailureKind>,
         obs: &Observation,
     ) -> Vec<ssg::PlanStep> {
-        let mut prefix = Vec::new();
-        let push = |prefix: &mut Vec<ssg::PlanStep>, id: String| {
-            if self.ex.graph.node(&id).is_some()
-                && let Ok(id) = ssg::SkillId::new(id)
+        let mut prefix: Vec<ssg::PlanStep> = Vec::new();
+        let mut push = |gripper: &str| {
+            if let Some(id) = opener(&self.ex.graph, gripper)
+                && !prefix.iter().any(|s| s.node == id)
             {
                 prefix.push(ssg::PlanStep::new(id));
             }
@@ -231,7 +290,7 @@ impl Running<'_, '_> {
                 && matches!(failure, Some(FailureKind::GraspMissed))
                 && sense.is_some_and(|s| !s.loaded)
             {
-                push(&mut prefix, format!("{gname}-arm-open-gripper"));
+                push(gname);
             }
         }
         for s in &obs.grippers {
@@ -242,9 +301,31 @@ impl Running<'_, '_> {
                 .find(|g| g.gripper.as_str() == s.gripper)
                 .and_then(|g| g.occupancy.held().cloned());
             if held.as_ref().map(ssg::ObjectId::as_str) == Some(monitor::UNKNOWN_OBJECT) {
-                push(&mut prefix, format!("{}-arm-open-gripper", s.gripper));
+                push(&s.gripper);
             }
         }
         prefix
     }
+}
+
+/// The action node that opens `gripper`: an action skill without
+/// parameters or preconditions beyond the gripper, whose delta clears that
+/// gripper and nothing else (no move, no flag, no other gripper) — e.g.
+/// `left-arm-open-gripper` on the Cobot Magic, `open-gripper` on a
+/// one-armed robot. The first such node in the graph's order.
+pub(super) fn opener(graph: &ssg::SkillGraph, gripper: &str) -> Option<ssg::SkillId> {
+    graph
+        .nodes()
+        .iter()
+        .find(|n| {
+            let d = &n.delta;
+            n.kind == ssg::SkillKind::Action
+                && n.parameters.is_empty()
+                && d.region.is_none()
+                && d.flags.is_empty()
+                && d.grippers.len() == 1
+                && d.grippers[0].gripper.as_str() == gripper
+                && d.grippers[0].change == ssg::GripperChange::Clear
+        })
+        .map(|n| n.id.clone())
 }

@@ -14,6 +14,7 @@ use momastage_runtime::skills::{FailureKind, StepOutcome};
 use momastage_ssg as ssg;
 
 use super::{Event, EventSink, Executor, Replanner, RunEnd, RunReport};
+use crate::events::TerminalCause;
 use crate::monitor::{self, Observation};
 
 /// What a turn (or part of one) decided: go on, or end the run.
@@ -37,6 +38,11 @@ pub(super) struct Running<'a, 'e> {
     pub(super) deviations: usize,
     pub(super) replans: usize,
     pub(super) checks: usize,
+    /// Semantic checks that could not be answered.
+    pub(super) unconfirmed: usize,
+    /// The cause of the last deviation, which ends the run if it cannot be
+    /// recovered.
+    pub(super) cause: Option<TerminalCause>,
     /// Steps executed so far.
     pub(super) index: usize,
 }
@@ -89,6 +95,8 @@ impl Executor<'_> {
             deviations: 0,
             replans: 0,
             checks: 0,
+            unconfirmed: 0,
+            cause: None,
             index: 0,
         };
         let end = loop {
@@ -98,6 +106,11 @@ impl Executor<'_> {
         };
         span.record("end", end.status());
         run.sink.event(&Event::Finished { end: end.clone() });
+        let terminal = match &end {
+            RunEnd::Succeeded | RunEnd::Cancelled => None,
+            RunEnd::ForceLimit(_) => Some(TerminalCause::Fle),
+            RunEnd::Unrecoverable(_) | RunEnd::GaveUp(_) | RunEnd::Failed(_) => run.cause,
+        };
         RunReport {
             end,
             executed: run.executed,
@@ -105,6 +118,8 @@ impl Executor<'_> {
             deviations: run.deviations,
             replans: run.replans,
             semantic_checks: run.checks,
+            unconfirmed: run.unconfirmed,
+            terminal,
             final_state: run.state,
         }
     }
@@ -113,9 +128,13 @@ impl Executor<'_> {
 impl Running<'_, '_> {
     /// Verification from the current state, edge-checked after the last
     /// completed step.
+    ///
+    /// What remains may open with a recovery prefix whose action skills
+    /// move the robot.
     pub(super) fn verify_after(&self) -> ssg::VerifyOptions {
         ssg::VerifyOptions {
             after: self.last_done.clone(),
+            moving_actions: true,
             ..ssg::VerifyOptions::default()
         }
         .without_trace()
@@ -135,15 +154,17 @@ impl Running<'_, '_> {
         }
         let step = self.remaining.remove(0);
         let Some(node) = self.ex.graph.node(step.node.as_str()).cloned() else {
-            return ControlFlow::Break(RunEnd::Unrecoverable(format!(
-                "{} is no longer served",
-                step.node
-            )));
+            return self.unknown_skill(&step);
         };
+        // The step alone against the observed state: its precondition (the
+        // plan's edges were verified with the plan).
+        let alone = ssg::VerifyOptions::default()
+            .allow_moving_actions()
+            .without_trace();
         match self
             .ex
             .graph
-            .verify(&self.state, std::slice::from_ref(&step))
+            .verify_with(&self.state, std::slice::from_ref(&step), &alone)
         {
             Ok(v) => self.step(&step, &node, &v.final_state),
             // The plan no longer fits the state (it was verified against
@@ -220,6 +241,13 @@ impl Running<'_, '_> {
     /// A semantic check, only where proprioception cannot confirm the
     /// outcome or the step changed the scene, and only when the step itself
     /// reports success and proprioception agrees with it.
+    ///
+    /// A check that says the scene disagrees is a deviation like any other:
+    /// `c_obs` loses what the scene does not show (the flags the step was
+    /// to set keep their old values; an object it was to put down has no
+    /// known place), and the step goes to recovery. A check that cannot be
+    /// answered is an `unconfirmed` event: the step stands on
+    /// proprioception.
     fn semantic_check(
         &mut self,
         step: &ssg::PlanStep,
@@ -240,6 +268,12 @@ impl Running<'_, '_> {
         let (holds, explanation) = match self.planner.check(node, expected) {
             Ok(verdict) => verdict,
             Err(e) => {
+                self.unconfirmed += 1;
+                self.sink.event(&Event::Unconfirmed {
+                    index,
+                    node: step.node.to_string(),
+                    reason: format!("the semantic check could not be answered: {e}"),
+                });
                 obs.unconfirmed.push(format!("semantic check failed: {e}"));
                 return ControlFlow::Continue(());
             }
@@ -250,21 +284,31 @@ impl Running<'_, '_> {
             holds,
             explanation: explanation.clone(),
         });
-        if holds {
-            return ControlFlow::Continue(());
+        if !holds {
+            obs.state = unseen(&self.state, &obs.state, expected);
+            obs.mismatches.push(format!(
+                "semantic check: the scene does not show it: {explanation}"
+            ));
         }
-        // What proprioception confirmed agrees with the delta, yet the
-        // scene does not show it (an object fell out of reach): the
-        // symbolic state cannot represent this.
-        self.sink.event(&Event::Deviation {
-            index,
-            node: step.node.to_string(),
-            failure: None,
-            mismatches: vec![format!("semantic check: {explanation}")],
-        });
-        ControlFlow::Break(RunEnd::Unrecoverable(format!(
-            "step {index} {}: the scene does not show the expected outcome: {explanation}",
-            step.node
-        )))
+        ControlFlow::Continue(())
     }
+}
+
+/// `c_obs` after a semantic check that says the scene does not show the
+/// step's outcome: flags keep their values from `before`, and objects the
+/// step was to put down (placed in `expected` but not in `before`) have no
+/// known place.
+fn unseen(
+    before: &ssg::RobotState,
+    observed: &ssg::RobotState,
+    expected: &ssg::RobotState,
+) -> ssg::RobotState {
+    let mut c = observed.clone();
+    c.flags.clone_from(&before.flags);
+    for (object, region) in &expected.placements {
+        if before.placements.get(object) != Some(region) {
+            c.placements.remove(object);
+        }
+    }
+    c
 }

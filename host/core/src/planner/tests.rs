@@ -4,24 +4,33 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use momastage_runtime::adapter::contract::{self, CheckRequest, PlanRequest, Proposal, Verdict};
+use momastage_runtime::adapter::contract::{
+    self, AdapterError, CheckRequest, GraphForm, PlanRequest, Proposal, Verdict,
+};
 use momastage_runtime::adapter::{AdapterInfo, Call};
 
 use super::{Method, Model, Planner};
 use crate::executor::tests::fakes::{self, PICK, PLACE, TO_COUNTER, TO_TABLE, goals, graph};
+use crate::prompt::PromptProfile;
 
 /// A model that answers each plan request with the next scripted
-/// proposal, and remembers how many rejected proposals each request
-/// carried and the first conflict of the last one.
+/// proposal (or error), and remembers how many rejected proposals each
+/// request carried and the first conflict of the last one, and every
+/// request.
 struct FakeModel {
     info: AdapterInfo,
     proposals: VecDeque<Vec<&'static str>>,
+    /// Errors to answer with first, in order.
+    errors: VecDeque<AdapterError>,
     told: Vec<(usize, Option<String>)>,
+    requests: Vec<PlanRequest>,
 }
 
 impl FakeModel {
     fn new(proposals: Vec<Vec<&'static str>>) -> FakeModel {
         FakeModel {
+            errors: VecDeque::new(),
+            requests: Vec::new(),
             info: AdapterInfo {
                 name: "fake-model".into(),
                 version: "0.0.0".into(),
@@ -49,17 +58,27 @@ impl Model for FakeModel {
         &self.info
     }
 
-    fn plan(&mut self, request: &PlanRequest) -> anyhow::Result<Call<Proposal>> {
+    fn plan(&mut self, request: &PlanRequest) -> momastage_runtime::Result<Call<Proposal>> {
         let last = request
             .rejected
             .last()
             .and_then(|r| r.conflicts.first())
             .map(|c| c.message.clone());
         self.told.push((request.rejected.len(), last));
+        self.requests.push(request.clone());
+        if let Some(e) = self.errors.pop_front() {
+            return Ok(Call {
+                result: Err(e),
+                latency: Duration::from_millis(7),
+                usage: None,
+                logs: Vec::new(),
+                http: Vec::new(),
+            });
+        }
         let steps = self
             .proposals
             .pop_front()
-            .ok_or_else(|| anyhow::anyhow!("an unscripted plan request"))?;
+            .ok_or_else(|| momastage_runtime::Error::Config("an unscripted plan request".into()))?;
         Ok(Call {
             result: Ok(Proposal {
                 steps: steps
@@ -80,24 +99,39 @@ impl Model for FakeModel {
         })
     }
 
-    fn check(&mut self, _request: &CheckRequest) -> anyhow::Result<Call<Verdict>> {
-        anyhow::bail!("no scene checks here")
+    fn check(&mut self, _request: &CheckRequest) -> momastage_runtime::Result<Call<Verdict>> {
+        Err(momastage_runtime::Error::Config(
+            "no scene checks here".into(),
+        ))
     }
 }
 
 /// Plan the cup task from the scene's start with `model`.
 fn plan_with(model: &mut FakeModel, max_attempts: usize) -> super::Planned {
+    plan_as(model, max_attempts, Method::Momastage, PromptProfile::Paper)
+}
+
+/// Plan the cup task with `method` and `profile`.
+fn plan_as(
+    model: &mut FakeModel,
+    max_attempts: usize,
+    method: Method,
+    profile: PromptProfile,
+) -> super::Planned {
     let scene = fakes::scene();
     let vocabulary = scene.vocabulary().unwrap();
     let mut planner = Planner {
         graph: graph(&scene),
         vocabulary: &vocabulary,
         adapter: model,
-        method: Method::Momastage,
+        method,
         max_attempts,
         instruction: "Put the cup on the counter.".into(),
-        ground_truth: None,
+        ground_truth: Some(plan_of(&[PICK, TO_COUNTER, PLACE])),
         world: None,
+        profile,
+        robot: None,
+        backoff: Duration::ZERO,
         log: Vec::new(),
     };
     planner.plan_task(&scene.initial_state().unwrap(), &goals())
@@ -192,4 +226,230 @@ fn no_plan_when_every_attempt_is_rejected() {
     let carried: Vec<usize> = model.told.iter().map(|t| t.0).collect();
     assert_eq!(carried, [0, 1, 2]);
     assert!(model.proposals.is_empty());
+}
+
+#[test]
+fn the_paper_profile_shows_neither_state_nor_goals_nor_a_hint() {
+    let mut model = FakeModel::new(vec![
+        vec![TO_COUNTER, PICK, PLACE],
+        vec![PICK, TO_COUNTER, PLACE],
+    ]);
+    let planned = plan_with(&mut model, 3);
+    assert!(planned.plan.is_some());
+    for r in &model.requests {
+        let user = &r.prompt.user;
+        for hidden in ["Current state:", "Goals:", "suggestion:"] {
+            assert!(!user.contains(hidden), "{hidden} in\n{user}");
+        }
+        // Nor do the structured fields carry them to a model.
+        assert!(r.goals.is_empty());
+        assert_eq!(r.state, momastage_ssg::RobotState::default());
+        assert!(r.nodes.is_empty());
+    }
+    // The repair carries the structured error.
+    assert!(
+        model.requests[1]
+            .prompt
+            .user
+            .contains("step 2 left-arm-pick-cup")
+    );
+    assert!(
+        planned
+            .attempts
+            .iter()
+            .all(|a| a.profile == Some(PromptProfile::Paper) && !a.oracle)
+    );
+}
+
+#[test]
+fn the_enriched_profile_adds_state_goals_and_the_hint() {
+    let mut model = FakeModel::new(vec![
+        vec![TO_COUNTER, PICK, PLACE],
+        vec![PICK, TO_COUNTER, PLACE],
+    ]);
+    let planned = plan_as(&mut model, 3, Method::Momastage, PromptProfile::Enriched);
+    assert!(planned.plan.is_some());
+    let first = &model.requests[0].prompt.user;
+    assert!(first.contains("Current state: robot at"), "{first}");
+    assert!(first.contains("Goals: cup at counter"), "{first}");
+    assert!(!model.requests[0].goals.is_empty());
+    let repair = &model.requests[1].prompt.user;
+    assert!(repair.contains("suggestion: "), "{repair}");
+    assert!(
+        planned
+            .attempts
+            .iter()
+            .all(|a| a.profile == Some(PromptProfile::Enriched))
+    );
+}
+
+/// The cup graph where placing needs the robot at the counter.
+fn graph_placing_at_the_counter(
+    scene: &momastage_scene::Scene,
+) -> std::sync::Arc<momastage_ssg::SkillGraph> {
+    let nodes = fakes::nodes()
+        .into_iter()
+        .map(|n| {
+            if n.id.as_str() == PLACE {
+                fakes::node(
+                    PLACE,
+                    momastage_ssg::SkillKind::Semantic,
+                    "holding(left, cup), at(counter)",
+                    "SUB(left, cup)",
+                )
+            } else {
+                n
+            }
+        })
+        .collect();
+    fakes::graph_of(scene, nodes)
+}
+
+#[test]
+fn the_bridge_repairs_a_broken_plan_without_a_model_call() {
+    let scene = fakes::scene();
+    let vocabulary = scene.vocabulary().unwrap();
+    let c0 = scene.initial_state().unwrap();
+    let planned_with = |model: &mut FakeModel, method| {
+        Planner {
+            graph: graph_placing_at_the_counter(&scene),
+            vocabulary: &vocabulary,
+            adapter: model,
+            method,
+            max_attempts: 3,
+            instruction: "Put the cup on the counter.".into(),
+            ground_truth: None,
+            world: None,
+            profile: PromptProfile::Paper,
+            robot: None,
+            backoff: Duration::ZERO,
+            log: Vec::new(),
+        }
+        .plan_task(&c0, &goals())
+    };
+    // The model forgets to drive: the SSG bridge inserts the drive.
+    let mut model = FakeModel::new(vec![vec![PICK, PLACE]]);
+    let planned = planned_with(&mut model, Method::MomastageBridge);
+    assert_eq!(planned.plan, Some(plan_of(&[PICK, TO_COUNTER, PLACE])));
+    assert!(planned.verified);
+    assert_eq!(model.requests.len(), 1, "one model call: the proposal");
+    let purposes: Vec<&str> = planned
+        .attempts
+        .iter()
+        .map(|a| a.purpose.as_str())
+        .collect();
+    assert_eq!(purposes, ["plan", "bridge"]);
+    let bridge = &planned.attempts[1];
+    assert!(
+        bridge.verdict.starts_with("accepted: "),
+        "{}",
+        bridge.verdict
+    );
+    assert!(
+        bridge
+            .reply
+            .starts_with("insert navigate-from-table-to-counter before step 2"),
+        "{}",
+        bridge.reply
+    );
+    assert!(bridge.prompt.is_empty() && bridge.prompt_tokens.is_none());
+    // `momastage` asks the model instead.
+    let mut model = FakeModel::new(vec![vec![PICK, PLACE], vec![PICK, TO_COUNTER, PLACE]]);
+    let planned = planned_with(&mut model, Method::Momastage);
+    assert_eq!(planned.plan, Some(plan_of(&[PICK, TO_COUNTER, PLACE])));
+    assert_eq!(model.requests.len(), 2);
+    assert!(planned.attempts.iter().all(|a| a.purpose == "plan"));
+    // A bridge that verifies but misses the goals is not taken: driving
+    // away first, the bridge drives back, and the cup would stay behind.
+    let mut model = FakeModel::new(vec![
+        vec![TO_COUNTER, PICK, PLACE],
+        vec![PICK, TO_COUNTER, PLACE],
+    ]);
+    let planned = plan_as(&mut model, 3, Method::MomastageBridge, PromptProfile::Paper);
+    assert_eq!(planned.plan, Some(plan_of(&[PICK, TO_COUNTER, PLACE])));
+    assert_eq!(model.requests.len(), 2, "the model repaired");
+    let bridge = planned
+        .attempts
+        .iter()
+        .find(|a| a.purpose == "bridge")
+        .unwrap();
+    assert!(
+        bridge.verdict.contains("misses the goals"),
+        "{}",
+        bridge.verdict
+    );
+}
+
+#[test]
+fn a_failed_call_is_an_attempt_and_the_round_goes_on() {
+    let mut model = FakeModel::new(vec![vec![PICK, TO_COUNTER, PLACE]]);
+    model.errors.push_back(AdapterError::RateLimited(Some(0)));
+    model.errors.push_back(AdapterError::Timeout);
+    let planned = plan_with(&mut model, 3);
+    assert_eq!(planned.plan, Some(plan_of(&[PICK, TO_COUNTER, PLACE])));
+    let v = verdicts(&planned);
+    assert_eq!(v.len(), 3, "{v:?}");
+    assert_eq!(v[0], "adapter error: rate-limited: retry after 0 s");
+    assert_eq!(v[1], "adapter error: timeout");
+    assert!(v[2].starts_with("accepted: "), "{}", v[2]);
+    // Failed calls count their latency.
+    assert!(planned.attempts[0].latency_ms > 0.0);
+    // The budget bounds them: three failures and no plan.
+    let mut model = FakeModel::new(vec![vec![PICK, TO_COUNTER, PLACE]]);
+    for _ in 0..3 {
+        model
+            .errors
+            .push_back(AdapterError::Network("connection refused".into()));
+    }
+    let planned = plan_with(&mut model, 3);
+    assert_eq!(planned.plan, None);
+    assert_eq!(planned.attempts.len(), 3);
+}
+
+#[test]
+fn an_adapter_that_cannot_plan_ends_the_round_at_once() {
+    let mut model = FakeModel::new(vec![vec![PICK, TO_COUNTER, PLACE]]);
+    model
+        .errors
+        .push_back(AdapterError::NeedsLanguageModel("free text".into()));
+    let planned = plan_with(&mut model, 3);
+    assert_eq!(planned.plan, None);
+    assert_eq!(
+        verdicts(&planned),
+        ["adapter error: needs a language model: free text"]
+    );
+    assert_eq!(model.requests.len(), 1);
+}
+
+#[test]
+fn an_oracle_reads_the_full_graph_but_the_prompt_stays_the_methods() {
+    let mut model = FakeModel::new(vec![vec![PICK, TO_COUNTER, PLACE]]);
+    model.info.wants_full_graph = true;
+    let planned = plan_with(&mut model, 3);
+    assert!(planned.plan.is_some());
+    let r = &model.requests[0];
+    assert_eq!(r.graph_form, GraphForm::Topology);
+    assert!(
+        r.prompt.user.contains("Skill graph (topology)"),
+        "{}",
+        r.prompt.user
+    );
+    assert!(!r.prompt.user.contains("Current state:"));
+    assert!(
+        !r.nodes.is_empty(),
+        "the oracle gets every node's P and delta"
+    );
+    assert!(!r.goals.is_empty(), "and the goals");
+    assert!(planned.attempts.iter().all(|a| a.oracle));
+}
+
+#[test]
+fn gt_is_the_ground_truth_and_runs_open_loop() {
+    let mut model = FakeModel::new(Vec::new());
+    let planned = plan_as(&mut model, 3, Method::Gt, PromptProfile::Paper);
+    assert_eq!(planned.plan, Some(plan_of(&[PICK, TO_COUNTER, PLACE])));
+    assert!(model.requests.is_empty());
+    assert!(!Method::Gt.closed_loop());
+    assert!(Method::GtClosed.closed_loop());
+    assert_eq!("gt-closed".parse::<Method>(), Ok(Method::GtClosed));
 }

@@ -94,7 +94,10 @@ impl ChatApi for Gemini {
         if s.structured_output {
             config["responseMimeType"] = json!("application/json");
             config["responseSchema"] = match wanted {
-                Wanted::Plan(vocabulary) => reply::plan_openapi_schema(vocabulary),
+                Wanted::Plan {
+                    vocabulary,
+                    enumerate,
+                } => reply::plan_openapi_schema(vocabulary, enumerate),
                 Wanted::Verdict => reply::verdict_openapi_schema(),
             };
         }
@@ -140,7 +143,8 @@ impl ChatApi for Gemini {
             .filter(|p| p["thought"].as_bool() != Some(true))
             .filter_map(|p| p["text"].as_str())
             .collect();
-        if finish == "MAX_TOKENS" {
+        let truncated = finish == "MAX_TOKENS";
+        if truncated {
             log(
                 Level::Warn,
                 "the reply stopped at max-tokens; it may be truncated",
@@ -150,6 +154,7 @@ impl ChatApi for Gemini {
             text: content,
             usage,
             model,
+            truncated,
         })
     }
 }

@@ -84,7 +84,10 @@ impl ChatApi for OpenAiCompatible {
         }
         if s.structured_output {
             let (name, schema) = match wanted {
-                Wanted::Plan(vocabulary) => ("plan", reply::plan_json_schema(vocabulary)),
+                Wanted::Plan {
+                    vocabulary,
+                    enumerate,
+                } => ("plan", reply::plan_json_schema(vocabulary, enumerate)),
                 Wanted::Verdict => ("verdict", reply::verdict_json_schema()),
             };
             body["response_format"] = json!({
@@ -118,7 +121,8 @@ impl ChatApi for OpenAiCompatible {
                 .join(""),
             _ => return Err(malformed("the reply has no message content", text)),
         };
-        if choice["finish_reason"].as_str() == Some("length") {
+        let truncated = choice["finish_reason"].as_str() == Some("length");
+        if truncated {
             log(
                 Level::Warn,
                 "the reply stopped at max-tokens; it may be truncated",
@@ -128,6 +132,7 @@ impl ChatApi for OpenAiCompatible {
             text: content,
             usage,
             model,
+            truncated,
         })
     }
 }

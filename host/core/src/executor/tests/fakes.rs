@@ -52,6 +52,26 @@ pub(crate) fn scene() -> Scene {
     Scene::parse(SCENE, "test").unwrap()
 }
 
+pub(crate) const LIGHTS: &str = "turn-on-lights";
+
+/// The scene with a `lights-on` flag, for a skill that changes the scene
+/// beyond what proprioception sees.
+pub(crate) fn scene_with_lights() -> Scene {
+    Scene::parse(&format!("flags = [\"lights-on\"]\n{SCENE}"), "test").unwrap()
+}
+
+/// [`nodes`] and a skill that turns the lights on.
+pub(crate) fn nodes_with_lights() -> Vec<ssg::SkillNode> {
+    let mut n = nodes();
+    n.push(node(
+        LIGHTS,
+        ssg::SkillKind::Semantic,
+        "true",
+        "SET(lights-on)",
+    ));
+    n
+}
+
 pub(crate) fn node(id: &str, kind: ssg::SkillKind, pre: &str, delta: &str) -> ssg::SkillNode {
     ssg::SkillNode::new(ssg::SkillId::new(id).unwrap(), kind, id.replace('-', " "))
         .with_precondition(pre.parse().unwrap())
@@ -465,6 +485,7 @@ fn digest(e: &Event) -> String {
             kind(outcome.failure)
         ),
         Event::SemanticCheck { index, holds, .. } => format!("check {index} holds={holds}"),
+        Event::Unconfirmed { index, node, .. } => format!("unconfirmed {index} {node}"),
         Event::Deviation {
             index,
             node,

@@ -9,6 +9,7 @@ use momastage_runtime::skills::FailureKind::{
 use momastage_ssg as ssg;
 
 use super::{Event, ExecOptions, Executor, Reloads, RunEnd, RunReport};
+use crate::events::TerminalCause;
 use fakes::{
     Events, FakeReloads, FakeReplanner, FakeRobot, FakeSkills, OPEN, PICK, PLACE, Scripted,
     TO_COUNTER, TO_TABLE, failed, goals, graph, graph_of, node, nodes, ok, reads, steps, update,
@@ -128,6 +129,8 @@ fn a_plan_that_goes_as_expected_succeeds() {
             deviations: 0,
             replans: 0,
             semantic_checks: 1,
+            unconfirmed: 0,
+            terminal: None,
             final_state: after(&TASK),
         }
     );
@@ -258,9 +261,10 @@ fn a_missed_grasp_is_answered_by_a_recovery_prefix_and_a_replan() {
         [(1, names(&[OPEN]), names(&TASK))],
         "the prefix is announced apart from the plan after it"
     );
-    // Planned from the observed state after the prefix, edge-checked
-    // after its last step.
-    assert_eq!(planner.asked, [(c0(), Some(OPEN.to_owned()))]);
+    // Planned from the observed state after the prefix; its first
+    // semantic step is edge-checked after the last completed one (none
+    // here): the action prefix does not stand in for an edge.
+    assert_eq!(planner.asked, [(c0(), None)]);
     assert_eq!(
         ran.report,
         RunReport {
@@ -270,6 +274,8 @@ fn a_missed_grasp_is_answered_by_a_recovery_prefix_and_a_replan() {
             deviations: 1,
             replans: 1,
             semantic_checks: 1,
+            unconfirmed: 0,
+            terminal: None,
             final_state: after(&TASK),
         }
     );
@@ -315,6 +321,8 @@ fn more_deviations_than_the_budget_give_up() {
             deviations: 2,
             replans: 0,
             semantic_checks: 0,
+            unconfirmed: 0,
+            terminal: Some(TerminalCause::Tle),
             final_state: after(&[PICK]),
         }
     );
@@ -347,6 +355,8 @@ fn a_force_limit_ends_the_run_without_replanning() {
             deviations: 0,
             replans: 0,
             semantic_checks: 0,
+            unconfirmed: 0,
+            terminal: Some(TerminalCause::Fle),
             final_state: c0(),
         }
     );
@@ -641,12 +651,14 @@ fn open_loop_a_plan_that_runs_out_with_goals_unmet_fails() {
     assert!(planner.asked.is_empty());
 }
 
-/// Proprioception confirmed the place, the scene does not show it: the
-/// symbolic state cannot represent what happened.
+/// Proprioception confirmed the place, the scene does not show it: a
+/// deviation like any other, replanned from `c_obs` — where the cup now
+/// has no known place, so no plan is found.
 #[test]
-fn a_failed_semantic_check_is_unrecoverable() {
+fn a_failed_semantic_check_is_a_deviation_replanned_from_what_was_observed() {
     let mut planner =
-        FakeReplanner::with_checks(vec![Ok((false, "the cup is on the floor".to_owned()))]);
+        FakeReplanner::with_checks(vec![Ok((false, "the cup is on the floor".to_owned()))])
+            .then_plan(Err("the cup is nowhere the graph knows".into()));
     let ran = run(&TASK, task_script(), &mut planner, closed(), None, None);
     assert_eq!(
         ran.events.digest()[4..],
@@ -658,32 +670,90 @@ fn a_failed_semantic_check_is_unrecoverable() {
             "finished unrecoverable",
         ]
     );
+    // c_obs: the gripper is free, as proprioception says, but the cup is
+    // not where the place should have put it.
+    let (from, after_node) = &planner.asked[0];
+    assert_eq!(after_node.as_deref(), Some(TO_COUNTER));
+    let cup = ssg::ObjectId::new("cup").unwrap();
+    assert!(!from.placements.contains_key(&cup), "{from:?}");
     assert_eq!(
         ran.report,
         RunReport {
             end: RunEnd::Unrecoverable(
-                "step 3 left-arm-place-cup: the scene does not show the expected outcome: \
-                 the cup is on the floor"
+                "step 3 left-arm-place-cup: no plan from the observed state: \
+                 the cup is nowhere the graph knows"
                     .into()
             ),
             executed: names(&TASK),
             completed: names(&[PICK, TO_COUNTER]),
-            // The deviation a failed check reports is not counted here.
-            deviations: 0,
+            deviations: 1,
             replans: 0,
             semantic_checks: 1,
+            unconfirmed: 0,
+            terminal: Some(TerminalCause::Tle),
             final_state: after(&[PICK, TO_COUNTER]),
         }
     );
-    assert!(planner.asked.is_empty());
 }
 
-/// Known gap: a scene check that could not be made (the adapter failed)
-/// leaves the step counted as a success, as if the check had held, and no
-/// event records it. This pins the executor's behaviour until that gap is
-/// closed.
+/// A scene change the check does not see (the lights stayed off) is
+/// retried from `c_obs`, where the flag kept its old value.
 #[test]
-fn a_semantic_check_that_errors_counts_the_step_as_done() {
+fn a_failed_semantic_check_is_recovered() {
+    let scene = fakes::scene_with_lights();
+    let graph = fakes::graph_of(&scene, fakes::nodes_with_lights());
+    let mut planner = FakeReplanner::with_checks(vec![
+        Ok((false, "the room is dark".to_owned())),
+        holds("the lights are on"),
+        holds("the cup is on the counter"),
+    ]);
+    let robot = FakeRobot::new(reads("table", false));
+    let mut script = vec![
+        ok(fakes::LIGHTS, reads("table", false)),
+        ok(fakes::LIGHTS, reads("table", false)),
+    ];
+    script.extend(task_script());
+    let mut skills = FakeSkills::new(&robot, script);
+    let mut events = Events::default();
+    let mut plan = vec![fakes::LIGHTS];
+    plan.extend(TASK);
+    let report = Executor {
+        runner: &mut skills,
+        graph,
+        scene: &scene,
+        robot: &robot,
+        world: None,
+        options: closed(),
+        reloads: None,
+    }
+    .run(
+        &scene.initial_state().unwrap(),
+        steps(&plan),
+        &goals(),
+        &mut planner,
+        &mut events,
+    );
+    assert!(skills.left_over().is_empty(), "{:?}", events.digest());
+    assert_eq!(
+        events.digest()[..6],
+        [
+            "start 1 turn-on-lights 1/4",
+            "finish 1 turn-on-lights ok []",
+            "check 1 holds=false",
+            "deviation 1 turn-on-lights ok",
+            "retry 1",
+            "start 2 turn-on-lights 1/4",
+        ]
+    );
+    assert_eq!(report.end, RunEnd::Succeeded);
+    assert_eq!((report.deviations, report.semantic_checks), (1, 3));
+    assert_eq!(report.terminal, None);
+}
+
+/// A scene check that could not be made (the adapter failed) is an
+/// `unconfirmed` event, counted; the step stands on proprioception.
+#[test]
+fn a_semantic_check_that_cannot_be_answered_is_unconfirmed() {
     let mut planner = FakeReplanner::with_checks(vec![Err("the adapter timed out".into())]);
     let ran = run(&TASK, task_script(), &mut planner, closed(), None, None);
     assert_eq!(
@@ -691,20 +761,28 @@ fn a_semantic_check_that_errors_counts_the_step_as_done() {
         [
             "start 3 left-arm-place-cup 3/3",
             "finish 3 left-arm-place-cup ok []",
+            "unconfirmed 3 left-arm-place-cup",
             "finished succeeded",
         ]
     );
     assert_eq!(ran.report.end, RunEnd::Succeeded);
     assert_eq!(ran.report.completed, names(&TASK));
-    assert_eq!((ran.report.semantic_checks, ran.report.deviations), (1, 0));
+    assert_eq!(
+        (
+            ran.report.semantic_checks,
+            ran.report.unconfirmed,
+            ran.report.deviations
+        ),
+        (1, 1, 0)
+    );
 }
 
-/// A gripper with no reading cannot confirm a pick: it is checked, though
-/// a pick does not change the scene.
+/// A gripper whose reading fails confirms nothing: the pick deviates
+/// (`no feedback`) and, with nothing observed, the run ends rather than
+/// replanning from a guess.
 #[test]
-fn an_outcome_proprioception_cannot_confirm_is_checked() {
-    let mut planner = FakeReplanner::with_checks(vec![holds("the cup is in the gripper")])
-        .then_plan(Err("no plan".into()));
+fn a_gripper_without_feedback_is_a_deviation_not_a_confirmation() {
+    let mut planner = FakeReplanner::default();
     let mut blind = reads("table", true);
     blind.grippers.clear();
     let ran = run(
@@ -715,18 +793,34 @@ fn an_outcome_proprioception_cannot_confirm_is_checked() {
         None,
         None,
     );
-    // The goals are not met after the pick alone: the run asks for the
-    // rest, which the planner does not find.
     assert_eq!(
-        ran.events.digest()[..3],
+        ran.events.digest(),
         [
             "start 1 left-arm-pick-cup 1/1",
-            "finish 1 left-arm-pick-cup ok []",
-            "check 1 holds=true",
+            "finish 1 left-arm-pick-cup ok [\"left gripper: no feedback (unavailable: a fake robot)\"]",
+            "deviation 1 left-arm-pick-cup ok",
+            "finished unrecoverable",
         ]
     );
-    assert_eq!(planner.checked, [PICK]);
-    assert_eq!(ran.report.completed, names(&[PICK]));
+    assert!(
+        planner.checked.is_empty(),
+        "no scene check stands in for feedback"
+    );
+    assert!(
+        planner.asked.is_empty(),
+        "no replan from an unobserved state"
+    );
+    assert_eq!(ran.report.deviations, 1);
+    assert_eq!(ran.report.terminal, None);
+    assert!(ran.report.completed.is_empty());
+    assert_eq!(
+        ran.report.end,
+        RunEnd::Unrecoverable(
+            "step 1 left-arm-pick-cup: no feedback from the left gripper: the outcome cannot \
+             be observed"
+                .into()
+        )
+    );
 }
 
 #[test]
@@ -909,6 +1003,8 @@ fn a_run_cancelled_during_a_step_ends_before_the_next() {
             deviations: 0,
             replans: 0,
             semantic_checks: 0,
+            unconfirmed: 0,
+            terminal: None,
             final_state: after(&[PICK]),
         }
     );
@@ -933,4 +1029,71 @@ fn a_step_that_reports_cancelled_ends_the_run() {
         (1, 0)
     );
     assert!(planner.asked.is_empty());
+}
+
+/// Recovery names the opener the graph has, whatever it is called: on a
+/// one-armed robot it is `open-gripper`.
+#[test]
+fn the_recovery_prefix_uses_the_graphs_own_opener() {
+    use ssg::SkillKind::{Action, Semantic};
+    let scene = fakes::scene();
+    let mut nodes: Vec<ssg::SkillNode> = fakes::nodes()
+        .into_iter()
+        .filter(|n| n.id.as_str() != OPEN)
+        .collect();
+    // Decoys first: an action that also moves, and one that clears with a
+    // parameter, are not openers.
+    nodes.push(fakes::node(
+        "stow-and-open",
+        Action,
+        "true",
+        "CLEAR(left), MOVE(* -> table)",
+    ));
+    nodes.push(fakes::node("open-gripper", Action, "true", "CLEAR(left)"));
+    nodes.push(fakes::node("wave", Semantic, "true", ""));
+    let graph = fakes::graph_of(&scene, nodes);
+    assert_eq!(
+        super::recovery::opener(&graph, "left").map(|id| id.to_string()),
+        Some("open-gripper".to_owned())
+    );
+    assert_eq!(super::recovery::opener(&graph, "right"), None);
+    // The default graph's opener.
+    assert_eq!(
+        super::recovery::opener(&fakes::graph(&scene), "left").map(|id| id.to_string()),
+        Some(OPEN.to_owned())
+    );
+}
+
+/// An unverified plan that names a skill the graph does not have: the
+/// step is a recorded deviation and the open-loop run fails there.
+#[test]
+fn open_loop_an_unknown_skill_fails_the_run_at_its_step() {
+    let mut planner = FakeReplanner::default();
+    let ran = run(
+        &[PICK, "left-arm-juggle-cup"],
+        vec![ok(PICK, reads("table", true))],
+        &mut planner,
+        closed().open_loop(),
+        None,
+        None,
+    );
+    assert_eq!(
+        ran.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/2",
+            "finish 1 left-arm-pick-cup ok []",
+            "deviation 1 left-arm-juggle-cup ok",
+            "finished failed",
+        ]
+    );
+    assert_eq!(
+        ran.report.end,
+        RunEnd::Failed(
+            "step 2 left-arm-juggle-cup: the graph has no such skill (the plan names an unknown \
+             skill, or a reload removed it)"
+                .into()
+        )
+    );
+    assert_eq!(ran.report.deviations, 1);
+    assert_eq!(ran.report.executed, names(&[PICK]));
 }
