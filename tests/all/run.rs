@@ -206,8 +206,9 @@ fn a_killed_run_leaves_its_log_and_is_marked_interrupted() {
         .stdout(std::process::Stdio::null())
         .spawn()
         .expect("spawn");
-    // Wait until a few steps are recorded, then kill -9.
-    let deadline = Instant::now() + Duration::from_secs(120);
+    // Wait until a few steps are recorded, then kill -9 (generous: the
+    // host may first compile every component on a loaded machine).
+    let deadline = Instant::now() + Duration::from_secs(600);
     let seen = loop {
         let n = events_so_far(&db);
         if n >= 4 {
@@ -286,7 +287,10 @@ fn ctrl_c_cancels_the_run_at_once_and_the_log_says_so() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("spawn");
-    let deadline = Instant::now() + Duration::from_secs(120);
+    // Generous: on a loaded machine the host may first compile every
+    // component (the debug host compiles the Python and JavaScript ones
+    // slowly) while other tests do the same.
+    let deadline = Instant::now() + Duration::from_secs(600);
     loop {
         if events_so_far(&db) >= 2 {
             break;

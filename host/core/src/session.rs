@@ -449,7 +449,7 @@ impl Session {
         let Some(backend) = &self.backend else {
             bail!("this session has no robot: open it with `SessionBuilder::robot`");
         };
-        let c0 = initial_state(backend.robot.as_ref(), &self.scene).map_err(|e| anyhow!(e))?;
+        let c0 = first_state(backend.robot.as_ref(), &self.scene)?;
         let log = match &self.run_log {
             Some(db) => {
                 let id = db.start_run(
@@ -481,6 +481,34 @@ impl Session {
             log,
             planned: None,
         })
+    }
+}
+
+/// How long a run waits for the robot's first fresh readings (robot
+/// time): a robot just connected may not have reported yet.
+const FIRST_READINGS: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// The initial state, once the robot has reported: read again every 20 ms
+/// of robot time for up to [`FIRST_READINGS`].
+fn first_state(
+    robot: &dyn momastage_runtime::caps::Robot,
+    scene: &Scene,
+) -> Result<ssg::RobotState> {
+    let start = robot.now();
+    let control = momastage_runtime::caps::CallControl::default();
+    loop {
+        match initial_state(robot, scene) {
+            Ok(c0) => return Ok(c0),
+            Err(e) if robot.now().saturating_sub(start) >= FIRST_READINGS => {
+                bail!(
+                    "{e} (waited {} s for the robot to report)",
+                    FIRST_READINGS.as_secs()
+                )
+            }
+            Err(_) => {
+                let _ = robot.sleep(std::time::Duration::from_millis(20), &control);
+            }
+        }
     }
 }
 
