@@ -2,7 +2,7 @@
 //! server on the robot's network, reached over plain HTTP, or a scripted
 //! policy for simulation.
 //!
-//! Policies are named in the host configuration (see [`momastage_host::config`]):
+//! Policies are named in the host configuration (see `momastage_host::config`):
 //!
 //! ```toml
 //! [policies.act-pick]              # a policy server (ACT, a VLA, …)
@@ -55,7 +55,16 @@ use std::collections::BTreeMap;
 use std::io::Read as _;
 use std::time::Duration;
 
-use anyhow::{Result, bail};
+use crate::error::{Error, Result};
+
+/// A problem with one policy table, in a sentence.
+type Problem = String;
+
+macro_rules! bail {
+    ($($t:tt)*) => {
+        return Err(format!($($t)*))
+    };
+}
 use serde::Deserialize;
 
 use momastage_runtime::caps::{ActionChunk, CapabilityError, ImageEncoding, Observation};
@@ -193,18 +202,20 @@ impl Policies {
     pub fn from_config(config: &PoliciesConfig) -> Result<Policies> {
         let mut by_name = BTreeMap::new();
         for (name, cfg) in config {
-            let backend =
-                Self::backend(cfg).map_err(|e| anyhow::anyhow!("policies.{name}: {e}"))?;
+            let backend = Self::backend(cfg).map_err(|problem| Error::Policy {
+                name: name.clone(),
+                problem,
+            })?;
             by_name.insert(name.clone(), backend);
         }
         Ok(Policies { by_name })
     }
 
-    fn backend(cfg: &PolicyConfig) -> Result<Backend> {
+    fn backend(cfg: &PolicyConfig) -> std::result::Result<Backend, Problem> {
         match cfg {
             PolicyConfig::Http(h) => {
                 let endpoint = reqwest::Url::parse(&h.endpoint)
-                    .map_err(|e| anyhow::anyhow!("endpoint {:?} is not a URL: {e}", h.endpoint))?;
+                    .map_err(|e| format!("endpoint {:?} is not a URL: {e}", h.endpoint))?;
                 if endpoint.scheme() != "http" {
                     bail!(
                         "endpoint {}: only plain http is supported (policy servers sit on the robot's network)",
@@ -232,8 +243,7 @@ impl Policies {
                 }
                 match (&s.actions, &s.target) {
                     (Some(rows), None) => {
-                        check_rows(rows, s.action_width)
-                            .map_err(|e| anyhow::anyhow!("actions: {e}"))?;
+                        check_rows(rows, s.action_width).map_err(|e| format!("actions: {e}"))?;
                         Ok(Backend::Fixed {
                             period_ms: s.period_ms,
                             actions: rows.clone(),
@@ -241,7 +251,7 @@ impl Policies {
                     }
                     (None, Some(target)) => {
                         check_rows(std::slice::from_ref(target), s.action_width)
-                            .map_err(|e| anyhow::anyhow!("target: {e}"))?;
+                            .map_err(|e| format!("target: {e}"))?;
                         if !(1..=MAX_STEPS).contains(&s.steps) {
                             bail!("steps must be between 1 and {MAX_STEPS}, not {}", s.steps);
                         }
@@ -525,9 +535,9 @@ mod tests {
     use super::*;
     use momastage_runtime::caps::Image;
 
-    fn parse(text: &str) -> Result<Policies> {
+    fn parse(text: &str) -> anyhow::Result<Policies> {
         let cfg: PoliciesConfig = toml::from_str(text)?;
-        Policies::from_config(&cfg)
+        Ok(Policies::from_config(&cfg)?)
     }
 
     fn obs(proprio: Vec<f64>) -> Observation {

@@ -20,7 +20,7 @@
 use momastage_runtime::caps;
 use std::collections::BTreeMap;
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Error, Result};
 use serde::Serialize;
 
 use momastage_scene::{Pose2d, Scene};
@@ -220,7 +220,10 @@ impl Layout {
     /// A scene without regions, or with an empty or non-finite extent.
     pub fn new(scene: &Scene, width: u32, height: u32) -> Result<Layout> {
         if scene.regions.is_empty() {
-            bail!("scene {} has no regions to draw", scene.name);
+            return Err(Error::Render(format!(
+                "scene {} has no regions to draw",
+                scene.name
+            )));
         }
         let mut min = (f64::INFINITY, f64::INFINITY);
         let mut max = (f64::NEG_INFINITY, f64::NEG_INFINITY);
@@ -230,10 +233,10 @@ impl Layout {
         }
         let (w, h) = (max.0 - min.0, max.1 - min.1);
         if !(w.is_finite() && h.is_finite() && w > 0.0 && h > 0.0) {
-            bail!(
+            return Err(Error::Render(format!(
                 "scene {}: the regions span {w} m × {h} m, nothing to draw",
                 scene.name
-            );
+            )));
         }
         let avail = (
             f64::from(width) - 2.0 * MARGIN,
@@ -466,11 +469,15 @@ pub fn encode_png(canvas: &Canvas) -> Result<Vec<u8>> {
         let mut enc = png::Encoder::new(&mut out, canvas.width, canvas.height);
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
-        let mut writer = enc.write_header().context("writing the PNG header")?;
+        let png = |what: &str| {
+            let what = what.to_owned();
+            move |source| Error::Png { what, source }
+        };
+        let mut writer = enc.write_header().map_err(png("writing the PNG header"))?;
         writer
             .write_image_data(&canvas.pixels)
-            .context("writing the PNG image data")?;
-        writer.finish().context("finishing the PNG")?;
+            .map_err(png("writing the PNG image data"))?;
+        writer.finish().map_err(png("finishing the PNG"))?;
     }
     Ok(out)
 }
@@ -485,7 +492,10 @@ pub fn image(camera: &str, canvas: &Canvas) -> Result<caps::Image> {
         width: canvas.width,
         height: canvas.height,
         encoding: caps::ImageEncoding::Png,
-        data: encode_png(canvas).with_context(|| format!("encoding the {camera} frame"))?,
+        data: encode_png(canvas).map_err(|e| Error::Frame {
+            camera: camera.to_owned(),
+            source: Box::new(e),
+        })?,
     })
 }
 

@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use anyhow::{Context, Result};
+use crate::error::{Error, Result};
 
 use crate::robot::{DriverRobot, WorldHooks};
 use crate::world::{Noise, SimWorld};
@@ -46,7 +46,7 @@ pub fn simulated(scene: &Scene, setup: &SimSetup) -> Result<SimRobot> {
     let mut opts = momastage_robot::SimOptions::default();
     opts.sim.seed = setup.seed;
     let (drivers, sim) =
-        momastage_robot::Robot::simulated(opts).context("starting the simulated Cobot Magic")?;
+        momastage_robot::Robot::simulated(opts).map_err(|source| Error::Simulation { source })?;
     let sim = Arc::new(sim);
     if let Some(start) = scene
         .embodiment
@@ -78,7 +78,8 @@ pub fn simulated(scene: &Scene, setup: &SimSetup) -> Result<SimRobot> {
 /// An interface that cannot be opened (named in the error), or a failed
 /// bring-up; nothing has moved then.
 pub fn real(scene: &Scene, config: &momastage_robot::RobotConfig) -> Result<Arc<DriverRobot>> {
-    let drivers = momastage_robot::Robot::connect(config).context("connecting to the robot")?;
+    let drivers =
+        momastage_robot::Robot::connect(config).map_err(|source| Error::Connect { source })?;
     if let Some(start) = scene
         .embodiment
         .start_region

@@ -213,7 +213,7 @@ impl SimWorld {
     /// # Errors
     /// An unknown camera, naming the cameras there are; a scene the
     /// renderer cannot draw.
-    pub fn render(&self, camera: &str) -> anyhow::Result<caps::Image> {
+    pub fn render(&self, camera: &str) -> crate::Result<caps::Image> {
         let canvas = if camera == "head" {
             let (objects, flags) = {
                 let st = self.lock();
@@ -240,10 +240,10 @@ impl SimWorld {
                 width / stroke,
             )
         } else {
-            anyhow::bail!(
+            return Err(crate::Error::Render(format!(
                 "no camera named {camera:?}; the simulated cameras are {}",
                 self.camera_names().join(", ")
-            );
+            )));
         };
         render::image(camera, &canvas)
     }
@@ -253,7 +253,7 @@ impl SimWorld {
     ///
     /// # Errors
     /// As [`SimWorld::render`].
-    pub fn frames(&self) -> anyhow::Result<Vec<caps::Image>> {
+    pub fn frames(&self) -> crate::Result<Vec<caps::Image>> {
         self.camera_names().iter().map(|c| self.render(c)).collect()
     }
 

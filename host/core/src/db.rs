@@ -8,7 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use crate::error::{Error, Result};
 use rusqlite::{Connection, OptionalExtension, params};
 use serde::Serialize;
 
@@ -130,16 +130,26 @@ impl RunDb {
         if let Some(dir) = path.parent()
             && !dir.as_os_str().is_empty()
         {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            std::fs::create_dir_all(dir).map_err(|source| Error::CreateDir {
+                path: dir.to_owned(),
+                source,
+            })?;
         }
-        let conn = Connection::open(path)
-            .with_context(|| format!("opening run database {}", path.display()))?;
+        let conn = Connection::open(path).map_err(|source| Error::RunLog {
+            what: format!("opening run database {}", path.display()),
+            source,
+        })?;
         conn.execute_batch(
             "PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;",
         )?;
-        conn.execute_batch(SCHEMA)
-            .with_context(|| format!("{} is not a run database", path.display()))?;
-        migrate(&conn).with_context(|| format!("upgrading run database {}", path.display()))?;
+        conn.execute_batch(SCHEMA).map_err(|source| Error::RunLog {
+            what: format!("{} is not a run database", path.display()),
+            source,
+        })?;
+        migrate(&conn).map_err(|source| Error::RunLog {
+            what: format!("upgrading run database {}", path.display()),
+            source,
+        })?;
         let db = RunDb {
             conn,
             path: path.to_owned(),

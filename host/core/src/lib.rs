@@ -40,8 +40,14 @@
 //! The command line, the evaluation and the HTTP server start runs this
 //! way; `momastage-backend` supplies the robot (the simulated Cobot Magic
 //! above, or the real one over CAN), so this crate never names a driver.
+//!
+//! Failures are [`Error`]s, each naming what failed — a plugin that did
+//! not load, a task the scene does not have, a run log that cannot be
+//! written — with the runtime's, the scene's or the backend's error as its
+//! cause.
 
 pub mod db;
+mod error;
 pub mod events;
 pub mod executor;
 pub mod monitor;
@@ -50,3 +56,5 @@ pub mod planner;
 pub mod prompt;
 pub mod session;
 pub mod strategies;
+
+pub use error::{BoxError, Error, Result};

@@ -431,13 +431,16 @@ fn rejected(r: &RejectedProposal) -> Rejected {
 ///
 /// # Errors
 /// A step whose node id is not a well-formed name, naming the step.
-pub fn proposed_steps(steps: &[PlanStep]) -> anyhow::Result<Vec<ssg::PlanStep>> {
+pub fn proposed_steps(steps: &[PlanStep]) -> crate::Result<Vec<ssg::PlanStep>> {
     steps
         .iter()
         .enumerate()
         .map(|(i, s)| {
-            let id = ssg::SkillId::new(s.node.clone())
-                .map_err(|e| anyhow::anyhow!("step {} node {:?}: {e}", i + 1, s.node))?;
+            let id = ssg::SkillId::new(s.node.clone()).map_err(|source| crate::Error::BadStep {
+                step: i + 1,
+                node: s.node.clone(),
+                source,
+            })?;
             Ok(s.args.iter().fold(ssg::PlanStep::new(id), |st, a| {
                 st.with_arg(a.name.clone(), a.value.clone())
             }))

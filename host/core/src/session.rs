@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use anyhow::{Context, Result, anyhow, bail};
+use crate::error::{BoxError, Error, Result};
 use momastage_runtime::adapter::{self, Adapter, AdapterConfig};
 use momastage_runtime::engine::{CompileCache, RuntimeOptions};
 use momastage_runtime::reload::{self, Reloader};
@@ -38,7 +38,7 @@ pub fn load_plugins(runtime: &Runtime, dir: &Path, scene: &Scene) -> Result<Load
 }
 
 /// [`load_plugins`] granting `grants` (the host configuration's, from
-/// [`momastage_host::config::HostConfig::grants`]).
+/// `momastage_host::config::HostConfig::grants`).
 ///
 /// # Errors
 /// Any load failure, naming each file.
@@ -57,7 +57,7 @@ pub fn load_plugins_granted(
             .iter()
             .map(|f| format!("{}: {}", f.file.display(), f.reason))
             .collect();
-        bail!("some plugins did not load:\n  {}", lines.join("\n  "));
+        return Err(Error::PluginsFailed(lines));
     }
     Ok(report)
 }
@@ -70,7 +70,7 @@ pub fn graph(report: &LoadReport, scene: &Scene) -> Result<ssg::SkillGraph> {
     scene
         .graph_builder(report.nodes())?
         .build()
-        .context("building the skill-state graph")
+        .map_err(|source| Error::Graph { source })
 }
 
 /// A robot backend for a session: the robot the capabilities drive and,
@@ -88,7 +88,7 @@ impl std::fmt::Debug for Backend {
     }
 }
 
-type BackendFactory = Box<dyn FnOnce(&Scene) -> Result<Backend>>;
+type BackendFactory = Box<dyn FnOnce(&Scene) -> std::result::Result<Backend, BoxError>>;
 
 /// Opens a [`Session`]: every part has a default but the robot, which
 /// only [`Session::start_run`] needs (planning alone runs without one).
@@ -180,7 +180,10 @@ impl SessionBuilder {
     /// The robot, started once the plugins have loaded and the graph
     /// builds (so nothing connects to a robot for a session that cannot
     /// run).
-    pub fn robot(mut self, start: impl FnOnce(&Scene) -> Result<Backend> + 'static) -> Self {
+    pub fn robot(
+        mut self,
+        start: impl FnOnce(&Scene) -> std::result::Result<Backend, BoxError> + 'static,
+    ) -> Self {
         self.backend = Some(Box::new(start));
         self
     }
@@ -206,7 +209,7 @@ impl SessionBuilder {
         let graph = Arc::new(graph(&report, &scene)?);
         let vocabulary = scene.vocabulary()?;
         let backend = match self.backend {
-            Some(start) => Some(start(&scene)?),
+            Some(start) => Some(start(&scene).map_err(Error::Robot)?),
             None => None,
         };
         let run_log = self.run_log.as_deref().map(RunDb::open).transpose()?;
@@ -245,11 +248,11 @@ impl Task {
     pub fn from_scene(scene: &Scene, id: &str) -> Result<Task> {
         let Some(task) = scene.task(id) else {
             let ids: Vec<&str> = scene.tasks().iter().map(|t| t.id.as_str()).collect();
-            bail!(
-                "scene {} has no task {id:?}; its tasks: {}",
-                scene.name,
-                ids.join(", ")
-            );
+            return Err(Error::NoTask {
+                scene: scene.name.clone(),
+                id: id.to_owned(),
+                tasks: ids.join(", "),
+            });
         };
         Ok(Task {
             instruction: task.instruction.clone(),
@@ -384,11 +387,10 @@ impl Session {
 
     fn start_adapter(&self) -> Result<Adapter> {
         let (name, plugin, config) = &self.adapter;
-        let loaded = adapter::find(&self.plugins, plugin).ok_or_else(|| {
-            anyhow!(
-                "adapter {name:?}: no adapter plugin named {plugin:?} in {}",
-                self.plugins_dir.display()
-            )
+        let loaded = adapter::find(&self.plugins, plugin).ok_or_else(|| Error::NoAdapter {
+            adapter: name.clone(),
+            plugin: plugin.clone(),
+            dir: self.plugins_dir.clone(),
         })?;
         Ok(Adapter::start(&self.runtime, loaded, name, config)?)
     }
@@ -447,7 +449,7 @@ impl Session {
     /// log cannot be written.
     pub fn start_run(&self, task: &Task, options: RunOptions) -> Result<Run<'_>> {
         let Some(backend) = &self.backend else {
-            bail!("this session has no robot: open it with `SessionBuilder::robot`");
+            return Err(Error::NoRobot);
         };
         let c0 = first_state(backend.robot.as_ref(), &self.scene)?;
         let log = match &self.run_log {
@@ -500,10 +502,10 @@ fn first_state(
         match initial_state(robot, scene) {
             Ok(c0) => return Ok(c0),
             Err(e) if robot.now().saturating_sub(start) >= FIRST_READINGS => {
-                bail!(
+                return Err(Error::InitialState(format!(
                     "{e} (waited {} s for the robot to report)",
                     FIRST_READINGS.as_secs()
-                )
+                )));
             }
             Err(_) => {
                 let _ = robot.sleep(std::time::Duration::from_millis(20), &control);
@@ -628,7 +630,7 @@ impl<'s> Run<'s> {
     /// watcher cannot start, or the run log cannot be written.
     pub fn execute(mut self, sink: &mut dyn EventSink) -> Result<RunReport> {
         let Some(plan) = self.planned.as_ref().and_then(|p| p.plan.clone()) else {
-            bail!("no plan to execute: plan first, and only a found plan runs");
+            return Err(Error::NoPlan);
         };
         let options = self.exec_options();
         let session = self.session;

@@ -12,6 +12,7 @@ use clap::Args;
 use momastage_backend::policies::Policies;
 use momastage_backend::setup::{self, SimSetup};
 use momastage_backend::world::{Forced, Noise};
+use momastage_core::BoxError;
 use momastage_core::db::{self, RunDb};
 use momastage_core::executor::{Event, EventSink, RunEnd, RunReport};
 use momastage_core::monitor::state_text;
@@ -260,7 +261,7 @@ fn install_cancel(cancel: CancelHandle, robot: Arc<dyn Robot>) {
 fn backend(
     a: &RunArgs,
     config: &HostConfig,
-) -> Result<impl FnOnce(&Scene) -> Result<Backend> + 'static> {
+) -> Result<impl FnOnce(&Scene) -> Result<Backend, BoxError> + 'static> {
     let noise = parse_noise(&a.noise)?;
     let forced = parse_forced(&a.forced)?;
     let real = config.robot.clone();
@@ -269,7 +270,7 @@ fn backend(
     }
     let policies = Policies::from_config(&config.policies)?;
     let seed = a.seed;
-    Ok(move |scene: &Scene| -> Result<Backend> {
+    Ok(move |scene: &Scene| -> Result<Backend, BoxError> {
         match real {
             Some(rc) => {
                 println!("connecting to the real robot (Ctrl-C stops it)");

@@ -93,7 +93,7 @@ fn open_session(a: &RunSkillArgs) -> Result<Session> {
     let config = HostConfig::load(a.config.as_deref())?;
     let policies = Policies::from_config(&config.policies)?;
     let seed = a.seed;
-    config
+    Ok(config
         .session("offline")?
         .scene_loaded(scene)
         .plugins(&a.plugins)
@@ -111,7 +111,7 @@ fn open_session(a: &RunSkillArgs) -> Result<Session> {
                 world: Some(sim.world),
             })
         })
-        .open()
+        .open()?)
 }
 
 /// The node `a` names, and the step running it with `a`'s arguments.

@@ -67,7 +67,7 @@ impl TaskArgs {
 /// The task `a` names, of `scene`.
 pub fn task_of(a: &TaskArgs, scene: &Scene) -> Result<Task> {
     match (&a.task, &a.instruction) {
-        (Some(id), _) => Task::from_scene(scene, id),
+        (Some(id), _) => Ok(Task::from_scene(scene, id)?),
         (None, Some(i)) => Ok(Task::instruction(i.clone())),
         (None, None) => bail!("give --task <id> or --instruction <text>"),
     }
