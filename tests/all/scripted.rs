@@ -307,11 +307,19 @@ fn a_failed_semantic_check_is_recovered_from_what_was_observed() {
 fn vlm_direct_runs_a_made_up_skill_as_the_failure_it_is() {
     let dir = tempfile::tempdir().expect("tempdir");
     let db = dir.path().join("runs.sqlite");
-    let (server, prompts) = model(vec![plan_json(&[
+    let bodies = Arc::new(Mutex::new(Vec::new()));
+    let seen = bodies.clone();
+    let reply = plan_json(&[
         "left-arm-pick-blue-plate",
         "teleport-to-cupboard",
         "left-arm-place-blue-plate",
-    ])]);
+    ]);
+    let server = Server::respond(move |s, _| {
+        seen.lock()
+            .expect("bodies")
+            .push(String::from_utf8_lossy(&s.body).into_owned());
+        chat(&reply)
+    });
     let out = run(
         &db,
         &server,
@@ -328,9 +336,15 @@ fn vlm_direct_runs_a_made_up_skill_as_the_failure_it_is() {
         .map(|(_, v)| v)
         .expect("a deviation");
     assert_eq!(deviation["node"], "teleport-to-cupboard");
-    // The schema the model was given did not enumerate the ids.
-    let prompts = prompts.lock().expect("prompts").clone();
-    assert_eq!(prompts.len(), 1);
+    // One request, whose reply schema does not enumerate the skill ids:
+    // the model was free to name a skill the graph does not have.
+    let bodies = bodies.lock().expect("bodies").clone();
+    assert_eq!(bodies.len(), 1);
+    let body: Value = serde_json::from_str(&bodies[0]).expect("request JSON");
+    let node = &body["response_format"]["json_schema"]["schema"]["properties"]["steps"]["items"]["properties"]
+        ["node"];
+    assert_eq!(node["type"], "string", "{body}");
+    assert!(node.get("enum").is_none(), "{node}");
     // The plan's verdict records what verification would have said.
     assert!(
         log.verdicts[0].contains("unknown-skill") || log.verdicts[0].contains("unknown skill"),
