@@ -371,10 +371,6 @@ struct Round<'a> {
 }
 
 impl Planner<'_> {
-    fn form(&self, method: Method) -> GraphForm {
-        method.form()
-    }
-
     /// Whether the adapter is an oracle (a symbolic planner that reads the
     /// full SSG).
     fn oracle(&self) -> bool {
@@ -412,7 +408,7 @@ impl Planner<'_> {
             Method::VlmDirect => {
                 let instruction = self.instruction.clone();
                 let round = Round {
-                    form: self.form(Method::VlmDirect),
+                    form: Method::VlmDirect.form(),
                     instruction: &instruction,
                     goals,
                     state,
@@ -428,7 +424,7 @@ impl Planner<'_> {
                 let instruction = self.instruction.clone();
                 let scene_graph = crate::strategies::scene_graph_text(self.vocabulary, state);
                 let round = Round {
-                    form: self.form(Method::Sayplan),
+                    form: Method::Sayplan.form(),
                     instruction: &instruction,
                     goals,
                     state,
@@ -481,7 +477,7 @@ impl Planner<'_> {
         let instruction = self.instruction.clone();
         for (text, sub) in crate::strategies::subgoals(&instruction, goals) {
             let round = Round {
-                form: self.form(Method::Deco),
+                form: Method::Deco.form(),
                 instruction: &text,
                 goals: &sub,
                 state,
@@ -871,7 +867,7 @@ impl Planner<'_> {
         .collect_all();
         let instruction = self.instruction.clone();
         let round = Round {
-            form: self.form(method),
+            form: method.form(),
             instruction: &instruction,
             goals,
             state,

@@ -517,17 +517,7 @@ impl ArmClient {
     /// # Errors
     /// [`ArmError::Protocol`] or [`ArmError::Transport`].
     pub fn send_raw(&self, cmd: &Command) -> Result<()> {
-        let frame = self
-            .codec
-            .encode_command(cmd)
-            .map_err(|source| ArmError::Protocol {
-                arm: self.name.clone(),
-                source,
-            })?;
-        self.bus.send(&frame).map_err(|source| ArmError::Transport {
-            arm: self.name.clone(),
-            source,
-        })
+        safety::send_command(&self.name, &self.codec, self.bus.as_ref(), cmd)
     }
 
     fn limit_err(&self, violation: crate::LimitViolation) -> ArmError {

@@ -58,19 +58,29 @@ pub(super) struct Safety {
     pub(super) shared: Arc<Mutex<Shared>>,
 }
 
+/// Encode `cmd` for arm `arm` and send it on `bus`: the one way the client
+/// and its safety layer put a command on the wire.
+pub(super) fn send_command(
+    arm: &str,
+    codec: &Codec,
+    bus: &dyn CanTransport,
+    cmd: &Command,
+) -> Result<()> {
+    let frame = codec
+        .encode_command(cmd)
+        .map_err(|source| ArmError::Protocol {
+            arm: arm.to_owned(),
+            source,
+        })?;
+    bus.send(&frame).map_err(|source| ArmError::Transport {
+        arm: arm.to_owned(),
+        source,
+    })
+}
+
 impl Safety {
     fn send(&self, bus: &dyn CanTransport, cmd: &Command) -> Result<()> {
-        let frame = self
-            .codec
-            .encode_command(cmd)
-            .map_err(|source| ArmError::Protocol {
-                arm: self.name.clone(),
-                source,
-            })?;
-        bus.send(&frame).map_err(|source| ArmError::Transport {
-            arm: self.name.clone(),
-            source,
-        })
+        send_command(&self.name, &self.codec, bus, cmd)
     }
 
     /// The configured default speed, capped by the limit (a configuration value, so never
