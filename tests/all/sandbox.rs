@@ -526,8 +526,8 @@ impl Robot for Tripwire {
     fn virtual_clock(&self) -> bool {
         true
     }
-    fn make_safe(&self) {
-        self.inner.make_safe();
+    fn make_safe(&self) -> momastage_runtime::caps::SafeStop {
+        self.inner.make_safe()
     }
 }
 

@@ -19,7 +19,7 @@ use crate::policies::Policies;
 use momastage_runtime::caps::{
     ActionChunk, ArmState, GripperReading, Image, Observation, OdometryReading, Pose, Pose2d,
 };
-use momastage_runtime::caps::{CallControl, CapabilityError, Robot};
+use momastage_runtime::caps::{CallControl, CapabilityError, DeviceSafeStop, Robot, SafeStop};
 use momastage_scene::Scene;
 
 /// How often blocking waits look at the feedback.
@@ -509,10 +509,28 @@ impl Robot for DriverRobot {
         Ok(())
     }
 
-    fn make_safe(&self) {
-        self.robot.safe_stop();
+    fn make_safe(&self) -> SafeStop {
+        let report = self.robot.safe_stop();
         for n in self.robot.arm_names() {
             self.set_target(&n, None);
+        }
+        SafeStop {
+            devices: report
+                .devices
+                .into_iter()
+                .map(|d| match d.outcome {
+                    drv::StopOutcome::Failed(e) => DeviceSafeStop {
+                        device: d.device.to_string(),
+                        action: "not made safe".to_owned(),
+                        error: Some(e.to_string()),
+                    },
+                    outcome => DeviceSafeStop {
+                        device: d.device.to_string(),
+                        action: outcome.to_string(),
+                        error: None,
+                    },
+                })
+                .collect(),
         }
     }
 }

@@ -657,7 +657,7 @@ impl<'s> Run<'s> {
             stop_watching.store(true, Ordering::SeqCst);
             Ok(out)
         })?;
-        backend.robot.make_safe();
+        let _stop = backend.robot.make_safe();
         if let Some((db, id)) = log {
             log_run_end(db, id, &attempts, &logged, &result)?;
         }

@@ -163,7 +163,9 @@ impl Robot for Still {
     fn sleep(&self, d: Duration, c: &CallControl) -> Result<(), CapabilityError> {
         self.0.sleep(d, c)
     }
-    fn make_safe(&self) {}
+    fn make_safe(&self) -> momastage_runtime::caps::SafeStop {
+        momastage_runtime::caps::SafeStop::default()
+    }
 }
 
 /// The host's path: the loaded plugin, its pre-linked form, a robot.

@@ -474,7 +474,10 @@ impl<'r> SkillRunner<'r> {
     pub fn execute(&mut self, node: &ssg::SkillNode, args: &[ssg::Argument]) -> StepOutcome {
         let started = self.robot.now();
         let outcome = self.call(node, args);
-        self.robot.make_safe();
+        let stop = self.robot.make_safe();
+        if !stop.ok() {
+            tracing::error!(node = %node.id, report = %stop, "the robot could not be made safe after the step");
+        }
         let mut outcome = outcome;
         outcome.duration_ms =
             u64::try_from(self.robot.now().saturating_sub(started).as_millis()).unwrap_or(u64::MAX);

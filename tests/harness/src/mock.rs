@@ -1376,17 +1376,29 @@ impl Robot for MockRobot {
         true
     }
 
-    fn make_safe(&self) {
+    fn make_safe(&self) -> momastage_runtime::caps::SafeStop {
+        use momastage_runtime::caps::{DeviceSafeStop, SafeStop};
         let mut w = self.lock();
         w.record("robot.make-safe", None, String::new());
         w.safe_count += 1;
         w.base.velocity = (0.0, 0.0);
         w.base.hold_until = Duration::ZERO;
         let now = w.now;
-        for a in w.arms.values_mut() {
+        let mut devices = vec![DeviceSafeStop {
+            device: "base".to_owned(),
+            action: "stopped".to_owned(),
+            error: None,
+        }];
+        for (name, a) in &mut w.arms {
             a.positions = a.current(now);
             a.motion = None;
+            devices.push(DeviceSafeStop {
+                device: format!("arm {name}"),
+                action: "held at its current pose".to_owned(),
+                error: None,
+            });
         }
+        SafeStop { devices }
     }
 }
 

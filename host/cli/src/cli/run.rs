@@ -241,7 +241,7 @@ fn end_text(end: &RunEnd) -> String {
 fn install_cancel(cancel: CancelHandle, robot: Arc<dyn Robot>) {
     let result = ctrlc::set_handler(move || {
         let again = cancel.cancel();
-        robot.make_safe();
+        let _stop = robot.make_safe();
         if again {
             eprintln!("\nstopped; exiting now");
             std::process::exit(130);

@@ -95,5 +95,7 @@ impl Robot for Detached {
     fn sleep(&self, d: Duration, control: &CallControl) -> Result<(), CapabilityError> {
         control.sleep_wall(d)
     }
-    fn make_safe(&self) {}
+    fn make_safe(&self) -> super::SafeStop {
+        super::SafeStop::default()
+    }
 }

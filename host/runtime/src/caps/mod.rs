@@ -24,8 +24,8 @@ pub use state::{CallControl, LogLine, PluginState};
 use std::time::Duration;
 
 pub use types::{
-    ActionChunk, ArmState, CapabilityError, GripperReading, Image, ImageEncoding, Observation,
-    OdometryReading, Pose, Pose2d,
+    ActionChunk, ArmState, CapabilityError, DeviceSafeStop, GripperReading, Image, ImageEncoding,
+    Observation, OdometryReading, Pose, Pose2d, SafeStop,
 };
 
 /// The robot as the capability interfaces see it: simulated devices on a
@@ -89,7 +89,9 @@ pub trait Robot: Send + Sync {
         false
     }
 
-    /// Make everything safe: stop the base, hold the arms. Called by the
-    /// host after every skill call, trap and cancel. Must not fail.
-    fn make_safe(&self);
+    /// Make everything safe: stop the base, hold the arms (at a fresh
+    /// measured pose, or halted when feedback is stale). Called by the
+    /// host after every skill call, trap and cancel. Every device is
+    /// tried; the report says what was done to each and what failed.
+    fn make_safe(&self) -> SafeStop;
 }

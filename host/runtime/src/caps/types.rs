@@ -146,3 +146,53 @@ pub enum CapabilityError {
     #[error("cancelled")]
     Cancelled,
 }
+
+/// What [`crate::caps::Robot::make_safe`] did to one device.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct DeviceSafeStop {
+    /// `base`, or `arm <name>`.
+    pub device: String,
+    /// What was done, in words: `stopped`, `held at the pose measured
+    /// 12 ms ago`, `halted: feedback stale`.
+    pub action: String,
+    /// Why the device could not be made safe, when it could not.
+    pub error: Option<String>,
+}
+
+/// What [`crate::caps::Robot::make_safe`] did, one entry per device; empty
+/// for a robot with no devices.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize)]
+pub struct SafeStop {
+    pub devices: Vec<DeviceSafeStop>,
+}
+
+impl SafeStop {
+    /// Whether every device was made safe.
+    #[must_use]
+    pub fn ok(&self) -> bool {
+        self.devices.iter().all(|d| d.error.is_none())
+    }
+
+    /// The devices that could not be made safe.
+    pub fn failures(&self) -> impl Iterator<Item = &DeviceSafeStop> {
+        self.devices.iter().filter(|d| d.error.is_some())
+    }
+}
+
+impl std::fmt::Display for SafeStop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.devices.is_empty() {
+            return f.write_str("no devices");
+        }
+        for (i, d) in self.devices.iter().enumerate() {
+            if i > 0 {
+                f.write_str("; ")?;
+            }
+            match &d.error {
+                None => write!(f, "{}: {}", d.device, d.action)?,
+                Some(e) => write!(f, "{}: FAILED ({}): {e}", d.device, d.action)?,
+            }
+        }
+        Ok(())
+    }
+}

@@ -242,7 +242,9 @@ impl Robot for FakeRobot {
     fn sleep(&self, _: Duration, _: &CallControl) -> Result<(), CapabilityError> {
         Ok(())
     }
-    fn make_safe(&self) {}
+    fn make_safe(&self) -> momastage_runtime::caps::SafeStop {
+        momastage_runtime::caps::SafeStop::default()
+    }
 }
 
 /// One scripted step: the node the executor must run, what the skill
