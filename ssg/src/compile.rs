@@ -11,7 +11,8 @@ use rustc_hash::FxHashMap;
 
 use crate::error::{Error, Result};
 use crate::node::{
-    GripperChange, GripperCondition, ParameterKind, RegionCondition, SkillKind, SkillNode, Term,
+    FlagRef, GripperChange, GripperCondition, ParameterKind, RegionCondition, SkillKind, SkillNode,
+    Term,
 };
 
 /// "No value": a free gripper, an object with no known place, the robot in
@@ -97,12 +98,22 @@ impl Extra {
 pub(crate) enum Op {
     // Checks.
     RegionEq(u32),
-    RegionIn { start: u32, len: u32 },
+    RegionIn {
+        start: u32,
+        len: u32,
+    },
     Free(u32),
     Holding(u32, u32),
     HoldingAny(u32),
     Present(u32),
     Flag(u32, bool),
+    /// The flag of the receptacle the object term rests in (see
+    /// [`Compiled::receptacle_at`]) has the value; nothing when it rests in
+    /// none.
+    FlagOf(u32, bool),
+    /// The flag of the receptacle the robot's region reaches into has the
+    /// value; nothing when there is none.
+    FlagHere(bool),
     Here(u32),
     // Effects.
     Add(u32, u32),
@@ -164,6 +175,12 @@ pub(crate) struct Compiled {
     pub params: Vec<ParameterKind>,
     pub param_names: Vec<String>,
     pub succ: Vec<u32>,
+    /// By region index: the receptacle whose reach region it is, as
+    /// `(flag, receptacle)` indices, or `(NONE, NONE)`. Shorter than the
+    /// region table when the last regions reach into nothing.
+    pub reach: Vec<(u32, u32)>,
+    /// Receptacle names, indexed by the second half of [`reach`](Self::reach).
+    pub receptacles: Vec<String>,
 }
 
 impl Compiled {
@@ -186,6 +203,16 @@ impl Compiled {
             }
             for f in &v.flags {
                 c.flags.intern(f.as_str())?;
+            }
+            for r in &v.receptacles {
+                let Some(region) = &r.region else { continue };
+                let ri = c.regions.intern(region.as_str())? as usize;
+                let fi = c.flags.intern(r.flag.as_str())?;
+                if c.reach.len() <= ri {
+                    c.reach.resize(ri + 1, (NONE, NONE));
+                }
+                c.reach[ri] = (fi, c.receptacles.len() as u32);
+                c.receptacles.push(r.id.to_string());
             }
         }
         for n in nodes {
@@ -278,12 +305,24 @@ impl Compiled {
             }
         }
         for f in &pre.flags {
-            let fi = self.flags.intern(f.flag.as_str())?;
-            self.push_check(Op::Flag(fi, f.value), Origin::Precondition, ops_start);
+            if let FlagRef::Named(flag) = &f.flag {
+                let fi = self.flags.intern(flag.as_str())?;
+                self.push_check(Op::Flag(fi, f.value), Origin::Precondition, ops_start);
+            }
         }
         for o in &pre.objects_here {
             let t = self.term(n, o, O)?;
             self.push_check(Op::Here(t), Origin::Precondition, ops_start);
+        }
+        // After `here`, so a pick far from its object is told where to go
+        // before it is told the receptacle is closed.
+        for f in &pre.flags {
+            let op = match &f.flag {
+                FlagRef::Named(_) => continue,
+                FlagRef::ReceptacleOf(t) => Op::FlagOf(self.term(n, t, O)?, f.value),
+                FlagRef::ReceptacleHere => Op::FlagHere(f.value),
+            };
+            self.push_check(op, Origin::Precondition, ops_start);
         }
         let checks = self.ops.len() - ops_start;
         // Effects: gripper changes happen where the skill starts, then flags,
@@ -442,12 +481,30 @@ impl Compiled {
             }
             Op::Present(g) => s.gripper(g) != ABSENT,
             Op::Flag(f, v) => s.flag(f) == v,
+            Op::FlagOf(t, v) => {
+                let f = self.receptacle_at(s.placement(term(t, args))).0;
+                f == NONE || s.flag(f) == v
+            }
+            Op::FlagHere(v) => {
+                let f = self.receptacle_at(s.region()).0;
+                f == NONE || s.flag(f) == v
+            }
             Op::Here(t) => {
                 let r = s.region();
                 r != NONE && s.placement(term(t, args)) == r
             }
             _ => true,
         }
+    }
+
+    /// The receptacle whose reach region is `region`: `(flag, receptacle)`
+    /// indices, or `(NONE, NONE)`.
+    #[inline]
+    pub fn receptacle_at(&self, region: u32) -> (u32, u32) {
+        self.reach
+            .get(region as usize)
+            .copied()
+            .unwrap_or((NONE, NONE))
     }
 
     /// Do all checks of `n` hold?

@@ -9,6 +9,10 @@
 //! fixed directly (each has one best choice). The search is exact for the
 //! precondition language; it only gives up (and keeps the edge) when the
 //! product of parameter bindings exceeds [`MAX_BINDINGS`].
+//!
+//! Flag requirements resolved through the receptacles ("the receptacle the
+//! object is in is open") are taken as satisfiable: some state has the
+//! receptacle open, so they never remove an edge.
 
 use crate::compile::{CNode, Compiled, NONE, Op, PARAM, SmallState, View, term};
 use crate::node::ParameterKind;
@@ -47,7 +51,8 @@ fn mentions(c: &Compiled, n: &CNode, m: &mut Mentions) {
                 push(&mut m.objects, t);
             }
             Op::Here(t) => push(&mut m.objects, t),
-            Op::Flag(..) | Op::SetFlag(..) => {}
+            Op::FlagOf(t, _) => push(&mut m.objects, t),
+            Op::Flag(..) | Op::SetFlag(..) | Op::FlagHere(_) => {}
         }
     }
 }
@@ -310,11 +315,14 @@ fn try_state(
             s.set_flag(f, v);
         }
     }
-    if !checks_a.iter().all(|&op| c.holds(op, args_a, s)) {
+    let holds = |op: Op, args: &[u32], s: &SmallState| {
+        matches!(op, Op::FlagOf(..) | Op::FlagHere(_)) || c.holds(op, args, s)
+    };
+    if !checks_a.iter().all(|&op| holds(op, args_a, s)) {
         return false;
     }
     let Some((_, args_b)) = nb else { return true };
     let mut next = s.clone();
     c.apply(na, args_a, &mut next);
-    checks_b.iter().all(|&op| c.holds(op, args_b, &next))
+    checks_b.iter().all(|&op| holds(op, args_b, &next))
 }

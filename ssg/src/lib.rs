@@ -141,9 +141,9 @@ pub use id::{FlagId, GripperId, MAX_NAME_LEN, ObjectId, ReceptacleId, RegionId, 
 pub use lint::{Lint, LintKind};
 pub use name::check_name;
 pub use node::{
-    Delta, FlagRequirement, GripperChange, GripperCondition, GripperDelta, GripperRequirement,
-    Parameter, ParameterKind, Precondition, RegionCondition, RegionMove, SkillKind, SkillNode,
-    Term,
+    Delta, FlagRef, FlagRequirement, GripperChange, GripperCondition, GripperDelta,
+    GripperRequirement, Parameter, ParameterKind, Precondition, RegionCondition, RegionMove,
+    SkillKind, SkillNode, Term,
 };
 pub use plan::{Argument, Goal, Plan, PlanStep};
 pub use render::{DocumentEdge, GraphDocument};

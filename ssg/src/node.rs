@@ -65,12 +65,73 @@ pub struct GripperRequirement {
     pub condition: GripperCondition,
 }
 
+/// Which flag a [`FlagRequirement`] is about: a named flag, or one resolved
+/// through the scene's receptacles when the step runs.
+///
+/// An object-agnostic `pick` serves objects inside receptacles and outside
+/// them alike, so it cannot name `fridge-open`; it asks for "the flag of
+/// the receptacle the object is in" instead. An object *is in* a
+/// receptacle when, in the state the step starts from, it rests in the
+/// receptacle's reach region ([`ReceptacleEntry::region`]): the dynamic
+/// placement, not the scene's static `inside` fact, so an object taken out
+/// of the fridge and put on the table no longer needs the fridge open, and
+/// one put into it does. (A scene's `inside` facts agree with its initial
+/// placements; the scene checks that.) Where the object or the robot is in
+/// no receptacle, or the graph was built without a vocabulary, the
+/// requirement demands nothing.
+///
+/// In the text notation and in JSON a reference is one string: the flag's
+/// name, `receptacle-of(<term>)` or `receptacle-here()`.
+///
+/// [`ReceptacleEntry::region`]: crate::ReceptacleEntry::region
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum FlagRef {
+    /// A literal flag, e.g. `fridge-open`.
+    Named(FlagId),
+    /// The flag of the receptacle whose reach region the object (a literal
+    /// or an object parameter) rests in.
+    ReceptacleOf(Term),
+    /// The flag of the receptacle whose reach region the robot is in (a
+    /// place into a receptacle).
+    ReceptacleHere,
+}
+
+impl FlagRef {
+    /// The named flag, when the reference is literal.
+    #[must_use]
+    pub fn named(&self) -> Option<&FlagId> {
+        match self {
+            FlagRef::Named(f) => Some(f),
+            _ => None,
+        }
+    }
+}
+
+impl From<FlagId> for FlagRef {
+    fn from(f: FlagId) -> Self {
+        FlagRef::Named(f)
+    }
+}
+
+impl Serialize for FlagRef {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for FlagRef {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 /// A demand that a flag be set (`value = true`) or clear.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub struct FlagRequirement {
-    /// The flag.
-    pub flag: FlagId,
+    /// The flag, named or resolved through the receptacles.
+    pub flag: FlagRef,
     /// The value it must have.
     pub value: bool,
 }
@@ -124,9 +185,28 @@ impl Precondition {
 
     /// `flag` must have `value`.
     #[must_use]
-    pub fn flag(mut self, flag: FlagId, value: bool) -> Self {
+    pub fn flag(self, flag: FlagId, value: bool) -> Self {
+        self.flag_ref(FlagRef::Named(flag), value)
+    }
+
+    /// The flag `flag` refers to must have `value`.
+    #[must_use]
+    pub fn flag_ref(mut self, flag: FlagRef, value: bool) -> Self {
         self.flags.push(FlagRequirement { flag, value });
         self
+    }
+
+    /// The receptacle `object` is in, if any, must be open (its flag set).
+    #[must_use]
+    pub fn receptacle_open(self, object: Term) -> Self {
+        self.flag_ref(FlagRef::ReceptacleOf(object), true)
+    }
+
+    /// The receptacle whose reach region the robot is in, if any, must be
+    /// open.
+    #[must_use]
+    pub fn receptacle_here_open(self) -> Self {
+        self.flag_ref(FlagRef::ReceptacleHere, true)
     }
 
     /// `object` must rest in the robot's region.

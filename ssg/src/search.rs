@@ -550,7 +550,7 @@ mod tests {
     use crate::id::{ObjectId, RegionId};
     use crate::state::Placement;
     use crate::verify::VerifyOptions;
-    use crate::verify::tests::{at_cupboard, graph, left};
+    use crate::verify::tests::{at_cupboard, graph, kitchen, left};
 
     fn sid(s: &str) -> SkillId {
         SkillId::new(s).expect("valid")
@@ -640,5 +640,30 @@ mod tests {
         ));
         let opts = SearchOptions::default().allow_moving_actions();
         assert!(g.bridge(&c0, &target, &opts).expect("at once").is_empty());
+    }
+
+    #[test]
+    fn search_opens_the_receptacle_it_reaches_into() {
+        use crate::plan::Goal;
+        let (g, c0) = kitchen();
+        let goal = Goal::ObjectAt(Placement {
+            object: ObjectId::new("milk").expect("o"),
+            region: RegionId::new("table").expect("r"),
+        });
+        let plan = g
+            .plan_to_goals(&c0, &[goal], &SearchOptions::default())
+            .expect("a plan");
+        let text: Vec<String> = plan.iter().map(ToString::to_string).collect();
+        assert_eq!(
+            text,
+            [
+                "navigate(to=fridge-front)",
+                "open-fridge",
+                "navigate(to=fridge)",
+                "pick(object=milk)",
+                "navigate(to=table)",
+                "place(object=milk)"
+            ]
+        );
     }
 }

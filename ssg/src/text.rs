@@ -7,6 +7,8 @@
 //! | `at(r)` / `in(a \| b)` | the robot is in `r` / in one of the regions |
 //! | `free(g)` / `holding(g, o)` / `holding(g, *)` / `any(g)` | gripper demands |
 //! | `set(f)` / `unset(f)` | flag demands (in a precondition) or changes (in a delta) |
+//! | `set(receptacle-of(o))` | the receptacle `o` rests in, if any, is open ([`FlagRef`]) |
+//! | `set(receptacle-here())` | the receptacle whose reach region the robot is in, if any, is open |
 //! | `here(o)` | `o` rests in the robot's current region |
 //! | `none` | the empty delta |
 //! | `MOVE(a -> b)` / `MOVE(* -> b)` | region move, from `a` or from anywhere |
@@ -24,8 +26,8 @@ use std::str::FromStr;
 use crate::error::{Error, Result};
 use crate::id::{FlagId, GripperId, SkillId};
 use crate::node::{
-    Delta, FlagRequirement, GripperChange, GripperCondition, GripperDelta, GripperRequirement,
-    Precondition, RegionCondition, RegionMove, Term,
+    Delta, FlagRef, FlagRequirement, GripperChange, GripperCondition, GripperDelta,
+    GripperRequirement, Precondition, RegionCondition, RegionMove, Term,
 };
 use crate::plan::{Argument, Plan, PlanStep};
 use crate::state::FlagValue;
@@ -39,6 +41,27 @@ impl Display for Term {
             Term::Named(n) => f.write_str(n),
             Term::Param(p) => write!(f, "${p}"),
         }
+    }
+}
+
+impl Display for FlagRef {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            FlagRef::Named(n) => write!(f, "{n}"),
+            FlagRef::ReceptacleOf(t) => write!(f, "receptacle-of({t})"),
+            FlagRef::ReceptacleHere => f.write_str("receptacle-here()"),
+        }
+    }
+}
+
+impl FromStr for FlagRef {
+    type Err = Error;
+
+    /// A flag name, `receptacle-of(<term>)` or `receptacle-here()`.
+    fn from_str(s: &str) -> Result<Self> {
+        const WHAT: &str = "flag reference";
+        check_len(WHAT, s)?;
+        flag_ref(WHAT, Piece { text: s, at: 0 })
     }
 }
 
@@ -270,6 +293,27 @@ fn flag(what: &'static str, p: Piece<'_>) -> Result<FlagId> {
     FlagId::new(name(what, p)?)
 }
 
+fn flag_ref(what: &'static str, p: Piece<'_>) -> Result<FlagRef> {
+    let p = p.trim();
+    if !p.text.contains('(') {
+        return Ok(FlagRef::Named(flag(what, p)?));
+    }
+    let (kw, inner) = call(what, p)?;
+    match kw {
+        "receptacle-of" => Ok(FlagRef::ReceptacleOf(term(what, inner)?)),
+        "receptacle-here" if inner.text.trim().is_empty() => Ok(FlagRef::ReceptacleHere),
+        "receptacle-here" => Err(err(what, inner.at, "receptacle-here() takes no argument")),
+        other => Err(err(
+            what,
+            p.at,
+            format!(
+                "unknown flag reference {:?} (a flag name, receptacle-of(o) or receptacle-here())",
+                cut(other)
+            ),
+        )),
+    }
+}
+
 fn check_len(what: &'static str, s: &str) -> Result<()> {
     if s.len() > MAX_TEXT {
         return Err(err(what, MAX_TEXT, "input longer than 1 MiB"));
@@ -335,7 +379,7 @@ impl FromStr for Precondition {
                     });
                 }
                 "set" | "unset" => pre.flags.push(FlagRequirement {
-                    flag: flag(WHAT, inner)?,
+                    flag: flag_ref(WHAT, inner)?,
                     value: kw.eq_ignore_ascii_case("set"),
                 }),
                 "here" => pre.objects_here.push(term(WHAT, inner)?),
@@ -530,6 +574,17 @@ mod tests {
         let text = "at(dining-table), free(left), holding(right, $object), holding(left, *), any(right), set(fridge-open), unset(drawer-open), here(cup)";
         let p: Precondition = text.parse().expect("parses");
         assert_eq!(p.to_string(), text);
+        let r = "at($to), set(receptacle-here()), set(receptacle-of($object)), unset(receptacle-of(cup))";
+        let p: Precondition = r.parse().expect("parses");
+        assert_eq!(p.to_string(), r);
+        assert_eq!(
+            p.flags[1].flag,
+            FlagRef::ReceptacleOf(Term::param("object"))
+        );
+        assert_eq!(
+            serde_json::to_string(&p.flags[1]).expect("json"),
+            r#"{"flag":"receptacle-of($object)","value":true}"#
+        );
         let q: Precondition = "in(a | b | $r)".parse().expect("parses");
         assert_eq!(q.to_string(), "in(a | b | $r)");
         assert_eq!(
@@ -560,6 +615,9 @@ mod tests {
             ")(",
             "here(a b)",
             "set(a,b)",
+            "set(receptacle-of())",
+            "set(receptacle-here(x))",
+            "set(inside-of($o))",
         ] {
             assert!(bad.parse::<Precondition>().is_err(), "{bad}");
         }

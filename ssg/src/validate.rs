@@ -142,6 +142,15 @@ impl NodeCheck<'_> {
                 );
             }
         }
+        for (i, f) in pre.flags.iter().enumerate() {
+            if let crate::node::FlagRef::ReceptacleOf(t) = &f.flag {
+                self.term(
+                    format!("precondition.flags[{i}].flag"),
+                    t,
+                    ParameterKind::Object,
+                );
+            }
+        }
         for (i, t) in pre.objects_here.iter().enumerate() {
             self.term(
                 format!("precondition.objects-here[{i}]"),
@@ -238,11 +247,13 @@ impl NodeCheck<'_> {
         }
         if !v.flags.is_empty() {
             for (i, f) in n.precondition.flags.iter().enumerate() {
-                if !v.flags.contains(&f.flag) {
+                if let Some(flag) = f.flag.named()
+                    && !v.flags.contains(flag)
+                {
                     unknown.push((
                         format!("precondition.flags[{i}].flag"),
                         "flag",
-                        f.flag.to_string(),
+                        flag.to_string(),
                     ));
                 }
             }

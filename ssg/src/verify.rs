@@ -367,6 +367,30 @@ impl Naming<'_> {
             .cloned()
             .unwrap_or_default()
     }
+    fn receptacle(&self, r: u32) -> String {
+        self.c
+            .receptacles
+            .get(r as usize)
+            .map_or_else(|| "?".to_owned(), |n| n.replace('-', " "))
+    }
+}
+
+/// The conflict of a flag requirement resolved through a receptacle:
+/// "flag fridge-open is clear, requires set (yogurt is in the fridge)".
+fn flag_conflict(
+    mk: impl Fn(ConflictKind, String, String, String, String) -> Conflict,
+    fname: String,
+    v: bool,
+    why: &str,
+) -> Conflict {
+    let word = |b: bool| if b { "set" } else { "clear" };
+    mk(
+        ConflictKind::Flag,
+        format!("flag:{fname}"),
+        word(v).into(),
+        word(!v).into(),
+        format!("flag {fname} is {}, requires {} ({why})", word(!v), word(v)),
+    )
 }
 
 /// The initial state, compiled, with what is needed to turn compiled states
@@ -1157,6 +1181,21 @@ impl SkillGraph {
                     format!("flag {fname} is {}, requires {}", word(!v), word(v)),
                 )
             }
+            Op::FlagOf(t, v) => {
+                let o = term(t, args);
+                let (f, r) = c.receptacle_at(s.placement(o));
+                let why = format!("{} is in the {}", naming.object(o), naming.receptacle(r));
+                flag_conflict(mk, naming.flag(f), v, &why)
+            }
+            Op::FlagHere(v) => {
+                let (f, r) = c.receptacle_at(here);
+                let why = format!(
+                    "the robot is at the {}'s reach region {}",
+                    naming.receptacle(r),
+                    naming.region(here)
+                );
+                flag_conflict(mk, naming.flag(f), v, &why)
+            }
             Op::Here(t) => {
                 let o = term(t, args);
                 let oname = naming.object(o);
@@ -1586,6 +1625,126 @@ pub(crate) mod tests {
                 (4, ConflictKind::UnknownSkill),
                 (5, ConflictKind::GripperEmpty),
             ]
+        );
+    }
+
+    /// A set-table kitchen with object-agnostic skills: the pick needs the
+    /// receptacle its object is in open, the place the receptacle the
+    /// robot reaches into.
+    pub(crate) fn kitchen() -> (SkillGraph, RobotState) {
+        use crate::id::{FlagId, ReceptacleId};
+        use crate::vocab::SceneVocabulary;
+        use SkillKind::Semantic;
+        let r = |s: &str| RegionId::new(s).expect("region");
+        let vocab = SceneVocabulary::default()
+            .region(r("table"), &[])
+            .region(r("fridge-front"), &[])
+            .region(r("fridge"), &[])
+            .object(ObjectId::new("milk").expect("o"), &[], Some(r("fridge")))
+            .object(ObjectId::new("cup").expect("o"), &[], Some(r("table")))
+            .gripper(left())
+            .flag(FlagId::new("fridge-open").expect("f"))
+            .receptacle(
+                ReceptacleId::new("fridge").expect("rec"),
+                &[],
+                FlagId::new("fridge-open").expect("f"),
+                Some(r("fridge")),
+            )
+            .inside(
+                &ObjectId::new("milk").expect("o"),
+                ReceptacleId::new("fridge").expect("rec"),
+            );
+        let nodes = vec![
+            node(
+                "pick",
+                Semantic,
+                "free(left), here($object), set(receptacle-of($object))",
+                "ADD(left, $object)",
+                &["navigate"],
+            )
+            .with_parameter("object", ParameterKind::Object),
+            node(
+                "place",
+                Semantic,
+                "holding(left, $object), set(receptacle-here())",
+                "SUB(left, $object)",
+                &["navigate"],
+            )
+            .with_parameter("object", ParameterKind::Object),
+            node(
+                "navigate",
+                Semantic,
+                "true",
+                "MOVE(* -> $to)",
+                &["pick", "place", "open-fridge"],
+            )
+            .with_parameter("to", ParameterKind::Region),
+            node(
+                "open-fridge",
+                Semantic,
+                "at(fridge-front), unset(fridge-open)",
+                "SET(fridge-open)",
+                &["navigate"],
+            ),
+        ];
+        let g = SkillGraph::builder()
+            .vocabulary(vocab.clone())
+            .nodes(nodes)
+            .build()
+            .expect("graph");
+        (g, vocab.initial_state(Some(r("table"))))
+    }
+
+    #[test]
+    fn a_pick_needs_the_receptacle_its_object_is_in_open() {
+        let (g, c0) = kitchen();
+        let o = VerifyOptions::default();
+        let skip = "navigate(to=fridge); pick(object=milk)";
+        let (step, kind, message) = first(verify(&g, &c0, skip, &o));
+        assert_eq!((step, kind), (2, ConflictKind::Flag));
+        assert_eq!(
+            message,
+            "step 2 pick: flag fridge-open is clear, requires set (milk is in the fridge)"
+        );
+        let r = verify(&g, &c0, skip, &o).expect_err("rejected");
+        let c = &r.conflicts[0];
+        assert_eq!(
+            (c.variable.as_str(), c.required.as_str(), c.held.as_str()),
+            ("flag:fridge-open", "set", "clear")
+        );
+        // Opened first, the pick verifies; the cup on the table needs no
+        // receptacle, and milk out of the fridge none either.
+        let opened = "navigate(to=fridge-front); open-fridge; navigate(to=fridge); \
+                      pick(object=milk); navigate(to=table); place(object=milk)";
+        verify(&g, &c0, opened, &o).expect("verifies");
+        verify(&g, &c0, "pick(object=cup)", &o).expect("verifies");
+        let mut out = c0.clone();
+        out.placements.insert(
+            ObjectId::new("milk").expect("o"),
+            RegionId::new("table").expect("r"),
+        );
+        verify(&g, &out, "pick(object=milk)", &o).expect("verifies");
+    }
+
+    #[test]
+    fn a_place_into_a_closed_receptacle_is_refused() {
+        let (g, c0) = kitchen();
+        let o = VerifyOptions::default();
+        let plan = "pick(object=cup); navigate(to=fridge); place(object=cup)";
+        let (step, kind, message) = first(verify(&g, &c0, plan, &o));
+        assert_eq!((step, kind), (3, ConflictKind::Flag));
+        assert_eq!(
+            message,
+            "step 3 place: flag fridge-open is clear, requires set (the robot is at the fridge's reach region fridge)"
+        );
+        let open = "navigate(to=fridge-front); open-fridge; navigate(to=table); pick(object=cup); \
+                    navigate(to=fridge); place(object=cup)";
+        let ok = verify(&g, &c0, open, &o).expect("verifies");
+        assert_eq!(
+            ok.final_state
+                .placements
+                .get(&ObjectId::new("cup").expect("o")),
+            Some(&RegionId::new("fridge").expect("r"))
         );
     }
 }

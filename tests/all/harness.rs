@@ -139,7 +139,7 @@ fn describe_serves_every_arm_of_the_scene() {
     assert!(
         h.imports()
             .iter()
-            .any(|i| i == "momastage:platform/gripper@0.1.0")
+            .any(|i| i == "momastage:platform/gripper@0.2.0")
     );
     let err = h
         .execute(&h.robot(&RobotSetup::default()), "left-arm-wave-hello")
@@ -333,4 +333,38 @@ fn a_right_case_file_passes_with_exit_code_zero() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}");
     assert_eq!(stdout.lines().last(), Some("3 passed, 0 failed"));
+}
+
+/// The JavaScript example is built against the frozen contract 0.1.0 (its
+/// imports are `momastage:platform/…@0.1.0`): it still loads next to the
+/// 0.2 components and runs its cases through the 0.1 bindings, its values
+/// converted to the newest types at the edge.
+#[test]
+fn a_component_of_contract_0_1_still_loads_and_runs() {
+    let h = Harness::load(plugin("grasp-check")).expect("a 0.1 component loads");
+    assert!(
+        h.imports()
+            .iter()
+            .any(|i| i == "momastage:platform/gripper@0.1.0"),
+        "{:?}",
+        h.imports()
+    );
+    assert!(
+        !h.imports().iter().any(|i| i.ends_with("@0.2.0")),
+        "{:?}",
+        h.imports()
+    );
+    let cases = momastage_tests::root().join("plugins/skills-js/grasp-check/cases.toml");
+    let out = Command::new(host_binary())
+        .arg("test")
+        .arg(plugin("grasp-check"))
+        .arg(&cases)
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(
+        stdout.contains("ok      a gripper closed on nothing missed the grasp"),
+        "{stdout}"
+    );
 }

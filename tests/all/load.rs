@@ -80,12 +80,12 @@ fn bundled_plugins_declare_their_nodes_for_the_kitchen() {
     assert!(
         nav.imports
             .iter()
-            .any(|i| i == "momastage:platform/base@0.1.0")
+            .any(|i| i == "momastage:platform/base@0.2.0")
     );
     assert!(
         !nav.imports
             .iter()
-            .any(|i| i == "momastage:platform/arm@0.1.0")
+            .any(|i| i == "momastage:platform/arm@0.2.0")
     );
 }
 
@@ -133,7 +133,7 @@ fn broken_components_fail_one_line_each_and_the_rest_load() {
         "{wrong}"
     );
     assert!(
-        wrong.contains("momastage:platform/skill-plugin@0.1.0"),
+        wrong.contains("momastage:platform/skill-plugin@0.2.0"),
         "{wrong}"
     );
     let invalid = reason("invalid-metadata.wasm");

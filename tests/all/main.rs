@@ -1,11 +1,15 @@
 //! The integration tests: one binary, a module per area.
 
 mod adapters;
+mod durability;
+mod eval;
 mod harness;
 mod load;
+mod prompts;
 mod reload;
 mod run;
 mod sandbox;
 mod scenes;
 mod scripted;
 mod session;
+mod stop;

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use momastage_backend::setup::{self, SimSetup};
 use momastage_core::executor::{
-    Event, EventSink, ExecOptions, Executor, Reloads, Replanner, RunEnd,
+    AskError, Event, EventSink, ExecOptions, Executor, Reloads, Replanner, RunEnd, Unrecorded,
 };
 use momastage_core::session;
 use momastage_runtime::caps::Robot;
@@ -106,14 +106,14 @@ impl Replanner for NoReplans {
         _state: &ssg::RobotState,
         _goals: &[ssg::Goal],
         _after: Option<&ssg::SkillId>,
-    ) -> Result<Vec<ssg::PlanStep>, String> {
-        Err("no replanning in this test".into())
+    ) -> Result<Vec<ssg::PlanStep>, AskError> {
+        Err(AskError::Failed("no replanning in this test".into()))
     }
     fn check(
         &mut self,
         _node: &ssg::SkillNode,
         _expected: &ssg::RobotState,
-    ) -> Result<(bool, String), String> {
+    ) -> Result<(bool, String), AskError> {
         Ok((true, "not asked".into()))
     }
 }
@@ -122,8 +122,9 @@ impl Replanner for NoReplans {
 struct Events(Vec<Event>);
 
 impl EventSink for Events {
-    fn event(&mut self, event: &Event) {
+    fn event(&mut self, event: &Event) -> Result<(), Unrecorded> {
         self.0.push(event.clone());
+        Ok(())
     }
 }
 
@@ -389,6 +390,12 @@ fn an_adapter_changed_mid_run_answers_the_next_replan_and_a_broken_one_leaves_it
         .force(vec![momastage_backend::world::Forced::GraspMiss {
             step: 0,
         }]);
+    // The planner commits its attempts to a run log as it makes them.
+    let logdir = tempfile::tempdir().expect("tempdir");
+    let db = momastage_core::db::RunDb::open(&logdir.path().join("runs.sqlite")).expect("run db");
+    let run_id = db
+        .start_run(&momastage_core::db::RunInfo::default())
+        .expect("run");
     let mut planner = momastage_core::planner::Planner {
         graph: graph.clone(),
         vocabulary: &vocabulary,
@@ -401,7 +408,8 @@ fn an_adapter_changed_mid_run_answers_the_next_replan_and_a_broken_one_leaves_it
         profile: momastage_core::prompt::PromptProfile::Paper,
         robot: None,
         backoff: std::time::Duration::ZERO,
-        log: Vec::new(),
+        record: Some(db.recorder(run_id)),
+        history: Vec::new(),
     };
 
     // Another adapter's component is not the one this run plans with.
@@ -465,14 +473,13 @@ fn an_adapter_changed_mid_run_answers_the_next_replan_and_a_broken_one_leaves_it
         "{:?}",
         events.0
     );
+    let (_, _, attempts) = db.show(run_id).expect("show").expect("the run");
     assert!(
-        planner
-            .log
+        attempts
             .iter()
             .any(|a| a.purpose == "replan" && a.verdict.starts_with("accepted")),
         "{:?}",
-        planner
-            .log
+        attempts
             .iter()
             .map(|a| (&a.purpose, &a.verdict))
             .collect::<Vec<_>>()

@@ -191,6 +191,60 @@ fn the_ground_truth_runs_open_loop_to_the_goals_with_noise_off() {
     assert!(!events.iter().any(|(k, _)| k == "deviation"));
 }
 
+/// The object-agnostic set-table: the shared pick requires the receptacle
+/// its object is in open, so the oracle planner, which reads the full SSG,
+/// opens the fridge and the drawer before reaching in, and the run
+/// succeeds with noise off and no deviation.
+#[test]
+fn the_agnostic_set_table_opens_the_receptacles_before_reaching_in() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let out = run(
+        &db,
+        &[
+            "--scene",
+            "set-table-agnostic",
+            "--task",
+            "set-table",
+            "--noise",
+            "off",
+        ],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (status, events) = events(&db);
+    assert_eq!(status, "succeeded", "{stdout}");
+    assert!(
+        !events.iter().any(|(k, _)| k == "deviation"),
+        "deviations: {stdout}"
+    );
+    let steps: Vec<String> = events
+        .iter()
+        .filter(|(k, _)| k == "step-started")
+        .filter_map(|(_, e)| e.get("node").and_then(Value::as_str).map(str::to_owned))
+        .collect();
+    // Every pick reaches into a receptacle here, so each comes after an
+    // open with no close between.
+    let picks = steps.iter().filter(|s| *s == "pick").count();
+    assert_eq!(picks, 2, "{steps:?}");
+    let mut open = false;
+    for s in &steps {
+        match s.as_str() {
+            "open-fridge" | "open-kitchen-drawer" => open = true,
+            "close-fridge" | "close-kitchen-drawer" => open = false,
+            "pick" => assert!(open, "a pick with every receptacle closed: {steps:?}"),
+            _ => {}
+        }
+    }
+    for r in ["open-fridge", "open-kitchen-drawer"] {
+        assert!(steps.iter().any(|s| s == r), "{r}: {steps:?}");
+    }
+}
+
 #[test]
 fn a_killed_run_leaves_its_log_and_is_marked_interrupted() {
     let dir = tempfile::tempdir().expect("tempdir");

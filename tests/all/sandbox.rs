@@ -153,7 +153,7 @@ fn load_time_hostiles_fail_one_line_each_and_the_others_load() {
     );
     assert_eq!(
         reason(&report, "ungranted-import.wasm"),
-        "plugin momastage-test-ungranted-import imports momastage:platform/base@0.1.0, \
+        "plugin momastage-test-ungranted-import imports momastage:platform/base@0.2.0, \
          which the host configuration does not grant it (granted: log; see \
          [grants.momastage-test-ungranted-import])"
     );
@@ -232,7 +232,7 @@ fn undeclared_imports_missing_manifests_and_misnamed_plugins_are_refused() {
     let report = load(&rt, dir.path(), Grants::as_declared());
     assert_eq!(
         reason(&report, "ungranted-import.wasm"),
-        "plugin momastage-test-ungranted-import imports momastage:platform/base@0.1.0, \
+        "plugin momastage-test-ungranted-import imports momastage:platform/base@0.2.0, \
          which its manifest does not declare (it declares log)"
     );
 
@@ -694,4 +694,46 @@ fn wasi_gives_nothing_but_the_robot_clock() {
         "oversleep waited past its time budget of 100 ms",
     );
     assert!(started.elapsed() < Duration::from_secs(5));
+}
+
+#[test]
+fn the_host_caps_every_skill_budget_and_warns_of_the_nodes_it_caps() {
+    let rt = runtime_with(
+        Limits {
+            max_skill_budget: Duration::from_millis(100),
+            ..quick()
+        },
+        Some(PoolSize::default()),
+    );
+    let dir = folder(&["wasi-probe"], &[]);
+    let report = load(&rt, dir.path(), Grants::none());
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+    // `probe` declares 5 s; `oversleep` 100 ms, within the cap.
+    let warned: Vec<&str> = report.warnings.iter().map(|w| w.message.as_str()).collect();
+    assert_eq!(
+        warned,
+        [
+            "node probe declares a time budget of 5 s, above the host's cap of 100 ms \
+             (sandbox.max-skill-budget-s); its calls run under 100 ms"
+        ]
+    );
+    assert!(report.warnings[0].file.ends_with("wasi-probe.wasm"));
+    let probe = node(&report.plugins, "probe");
+    assert_eq!(probe.time_budget_ms, 5_000, "the declared budget is kept");
+
+    let robot = MockRobot::new(&kitchen(), &RobotSetup::default());
+    let mut runner =
+        SkillRunner::new(&rt, &report.plugins, Arc::new(robot.clone()), None).expect("runner");
+    assert_eq!(runner.budget_of(probe), Duration::from_millis(100));
+    // The probe's 250 ms sleep is within its own budget but not the cap:
+    // it ends at the cap, on the robot's virtual clock.
+    let before = robot.now_ms();
+    let out = runner.execute(probe, &[]);
+    assert_failure(
+        &out,
+        FailureKind::Timeout,
+        "probe waited past its time budget of 100 ms",
+    );
+    assert_eq!(robot.now_ms() - before, 100, "{out:?}");
+    assert_eq!(robot.safe_stops(), 1);
 }

@@ -409,15 +409,53 @@ fn guarded_set_table() -> Scene {
 }
 
 #[test]
-fn agnostic_picks_can_require_the_receptacle_open() {
-    // The bundled agnostic scene keeps one shared pick (7 semantic nodes):
-    // reaching into the closed fridge passes verification there.
+fn the_shared_agnostic_pick_needs_the_receptacle_its_object_is_in_open() {
+    // The bundled agnostic scene keeps one shared pick (7 semantic nodes),
+    // which declares the receptacle requirement of contract 0.2.0; the
+    // host resolves it through the scene's receptacles.
     let shared = builtin("set-table-agnostic");
-    let reach_in =
-        momastage_ssg::parse_plan("navigate(to=fridge)\npick(object=yogurt)").expect("plan");
+    let g = graph(&shared);
+    assert_eq!(
+        node(&g, "pick").precondition.to_string(),
+        "free(right), set(receptacle-of($object)), here($object)"
+    );
+    assert_eq!(
+        node(&g, "place").precondition.to_string(),
+        "holding(right, $object), set(receptacle-here())"
+    );
     let c0 = shared.initial_state().expect("c0");
-    assert!(graph(&shared).verify(&c0, &reach_in).is_ok());
+    let reject = |text: &str| {
+        let plan = momastage_ssg::parse_plan(text).expect("plan");
+        let r = g.verify(&c0, &plan).expect_err("rejected");
+        r.conflicts[0].clone()
+    };
+    let c = reject("navigate(to=fridge)\npick(object=yogurt)");
+    assert_eq!(
+        c.message,
+        "step 2 pick: flag fridge-open is clear, requires set (yogurt is in the fridge)"
+    );
+    assert_eq!(
+        (c.variable.as_str(), c.required.as_str(), c.held.as_str()),
+        ("flag:fridge-open", "set", "clear")
+    );
+    let c = reject("navigate(to=drawer)\npick(object=spoon)");
+    assert!(
+        c.message.contains("(spoon is in the kitchen drawer)"),
+        "{}",
+        c.message
+    );
+    // Opened first, it verifies.
+    let opened = momastage_ssg::parse_plan(
+        "navigate(to=fridge-front)\nopen-fridge\nnavigate(to=fridge)\npick(object=yogurt)",
+    )
+    .expect("plan");
+    g.verify(&c0, &opened)
+        .expect("verifies with the fridge open");
+    assert_eq!(ids(&g, SkillKind::Semantic).len(), 7);
+}
 
+#[test]
+fn agnostic_picks_can_require_the_receptacle_open() {
     let scene = guarded_set_table();
     let g = graph(&scene);
     assert_eq!(

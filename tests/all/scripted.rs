@@ -377,3 +377,68 @@ fn an_open_loop_step_blocked_by_its_precondition_is_ptf() {
     );
     assert_eq!(log.summary.expect("summary")["terminal"], "PTF");
 }
+
+/// `momastage-bridge`: the host bridges a broken proposal with the SSG
+/// search and takes the bridged plan when it verifies — the model is asked
+/// once, never to repair.
+#[test]
+fn momastage_bridge_repairs_a_broken_plan_with_no_model_call() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    // The drive to the cupboard is missing: the place there cannot run.
+    let (server, prompts) = model(vec![plan_json(&[
+        "left-arm-pick-blue-plate",
+        "left-arm-place-blue-plate",
+        "navigate-from-cupboard-to-dining-table",
+    ])]);
+    let out = run(
+        &db,
+        &server,
+        &[
+            "--task",
+            "easy-plate-to-cupboard",
+            "--method",
+            "momastage-bridge",
+        ],
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = newest_run(&db);
+    assert_eq!(log.status, "succeeded");
+    // One plan request: the proposal. No repair request was sent.
+    assert_eq!(prompts.lock().expect("prompts").len(), 1);
+    assert!(
+        log.verdicts[0].starts_with("rejected:"),
+        "{:?}",
+        log.verdicts
+    );
+    let bridged = log
+        .verdicts
+        .iter()
+        .find(|v| v.starts_with("accepted:"))
+        .expect("an accepted bridge");
+    assert!(
+        bridged.contains("navigate-from-dining-table-to-cupboard"),
+        "{bridged}"
+    );
+    assert_eq!(nodes_run(&log.events), GROUND_TRUTH);
+    // The run log counts the proposal as the only planning call; the
+    // rest are the scene checks of the run.
+    let checks = log
+        .events
+        .iter()
+        .filter(|(k, _)| k == "semantic-check")
+        .count();
+    assert_eq!(db_totals(&db), 1 + i64::try_from(checks).expect("count"));
+}
+
+/// The model calls the newest run of `db` made, as the run log totals them.
+fn db_totals(db: &Path) -> i64 {
+    let log = momastage_core::db::RunDb::open(db).expect("run db");
+    let row = log.runs().expect("runs").into_iter().next().expect("a run");
+    row.totals.expect("totals at the end").model_calls
+}

@@ -5,8 +5,10 @@
 use std::sync::Arc;
 
 use momastage_backend::setup::{self, SimSetup};
-use momastage_core::executor::{Event, EventSink, RunEnd};
-use momastage_core::session::{Backend, CancelHandle, RunOptions, Session, SessionBuilder, Task};
+use momastage_core::executor::{Event, EventSink, RunEnd, Unrecorded};
+use momastage_core::session::{
+    Backend, BackendInfo, CancelHandle, RunOptions, Session, SessionBuilder, Task,
+};
 use momastage_runtime::caps::Robot;
 use momastage_runtime::engine::RuntimeOptions;
 use momastage_tests::{newest_run, plugins_dir, shared_cache};
@@ -24,6 +26,7 @@ fn builder(db: &std::path::Path) -> SessionBuilder {
             Ok(Backend {
                 robot: sim.robot,
                 world: Some(sim.world),
+                info: BackendInfo::simulated(0, "off"),
             })
         })
         .run_log(db)
@@ -87,11 +90,12 @@ struct StopAtSecondStep {
 }
 
 impl EventSink for StopAtSecondStep {
-    fn event(&mut self, event: &Event) {
+    fn event(&mut self, event: &Event) -> Result<(), Unrecorded> {
         if let Event::StepStarted { index: 2, .. } = event {
             self.cancel.cancel();
         }
         self.events.push(event.clone());
+        Ok(())
     }
 }
 

@@ -70,7 +70,11 @@ impl fmt::Display for StopOutcome {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::BaseStopped => f.write_str("stopped"),
-            Self::ArmHeld { age, .. } => write!(f, "held at the pose measured {age:?} ago"),
+            Self::ArmHeld { age, .. } => write!(
+                f,
+                "held at the pose measured {:.1} ms ago",
+                age.as_secs_f64() * 1e3
+            ),
             Self::ArmHalted { cause, estop_sent } => {
                 write!(f, "halted ({cause})")?;
                 if *estop_sent {

@@ -657,6 +657,33 @@ impl SimPiperHandle {
         s.faults.push(fault);
     }
 
+    /// Remove one injected fault and the state it latched (collision: the
+    /// status and the joint's collision bit; over-limit: the status and the
+    /// joint's limit bit), leaving the others. A joint that refused to
+    /// enable is asked again by the next enable request.
+    pub fn clear(&self, fault: PiperFault) {
+        let mut s = self.lock();
+        s.faults.retain(|f| *f != fault);
+        match fault {
+            PiperFault::Collision { joint } => {
+                if s.arm_status == ArmStatus::Collision {
+                    s.arm_status = ArmStatus::Normal;
+                }
+                let i = usize::from(joint.clamp(1, 6) - 1);
+                s.driver_bits[i] = s.driver_bits[i].with(4, false);
+            }
+            PiperFault::OverLimit { joint } => {
+                if s.arm_status == ArmStatus::TargetOverLimit {
+                    s.arm_status = ArmStatus::Normal;
+                }
+                s.errors = s.errors.with_over_limit(joint, false);
+            }
+            PiperFault::CommLoss
+            | PiperFault::FeedbackLoss
+            | PiperFault::MotorNotEnabled { .. } => {}
+        }
+    }
+
     /// Remove every injected fault and the state it latched.
     pub fn clear_faults(&self) {
         let mut s = self.lock();

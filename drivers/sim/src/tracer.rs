@@ -339,6 +339,12 @@ impl SimTracerHandle {
         self.lock().faults.push(fault);
     }
 
+    /// Remove one injected fault, leaving the others (a latched
+    /// over-temperature still needs 0x441).
+    pub fn clear(&self, fault: TracerFault) {
+        self.lock().faults.retain(|f| *f != fault);
+    }
+
     /// Remove injected faults (a latched over-temperature still needs 0x441).
     pub fn clear_faults(&self) {
         self.lock().faults.clear();

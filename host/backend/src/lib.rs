@@ -12,6 +12,7 @@
 //! (`policies.<name>: …`), a frame that cannot be drawn.
 
 mod error;
+pub mod outcomes;
 pub mod policies;
 pub mod render;
 pub mod robot;

@@ -217,6 +217,11 @@ impl DriverRobot {
 
     /// The gripper's reading, refused when it is missing or stale.
     fn reading(&self, name: &str) -> Result<GripperReading, CapabilityError> {
+        self.sample(name).map(|(r, _)| r)
+    }
+
+    /// [`DriverRobot::reading`] and when the frame it came from arrived.
+    fn sample(&self, name: &str) -> Result<(GripperReading, Option<Duration>), CapabilityError> {
         let g = self.gripper(name)?;
         let r = g.reading();
         fresh(
@@ -226,12 +231,13 @@ impl DriverRobot {
         )?;
         let mut last = self.last_jaw.lock().unwrap_or_else(PoisonError::into_inner);
         let prev = last.insert(name.to_owned(), r.width);
-        Ok(GripperReading {
+        let reading = GripperReading {
             width: r.width,
             effort: r.effort,
             moving: prev.is_some_and(|p| (p - r.width).abs() > JAW_STILL),
             max_width: self.max_stroke,
-        })
+        };
+        Ok((reading, r.received_at))
     }
 
     fn sleep_slice(&self, control: &CallControl) -> Result<(), CapabilityError> {
@@ -341,7 +347,9 @@ impl Robot for DriverRobot {
         let a = self.arm(arm)?;
         let start = self.robot.now();
         let mut still = 0;
+        let mut last_frame = None;
         loop {
+            let frame = a.state().joints_at;
             let s = self.arm_state_of(&a)?;
             if s.alarms.iter().any(|x| x.contains("collision")) {
                 let _ = a.hold();
@@ -350,7 +358,16 @@ impl Robot for DriverRobot {
                     s.alarms.join(", ")
                 )));
             }
-            still = if s.moving { 0 } else { still + 1 };
+            // As for the gripper: only new joint frames show the arm still.
+            let new_frame = frame != last_frame;
+            last_frame = frame;
+            still = if s.moving {
+                0
+            } else if new_frame {
+                still + 1
+            } else {
+                still
+            };
             if still >= 3 {
                 return Ok(s);
             }
@@ -405,9 +422,20 @@ impl Robot for DriverRobot {
         // Give the command one feedback period to start the motion.
         self.sleep_slice(control)?;
         let mut still = 0;
+        let mut last_frame = None;
         loop {
-            let r = self.reading(gripper)?;
-            still = if r.moving { 0 } else { still + 1 };
+            let (r, frame) = self.sample(gripper)?;
+            // Only a new frame shows the jaws still: a reading that stopped
+            // arriving repeats itself until it goes stale (and fails here).
+            let new_frame = frame != last_frame;
+            last_frame = frame;
+            still = if r.moving {
+                0
+            } else if new_frame {
+                still + 1
+            } else {
+                still
+            };
             if still >= 5 {
                 return Ok(r);
             }

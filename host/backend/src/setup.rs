@@ -25,10 +25,20 @@ impl Default for SimSetup {
     }
 }
 
+/// The simulated devices, for tests and tools that look at (or upset)
+/// what the simulated hardware does: `devices.left_arm().truth()`,
+/// `devices.base().inject(TracerFault::CommLoss)`.
+pub use momastage_sim::{
+    CobotMagic, PiperFault, PiperTruth, SimPiperHandle, SimTracerHandle, TracerFault, TracerTruth,
+};
+
 /// A simulated Cobot Magic placed at the scene's start, with its world.
 pub struct SimRobot {
     pub robot: Arc<DriverRobot>,
     pub world: Arc<SimWorld>,
+    /// The simulated arms and base on their virtual buses: the ground
+    /// truth of what the robot does, whatever the drivers report.
+    pub devices: Arc<CobotMagic>,
 }
 
 impl std::fmt::Debug for SimRobot {
@@ -67,7 +77,11 @@ pub fn simulated(scene: &Scene, setup: &SimSetup) -> Result<SimRobot> {
     let robot = Arc::new(DriverRobot::new(drivers, scene, Some(hooks)));
     // Let the odometry settle on the reset pose.
     robot.drivers().sleep(std::time::Duration::from_millis(100));
-    Ok(SimRobot { robot, world })
+    Ok(SimRobot {
+        robot,
+        world,
+        devices: sim,
+    })
 }
 
 /// Connect to the real robot described by `config` (SocketCAN), in real

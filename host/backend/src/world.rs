@@ -26,6 +26,7 @@ use momastage_sim::{CobotMagic, PiperFault, TracerFault};
 use momastage_ssg as ssg;
 use serde::{Deserialize, Serialize};
 
+use crate::outcomes::{OutcomeModel, SkillType, Trouble};
 use crate::render;
 use crate::robot::WorldHooks;
 use momastage_core::observe::SceneObserver;
@@ -74,6 +75,11 @@ struct Step {
     flags: Vec<(String, bool)>,
     miss: bool,
     slip: bool,
+    /// The fault the step met on an arm (`left` or `right`), injected by
+    /// the world.
+    arm_fault: Option<(String, PiperFault)>,
+    /// The fault the step met on the base, injected by the world.
+    base_fault: Option<TracerFault>,
 }
 
 #[derive(Debug)]
@@ -87,6 +93,8 @@ struct State {
     rng: SplitMix64,
     forced: Vec<Forced>,
     step_index: usize,
+    /// The outcome model and the task it is applied for, if any.
+    outcomes: Option<(Arc<OutcomeModel>, Option<String>)>,
 }
 
 /// An outcome forced onto a given step, for tests and demos.
@@ -156,6 +164,7 @@ impl SimWorld {
                 rng: SplitMix64(seed),
                 forced: Vec::new(),
                 step_index: 0,
+                outcomes: None,
             }),
         }
     }
@@ -167,6 +176,12 @@ impl SimWorld {
     /// Force outcomes at given steps (on top of the noise).
     pub fn force(&self, forced: Vec<Forced>) {
         self.lock().forced = forced;
+    }
+
+    /// Decide each semantic step's outcome with `model` too (on top of
+    /// the noise), with `task`'s own probabilities where the model has them.
+    pub fn set_outcomes(&self, model: Arc<OutcomeModel>, task: Option<String>) {
+        self.lock().outcomes = Some((model, task));
     }
 
     /// Where every object is.
@@ -354,8 +369,16 @@ impl SimWorld {
                 || forced_now
                     .iter()
                     .any(|f| matches!(f, Forced::NavBlocked { .. })));
-        st.step = step;
-        drop(st);
+        let trouble = roll_outcome(&mut st, node);
+        step.miss |= trouble == Trouble::Miss;
+        let force = force || trouble == Trouble::ForceLimit;
+        let blocked = blocked || trouble == Trouble::Blocked;
+        if trouble == Trouble::Stuck && !force {
+            let arm = first_gripper(node);
+            let fault = PiperFault::OverLimit { joint: 2 };
+            self.arm_handle(&arm).inject(fault);
+            step.arm_fault = Some((arm, fault));
+        }
         if force {
             let arm = node
                 .delta
@@ -363,22 +386,29 @@ impl SimWorld {
                 .first()
                 .map(|g| g.gripper.to_string())
                 .unwrap_or_default();
-            self.arm_handle(&arm)
-                .inject(PiperFault::Collision { joint: 2 });
+            let fault = PiperFault::Collision { joint: 2 };
+            self.arm_handle(&arm).inject(fault);
+            step.arm_fault = Some((arm, fault));
         }
         if blocked {
             self.sim.base().inject(TracerFault::EmergencyStop);
+            step.base_fault = Some(TracerFault::EmergencyStop);
         }
+        st.step = step;
     }
 
-    /// The step ended: clear the faults it injected; a receptacle door the
+    /// The step ended: clear the faults the world injected for it (and no
+    /// others: a fault a test put on a device stays); a receptacle door the
     /// step opened or closed successfully has moved.
     pub fn end_step(&self, succeeded: bool) {
-        self.sim.left_arm().clear_faults();
-        self.sim.right_arm().clear_faults();
-        self.sim.base().clear_faults();
         let mut st = self.lock();
         let step = std::mem::take(&mut st.step);
+        if let Some((arm, fault)) = &step.arm_fault {
+            self.arm_handle(arm).clear(*fault);
+        }
+        if let Some(fault) = step.base_fault {
+            self.sim.base().clear(fault);
+        }
         if succeeded {
             for (f, v) in step.flags {
                 st.flags.insert(f, v);
@@ -497,6 +527,38 @@ impl WorldHooks for SimWorld {
             }
         }
     }
+}
+
+/// The outcome model's trouble for `node`, drawn from the world's
+/// generator: two draws per semantic step of a known type, none otherwise
+/// (and none without a model, so the noise's draws stay where they were).
+fn roll_outcome(st: &mut State, node: &ssg::SkillNode) -> Trouble {
+    let Some((model, task)) = st.outcomes.clone() else {
+        return Trouble::None;
+    };
+    let Some(kind) = SkillType::of(node) else {
+        return Trouble::None;
+    };
+    let fail = st.rng.next_f64();
+    let how = st.rng.next_f64();
+    model.roll(task.as_deref(), kind, fail, how)
+}
+
+/// The gripper (and so the arm) a manipulation node uses: the one its
+/// delta changes, else the one its precondition names (a receptacle's
+/// opener needs a free gripper and changes none).
+fn first_gripper(node: &ssg::SkillNode) -> String {
+    node.delta
+        .grippers
+        .first()
+        .map(|g| g.gripper.to_string())
+        .or_else(|| {
+            node.precondition
+                .grippers
+                .first()
+                .map(|g| g.gripper.to_string())
+        })
+        .unwrap_or_default()
 }
 
 fn resolve(t: &ssg::Term, args: &[ssg::Argument]) -> Option<String> {

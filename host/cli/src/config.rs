@@ -44,6 +44,7 @@
 //! fuel = 2_000_000_000              # fuel per call (default: off)
 //! memory-mib = 256                  # linear memory per plugin store
 //! describe-timeout-ms = 5000
+//! max-skill-budget-s = 120          # cap on every skill call's time budget
 //! pooling = true                    # instantiate from a pool
 //! cache-mib = 2048                  # compile cache budget (LRU)
 //! ```
@@ -74,12 +75,19 @@ pub struct SandboxConfig {
     pub memory_mib: Option<u64>,
     /// How long `describe` may take.
     pub describe_timeout_ms: Option<u64>,
+    /// The longest time budget a skill call runs under, seconds: a node
+    /// declaring more loads with a warning and runs under this.
+    pub max_skill_budget_s: Option<u64>,
     /// Instantiate from a pool (default) or on demand.
     pub pooling: Option<bool>,
     /// The compile cache's budget, MiB: least recently used entries go
     /// beyond it.
     pub cache_mib: Option<u64>,
 }
+
+/// The largest `sandbox.max-skill-budget-s`: a day. A node's declared
+/// budget is a `u32` of milliseconds (under 50 days) anyway.
+const MAX_SKILL_BUDGET_S: u64 = 24 * 3600;
 
 fn yes() -> bool {
     true
@@ -92,6 +100,7 @@ impl Default for SandboxConfig {
             fuel: None,
             memory_mib: None,
             describe_timeout_ms: None,
+            max_skill_budget_s: None,
             pooling: None,
             cache_mib: None,
         }
@@ -181,7 +190,7 @@ impl HostConfig {
     ///
     /// # Errors
     /// A limit out of range (a memory cap of zero or beyond 4 GiB, a zero
-    /// timeout or fuel).
+    /// timeout, fuel or budget cap, a budget cap beyond a day).
     pub fn runtime_options(&self, cache_dir: Option<PathBuf>) -> Result<RuntimeOptions> {
         let s = &self.sandbox;
         let mut limits = Limits::default();
@@ -196,6 +205,14 @@ impl HostConfig {
                 bail!("sandbox.describe-timeout-ms must be above 0");
             }
             limits.describe_deadline = Duration::from_millis(ms);
+        }
+        if let Some(secs) = s.max_skill_budget_s {
+            if secs == 0 || secs > MAX_SKILL_BUDGET_S {
+                bail!(
+                    "sandbox.max-skill-budget-s = {secs}: must be between 1 and {MAX_SKILL_BUDGET_S} (a day)"
+                );
+            }
+            limits.max_skill_budget = Duration::from_secs(secs);
         }
         if let Some(f) = s.fuel {
             if f == 0 {
@@ -283,7 +300,8 @@ mod tests {
         let c = HostConfig::parse(
             "[grants.my-skill]\nallow = [\"arm\", \"log\"]\n\
              [grants.momastage-skill-navigate]\nallow = []\n\
-             [sandbox]\nfuel = 1000\nmemory-mib = 64\ndescribe-timeout-ms = 300\npooling = false\n",
+             [sandbox]\nfuel = 1000\nmemory-mib = 64\ndescribe-timeout-ms = 300\npooling = false\n\
+             max-skill-budget-s = 45\n",
             "t.toml",
         )
         .expect("parses");
@@ -301,6 +319,7 @@ mod tests {
         assert_eq!(o.limits.fuel, Some(1000));
         assert_eq!(o.limits.memory, 64 << 20);
         assert_eq!(o.limits.describe_deadline, Duration::from_millis(300));
+        assert_eq!(o.limits.max_skill_budget, Duration::from_secs(45));
         assert_eq!(o.pool, None);
 
         let none =
@@ -311,9 +330,11 @@ mod tests {
                 .is_empty()
         );
         let d = HostConfig::default();
+        let o = d.runtime_options(None).expect("valid");
+        assert_eq!(o.pool, Some(PoolSize::default()));
         assert_eq!(
-            d.runtime_options(None).expect("valid").pool,
-            Some(PoolSize::default())
+            o.limits.max_skill_budget,
+            momastage_runtime::sandbox::MAX_SKILL_BUDGET
         );
 
         let err = format!(
@@ -326,6 +347,19 @@ mod tests {
             bad.runtime_options(None).unwrap_err().to_string(),
             "sandbox.memory-mib = 0: must be between 1 and 4096"
         );
+        for (text, err) in [
+            (
+                "[sandbox]\nmax-skill-budget-s = 0\n",
+                "sandbox.max-skill-budget-s = 0: must be between 1 and 86400 (a day)",
+            ),
+            (
+                "[sandbox]\nmax-skill-budget-s = 86401\n",
+                "sandbox.max-skill-budget-s = 86401: must be between 1 and 86400 (a day)",
+            ),
+        ] {
+            let bad = HostConfig::parse(text, "t.toml").expect("parses");
+            assert_eq!(bad.runtime_options(None).unwrap_err().to_string(), err);
+        }
     }
 
     #[test]

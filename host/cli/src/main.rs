@@ -8,6 +8,7 @@ mod cli;
 mod config;
 mod logging;
 mod report;
+mod safety;
 
 /// MoMaStage: skill-state-graph guided planning and closed-loop execution
 /// for mobile manipulators, with skills as sandboxed WebAssembly components.
@@ -41,11 +42,14 @@ enum Command {
     Runs(cli::runs::RunsArgs),
     /// Print one recorded run.
     Show(cli::show::ShowArgs),
+    /// Run an evaluation protocol, merge shards, report beside the paper.
+    Eval(cli::eval::EvalArgs),
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
     logging::init(&args.log, args.log_format);
+    safety::install_panic_hook();
     let result = match args.command {
         Command::Load(a) => cli::load::run(&a),
         Command::RunSkill(a) => cli::run_skill::run(&a),
@@ -53,6 +57,7 @@ fn main() -> ExitCode {
         Command::Run(a) => cli::run::run(&a),
         Command::Runs(a) => cli::runs::run(&a),
         Command::Show(a) => cli::show::run(&a),
+        Command::Eval(a) => cli::eval::run(&a),
         Command::Test(a) => cli::test::run(&a),
     };
     match result {

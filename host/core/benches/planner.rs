@@ -146,7 +146,8 @@ fn bench(c: &mut Criterion) {
                     profile: PromptProfile::Paper,
                     robot: None,
                     backoff: Duration::ZERO,
-                    log: Vec::new(),
+                    record: None,
+                    history: Vec::new(),
                 };
                 let p = planner.plan_task(black_box(&c0), black_box(&goals));
                 assert!(p.plan.is_some() && p.attempts.len() == rounds);
@@ -176,7 +177,8 @@ fn bench(c: &mut Criterion) {
         profile: PromptProfile::Paper,
         robot: None,
         backoff: Duration::ZERO,
-        log: Vec::new(),
+        record: None,
+        history: Vec::new(),
     };
     let _ = planner.plan_task(&c0, &goals);
     let request = capture.request.expect("a request");

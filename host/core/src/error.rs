@@ -81,6 +81,22 @@ pub enum Error {
         #[source]
         source: rusqlite::Error,
     },
+    /// Another process held the run log's write lock past the busy
+    /// timeout.
+    #[error(
+        "{doing}: the run log {} is locked by another writer (waited {} ms); \
+         is another momastage-host writing it?",
+        path.display(),
+        waited.as_millis()
+    )]
+    RunLogLocked {
+        path: PathBuf,
+        waited: std::time::Duration,
+        doing: String,
+    },
+    /// A record of a run could not be written; the run stopped there.
+    #[error(transparent)]
+    Unrecorded(#[from] crate::events::Unrecorded),
     /// A database error with nothing to add.
     #[error(transparent)]
     Db(#[from] rusqlite::Error),

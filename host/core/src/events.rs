@@ -9,11 +9,22 @@ use momastage_runtime::skills::{FailureKind, StepOutcome};
 use momastage_ssg as ssg;
 use serde::Serialize;
 
-/// Where run events go (the run database), each written before the
-/// executor acts on it.
+/// Where run events go (the run database, a live view), each written
+/// before the executor acts on it.
 pub trait EventSink {
-    fn event(&mut self, event: &Event);
+    /// Take `event`.
+    ///
+    /// # Errors
+    /// The event could not be recorded: the run must not act on it, and
+    /// ends [`RunEnd::LogFailed`] with the robot stopped.
+    fn event(&mut self, event: &Event) -> Result<(), Unrecorded>;
 }
+
+/// A record the run log could not write. The host does not act on what it
+/// could not record: the run ends `log-failed`, the robot stopped.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, thiserror::Error)]
+#[error("the run log could not be written: {0}")]
+pub struct Unrecorded(pub String);
 
 /// Something that happened during a run.
 #[allow(
@@ -117,11 +128,14 @@ pub enum RunEnd {
     /// A step failed or no longer fitted the state, and the run does not
     /// recover (the open-loop baselines).
     Failed(String),
+    /// The run log could not be written: the run stopped before acting on
+    /// what it could not record.
+    LogFailed(String),
 }
 
 impl RunEnd {
     /// The status word: `succeeded`, `force-limit`, `unrecoverable`,
-    /// `gave-up`, `cancelled` or `failed`.
+    /// `gave-up`, `cancelled`, `failed` or `log-failed`.
     #[must_use]
     pub fn status(&self) -> &'static str {
         match self {
@@ -131,6 +145,7 @@ impl RunEnd {
             RunEnd::GaveUp(_) => "gave-up",
             RunEnd::Cancelled => "cancelled",
             RunEnd::Failed(_) => "failed",
+            RunEnd::LogFailed(_) => "log-failed",
         }
     }
 }
@@ -183,4 +198,37 @@ pub struct RunReport {
     /// no longer served).
     pub terminal: Option<TerminalCause>,
     pub final_state: ssg::RobotState,
+    /// What making the robot safe at the end of the run did to each device
+    /// (empty until the session has made it safe).
+    pub safe_stop: momastage_runtime::caps::SafeStop,
+    /// The model calls of the execution (replans, scene checks), in order;
+    /// the run log has them already (not repeated in the summary).
+    #[serde(skip)]
+    pub attempts: Vec<Attempt>,
+}
+
+/// One call to the model — a plan, repair, replan or scene check — or
+/// one symbolic bridge of `momastage-bridge`, as the run log records it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Attempt {
+    /// `plan`, `decompose`, `plan fragment`, `replan`, `check`, or `bridge`
+    /// (no model call).
+    pub purpose: String,
+    /// The prompt profile the request was built with (none for a bridge).
+    pub profile: Option<crate::prompt::PromptProfile>,
+    /// The adapter is an oracle (it read the full SSG): its plans say
+    /// nothing about a model's planning.
+    pub oracle: bool,
+    pub prompt: String,
+    pub reply: String,
+    pub prompt_tokens: Option<u32>,
+    pub completion_tokens: Option<u32>,
+    pub reasoning_tokens: Option<u32>,
+    pub latency_ms: f64,
+    /// `accepted`, or the verification error / adapter error.
+    pub verdict: String,
+    /// What the adapter logged during the call, `level: message`.
+    pub logs: Vec<String>,
+    /// Its HTTP exchanges, one line each (method, URL, outcome).
+    pub http: Vec<String>,
 }

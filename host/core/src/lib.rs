@@ -17,14 +17,18 @@
 //!
 //! ```no_run
 //! use momastage_backend::setup::{self, SimSetup};
-//! use momastage_core::session::{Backend, RunOptions, Session};
+//! use momastage_core::session::{Backend, BackendInfo, RunOptions, Session};
 //! # fn main() -> anyhow::Result<()> {
 //! let session = Session::builder()
 //!     .scene("cobot-magic-kitchen")
 //!     .plugins("plugins")
 //!     .robot(|scene| {
 //!         let sim = setup::simulated(scene, &SimSetup::default())?;
-//!         Ok(Backend { robot: sim.robot, world: Some(sim.world) })
+//!         Ok(Backend {
+//!             robot: sim.robot,
+//!             world: Some(sim.world),
+//!             info: BackendInfo::simulated(0, "off"),
+//!         })
 //!     })
 //!     .open()?;
 //! let mut run = session.start_run(&session.task("medium-breakfast")?, RunOptions::default())?;

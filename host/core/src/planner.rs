@@ -8,10 +8,14 @@
 use momastage_ssg as ssg;
 use serde::Serialize;
 
+use crate::db::Recorder;
+use crate::events::Unrecorded;
+use crate::executor::AskError;
 use crate::observe::SceneObserver;
 use crate::prompt::{self, PlanContext, PromptProfile, RejectedProposal};
 use momastage_runtime::adapter::contract::{
-    AdapterError, CheckRequest, GraphForm, PlanRequest, Proposal, Verdict,
+    AdapterError, CheckRequest, DecomposeRequest, Decomposition, GraphForm, PlanRequest, Proposal,
+    Verdict,
 };
 use momastage_runtime::adapter::{Adapter, AdapterInfo, Call};
 
@@ -130,6 +134,22 @@ pub trait Model {
         let _ = plugin;
         Ok(false)
     }
+    /// Whether the model can decompose an instruction into subgoals (an
+    /// adapter of contract 0.2 or later).
+    fn can_decompose(&self) -> bool {
+        false
+    }
+    /// # Errors
+    /// As [`Adapter::decompose`].
+    fn decompose(
+        &mut self,
+        request: &DecomposeRequest,
+    ) -> momastage_runtime::Result<Call<Decomposition>> {
+        let _ = request;
+        Err(momastage_runtime::Error::Config(
+            "this model does not decompose instructions".into(),
+        ))
+    }
 }
 
 impl Model for Adapter {
@@ -148,33 +168,18 @@ impl Model for Adapter {
     ) -> momastage_runtime::Result<bool> {
         Adapter::replace(self, plugin)
     }
+    fn can_decompose(&self) -> bool {
+        Adapter::can_decompose(self)
+    }
+    fn decompose(
+        &mut self,
+        request: &DecomposeRequest,
+    ) -> momastage_runtime::Result<Call<Decomposition>> {
+        Adapter::decompose(self, request)
+    }
 }
 
-/// One call to the model — a plan, repair, replan or scene check — or
-/// one symbolic bridge of `momastage-bridge`, as the run log records it.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct Attempt {
-    /// `plan`, `plan fragment`, `replan`, `check` or `bridge` (no model
-    /// call).
-    pub purpose: String,
-    /// The prompt profile the request was built with (none for a bridge).
-    pub profile: Option<PromptProfile>,
-    /// The adapter is an oracle (it read the full SSG): its plans say
-    /// nothing about a model's planning.
-    pub oracle: bool,
-    pub prompt: String,
-    pub reply: String,
-    pub prompt_tokens: Option<u32>,
-    pub completion_tokens: Option<u32>,
-    pub reasoning_tokens: Option<u32>,
-    pub latency_ms: f64,
-    /// `accepted`, or the verification error / adapter error.
-    pub verdict: String,
-    /// What the adapter logged during the call, `level: message`.
-    pub logs: Vec<String>,
-    /// Its HTTP exchanges, one line each (method, URL, outcome).
-    pub http: Vec<String>,
-}
+pub use crate::events::Attempt;
 
 /// The outcome of a planning round.
 #[derive(Debug, Clone, Serialize)]
@@ -189,6 +194,15 @@ pub struct Planned {
     pub attempts: Vec<Attempt>,
     /// The first proposal (for planning-validity metrics).
     pub first_proposal: Option<Vec<ssg::PlanStep>>,
+    /// The run log could not take an attempt: the round stopped there and
+    /// its plan, if any, is withheld.
+    pub unrecorded: Option<Unrecorded>,
+    /// Attempts already in the run log (the first `recorded`), and the
+    /// run log's number of the last one.
+    #[serde(skip)]
+    recorded: usize,
+    #[serde(skip)]
+    last_seq: Option<i64>,
 }
 
 impl Planned {
@@ -199,6 +213,9 @@ impl Planned {
             trace: Vec::new(),
             attempts: Vec::new(),
             first_proposal: None,
+            unrecorded: None,
+            recorded: 0,
+            last_seq: None,
         }
     }
 }
@@ -224,9 +241,12 @@ pub struct Planner<'p> {
     /// The first wait after a transient adapter failure (it doubles with
     /// each failure in a row, up to ten times this).
     pub backoff: std::time::Duration,
-    /// Attempts made through [`crate::executor::Replanner`], drained by the
-    /// caller into the run log.
-    pub log: Vec<Attempt>,
+    /// The run log every attempt is committed to before its result is
+    /// used (none: attempts are only returned).
+    pub record: Option<Recorder<'p>>,
+    /// Every attempt made through [`crate::executor::Replanner`] (replans,
+    /// scene checks), in order, for the run's report.
+    pub history: Vec<Attempt>,
 }
 
 impl std::fmt::Debug for Planner<'_> {
@@ -371,6 +391,33 @@ struct Round<'a> {
 }
 
 impl Planner<'_> {
+    /// Commit `out`'s attempts not yet in the run log. When one cannot be
+    /// written the round must stop: the plan is withheld and `false`
+    /// returned.
+    fn flush(&self, out: &mut Planned) -> bool {
+        if out.unrecorded.is_some() {
+            return false;
+        }
+        if let Some(rec) = &self.record {
+            while let Some(a) = out.attempts.get(out.recorded) {
+                match rec.attempt(a) {
+                    Ok(seq) => {
+                        out.last_seq = Some(seq);
+                        out.recorded += 1;
+                    }
+                    Err(e) => {
+                        out.unrecorded = Some(e);
+                        out.plan = None;
+                        out.verified = false;
+                        return false;
+                    }
+                }
+            }
+        }
+        out.recorded = out.attempts.len();
+        true
+    }
+
     /// Whether the adapter is an oracle (a symbolic planner that reads the
     /// full SSG).
     fn oracle(&self) -> bool {
@@ -448,6 +495,7 @@ impl Planner<'_> {
                 verdict: "the gt method needs a task with a ground truth".into(),
                 ..Attempt::default()
             });
+            self.flush(&mut out);
             return out;
         };
         let verdict = match self.graph.verify(state, gt) {
@@ -465,17 +513,25 @@ impl Planner<'_> {
             verdict,
             ..Attempt::default()
         });
+        self.flush(&mut out);
         out
     }
 
-    /// One fragment per subgoal, each checked from the initial state on
-    /// its own; the concatenation is not checked.
+    /// DeCo*: the model decomposes the instruction into subgoals; one
+    /// fragment per subgoal, each checked from the initial state on its
+    /// own; the concatenation is not checked.
     fn deco(&mut self, state: &ssg::RobotState, goals: &[ssg::Goal]) -> Planned {
         let mut out = Planned::none();
         let mut plan = Vec::new();
         let opts = ssg::VerifyOptions::default().collect_all();
         let instruction = self.instruction.clone();
-        for (text, sub) in crate::strategies::subgoals(&instruction, goals) {
+        let subgoals = self.decomposition(goals, &mut out);
+        if !self.flush(&mut out) {
+            return out;
+        }
+        for (text, sub) in
+            crate::strategies::deco_fragments(subgoals.as_deref(), &instruction, goals)
+        {
             let round = Round {
                 form: Method::Deco.form(),
                 instruction: &text,
@@ -487,9 +543,16 @@ impl Planner<'_> {
                 attempts: self.max_attempts,
             };
             let fragment = self.round(&round, Judge::Ssg(&opts));
+            // The fragment's round committed its attempts.
             out.attempts.extend(fragment.attempts);
+            out.recorded = out.attempts.len();
+            out.last_seq = fragment.last_seq.or(out.last_seq);
             if out.first_proposal.is_none() {
                 out.first_proposal = fragment.first_proposal;
+            }
+            if fragment.unrecorded.is_some() {
+                out.unrecorded = fragment.unrecorded;
+                return out;
             }
             match fragment.plan {
                 Some(p) => plan.extend(p),
@@ -498,6 +561,70 @@ impl Planner<'_> {
         }
         out.plan = Some(plan);
         self.finish_unverified(state, out)
+    }
+
+    /// The model's subgoals for DeCo*, with the call recorded in `out` as
+    /// a `decompose` attempt. A call that fails gives one fragment, the
+    /// whole instruction; an adapter that cannot decompose (contract 0.1)
+    /// gives `None`, and the task's goals split the instruction instead —
+    /// not the paper's DeCo*, and the attempt says so.
+    fn decomposition(&mut self, goals: &[ssg::Goal], out: &mut Planned) -> Option<Vec<String>> {
+        if !self.adapter.can_decompose() {
+            out.attempts.push(Attempt {
+                purpose: "decompose".into(),
+                verdict:
+                    "this adapter cannot decompose (contract 0.1): the task's goals split the \
+                          instruction, which is not the paper's DeCo*"
+                        .into(),
+                ..Attempt::default()
+            });
+            return None;
+        }
+        let images = self.observation();
+        let request = prompt::decompose_request(
+            &self.instruction,
+            goals,
+            &images,
+            self.profile,
+            self.oracle(),
+        );
+        let mut attempt = Attempt {
+            purpose: "decompose".into(),
+            profile: Some(self.profile),
+            oracle: self.oracle(),
+            prompt: format!("{}\n\n{}", request.prompt.system, request.prompt.user),
+            ..Attempt::default()
+        };
+        let start = std::time::Instant::now();
+        let subgoals = match self.adapter.decompose(&request) {
+            Err(e) => {
+                attempt.latency_ms = start.elapsed().as_secs_f64() * 1e3;
+                attempt.verdict = format!("adapter failed: {e:#}; the instruction is one fragment");
+                vec![self.instruction.clone()]
+            }
+            Ok(call) => {
+                record_call(&mut attempt, &call);
+                match call.result {
+                    Ok(d) if !d.subgoals.is_empty() => {
+                        attempt.reply = d.reply;
+                        attempt.verdict = format!("subgoals: {}", d.subgoals.join(" | "));
+                        d.subgoals
+                    }
+                    Ok(d) => {
+                        attempt.reply = d.reply;
+                        attempt.verdict = "no subgoals: the instruction is one fragment".into();
+                        vec![self.instruction.clone()]
+                    }
+                    Err(e) => {
+                        attempt.verdict =
+                            format!("adapter error: {e}; the instruction is one fragment");
+                        vec![self.instruction.clone()]
+                    }
+                }
+            }
+        };
+        out.attempts.push(attempt);
+        Some(subgoals)
     }
 
     /// Verify an open-loop method's plan for the record: the verdict goes
@@ -515,6 +642,13 @@ impl Planner<'_> {
             };
             if let Some(a) = out.attempts.last_mut() {
                 a.verdict = format!("{}; the plan runs unverified: {note}", a.verdict);
+                // The note joins the committed attempt before the plan runs.
+                if let (Some(rec), Some(seq)) = (&self.record, out.last_seq)
+                    && let Err(e) = rec.amend_verdict(seq, &a.verdict)
+                {
+                    out.unrecorded = Some(e);
+                    out.plan = None;
+                }
             }
         }
         out
@@ -527,6 +661,11 @@ impl Planner<'_> {
         let images = self.observation();
         let mut failures = 0;
         for _ in 0..r.attempts.max(1) {
+            // What the last attempt decided is committed before the next
+            // request builds on it.
+            if !self.flush(&mut out) {
+                return out;
+            }
             let request = self.round_request(r, &rejected, &images);
             let mut attempt = Attempt {
                 purpose: r.purpose.to_owned(),
@@ -595,6 +734,7 @@ impl Planner<'_> {
                 suggestion,
             });
         }
+        self.flush(&mut out);
         out
     }
 
@@ -899,26 +1039,31 @@ impl crate::executor::Replanner for Planner<'_> {
         state: &ssg::RobotState,
         goals: &[ssg::Goal],
         after: Option<&ssg::SkillId>,
-    ) -> Result<Vec<ssg::PlanStep>, String> {
+    ) -> Result<Vec<ssg::PlanStep>, AskError> {
         // The semantic vocabulary first, so recovered plans read like the
         // task; action skills join only when it has no plan.
         let mut last = None;
         for repair in [false, true] {
             let planned = self.plan(state, goals, repair, after, "replan");
+            self.history.extend(planned.attempts.iter().cloned());
+            if let Some(e) = planned.unrecorded {
+                return Err(AskError::Unrecorded(e));
+            }
             last = planned.attempts.last().map(|a| a.verdict.clone());
-            self.log.extend(planned.attempts);
             if let Some(p) = planned.plan {
                 return Ok(p);
             }
         }
-        Err(last.unwrap_or_else(|| "no attempt was made".to_owned()))
+        Err(AskError::Failed(
+            last.unwrap_or_else(|| "no attempt was made".to_owned()),
+        ))
     }
 
     fn check(
         &mut self,
         node: &ssg::SkillNode,
         expected: &ssg::RobotState,
-    ) -> Result<(bool, String), String> {
+    ) -> Result<(bool, String), AskError> {
         let question = format!(
             "Does the scene show what {} should have achieved ({})?",
             node.id, node.delta
@@ -959,8 +1104,12 @@ impl crate::executor::Replanner for Planner<'_> {
             Ok((false, _)) => "does not hold".to_owned(),
             Err(e) => format!("adapter error: {e}"),
         };
-        self.log.push(attempt);
-        result
+        let recorded = self.record.as_ref().map(|rec| rec.attempt(&attempt));
+        self.history.push(attempt);
+        if let Some(r) = recorded {
+            r?;
+        }
+        result.map_err(AskError::Failed)
     }
 }
 

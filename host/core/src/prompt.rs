@@ -28,7 +28,8 @@ use std::fmt::Write as _;
 use momastage_ssg as ssg;
 
 use momastage_runtime::adapter::contract::{
-    CheckRequest, Edge, GraphForm, PlanRequest, PlanStep, Prompt, Rejected, VocabularyEntry,
+    CheckRequest, DecomposeRequest, Edge, GraphForm, PlanRequest, PlanStep, Prompt, Rejected,
+    VocabularyEntry,
 };
 use momastage_runtime::caps::Image;
 
@@ -157,6 +158,14 @@ pub fn plan_request(ctx: &PlanContext<'_>) -> PlanRequest {
         graph_form: ctx.form,
         vocabulary,
         edges,
+        receptacles: if nodes.is_empty() {
+            Vec::new()
+        } else {
+            ctx.vocabulary
+                .or(ctx.graph.vocabulary())
+                .map(|v| v.receptacles.clone())
+                .unwrap_or_default()
+        },
         nodes,
         state: if symbolic(ctx) {
             ctx.state.clone()
@@ -343,6 +352,52 @@ fn write_rejected(ctx: &PlanContext<'_>, user: &mut String) {
     }
 }
 
+/// The system prompt of a decomposition request (`deco`).
+pub const DECOMPOSE_SYSTEM: &str = "You decompose the instruction given to a mobile \
+manipulator into subgoals, in the order they are to be carried out. Each subgoal is one short \
+instruction that can be planned on its own, such as \"bring the cup to the dining table\" or \
+\"close the fridge\". Reply with JSON only, of the form {\"subgoals\":[\"<subgoal>\", ...]}.";
+
+/// Build the decomposition request of `deco`: the model is asked to split
+/// the instruction into subgoal instructions, each then planned on its
+/// own from c0 (with [`plan_request`], the subgoal as the instruction).
+///
+/// In the `paper` profile the text is the instruction alone (and the
+/// images, for adapters that take them); `enriched` adds the structured
+/// goals in words. The structured goals go in the request's `goals` field
+/// only for an oracle adapter or the enriched profile, as for plans, so an
+/// oracle can derive the subgoals while the prompt of the method under
+/// test stays the same.
+#[must_use]
+pub fn decompose_request(
+    instruction: &str,
+    goals: &[ssg::Goal],
+    images: &[Image],
+    profile: PromptProfile,
+    oracle: bool,
+) -> DecomposeRequest {
+    let mut user = String::new();
+    let _ = writeln!(user, "Instruction: {}", instruction.trim());
+    if profile == PromptProfile::Enriched && !goals.is_empty() {
+        let words: Vec<String> = goals.iter().map(describe_goal).collect();
+        let _ = writeln!(user, "Goals: {}", words.join("; "));
+    }
+    user.push_str("Reply with the JSON list of subgoals only.");
+    DecomposeRequest {
+        instruction: instruction.to_owned(),
+        prompt: Prompt {
+            system: DECOMPOSE_SYSTEM.to_owned(),
+            user,
+        },
+        goals: if oracle || profile == PromptProfile::Enriched {
+            goals.to_vec()
+        } else {
+            Vec::new()
+        },
+        images: images.to_vec(),
+    }
+}
+
 /// Build a scene-check request: did `node` produce `expected`?
 #[must_use]
 pub fn check_request(
@@ -452,6 +507,49 @@ pub fn proposed_steps(steps: &[PlanStep]) -> crate::Result<Vec<ssg::PlanStep>> {
 #[allow(clippy::unwrap_used, reason = "tests fail loudly")]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_paper_decomposition_prompt_is_the_instruction_alone() {
+        let goal = ssg::Goal::Flag(ssg::FlagValue {
+            flag: ssg::FlagId::new("fridge-open").unwrap(),
+            value: false,
+        });
+        let r = decompose_request(
+            "Set the table.",
+            std::slice::from_ref(&goal),
+            &[],
+            PromptProfile::Paper,
+            false,
+        );
+        assert_eq!(
+            r.prompt.user,
+            "Instruction: Set the table.\nReply with the JSON list of subgoals only."
+        );
+        assert_eq!(r.prompt.system, DECOMPOSE_SYSTEM);
+        assert!(r.goals.is_empty());
+        // An oracle reads the goals; the text it is sent is the same.
+        let oracle = decompose_request(
+            "Set the table.",
+            std::slice::from_ref(&goal),
+            &[],
+            PromptProfile::Paper,
+            true,
+        );
+        assert_eq!(oracle.goals, vec![goal.clone()]);
+        assert_eq!(oracle.prompt, r.prompt);
+        let enriched = decompose_request(
+            "Set the table.",
+            std::slice::from_ref(&goal),
+            &[],
+            PromptProfile::Enriched,
+            false,
+        );
+        assert!(
+            enriched.prompt.user.contains("Goals: "),
+            "{}",
+            enriched.prompt.user
+        );
+    }
 
     fn graph() -> ssg::SkillGraph {
         let left = ssg::GripperId::new("left").unwrap();

@@ -13,10 +13,11 @@ use momastage_runtime::skills::SkillRunner;
 use momastage_scene::DEFAULT_SCENE;
 use momastage_ssg as ssg;
 
-use crate::db::{DbSink, RunDb};
+use crate::db::{PluginRecord, Recorder, RunDb, RunInfo};
+use crate::events::Unrecorded;
 use crate::executor::{Event, EventSink, ExecOptions, Executor, Reloads, RunReport};
 use crate::observe::SceneObserver;
-use crate::planner::{Attempt, Method, Planned, Planner};
+use crate::planner::{Method, Planned, Planner};
 use crate::prompt::PromptProfile;
 
 use momastage_runtime::caps::Robot;
@@ -78,6 +79,43 @@ pub fn graph(report: &LoadReport, scene: &Scene) -> Result<ssg::SkillGraph> {
 pub struct Backend {
     pub robot: Arc<dyn Robot>,
     pub world: Option<Arc<dyn SceneObserver>>,
+    /// What the run log records of it.
+    pub info: BackendInfo,
+}
+
+/// What identifies a robot backend in the run log, so a run can be
+/// reproduced from its record.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct BackendInfo {
+    /// `simulated`, or the real robot's description (e.g. its CAN
+    /// interfaces).
+    pub robot: String,
+    /// The simulation's seed.
+    pub seed: Option<u64>,
+    /// The simulation's outcome noise, as given.
+    pub noise: Option<String>,
+}
+
+impl BackendInfo {
+    /// A simulated robot with `seed` and `noise`.
+    #[must_use]
+    pub fn simulated(seed: u64, noise: impl Into<String>) -> BackendInfo {
+        BackendInfo {
+            robot: "simulated".to_owned(),
+            seed: Some(seed),
+            noise: Some(noise.into()),
+        }
+    }
+
+    /// A real robot, described by `what`.
+    #[must_use]
+    pub fn real(what: impl Into<String>) -> BackendInfo {
+        BackendInfo {
+            robot: what.into(),
+            seed: None,
+            noise: None,
+        }
+    }
 }
 
 impl std::fmt::Debug for Backend {
@@ -102,6 +140,7 @@ pub struct SessionBuilder {
     adapter: (String, String, AdapterConfig),
     backend: Option<BackendFactory>,
     run_log: Option<PathBuf>,
+    run_log_busy: std::time::Duration,
 }
 
 impl std::fmt::Debug for SessionBuilder {
@@ -128,6 +167,7 @@ impl Default for SessionBuilder {
             adapter: ("offline".into(), "offline".into(), AdapterConfig::default()),
             backend: None,
             run_log: None,
+            run_log_busy: crate::db::BUSY_TIMEOUT,
         }
     }
 }
@@ -194,6 +234,14 @@ impl SessionBuilder {
         self
     }
 
+    /// How long a run-log write waits for another writer of the same file
+    /// (default [`crate::db::BUSY_TIMEOUT`]); past it the run ends
+    /// `log-failed`.
+    pub fn run_log_busy_timeout(mut self, wait: std::time::Duration) -> Self {
+        self.run_log_busy = wait;
+        self
+    }
+
     /// Load the scene, start the engine, load the plugins (refusing to go
     /// on if any fails), build the graph, then start the robot.
     ///
@@ -212,7 +260,12 @@ impl SessionBuilder {
             Some(start) => Some(start(&scene).map_err(Error::Robot)?),
             None => None,
         };
-        let run_log = self.run_log.as_deref().map(RunDb::open).transpose()?;
+        let busy = self.run_log_busy;
+        let run_log = self
+            .run_log
+            .as_deref()
+            .map(|p| RunDb::open_with(p, busy))
+            .transpose()?;
         Ok(Session {
             runtime,
             scene,
@@ -403,6 +456,7 @@ impl Session {
         task: &Task,
         options: &RunOptions,
         backend: Option<&'a Backend>,
+        record: Option<Recorder<'a>>,
     ) -> Planner<'a> {
         Planner {
             graph: self.graph.clone(),
@@ -416,7 +470,8 @@ impl Session {
             profile: options.profile,
             backoff: options.retry_backoff,
             robot: backend.map(|b| b.robot.as_ref() as &dyn momastage_runtime::caps::Robot),
-            log: Vec::new(),
+            record,
+            history: Vec::new(),
         }
     }
 
@@ -431,7 +486,7 @@ impl Session {
         let c0 = self.scene.initial_state()?;
         let mut adapter = self.start_adapter()?;
         let planned = self
-            .planner(&mut adapter, task, options, None)
+            .planner(&mut adapter, task, options, None, None)
             .plan_task(&c0, &task.goals);
         Ok(PlanOutcome {
             initial: c0,
@@ -454,12 +509,7 @@ impl Session {
         let c0 = first_state(backend.robot.as_ref(), &self.scene)?;
         let log = match &self.run_log {
             Some(db) => {
-                let id = db.start_run(
-                    &self.scene.name,
-                    task.id.as_deref(),
-                    &task.instruction,
-                    options.method.as_str(),
-                )?;
+                let id = db.start_run(&self.run_info(task, &options, backend))?;
                 db.snapshot(id, "initial (observed)", &c0)?;
                 Some((db, id))
             }
@@ -483,6 +533,37 @@ impl Session {
             log,
             planned: None,
         })
+    }
+}
+
+impl Session {
+    /// What reproduces a run of `task` with `options` on `backend`.
+    fn run_info(&self, task: &Task, options: &RunOptions, backend: &Backend) -> RunInfo {
+        let (name, _, config) = &self.adapter;
+        RunInfo {
+            scene: self.scene.name.clone(),
+            task: task.id.clone(),
+            instruction: task.instruction.clone(),
+            method: options.method.as_str().to_owned(),
+            profile: options.profile.as_str().to_owned(),
+            adapter: name.clone(),
+            model: config.model.clone(),
+            seed: backend.info.seed,
+            noise: backend.info.noise.clone(),
+            robot: backend.info.robot.clone(),
+            plugins: self
+                .plugins
+                .plugins
+                .iter()
+                .map(|p| PluginRecord {
+                    name: p.info.name.clone(),
+                    version: p.info.version.clone(),
+                    kind: p.kind.world().to_owned(),
+                    file: p.file.display().to_string(),
+                    digest: p.digest.clone(),
+                })
+                .collect(),
+        }
     }
 }
 
@@ -536,6 +617,12 @@ impl CancelHandle {
     #[must_use]
     pub fn is_cancelled(&self) -> bool {
         self.0.load(Ordering::SeqCst)
+    }
+
+    /// Whether `other` cancels the same run.
+    #[must_use]
+    pub fn same(&self, other: &CancelHandle) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
     }
 }
 
@@ -591,27 +678,33 @@ impl<'s> Run<'s> {
     }
 
     fn planner(&mut self) -> Planner<'_> {
+        let record = self.log.map(|(db, id)| db.recorder(id));
         self.session.planner(
             &mut self.adapter,
             &self.task,
             &self.options,
             Some(self.backend),
+            record,
         )
     }
 
     /// Propose, verify and repair a plan from the observed initial state;
-    /// every attempt goes to the run log. When no plan is found the run
-    /// ends here (`no-plan` in the log) and nothing moves.
+    /// every attempt is committed to the run log as it is made, before the
+    /// next one builds on it. When no plan is found the run ends here
+    /// (`no-plan` in the log) and nothing moves.
     ///
     /// # Errors
-    /// The run log cannot be written.
+    /// The run log cannot be written: the run ends `log-failed` and no
+    /// plan is kept.
     pub fn plan(&mut self) -> Result<&Planned> {
         let initial = self.initial.clone();
         let goals = self.task.goals.clone();
         let planned = self.planner().plan_task(&initial, &goals);
         if let Some((db, id)) = self.log {
-            for at in &planned.attempts {
-                db.attempt(id, at)?;
+            if let Some(e) = &planned.unrecorded {
+                // Best effort: the log already failed once.
+                let _ = db.end_run(id, "log-failed", &planned.attempts);
+                return Err(Error::Unrecorded(e.clone()));
             }
             if planned.plan.is_none() {
                 db.end_run(id, "no-plan", &planned.attempts)?;
@@ -637,29 +730,36 @@ impl<'s> Run<'s> {
         let backend = self.backend;
         let log = self.log;
         let mut logged = LoggedSink {
-            log: log.map(|(db, run)| DbSink {
-                db,
-                run,
-                error: None,
-            }),
+            log: log.map(|(db, run)| db.recorder(run).timed(backend.robot.as_ref())),
+            failed: None,
             sink,
+        };
+        // Whatever happens from here — an error, a panic on this thread —
+        // the robot is made safe before this returns or unwinds.
+        let guard = SafeOnExit {
+            robot: Some(backend.robot.as_ref()),
+            log,
         };
         let stop_watching = AtomicBool::new(false);
         let watch = self.options.watch;
-        let (result, attempts) = std::thread::scope(|scope| -> Result<_> {
+        let result = std::thread::scope(|scope| -> Result<_> {
+            // The watcher ends with the run, also when the run panics: the
+            // scope waits for it before the panic goes on.
+            let _stop_watcher = SetOnDrop(&stop_watching);
             let mut events = if watch {
                 Some(spawn_watcher(scope, session, &stop_watching)?)
             } else {
                 None
             };
             let reloads = events.as_mut().map(|e| e as &mut dyn Reloads);
-            let out = self.run_plan(plan, options, reloads, &mut logged);
-            stop_watching.store(true, Ordering::SeqCst);
-            Ok(out)
-        })?;
-        let _stop = backend.robot.make_safe();
+            Ok(self.run_plan(plan, options, reloads, &mut logged))
+        });
+        // Stopped before anything else, whatever the run's outcome.
+        let stop = guard.stop_now();
+        let mut result = result?;
+        result.safe_stop = stop;
         if let Some((db, id)) = log {
-            log_run_end(db, id, &attempts, &logged, &result)?;
+            db.end_run(id, result.end.status(), &result)?;
         }
         Ok(result)
     }
@@ -677,21 +777,23 @@ impl<'s> Run<'s> {
         }
     }
 
-    /// Runs `plan` from the initial state; the report and the attempts the
-    /// replans made.
+    /// Runs `plan` from the initial state; its replans and checks commit
+    /// their attempts to the run log as they make them.
     fn run_plan<'a>(
         &'a mut self,
         plan: Vec<ssg::PlanStep>,
         options: ExecOptions,
         reloads: Option<&'a mut dyn Reloads>,
         sink: &mut dyn EventSink,
-    ) -> (RunReport, Vec<Attempt>) {
+    ) -> RunReport {
         // Field by field, so the executor can borrow the runner beside it.
+        let record = self.log.map(|(db, id)| db.recorder(id));
         let mut planner = self.session.planner(
             &mut self.adapter,
             &self.task,
             &self.options,
             Some(self.backend),
+            record,
         );
         let mut exec = Executor {
             runner: &mut self.runner,
@@ -702,8 +804,9 @@ impl<'s> Run<'s> {
             options,
             reloads,
         };
-        let result = exec.run(&self.initial, plan, &self.task.goals, &mut planner, sink);
-        (result, std::mem::take(&mut planner.log))
+        let mut report = exec.run(&self.initial, plan, &self.task.goals, &mut planner, sink);
+        report.attempts = std::mem::take(&mut planner.history);
+        report
     }
 }
 
@@ -730,42 +833,92 @@ fn spawn_watcher<'scope, 'env>(
     Ok(rx)
 }
 
-/// The replans' attempts and the run's end, into the run log.
-fn log_run_end(
-    db: &RunDb,
-    id: i64,
-    attempts: &[Attempt],
-    logged: &LoggedSink<'_>,
-    result: &RunReport,
-) -> Result<()> {
-    for at in attempts {
-        db.attempt(id, at)?;
+/// Makes the robot safe when a run's execution ends, by
+/// [`SafeOnExit::stop_now`] or, if that is never reached (a panic), on
+/// drop; a run the host panicked in is recorded `interrupted`.
+struct SafeOnExit<'a> {
+    robot: Option<&'a dyn Robot>,
+    log: Option<(&'a RunDb, i64)>,
+}
+
+impl SafeOnExit<'_> {
+    fn stop(robot: &dyn Robot) -> momastage_runtime::caps::SafeStop {
+        let stop = robot.make_safe();
+        if !stop.ok() {
+            tracing::error!(report = %stop, "the robot could not be made safe at the end of the run");
+        }
+        stop
     }
-    if let Some(e) = logged.log.as_ref().and_then(|l| l.error.as_ref()) {
-        tracing::error!(error = %e, "the run log could not be written completely");
+
+    /// Make the robot safe now; returns what was done.
+    fn stop_now(mut self) -> momastage_runtime::caps::SafeStop {
+        self.robot.take().map(Self::stop).unwrap_or_default()
     }
-    db.end_run(id, crate::db::status_of(&result.end), result)?;
-    Ok(())
+}
+
+impl Drop for SafeOnExit<'_> {
+    fn drop(&mut self) {
+        let Some(robot) = self.robot.take() else {
+            return;
+        };
+        let stop = Self::stop(robot);
+        if std::thread::panicking()
+            && let Some((db, id)) = self.log
+        {
+            tracing::error!(
+                run = id,
+                "the host panicked during the run; the robot was made safe"
+            );
+            let _ = db.end_run(
+                id,
+                "interrupted",
+                &serde_json::json!({ "reason": "the host panicked", "safe_stop": stop }),
+            );
+        }
+    }
+}
+
+/// Sets its flag when dropped, also while unwinding.
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
 }
 
 /// Sends each event to the run log first, then to the caller's sink.
+///
+/// Once the run log has failed it is not written again (the run is
+/// ending `log-failed`), but the caller still sees every event.
 struct LoggedSink<'a> {
-    log: Option<DbSink<'a>>,
+    log: Option<Recorder<'a>>,
+    failed: Option<Unrecorded>,
     sink: &'a mut dyn EventSink,
 }
 
 impl EventSink for LoggedSink<'_> {
-    fn event(&mut self, event: &Event) {
-        if let Some(log) = &mut self.log {
-            log.event(event);
+    fn event(&mut self, event: &Event) -> std::result::Result<(), Unrecorded> {
+        let logged = match (&self.failed, &mut self.log) {
+            (Some(e), _) => Err(e.clone()),
+            (None, Some(log)) => log.event(event),
+            (None, None) => Ok(()),
+        };
+        if let Err(e) = &logged {
+            self.failed.get_or_insert_with(|| e.clone());
         }
-        self.sink.event(event);
+        // A live view's failure is its own; the run does not depend on it.
+        if let Err(e) = self.sink.event(event) {
+            tracing::warn!(error = %e, "a run event did not reach its viewer");
+        }
+        logged
     }
 }
 
 impl EventSink for std::sync::mpsc::Sender<Event> {
-    fn event(&mut self, event: &Event) {
+    fn event(&mut self, event: &Event) -> std::result::Result<(), Unrecorded> {
         // A receiver that hung up no longer watches; the run goes on.
         let _ = self.send(event.clone());
+        Ok(())
     }
 }

@@ -156,7 +156,7 @@ pub fn simulate_on_scene_graph(
             continue;
         };
         check_region(&sg, node, step, k, &mut found);
-        check_flags(&sg, node, step, k, &mut found);
+        check_flags(&sg, graph.vocabulary(), node, step, k, &mut found);
         let not_here = check_objects_here(&sg, node, step, k, &mut found);
         apply_effects(&mut sg, node, step, k, &not_here, &mut found);
     }
@@ -225,22 +225,44 @@ fn check_region(
 
 fn check_flags(
     sg: &SceneGraphState,
+    vocabulary: Option<&ssg::SceneVocabulary>,
     node: &ssg::SkillNode,
     step: &ssg::PlanStep,
     k: usize,
     found: &mut Vec<Conflict>,
 ) {
+    // A receptacle reference names the flag of the receptacle whose reach
+    // region holds the object (or the robot); none, no demand.
+    let receptacle_in = |region: Option<&str>| {
+        vocabulary?
+            .receptacles
+            .iter()
+            .find(|r| r.region.as_ref().map(ssg::RegionId::as_str) == region && region.is_some())
+            .map(|r| r.flag.to_string())
+    };
     for f in &node.precondition.flags {
-        let have = sg.flags.get(f.flag.as_str()).copied();
+        let flag = match &f.flag {
+            ssg::FlagRef::Named(n) => Some(n.to_string()),
+            ssg::FlagRef::ReceptacleOf(t) => {
+                let at = resolve(t, step).and_then(|o| match sg.objects.get(o) {
+                    Some(Location::In(r)) => Some(r.as_str()),
+                    _ => None,
+                });
+                receptacle_in(at)
+            }
+            ssg::FlagRef::ReceptacleHere => receptacle_in(sg.robot.as_deref()),
+        };
+        let Some(flag) = flag else { continue };
+        let have = sg.flags.get(flag.as_str()).copied();
         if have != Some(f.value) {
             found.push(finding(
                 k,
                 step.node.as_str(),
                 ConflictKind::Flag,
-                format!("flag:{}", f.flag),
+                format!("flag:{flag}"),
                 f.value.to_string(),
                 have.map_or_else(|| "unknown".to_owned(), |v| v.to_string()),
-                format!("{} must be {}", f.flag, f.value),
+                format!("{flag} must be {}", f.value),
             ));
         }
     }
@@ -387,8 +409,29 @@ fn location_text(l: Option<&Location>) -> String {
     }
 }
 
-/// The subgoals `deco` plans one by one: one per goal, in the task's
-/// order, each with its instruction text.
+/// The fragments `deco` plans one by one from c0, as (instruction,
+/// structured goals) pairs: the adapter's own decomposition when it gave
+/// one (each subgoal instruction alone, with no structured goals — only the
+/// model's words), else [`subgoals`], split by the task's structured goals
+/// (the fallback for adapters of contract 0.1, which have no `decompose`,
+/// and for adapters that refuse it).
+#[must_use]
+pub fn deco_fragments(
+    decomposition: Option<&[String]>,
+    instruction: &str,
+    goals: &[ssg::Goal],
+) -> Vec<(String, Vec<ssg::Goal>)> {
+    match decomposition {
+        Some(subgoals) if !subgoals.is_empty() => {
+            subgoals.iter().map(|s| (s.clone(), Vec::new())).collect()
+        }
+        _ => subgoals(instruction, goals),
+    }
+}
+
+/// The subgoals `deco` plans one by one when the adapter does not
+/// decompose: one per goal, in the task's order, each with its
+/// instruction text.
 #[must_use]
 pub fn subgoals(instruction: &str, goals: &[ssg::Goal]) -> Vec<(String, Vec<ssg::Goal>)> {
     if goals.len() <= 1 {
@@ -404,6 +447,31 @@ pub fn subgoals(instruction: &str, goals: &[ssg::Goal]) -> Vec<(String, Vec<ssg:
 #[allow(clippy::unwrap_used, reason = "tests fail loudly")]
 mod tests {
     use super::*;
+
+    #[test]
+    fn deco_takes_the_adapters_subgoals_else_the_goals() {
+        let at = |o: &str, r: &str| {
+            ssg::Goal::ObjectAt(ssg::Placement {
+                object: ssg::ObjectId::new(o).unwrap(),
+                region: ssg::RegionId::new(r).unwrap(),
+            })
+        };
+        let goals = [at("cup", "pantry"), at("plate", "pantry")];
+        let model = ["open the fridge".to_owned(), "bring the cup".to_owned()];
+        let f = deco_fragments(Some(&model), "tidy up", &goals);
+        assert_eq!(
+            f,
+            [
+                ("open the fridge".to_owned(), Vec::new()),
+                ("bring the cup".to_owned(), Vec::new())
+            ]
+        );
+        let fallback = deco_fragments(None, "tidy up", &goals);
+        assert_eq!(fallback, subgoals("tidy up", &goals));
+        assert_eq!(fallback.len(), 2);
+        assert_eq!(fallback[1].1, vec![goals[1].clone()]);
+        assert_eq!(deco_fragments(Some(&[]), "tidy up", &goals), fallback);
+    }
 
     fn id(s: &str) -> ssg::SkillId {
         ssg::SkillId::new(s).unwrap()

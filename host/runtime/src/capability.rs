@@ -133,8 +133,9 @@ impl fmt::Display for Refusal {
             ),
             Why::OtherVersion => write!(
                 f,
-                "plugin {p} imports {i}, but this host implements momastage:platform@{}",
-                bindings::CONTRACT_VERSION
+                "plugin {p} imports {i}, but this host implements momastage:platform@{} (and loads {})",
+                bindings::CONTRACT_VERSION,
+                bindings::SUPPORTED_VERSIONS.join(", ")
             ),
             Why::NotDeclared { declared } => write!(
                 f,

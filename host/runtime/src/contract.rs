@@ -91,6 +91,9 @@ pub struct PlanRequest {
     pub edges: Vec<Edge>,
     /// Every vocabulary node's full metadata; only for `full`.
     pub nodes: Vec<ssg::SkillNode>,
+    /// The scene's receptacles, through which flag requirements such as
+    /// "the receptacle the object is in is open" resolve; only for `full`.
+    pub receptacles: Vec<ssg::ReceptacleEntry>,
     /// The state to plan from.
     pub state: ssg::RobotState,
     /// The task's structured goals, when it has them.
@@ -119,6 +122,30 @@ pub struct Proposal {
     /// The model's reply as text.
     pub reply: String,
     /// The model that answered, as the back end names it.
+    pub model: String,
+}
+
+/// A request to split an instruction into subgoal instructions (the
+/// `deco` baseline).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DecomposeRequest {
+    pub instruction: String,
+    pub prompt: Prompt,
+    /// The task's structured goals, for oracle adapters; a model is shown
+    /// only the prompt.
+    pub goals: Vec<ssg::Goal>,
+    pub images: Vec<Image>,
+}
+
+/// An adapter's decomposition.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Decomposition {
+    /// Subgoal instructions, in order.
+    pub subgoals: Vec<String>,
+    pub usage: Usage,
+    /// The model's reply as text.
+    pub reply: String,
+    /// The model that answered.
     pub model: String,
 }
 

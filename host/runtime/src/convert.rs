@@ -103,13 +103,17 @@ fn precondition_from_wit(label: &str, pre: &wit::Precondition) -> Result<ssg::Pr
         precondition = precondition.gripper(gripper, condition);
     }
     for (i, f) in pre.flags.iter().enumerate() {
-        let flag = name(
-            label,
-            &format!("precondition.flags[{i}].flag"),
-            &f.flag,
-            ssg::FlagId::new,
-        )?;
-        precondition = precondition.flag(flag, f.value);
+        let flag = match &f.flag {
+            wit::FlagRef::Named(n) => ssg::FlagRef::Named(name(
+                label,
+                &format!("precondition.flags[{i}].flag"),
+                n,
+                ssg::FlagId::new,
+            )?),
+            wit::FlagRef::ReceptacleOf(t) => ssg::FlagRef::ReceptacleOf(term(t)),
+            wit::FlagRef::ReceptacleHere => ssg::FlagRef::ReceptacleHere,
+        };
+        precondition = precondition.flag_ref(flag, f.value);
     }
     for o in &pre.objects_here {
         precondition = precondition.here(term(o));
@@ -219,7 +223,11 @@ pub(crate) fn node_to_wit(n: &ssg::SkillNode) -> wit::SkillNode {
                 .flags
                 .iter()
                 .map(|f| wit::FlagRequirement {
-                    flag: f.flag.to_string(),
+                    flag: match &f.flag {
+                        ssg::FlagRef::Named(n) => wit::FlagRef::Named(n.to_string()),
+                        ssg::FlagRef::ReceptacleOf(t) => wit::FlagRef::ReceptacleOf(term_to_wit(t)),
+                        ssg::FlagRef::ReceptacleHere => wit::FlagRef::ReceptacleHere,
+                    },
                     value: f.value,
                 })
                 .collect(),

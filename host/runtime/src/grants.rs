@@ -260,7 +260,7 @@ pub fn classify_import(kind: PluginKind, name: &str) -> Result<ImportClass, Why>
     let Some((iface, version)) = rest.split_once('@') else {
         return Err(Why::OutsideWorld(kind));
     };
-    if version != bindings::CONTRACT_VERSION {
+    if !bindings::SUPPORTED_VERSIONS.contains(&version) {
         return Err(Why::OtherVersion);
     }
     if iface == "types" || iface == "errors" {
@@ -471,8 +471,12 @@ mod tests {
     fn unknown_interfaces_and_versions_are_refused() {
         let k = PluginKind::Skill;
         assert_eq!(
-            classify_import(k, "momastage:platform/arm@0.2.0"),
+            classify_import(k, "momastage:platform/arm@0.3.0"),
             Err(Why::OtherVersion)
+        );
+        assert_eq!(
+            classify_import(k, "momastage:platform/arm@0.1.0"),
+            Ok(ImportClass::Capability(Capability::Arm))
         );
         assert_eq!(
             classify_import(k, "momastage:platform/laser@0.1.0"),

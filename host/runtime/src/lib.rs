@@ -80,6 +80,7 @@ pub mod adapter;
 mod bindings;
 pub mod capability;
 pub mod caps;
+pub mod compat;
 pub mod contract;
 mod convert;
 pub mod engine;

@@ -24,6 +24,9 @@ use crate::bindings::wit;
 pub const MEMORY_LIMIT: usize = 256 << 20;
 /// The default time `describe` may take.
 pub const DESCRIBE_DEADLINE: Duration = Duration::from_secs(5);
+/// The default cap on a skill call's time budget: a node may declare more,
+/// but no call runs longer than this.
+pub const MAX_SKILL_BUDGET: Duration = Duration::from_secs(120);
 
 /// The limits of every plugin store and call.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -48,6 +51,10 @@ pub struct Limits {
     /// The wall-clock guard of `execute`: a call is interrupted after
     /// four times its budget, and never sooner than four times this.
     pub execute_wall_min: Duration,
+    /// The longest time budget a skill call runs under: a call runs under
+    /// the smaller of its node's declared budget and this, and a node
+    /// declaring more loads with a warning.
+    pub max_skill_budget: Duration,
 }
 
 impl Default for Limits {
@@ -61,6 +68,7 @@ impl Default for Limits {
             fuel: None,
             describe_deadline: DESCRIBE_DEADLINE,
             execute_wall_min: Duration::from_secs(1),
+            max_skill_budget: MAX_SKILL_BUDGET,
         }
     }
 }

@@ -8,19 +8,23 @@
 //!
 //! Every component in a folder is loaded on its own: one that fails gives
 //! one [`LoadFailure`] naming the file and the reason, and the others still
-//! load.
+//! load. A node whose declared time budget is above the host's cap
+//! ([`Limits::max_skill_budget`]) loads with a [`LoadWarning`]: its calls
+//! run under the cap.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Duration;
 
 use momastage_ssg as ssg;
 use serde::Serialize;
 use wasmtime::component::{Component, InstancePre};
 use wasmtime::{Engine, Store};
 
-use crate::bindings::{adapter, skill, wit};
+use crate::bindings::wit;
 use crate::caps::{Detached, PluginState, Robot};
+use crate::compat::{adapter, skill};
 use crate::convert::node_from_wit;
 use crate::engine::Runtime;
 use crate::error::{Error, Result};
@@ -31,7 +35,7 @@ use crate::sandbox;
 use crate::world::classify;
 use momastage_scene::Scene;
 
-pub use crate::limits::{DESCRIBE_DEADLINE, MEMORY_LIMIT};
+pub use crate::limits::{DESCRIBE_DEADLINE, MAX_SKILL_BUDGET, MEMORY_LIMIT};
 pub use crate::world::PluginKind;
 
 /// The most nodes one plugin may describe.
@@ -64,6 +68,9 @@ pub struct LoadedPlugin {
     pub nodes: Vec<ssg::SkillNode>,
     /// The compiled form came from the cache.
     pub cached: bool,
+    /// BLAKE3 of the component's bytes, hex: which build of the plugin
+    /// this is, for the run log.
+    pub digest: String,
     pub component: Component,
 }
 
@@ -101,11 +108,21 @@ pub struct LoadFailure {
     pub reason: String,
 }
 
+/// Something about a component that loaded which the operator should
+/// know (one line): a node whose declared time budget the host caps.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct LoadWarning {
+    pub file: PathBuf,
+    pub message: String,
+}
+
 /// The result of loading a folder.
 #[derive(Debug)]
 pub struct LoadReport {
     pub plugins: Vec<LoadedPlugin>,
     pub failures: Vec<LoadFailure>,
+    /// Also logged (`tracing::warn!`) as they are found.
+    pub warnings: Vec<LoadWarning>,
 }
 
 impl LoadReport {
@@ -182,6 +199,7 @@ impl<'r> Loader<'r> {
         let mut report = LoadReport {
             plugins: Vec::new(),
             failures: Vec::new(),
+            warnings: Vec::new(),
         };
         let mut owners: HashMap<String, String> = HashMap::new();
         for file in files {
@@ -204,6 +222,9 @@ impl<'r> Loader<'r> {
                     for n in &plugin.nodes {
                         owners.insert(n.id.to_string(), plugin.info.name.clone());
                     }
+                    report
+                        .warnings
+                        .extend(budget_warnings(&plugin, self.runtime.limits()));
                     report.plugins.push(plugin);
                 }
                 Err(e) => report.failures.push(LoadFailure {
@@ -221,7 +242,7 @@ impl<'r> Loader<'r> {
         scene: Option<&Scene>,
         vocabulary: Option<&ssg::SceneVocabulary>,
     ) -> Result<LoadedPlugin> {
-        let (component, cached) = self.compile(file)?;
+        let (component, cached, digest) = self.compile(file)?;
         let (kind, imports) = world(self.runtime.engine(), &component)?;
         let manifest = Manifest::for_component(file)?;
         let capabilities = self.capabilities(&manifest, kind, &imports)?;
@@ -247,23 +268,27 @@ impl<'r> Loader<'r> {
             capabilities,
             nodes,
             cached,
+            digest,
             component,
         })
     }
 
-    /// The component in `file`, compiled through the cache, and whether
-    /// it came from the cache.
-    fn compile(&self, file: &Path) -> Result<(Component, bool)> {
+    /// The component in `file`, compiled through the cache, whether it
+    /// came from the cache, and the digest of its bytes.
+    fn compile(&self, file: &Path) -> Result<(Component, bool, String)> {
         let bytes = std::fs::read(file).map_err(|source| Error::ReadComponent {
             path: file.to_owned(),
             source,
         })?;
-        self.runtime
-            .compile_component(&bytes)
-            .map_err(|error| Error::NotAComponent {
-                path: file.to_owned(),
-                error,
-            })
+        let digest = blake3::hash(&bytes).to_hex().to_string();
+        let (component, cached) =
+            self.runtime
+                .compile_component(&bytes)
+                .map_err(|error| Error::NotAComponent {
+                    path: file.to_owned(),
+                    error,
+                })?;
+        Ok((component, cached, digest))
     }
 
     /// What the linker provides: the capabilities the component imports,
@@ -297,6 +322,33 @@ impl<'r> Loader<'r> {
             .instantiate_pre(component)
             .map_err(|error| Error::Unlinkable { error })
     }
+}
+
+/// A warning for each node of `plugin` whose declared time budget is above
+/// the host's cap: it loads, and its calls run under the cap.
+fn budget_warnings(plugin: &LoadedPlugin, limits: &Limits) -> Vec<LoadWarning> {
+    let cap = limits.max_skill_budget;
+    plugin
+        .nodes
+        .iter()
+        .filter(|n| Duration::from_millis(u64::from(n.time_budget_ms)) > cap)
+        .map(|n| {
+            let declared = Duration::from_millis(u64::from(n.time_budget_ms));
+            let message = format!(
+                "node {} declares a time budget of {}, above the host's cap of {} \
+                 (sandbox.max-skill-budget-s); its calls run under {}",
+                n.id,
+                sandbox::human(declared),
+                sandbox::human(cap),
+                sandbox::human(cap)
+            );
+            tracing::warn!(plugin = %plugin.info.name, file = %plugin.file.display(), "{message}");
+            LoadWarning {
+                file: plugin.file.clone(),
+                message,
+            }
+        })
+        .collect()
 }
 
 /// The component's kind, from its exports, and the interfaces it imports.
@@ -498,7 +550,11 @@ fn check_precondition(node: &str, pre: &wit::Precondition) -> Result<()> {
     }
     check_list(node, "flag requirements", pre.flags.len(), MAX_LIST)?;
     for f in &pre.flags {
-        check_text(node, "flag name", &f.flag)?;
+        match &f.flag {
+            wit::FlagRef::Named(n) => check_text(node, "flag name", n)?,
+            wit::FlagRef::ReceptacleOf(t) => check_term(node, "object", t)?,
+            wit::FlagRef::ReceptacleHere => {}
+        }
     }
     check_list(node, "objects-here terms", pre.objects_here.len(), MAX_LIST)?;
     for t in &pre.objects_here {

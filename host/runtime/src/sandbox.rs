@@ -24,7 +24,11 @@
 //! A call that traps, overruns or hits a limit ends with a [`CallFailure`]
 //! of the matching [`FailureKind`] ([`failure`]); the store is then dead
 //! and its owner drops it and instantiates afresh from the `…Pre` for the
-//! next call.
+//! next call. A panic in the robot backend while a plugin calls it (a
+//! capability, the robot-clock WASI functions, the deadline check) is
+//! caught at the linker's edge and traps the call as a
+//! [`HostPanic`](crate::caps::HostPanic): a `trap` failure naming the
+//! call, never an unwind through the guest.
 
 use std::collections::BTreeSet;
 use std::sync::Arc;
@@ -37,7 +41,7 @@ use wasmtime::{Engine, Store, UpdateDeadline};
 use crate::bindings::skill::momastage::platform::{
     arm, base, clock, errors, gripper, log, perception, policy, types,
 };
-use crate::caps::{CallControl, PluginState, Robot};
+use crate::caps::{CallControl, HostPanic, PluginState, Robot};
 use crate::engine::Runtime;
 use crate::error::{Error, Result};
 use crate::grants::Capability;
@@ -46,8 +50,8 @@ use crate::http::HttpPolicy;
 use crate::limits::FailureKind;
 
 pub use crate::limits::{
-    CallFailure, CallSpec, DESCRIBE_DEADLINE, Interrupt, LimitHit, Limiter, Limits, MEMORY_LIMIT,
-    human, one_line,
+    CallFailure, CallSpec, DESCRIBE_DEADLINE, Interrupt, LimitHit, Limiter, Limits,
+    MAX_SKILL_BUDGET, MEMORY_LIMIT, human, one_line,
 };
 
 /// How long a call whose robot-time budget ran out may still take to
@@ -92,6 +96,9 @@ fn build_linker(
             Capability::Http => wasmtime_wasi_http::p2::add_only_http_to_linker_sync(&mut l)?,
         }
     }
+    // Components of the frozen 0.1.0 release import the same interfaces
+    // under their old names.
+    crate::compat::add_to_linker(&mut l, capabilities)?;
     Ok(l)
 }
 
@@ -147,27 +154,46 @@ pub fn begin_call(store: &mut Store<PluginState>, spec: &CallSpec) {
     let mut budget_spent_at: Option<Instant> = None;
     store.epoch_deadline_callback(move |mut ctx| {
         let s = ctx.data_mut();
-        let cause = if s.control.cancelled() {
-            Some(Interrupt::Cancelled)
-        } else if s.overran.load(Ordering::SeqCst) {
-            Some(Interrupt::Overran)
-        } else if Instant::now() >= wall_end {
-            Some(Interrupt::Wall)
-        } else if s.control.remaining(s.robot.now()).is_zero() {
-            let since = *budget_spent_at.get_or_insert_with(Instant::now);
-            (since.elapsed() >= BUDGET_GRACE).then_some(Interrupt::Budget)
-        } else {
-            None
-        };
-        match cause {
-            Some(c) => {
+        // The callback reads the robot's clock: a panic there traps the
+        // call like one in a capability rather than unwinding through it.
+        let checked = crate::caps::catching(|| interruption(s, wall_end, &mut budget_spent_at));
+        match checked {
+            Ok(Some(c)) => {
                 s.interrupt = Some(c);
                 Ok(UpdateDeadline::Interrupt)
             }
-            None => Ok(UpdateDeadline::Continue(1)),
+            Ok(None) => Ok(UpdateDeadline::Continue(1)),
+            Err(payload) => Err(crate::caps::panic_trap(
+                &s.plugin,
+                "the deadline check (robot.now)".to_owned(),
+                payload.as_ref(),
+            )),
         }
     });
     store.set_epoch_deadline(1);
+}
+
+/// Why the call in `s` must be interrupted now, if it must: the cancel, a
+/// WASI sleep cut short by the budget, the wall guard (`wall_end`), or the
+/// budget spent and [`BUDGET_GRACE`] after it (counted from
+/// `budget_spent_at`).
+fn interruption(
+    s: &PluginState,
+    wall_end: Instant,
+    budget_spent_at: &mut Option<Instant>,
+) -> Option<Interrupt> {
+    if s.control.cancelled() {
+        Some(Interrupt::Cancelled)
+    } else if s.overran.load(Ordering::SeqCst) {
+        Some(Interrupt::Overran)
+    } else if Instant::now() >= wall_end {
+        Some(Interrupt::Wall)
+    } else if s.control.remaining(s.robot.now()).is_zero() {
+        let since = *budget_spent_at.get_or_insert_with(Instant::now);
+        (since.elapsed() >= BUDGET_GRACE).then_some(Interrupt::Budget)
+    } else {
+        None
+    }
 }
 
 /// End the call: no deadline, no cancel flag, until the next one.
@@ -247,6 +273,9 @@ pub fn failure(store: &Store<PluginState>, e: &wasmtime::Error) -> CallFailure {
                 s.call.as_ref().and_then(|c| c.fuel).unwrap_or_default()
             ),
         );
+    }
+    if let Some(p) = e.downcast_ref::<HostPanic>() {
+        return fail(FailureKind::Trap, format!("{label} stopped: {p}"));
     }
     if let Some(t) = trap {
         let text = t.to_string();

@@ -1,5 +1,7 @@
 //! Running skill nodes: one store and instance per plugin, calls under the
-//! node's time budget, and a fresh instance after any trap.
+//! node's time budget (capped by the host's [`Limits::max_skill_budget`]),
+//! the robot made safe after every call however it ends, and a fresh
+//! instance after any trap.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::PathBuf;
@@ -11,9 +13,9 @@ use momastage_ssg as ssg;
 use serde::Serialize;
 use wasmtime::Store;
 
-use crate::bindings::skill;
 use crate::bindings::wit;
 use crate::caps::{LogLine, PluginState, Robot};
+use crate::compat::skill;
 use crate::engine::Runtime;
 use crate::error::{Error, Result};
 use crate::grants::CapabilitySet;
@@ -46,6 +48,10 @@ pub struct StepOutcome {
     pub calls: Vec<String>,
     /// Robot time the step took.
     pub duration_ms: u64,
+    /// What making the robot safe after the step did, when some device
+    /// could not be made safe (the run must not go on).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unsafe_after: Option<crate::caps::SafeStop>,
 }
 
 impl StepOutcome {
@@ -59,6 +65,7 @@ impl StepOutcome {
             logs: Vec::new(),
             calls: Vec::new(),
             duration_ms: 0,
+            unsafe_after: None,
         }
     }
 
@@ -290,6 +297,7 @@ fn outcome_from_wit(node: &str, r: wit::SkillOutcome) -> StepOutcome {
         logs: Vec::new(),
         calls: Vec::new(),
         duration_ms: 0,
+        unsafe_after: None,
     }
 }
 
@@ -441,47 +449,54 @@ impl<'r> SkillRunner<'r> {
             .is_some_and(|&i| self.slots[i].instance.is_some())
     }
 
-    fn instance(&mut self, slot: usize) -> Result<&mut SkillInstance, CallFailure> {
-        if self.slots[slot].instance.is_none() {
-            let s = &self.slots[slot];
-            let mut instance =
-                SkillInstance::new(self.runtime, &s.pre, &s.name, self.robot.clone())?;
-            // A fresh instance learns its nodes again before it executes.
-            let ctx = crate::plugin::scene_context(self.scene.as_ref(), &s.stem);
-            instance
-                .describe(&ctx, self.runtime.limits())
-                .map_err(|f| CallFailure {
-                    kind: f.kind,
-                    message: format!("on re-instantiation: {}", f.message),
-                })?;
-            self.slots[slot].instance = Some(instance);
+    /// The live instance of `slot`, taken out of it for one call (made on
+    /// first use and after a call that left it dead). The caller puts it
+    /// back when the call leaves it usable, so an instance whose call
+    /// unwound is dropped with it.
+    fn take_instance(&mut self, slot: usize) -> Result<SkillInstance, CallFailure> {
+        if let Some(instance) = self.slots[slot].instance.take() {
+            return Ok(instance);
         }
-        self.slots[slot]
-            .instance
-            .as_mut()
-            .ok_or_else(|| CallFailure {
-                kind: FailureKind::Trap,
-                message: "instance vanished".to_owned(),
-            })
+        let s = &self.slots[slot];
+        let mut instance = SkillInstance::new(self.runtime, &s.pre, &s.name, self.robot.clone())?;
+        // A fresh instance learns its nodes again before it executes.
+        let ctx = crate::plugin::scene_context(self.scene.as_ref(), &s.stem);
+        instance
+            .describe(&ctx, self.runtime.limits())
+            .map_err(|f| CallFailure {
+                kind: f.kind,
+                message: format!("on re-instantiation: {}", f.message),
+            })?;
+        Ok(instance)
     }
 
-    /// Execute one node. The call runs under the node's time budget (robot
-    /// time, through the capabilities and the epoch callback), a wall-clock
-    /// guard against a component that never returns, the cancel flag and
-    /// the sandbox's limits; the robot is made safe afterwards, whatever
-    /// happened. A call that traps, overruns or hits a limit discards the
-    /// instance: the next call instantiates afresh.
+    /// Execute one node. The call runs under the node's time budget, capped
+    /// by the host's [`Limits::max_skill_budget`] (robot time, through the
+    /// capabilities and the epoch callback), a wall-clock guard against a
+    /// component that never returns, the cancel flag and the sandbox's
+    /// limits; the robot is made safe afterwards, whatever happened, and
+    /// also when the call unwinds (a panic in the host outside a
+    /// capability call, which would otherwise skip the stop). A call that
+    /// traps, overruns or hits a limit discards the instance: the next
+    /// call instantiates afresh.
     pub fn execute(&mut self, node: &ssg::SkillNode, args: &[ssg::Argument]) -> StepOutcome {
+        let stop = StopOnUnwind::new(self.robot.clone(), node.id.as_str());
         let started = self.robot.now();
-        let outcome = self.call(node, args);
-        let stop = self.robot.make_safe();
-        if !stop.ok() {
-            tracing::error!(node = %node.id, report = %stop, "the robot could not be made safe after the step");
+        let mut outcome = self.call(node, args);
+        let report = stop.make_safe();
+        if !report.ok() {
+            outcome.unsafe_after = Some(report);
         }
-        let mut outcome = outcome;
         outcome.duration_ms =
             u64::try_from(self.robot.now().saturating_sub(started).as_millis()).unwrap_or(u64::MAX);
         outcome
+    }
+
+    /// The time budget a call of `node` runs under: its declared budget,
+    /// at most the host's cap.
+    #[must_use]
+    pub fn budget_of(&self, node: &ssg::SkillNode) -> Duration {
+        effective_budget(node, self.runtime.limits())
     }
 
     fn call(&mut self, node: &ssg::SkillNode, args: &[ssg::Argument]) -> StepOutcome {
@@ -497,27 +512,120 @@ impl<'r> SkillRunner<'r> {
                 format!("{} was not started: the run is cancelled", node.id),
             );
         }
-        let budget = Duration::from_millis(u64::from(node.time_budget_ms.max(1)));
         let spec = CallSpec::execute(
             node.id.as_str(),
-            budget,
+            self.budget_of(node),
             self.runtime.limits(),
             self.cancel.clone(),
         );
         let trace = self.trace;
-        let instance = match self.instance(slot) {
+        let mut instance = match self.take_instance(slot) {
             Ok(i) => i,
-            Err(f) => {
-                self.slots[slot].instance = None;
-                return StepOutcome::failed(f.kind, f.message);
-            }
+            Err(f) => return StepOutcome::failed(f.kind, f.message),
         };
         let out = instance.execute(node.id.as_str(), args, &spec, trace);
-        if instance.is_dead() {
-            // The instance is dead after a trap: drop it; the next call
-            // instantiates afresh from the pre-linked component.
-            self.slots[slot].instance = None;
+        // A dead instance (after a trap) is dropped here; the next call
+        // instantiates afresh from the pre-linked component.
+        if !instance.is_dead() {
+            self.slots[slot].instance = Some(instance);
         }
         out
+    }
+}
+
+/// `node`'s declared time budget (at least 1 ms), at most `limits`' cap.
+#[must_use]
+pub fn effective_budget(node: &ssg::SkillNode, limits: &Limits) -> Duration {
+    Duration::from_millis(u64::from(node.time_budget_ms.max(1))).min(limits.max_skill_budget)
+}
+
+/// Makes the robot safe once a skill call is over: explicitly through
+/// [`StopOnUnwind::make_safe`] when the call returns, or from `Drop` when
+/// it unwinds, so no way out of a call skips the stop.
+struct StopOnUnwind {
+    robot: Arc<dyn Robot>,
+    node: String,
+    armed: bool,
+}
+
+impl StopOnUnwind {
+    fn new(robot: Arc<dyn Robot>, node: &str) -> StopOnUnwind {
+        StopOnUnwind {
+            robot,
+            node: node.to_owned(),
+            armed: true,
+        }
+    }
+
+    /// Make the robot safe and disarm; a failed stop is logged. Should the
+    /// backend's stop itself panic, the guard is still armed and tries
+    /// once more while unwinding.
+    fn make_safe(mut self) -> crate::caps::SafeStop {
+        let stop = self.robot.make_safe();
+        self.armed = false;
+        if !stop.ok() {
+            tracing::error!(node = %self.node, report = %stop, "the robot could not be made safe after the step");
+        }
+        stop
+    }
+}
+
+impl Drop for StopOnUnwind {
+    fn drop(&mut self) {
+        if !self.armed {
+            return;
+        }
+        // Unwinding already: a second panic here would abort the process,
+        // so the stop's own panic is caught and logged.
+        let robot = &self.robot;
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| robot.make_safe())) {
+            Ok(stop) if stop.ok() => tracing::error!(
+                node = %self.node,
+                report = %stop,
+                "the skill call unwound; the robot was made safe"
+            ),
+            Ok(stop) => tracing::error!(
+                node = %self.node,
+                report = %stop,
+                "the skill call unwound and the robot could not be made safe"
+            ),
+            Err(_) => tracing::error!(
+                node = %self.node,
+                "the skill call unwound and making the robot safe panicked"
+            ),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_call_runs_under_the_smaller_of_the_declared_budget_and_the_cap() {
+        let limits = Limits {
+            max_skill_budget: Duration::from_secs(120),
+            ..Limits::default()
+        };
+        let node = |ms| {
+            ssg::SkillNode::new(
+                ssg::SkillId::new("n").expect("id"),
+                ssg::SkillKind::Action,
+                "a node",
+            )
+            .with_time_budget_ms(ms)
+        };
+        assert_eq!(
+            effective_budget(&node(60_000), &limits),
+            Duration::from_secs(60)
+        );
+        assert_eq!(
+            effective_budget(&node(600_000), &limits),
+            Duration::from_secs(120)
+        );
+        assert_eq!(
+            effective_budget(&node(0), &limits),
+            Duration::from_millis(1)
+        );
     }
 }

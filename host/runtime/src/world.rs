@@ -41,8 +41,9 @@ pub enum Unclassified {
     WrongWorld { exports: Vec<String> },
     /// It exports a world's interface of another contract version.
     #[error(
-        "built for another contract version: exports {export}, this host implements momastage:platform@{}",
-        bindings::CONTRACT_VERSION
+        "built for another contract version: exports {export}, this host implements momastage:platform@{} (and loads {})",
+        bindings::CONTRACT_VERSION,
+        bindings::SUPPORTED_VERSIONS.join(", ")
     )]
     OtherContract { export: String },
 }
@@ -62,10 +63,17 @@ fn nothing_or(exports: &[String]) -> String {
 /// naming what it exports; [`Unclassified::OtherContract`] for the
 /// interface of another contract version.
 pub fn classify(exports: &[String]) -> Result<PluginKind, Unclassified> {
-    if exports.iter().any(|e| e == bindings::SKILL_EXPORT) {
+    // Any release the host loads (see `crate::compat`).
+    let supported = |prefix: &str| {
+        exports.iter().any(|e| {
+            e.strip_prefix(prefix)
+                .is_some_and(|v| bindings::SUPPORTED_VERSIONS.contains(&v))
+        })
+    };
+    if supported("momastage:platform/skill-plugin@") {
         return Ok(PluginKind::Skill);
     }
-    if exports.iter().any(|e| e == bindings::ADAPTER_EXPORT) {
+    if supported("momastage:platform/adapter@") {
         return Ok(PluginKind::Adapter);
     }
     let other_version = exports.iter().find(|e| {
@@ -89,8 +97,10 @@ mod tests {
         let err = classify(&["wasi:cli/run@0.2.6".to_owned()]).unwrap_err();
         assert_eq!(
             err.to_string(),
-            "wrong world: exports wasi:cli/run@0.2.6; a skill exports momastage:platform/skill-plugin@0.1.0 and an adapter momastage:platform/adapter@0.1.0"
+            "wrong world: exports wasi:cli/run@0.2.6; a skill exports momastage:platform/skill-plugin@0.2.0 and an adapter momastage:platform/adapter@0.2.0"
         );
+        let old = ["momastage:platform/skill-plugin@0.1.0".to_owned()];
+        assert_eq!(classify(&old), Ok(PluginKind::Skill));
         let err = classify(&["momastage:platform/skill-plugin@0.9.0".to_owned()]).unwrap_err();
         assert!(err.to_string().contains("another contract version"));
         let err = classify(&[]).unwrap_err();

@@ -1,7 +1,8 @@
 //! The [`VlmAdapter`] trait.
 
 use crate::bindings::adapter::exports::momastage::platform::adapter::{
-    AdapterError, AdapterInfo, CheckRequest, PlanRequest, Proposal, Setting, Verdict,
+    AdapterError, AdapterInfo, CheckRequest, DecomposeRequest, Decomposition, PlanRequest,
+    Proposal, Setting, Verdict,
 };
 
 /// A vision-language-model adapter: carries host-built prompts to a model
@@ -57,6 +58,19 @@ pub trait VlmAdapter: Default + 'static {
         let _ = request;
         Err(AdapterError::Refused(
             "this adapter does not answer scene checks".to_owned(),
+        ))
+    }
+
+    /// Split the instruction into subgoal instructions, in order (the
+    /// `deco` baseline). Default: refuse; the host then splits by the
+    /// task's structured goals.
+    ///
+    /// # Errors
+    /// Any [`AdapterError`].
+    fn decompose(&mut self, request: &DecomposeRequest) -> Result<Decomposition, AdapterError> {
+        let _ = request;
+        Err(AdapterError::Refused(
+            "this adapter does not decompose instructions".to_owned(),
         ))
     }
 }
@@ -127,6 +141,15 @@ macro_rules! export_adapter {
                 ) -> ::core::result::Result<$crate::types::Verdict, $crate::types::AdapterError>
                 {
                     with_instance(|a| $crate::VlmAdapter::check(a, &request))
+                }
+
+                fn decompose(
+                    request: $crate::types::DecomposeRequest,
+                ) -> ::core::result::Result<
+                    $crate::types::Decomposition,
+                    $crate::types::AdapterError,
+                > {
+                    with_instance(|a| $crate::VlmAdapter::decompose(a, &request))
                 }
             }
 

@@ -5,7 +5,7 @@
 pub mod skill {
     wit_bindgen::generate!({
         path: "../../wit",
-        world: "momastage:platform/skill@0.1.0",
+        world: "momastage:platform/skill@0.2.0",
         pub_export_macro: true,
         export_macro_name: "__momastage_export_skill_world",
         default_bindings_module: "momastage_sdk::__private::skill_world",
@@ -17,7 +17,7 @@ pub mod skill {
 pub mod adapter {
     wit_bindgen::generate!({
         path: "../../wit",
-        world: "momastage:platform/vlm-adapter@0.1.0",
+        world: "momastage:platform/vlm-adapter@0.2.0",
         pub_export_macro: true,
         export_macro_name: "__momastage_export_adapter_world",
         default_bindings_module: "momastage_sdk::__private::adapter_world",

@@ -2,7 +2,7 @@
 //!
 //! Model APIs differ in how a request is written and how a reply is read.
 //! Everything else is the same from one API to the next, and [`Chat`] does
-//! it: the configuration, the plan and check calls, sending the request
+//! it: the configuration, the plan, check and decompose calls, sending the request
 //! with the configured timeout and reply cap, logging what was sent, and
 //! reporting a reply that is not JSON. Describe the API with [`ChatApi`]
 //! and export `Chat<YourApi>`:
@@ -23,11 +23,12 @@ use crate::http::Request;
 use crate::reply;
 use crate::settings::ModelSettings;
 use crate::types::{
-    AdapterError, CheckRequest, GraphForm, Image, Malformed, PlanRequest, Prompt, Proposal,
-    Setting, Usage, Verdict, VocabularyEntry,
+    AdapterError, CheckRequest, DecomposeRequest, Decomposition, GraphForm, Image, Malformed,
+    PlanRequest, Prompt, Proposal, Setting, Usage, Verdict, VocabularyEntry,
 };
 
-/// What the reply must hold: a plan over this vocabulary, or a verdict.
+/// What the reply must hold: a plan over this vocabulary, a verdict, or a
+/// list of subgoals.
 #[derive(Debug, Clone, Copy)]
 pub enum Wanted<'a> {
     /// A plan. `enumerate`: the reply schema lists the vocabulary's ids,
@@ -39,6 +40,8 @@ pub enum Wanted<'a> {
         enumerate: bool,
     },
     Verdict,
+    /// `{"subgoals": ["…", …]}` (a decomposition, for `deco`).
+    Subgoals,
 }
 
 /// What a reply says: its text (the plan or verdict, to be parsed), the
@@ -184,6 +187,19 @@ impl<A: ChatApi> VlmAdapter for Chat<A> {
             holds,
             explanation,
             usage: r.usage,
+        })
+    }
+
+    /// Asks the model with the host's decomposition prompt and reads a
+    /// JSON list of subgoal instructions.
+    fn decompose(&mut self, request: &DecomposeRequest) -> Result<Decomposition, AdapterError> {
+        let r = self.ask(&request.prompt, &request.images, Wanted::Subgoals)?;
+        let subgoals = reply::parse_subgoals(&r.text).map_err(|e| truncation(e, &r))?;
+        Ok(Decomposition {
+            subgoals,
+            usage: r.usage,
+            reply: r.text,
+            model: r.model,
         })
     }
 }

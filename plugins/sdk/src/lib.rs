@@ -2,7 +2,7 @@
 //!
 //! Write MoMaStage skills and vision-language-model adapters in Rust. The
 //! SDK wraps the bindings generated from the platform's WIT contract
-//! (`wit/` at the repository root, package `momastage:platform@0.1.0`) in an
+//! (`wit/` at the repository root, package `momastage:platform@0.2.0`) in an
 //! idiomatic layer: a [`Skill`] trait whose methods all have defaults, a
 //! builder for skill-node metadata, typed capability wrappers, and the
 //! [`export_skill!`] macro that does the export glue.
@@ -132,9 +132,9 @@ pub mod types {
 #[cfg(feature = "adapter")]
 pub mod types {
     pub use crate::bindings::adapter::exports::momastage::platform::adapter::{
-        AdapterError, AdapterInfo, CheckRequest, Conflict, Edge, Goal, GraphForm, HttpFailure,
-        Malformed, PlanRequest, PlanStep, Prompt, Proposal, Rejected, Setting, Usage, Verdict,
-        VocabularyEntry,
+        AdapterError, AdapterInfo, CheckRequest, Conflict, DecomposeRequest, Decomposition, Edge,
+        Goal, GraphForm, HttpFailure, Malformed, PlanRequest, PlanStep, Prompt, Proposal,
+        Receptacle, Rejected, Setting, Usage, Verdict, VocabularyEntry,
     };
     pub use crate::bindings::adapter::momastage::platform::types::*;
 }

@@ -23,7 +23,7 @@
 //! ```
 
 use crate::types::{
-    Delta, FlagRequirement, FlagValue, GripperChange, GripperCondition, GripperDelta,
+    Delta, FlagRef, FlagRequirement, FlagValue, GripperChange, GripperCondition, GripperDelta,
     GripperRequirement, Parameter, ParameterKind, Precondition, RegionCondition, RegionMove,
     SkillKind, SkillNode, Term,
 };
@@ -160,8 +160,30 @@ impl NodeBuilder {
     /// Require a flag to be set (`true`) or clear.
     pub fn flag(mut self, flag: &str, value: bool) -> Self {
         self.node.precondition.flags.push(FlagRequirement {
-            flag: flag.to_owned(),
+            flag: FlagRef::Named(flag.to_owned()),
             value,
+        });
+        self
+    }
+
+    /// Require the receptacle `object` rests in, if it rests in one, to be
+    /// open: the host resolves the flag from the scene's receptacles when
+    /// it checks the step (an object rests in a receptacle when its place
+    /// is the receptacle's reach region). For object-agnostic picks.
+    pub fn receptacle_open(mut self, object: impl Into<Term>) -> Self {
+        self.node.precondition.flags.push(FlagRequirement {
+            flag: FlagRef::ReceptacleOf(object.into()),
+            value: true,
+        });
+        self
+    }
+
+    /// Require the receptacle whose reach region the robot is in, if any,
+    /// to be open. For object-agnostic places.
+    pub fn receptacle_here_open(mut self) -> Self {
+        self.node.precondition.flags.push(FlagRequirement {
+            flag: FlagRef::ReceptacleHere,
+            value: true,
         });
         self
     }

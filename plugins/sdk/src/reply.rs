@@ -56,6 +56,72 @@ pub fn parse_verdict(reply: &str) -> Result<(bool, String), AdapterError> {
     verdict_from_value(&value).map_err(|why| malformed(why, reply))
 }
 
+/// Read `reply` as a decomposition: `{"subgoals": ["…", …]}` or a bare
+/// JSON list of strings, each a subgoal instruction, in order.
+///
+/// # Errors
+/// `malformed-reply` as for [`parse_plan`] (a subgoal that is no string or
+/// is empty, too); `empty-plan` for no subgoals.
+pub fn parse_subgoals(reply: &str) -> Result<Vec<String>, AdapterError> {
+    let value = find_json(reply)?;
+    let list = match &value {
+        Value::Array(a) => a,
+        Value::Object(o) => match o.get("subgoals") {
+            Some(Value::Array(a)) => a,
+            Some(_) => return Err(malformed("\"subgoals\" is not a list", reply)),
+            None => return Err(malformed("no \"subgoals\" key in the reply", reply)),
+        },
+        _ => {
+            return Err(malformed(
+                "the reply is neither an object nor a list",
+                reply,
+            ));
+        }
+    };
+    let mut out = Vec::with_capacity(list.len());
+    for (i, item) in list.iter().enumerate() {
+        match item.as_str().map(str::trim) {
+            Some(s) if !s.is_empty() => out.push(s.to_owned()),
+            Some(_) => return Err(malformed(format!("subgoal {} is empty", i + 1), reply)),
+            None => {
+                return Err(malformed(
+                    format!("subgoal {} is not a string", i + 1),
+                    reply,
+                ));
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err(AdapterError::EmptyPlan);
+    }
+    Ok(out)
+}
+
+/// The decomposition schema in the style of [`plan_json_schema`].
+#[must_use]
+pub fn subgoals_json_schema() -> Value {
+    json!({
+        "type": "object",
+        "properties": {
+            "subgoals": { "type": "array", "items": { "type": "string" } }
+        },
+        "required": ["subgoals"],
+        "additionalProperties": false
+    })
+}
+
+/// The decomposition schema in Gemini's OpenAPI subset.
+#[must_use]
+pub fn subgoals_openapi_schema() -> Value {
+    json!({
+        "type": "OBJECT",
+        "properties": {
+            "subgoals": { "type": "ARRAY", "items": { "type": "STRING" } }
+        },
+        "required": ["subgoals"]
+    })
+}
+
 /// The JSON value of the reply: all of it when it is JSON, else the first
 /// complete JSON object inside it.
 fn find_json(reply: &str) -> Result<Value, AdapterError> {
@@ -312,6 +378,31 @@ pub fn verdict_openapi_schema() -> Value {
 #[allow(clippy::unwrap_used, reason = "tests fail loudly")]
 mod tests {
     use super::*;
+
+    #[test]
+    fn subgoals_are_read_from_an_object_or_a_list() {
+        let two = vec!["open the fridge".to_owned(), "bring the yogurt".to_owned()];
+        assert_eq!(
+            parse_subgoals(r#"{"subgoals": ["open the fridge", " bring the yogurt "]}"#).unwrap(),
+            two
+        );
+        assert_eq!(
+            parse_subgoals("Here you go: [\"open the fridge\", \"bring the yogurt\"]").unwrap(),
+            two
+        );
+        assert_eq!(
+            reason(parse_subgoals(r#"{"subgoals": ["a", 3]}"#).unwrap_err()),
+            "subgoal 2 is not a string"
+        );
+        assert!(matches!(
+            parse_subgoals(r#"{"subgoals": []}"#),
+            Err(AdapterError::EmptyPlan)
+        ));
+        assert_eq!(
+            reason(parse_subgoals(r#"{"steps": []}"#).unwrap_err()),
+            "no \"subgoals\" key in the reply"
+        );
+    }
 
     fn reason(e: AdapterError) -> String {
         match e {

@@ -348,8 +348,12 @@ fn ref_check(node: &SkillNode, step: &PlanStep, s: &RobotState) -> Option<Confli
             return Some(k);
         }
     }
+    // The generated graphs name their flags; receptacle references are
+    // covered by the unit tests of `verify`.
     for f in &node.precondition.flags {
-        if s.flag(&f.flag) != f.value {
+        if let Some(flag) = f.flag.named()
+            && s.flag(flag) != f.value
+        {
             return Some(ConflictKind::Flag);
         }
     }

@@ -124,7 +124,7 @@
 //! name = "closing on a cup is blocked"
 //! node = "left-arm-close-gripper"
 //! args = {}                       # node arguments, name = "value"
-//! budget-ms = 5000                # optional: replaces the node's budget
+//! budget-ms = 5000                # optional: replaces the node's budget (the host's cap, 120 s by default, still applies)
 //! robot.grippers.left = { width = 0.07, object = 0.05 }
 //!
 //! [case.expect]

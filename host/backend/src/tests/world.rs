@@ -89,3 +89,52 @@ fn a_closed_receptacle_keeps_what_is_inside_out_of_reach() {
         "the closed fridge does not hold the yogurt on the table"
     );
 }
+
+#[test]
+fn a_step_clears_the_faults_the_world_injected_and_no_others() {
+    use momastage_sim::PiperFault;
+    let scene = Scene::load("cobot-magic-kitchen").expect("built-in scene");
+    let sim = simulated(&scene, &SimSetup::default()).expect("simulated robot");
+    let (world, robot) = (&sim.world, &sim.robot);
+    let idle = momastage_runtime::caps::CallControl::default();
+    // A forced force limit at the first pick, with a silent left arm the
+    // world knows nothing of.
+    world.force(vec![Forced::ForceLimit { step: 0 }]);
+    sim.devices.left_arm().inject(PiperFault::FeedbackLoss);
+    let pick = ssg::SkillNode::new(
+        ssg::SkillId::new("right-arm-pick-cup").expect("id"),
+        ssg::SkillKind::Semantic,
+        "pick",
+    )
+    .with_delta(ssg::Delta::default().add(right(), ssg::Term::named("cup")));
+    world.begin_step(&pick, &[]);
+    robot
+        .sleep(std::time::Duration::from_millis(50), &idle)
+        .expect("sleep");
+    assert!(
+        robot
+            .arm_state("right")
+            .expect("right arm")
+            .alarms
+            .iter()
+            .any(|a| a.contains("collision")),
+        "the world's collision is on"
+    );
+    world.end_step(false);
+    // Long enough for a silent arm's last reading to go stale.
+    robot
+        .sleep(std::time::Duration::from_millis(200), &idle)
+        .expect("sleep");
+    assert!(
+        robot
+            .arm_state("right")
+            .expect("right arm")
+            .alarms
+            .is_empty(),
+        "the world cleared its collision"
+    );
+    assert!(
+        robot.arm_state("left").is_err(),
+        "the left arm is still silent: the world did not clear a fault it did not inject"
+    );
+}

@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
+use std::sync::{Arc, Weak};
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
@@ -14,9 +14,9 @@ use momastage_backend::setup::{self, SimSetup};
 use momastage_backend::world::{Forced, Noise};
 use momastage_core::BoxError;
 use momastage_core::db::{self, RunDb};
-use momastage_core::executor::{Event, EventSink, RunEnd, RunReport};
+use momastage_core::executor::{Event, EventSink, RunEnd, RunReport, Unrecorded};
 use momastage_core::monitor::state_text;
-use momastage_core::session::{Backend, CancelHandle, RunOptions, Session, Task};
+use momastage_core::session::{Backend, BackendInfo, CancelHandle, RunOptions, Session, Task};
 use momastage_runtime::caps::Robot;
 use momastage_scene::Scene;
 
@@ -96,7 +96,7 @@ struct LiveSink {
 }
 
 impl EventSink for LiveSink {
-    fn event(&mut self, event: &Event) {
+    fn event(&mut self, event: &Event) -> Result<(), Unrecorded> {
         match event {
             Event::StepStarted {
                 position,
@@ -189,6 +189,7 @@ impl EventSink for LiveSink {
             }
             Event::Finished { end } => println!("run ended: {}", end_text(end)),
         }
+        Ok(())
     }
 }
 
@@ -230,29 +231,59 @@ fn end_text(end: &RunEnd) -> String {
         RunEnd::GaveUp(m) => format!("gave up: {m}"),
         RunEnd::Cancelled => "cancelled: the robot was stopped".to_owned(),
         RunEnd::Failed(m) => format!("failed (no recovery with this method): {m}"),
+        RunEnd::LogFailed(m) => {
+            format!("the run log could not be written, the robot was stopped: {m}")
+        }
     }
 }
 
-/// Ctrl-C (or SIGTERM) cancels the run at once: the robot is stopped from
-/// the signal's thread, the running skill is preempted at its next
+/// Ctrl-C (or SIGTERM, or SIGHUP) cancels the run at once: the robot is
+/// made safe from the signal's thread and what was done to each device is
+/// printed on standard error, the running skill is preempted at its next
 /// capability call or within one epoch tick (10 ms), and the run ends
-/// `cancelled` with its log complete. A second Ctrl-C exits at once, the
-/// robot stopped again first.
-fn install_cancel(cancel: CancelHandle, robot: Arc<dyn Robot>) {
+/// `cancelled` with its log complete. A second signal makes the robot safe
+/// again, prints the report and exits at once with code 130.
+///
+/// The handler holds the robot weakly: it lives as long as the process,
+/// and must not keep the robot (whose `Drop` makes it safe once more)
+/// alive past the session.
+fn install_cancel(cancel: CancelHandle, robot: Weak<dyn Robot>) {
     let result = ctrlc::set_handler(move || {
-        let again = cancel.cancel();
-        let _stop = robot.make_safe();
-        if again {
-            eprintln!("\nstopped; exiting now");
+        let (text, exit) = signal_response(cancel.cancel(), &robot);
+        eprintln!("\n{text}");
+        if exit {
             std::process::exit(130);
         }
-        eprintln!(
-            "\ncancel: the robot is stopped; the run ends now (Ctrl-C again to exit at once)"
-        );
     });
     if let Err(e) = result {
         eprintln!("warning: Ctrl-C will not cancel the run: {e}");
     }
+}
+
+/// What a Ctrl-C or SIGTERM does once the run's cancel flag is set
+/// (`again`: it was set already): make `robot` safe, and say so. Returns
+/// the text for standard error and whether to exit now.
+fn signal_response(again: bool, robot: &Weak<dyn Robot>) -> (String, bool) {
+    let next = if again {
+        "exiting now"
+    } else {
+        "the run ends now (Ctrl-C again to exit at once)"
+    };
+    let Some(robot) = robot.upgrade() else {
+        let what = "the robot is already released (it was made safe as it was)";
+        return (format!("cancel: {what}; {next}"), again);
+    };
+    let stop = robot.make_safe();
+    let what = match (stop.ok(), again) {
+        (true, false) => "the robot is stopped",
+        (true, true) => "the robot is stopped again",
+        (false, _) => "the robot could NOT be made safe everywhere",
+    };
+    let text = format!(
+        "cancel: {what}; {next}\n{}",
+        crate::safety::report_lines(&stop)
+    );
+    (text, again)
 }
 
 /// The robot `run` drives: the real one when the configuration has a
@@ -270,6 +301,7 @@ fn backend(
     }
     let policies = Policies::from_config(&config.policies)?;
     let seed = a.seed;
+    let noise_text = a.noise.clone();
     Ok(move |scene: &Scene| -> Result<Backend, BoxError> {
         match real {
             Some(rc) => {
@@ -279,6 +311,7 @@ fn backend(
                 Ok(Backend {
                     robot: real,
                     world: None,
+                    info: BackendInfo::real(real_robot_text(&rc)),
                 })
             }
             None => {
@@ -288,10 +321,27 @@ fn backend(
                 Ok(Backend {
                     robot: sim.robot,
                     world: Some(sim.world),
+                    info: BackendInfo::simulated(seed, noise_text),
                 })
             }
         }
     })
+}
+
+/// The real robot as the run log records it: each device and where it is
+/// connected.
+fn real_robot_text(rc: &momastage_robot::RobotConfig) -> String {
+    let at = |t: &momastage_robot::Transport| match t {
+        momastage_robot::Transport::Socketcan(i) => i.clone(),
+        momastage_robot::Transport::Simulated => "simulated".to_owned(),
+    };
+    let mut parts: Vec<String> = rc
+        .arms
+        .iter()
+        .map(|a| format!("arm {} on {}", a.name, at(&a.transport)))
+        .collect();
+    parts.push(format!("base on {}", at(&rc.base.transport)));
+    format!("real: {}", parts.join(", "))
 }
 
 /// `run`: plan, verify and execute on the simulated robot.
@@ -331,7 +381,8 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     print_plan(plan, &p.trace);
     let mut sink = LiveSink { total: plan.len() };
 
-    install_cancel(run.cancel_handle(), robot.clone());
+    let _registered = crate::safety::register(&robot);
+    install_cancel(run.cancel_handle(), Arc::downgrade(&robot));
     if a.watch {
         println!(
             "watching {} for changed skills and adapters",
@@ -402,4 +453,91 @@ fn print_summary(
         .filter(|g| g.holds(&result.final_state))
         .count();
     println!("  goals met: {met} of {}", task.goals.len());
+    if let Some(t) = result.terminal {
+        println!("  terminal cause: {}", t.as_str());
+    }
+    println!(
+        "  made safe at the end{}:",
+        if result.safe_stop.ok() {
+            ""
+        } else {
+            " — NOT EVERY DEVICE"
+        }
+    );
+    println!("{}", crate::safety::report_lines(&result.safe_stop));
+}
+
+#[cfg(test)]
+mod tests {
+    use std::time::Duration;
+
+    use super::*;
+    use momastage_runtime::caps::CallControl;
+
+    #[test]
+    fn a_signal_makes_the_robot_safe_and_a_second_one_exits() {
+        let scene = Scene::load("cobot-magic-kitchen").expect("built-in scene");
+        let sim = setup::simulated(&scene, &SimSetup::default()).expect("simulation");
+        let robot: Arc<dyn Robot> = sim.robot.clone();
+        let idle = CallControl::default();
+        for _ in 0..20 {
+            robot.base_set_velocity(0.4, 0.0).expect("drive");
+            robot
+                .sleep(Duration::from_millis(20), &idle)
+                .expect("sleep");
+        }
+        robot
+            .move_joints("left", &[1.0, 1.0, -1.0, 0.0, 0.0, 0.0], 0.5)
+            .expect("move");
+        robot
+            .sleep(Duration::from_millis(100), &idle)
+            .expect("sleep");
+        assert!(sim.devices.base().truth().linear > 0.1, "the base drives");
+
+        let weak = Arc::downgrade(&robot);
+        let (text, exit) = signal_response(false, &weak);
+        assert!(!exit, "the first signal lets the run end");
+        assert!(
+            text.starts_with("cancel: the robot is stopped; the run ends now"),
+            "{text}"
+        );
+        assert!(text.contains("\n  base: stopped"), "{text}");
+        assert!(
+            text.contains("\n  arm left: held at the pose measured"),
+            "{text}"
+        );
+        assert!(
+            text.contains("\n  arm right: held at the pose measured"),
+            "{text}"
+        );
+        // The devices themselves: the base has stopped, the arm holds
+        // where it was, short of its target.
+        robot
+            .sleep(Duration::from_millis(400), &idle)
+            .expect("sleep");
+        let base = sim.devices.base().truth();
+        assert_eq!(base.target, (0.0, 0.0));
+        assert_eq!((base.linear, base.angular), (0.0, 0.0));
+        let left = sim.devices.left_arm().truth();
+        assert_eq!(left.joints, left.targets);
+        assert!(left.joints[0] < 0.9, "{:?}", left.joints);
+
+        let (text, exit) = signal_response(true, &weak);
+        assert!(exit, "a second signal exits");
+        assert!(
+            text.starts_with("cancel: the robot is stopped again; exiting now\n  base: stopped"),
+            "{text}"
+        );
+
+        // Once the session has let the robot go, a signal says so rather
+        // than keeping it alive.
+        drop((robot, sim));
+        assert!(weak.upgrade().is_none(), "nothing else holds the robot");
+        let (text, exit) = signal_response(true, &weak);
+        assert!(exit);
+        assert_eq!(
+            text,
+            "cancel: the robot is already released (it was made safe as it was); exiting now"
+        );
+    }
 }

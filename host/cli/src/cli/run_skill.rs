@@ -9,7 +9,7 @@ use clap::Args;
 use momastage_backend::policies::Policies;
 use momastage_backend::setup::{self, SimSetup};
 use momastage_core::monitor::{self, Observation, state_text};
-use momastage_core::session::{self, Backend, Session};
+use momastage_core::session::{self, Backend, BackendInfo, Session};
 use momastage_harness::collapse;
 use momastage_runtime::skills::{SkillRunner, StepOutcome};
 use momastage_scene::{DEFAULT_SCENE, Scene};
@@ -109,6 +109,7 @@ fn open_session(a: &RunSkillArgs) -> Result<Session> {
             Ok(Backend {
                 robot: sim.robot,
                 world: Some(sim.world),
+                info: BackendInfo::simulated(seed, "off"),
             })
         })
         .open()?)

@@ -42,7 +42,25 @@ use momastage_scene::Scene;
 
 pub use skills::Skills;
 
-pub use crate::events::{Event, EventSink, RunEnd, RunReport};
+pub use crate::events::{Event, EventSink, RunEnd, RunReport, Unrecorded};
+
+/// Why a replan or a scene check gave nothing to act on.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum AskError {
+    /// No plan or verdict could be had; the message says why.
+    #[error("{0}")]
+    Failed(String),
+    /// The attempt could not be recorded, so nothing it returned may be
+    /// used.
+    #[error(transparent)]
+    Unrecorded(#[from] Unrecorded),
+}
+
+impl From<String> for AskError {
+    fn from(why: String) -> AskError {
+        AskError::Failed(why)
+    }
+}
 
 /// Asks for plans and scene checks (the planner over the adapter).
 pub trait Replanner {
@@ -50,13 +68,14 @@ pub trait Replanner {
     /// node `after` (for the edge check).
     ///
     /// # Errors
-    /// A message saying why no plan could be had.
+    /// Why no plan could be had, or that the attempts could not be
+    /// recorded.
     fn replan(
         &mut self,
         state: &ssg::RobotState,
         goals: &[ssg::Goal],
         after: Option<&ssg::SkillId>,
-    ) -> Result<Vec<ssg::PlanStep>, String>;
+    ) -> Result<Vec<ssg::PlanStep>, AskError>;
 
     /// Plan over `graph` from now on (after a reload).
     fn set_graph(&mut self, graph: std::sync::Arc<ssg::SkillGraph>) {
@@ -82,12 +101,12 @@ pub trait Replanner {
     /// Returns the verdict and an explanation.
     ///
     /// # Errors
-    /// A message when the check could not be made.
+    /// Why the check could not be made, or that it could not be recorded.
     fn check(
         &mut self,
         node: &ssg::SkillNode,
         expected: &ssg::RobotState,
-    ) -> Result<(bool, String), String>;
+    ) -> Result<(bool, String), AskError>;
 }
 
 /// Where reloaded plugin sets come from (the plugin-folder watcher).

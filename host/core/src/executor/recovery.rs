@@ -33,12 +33,12 @@ impl Running<'_, '_> {
         mismatches: Vec<String>,
         no_recovery: impl FnOnce() -> String,
     ) -> Turn {
-        self.sink.event(&Event::Deviation {
+        self.emit(&Event::Deviation {
             index: self.index,
             node: node.to_string(),
             failure,
             mismatches,
-        });
+        })?;
         self.deviations += 1;
         self.cause = cause;
         if !self.ex.options.recover {
@@ -91,12 +91,12 @@ impl Running<'_, '_> {
              reload removed it)",
             step.node
         );
-        self.sink.event(&Event::Deviation {
+        self.emit(&Event::Deviation {
             index: self.index,
             node: step.node.to_string(),
             failure: None,
             mismatches: vec![why.clone()],
-        });
+        })?;
         self.deviations += 1;
         self.cause = None;
         ControlFlow::Break(if self.ex.options.recover {
@@ -178,10 +178,10 @@ impl Running<'_, '_> {
                 .verify_with(&observed, &rest, &self.verify_after())
                 .is_ok()
             {
-                self.sink.event(&Event::Retry {
+                self.emit(&Event::Retry {
                     index,
                     reason: "the remaining plan still verifies from the observed state".into(),
-                });
+                })?;
                 self.state = observed;
                 self.remaining = rest;
                 return ControlFlow::Continue(());
@@ -237,7 +237,8 @@ impl Running<'_, '_> {
                 ));
             }
             Ok(p) => p,
-            Err(e) => {
+            Err(super::AskError::Unrecorded(e)) => return self.recorded(Err(e)),
+            Err(super::AskError::Failed(e)) => {
                 return unrecoverable(format!("{context}: no plan from the observed state: {e}"));
             }
         };
@@ -254,11 +255,11 @@ impl Running<'_, '_> {
             ));
         }
         self.replans += 1;
-        self.sink.event(&Event::Replanned {
+        self.emit(&Event::Replanned {
             index: self.index,
             prefix: corrective[..spliced].iter().map(step_text).collect(),
             plan: corrective[spliced..].iter().map(step_text).collect(),
-        });
+        })?;
         self.state = base;
         self.remaining = corrective;
         ControlFlow::Continue(())

@@ -17,6 +17,7 @@ use momastage_runtime::plugin::LoadedPlugin;
 
 use super::run::{Running, Turn};
 use super::{Event, EventSink, ReloadEvent, Replanner, RunEnd};
+use crate::events::Unrecorded;
 
 fn names(v: &[PathBuf]) -> Vec<String> {
     v.iter().map(|p| p.display().to_string()).collect()
@@ -26,7 +27,7 @@ impl Running<'_, '_> {
     /// Swap in every waiting reload; when the node set changed, check that
     /// the rest of the plan still verifies from here, or replan it.
     pub(super) fn between_steps(&mut self) -> Turn {
-        if !self.take_reloads() || self.remaining.is_empty() {
+        if !self.take_reloads()? || self.remaining.is_empty() {
             return ControlFlow::Continue(());
         }
         let Err(rej) =
@@ -46,49 +47,49 @@ impl Running<'_, '_> {
     }
 
     /// Swap in every waiting reload; true when the node set changed.
-    fn take_reloads(&mut self) -> bool {
+    fn take_reloads(&mut self) -> ControlFlow<RunEnd, bool> {
         let index = self.index;
-        let Some(reloads) = self.ex.reloads.as_mut() else {
-            return false;
-        };
         let mut changed = false;
-        while let Some(event) = reloads.poll() {
+        while let Some(event) = self.ex.reloads.as_mut().and_then(|r| r.poll()) {
             match event {
                 ReloadEvent::Updated(u) => {
                     if let Err(reason) = self.ex.runner.apply(&u) {
-                        self.sink.event(&Event::ReloadRejected {
+                        self.emit(&Event::ReloadRejected {
                             index,
                             files: names(&u.changed),
                             reason,
-                        });
+                        })?;
                         continue;
                     }
                     self.ex.graph = u.graph.clone();
                     self.planner.set_graph(u.graph.clone());
-                    self.sink.event(&Event::Reloaded {
+                    self.emit(&Event::Reloaded {
                         index,
                         files: names(&u.changed),
                         removed: names(&u.removed),
                         added_nodes: u.added_nodes.clone(),
                         removed_nodes: u.removed_nodes.clone(),
                         latency_ms: u.since.map(|t| t.elapsed().as_secs_f64() * 1e3),
-                    });
+                    })?;
                     changed = true;
-                    swap_adapters(index, &u.adapters, u.since, self.planner, self.sink);
+                    let swapped =
+                        swap_adapters(index, &u.adapters, u.since, self.planner, self.sink);
+                    self.recorded(swapped)?;
                 }
                 ReloadEvent::Rejected { files, reason } => {
-                    self.sink.event(&Event::ReloadRejected {
+                    self.emit(&Event::ReloadRejected {
                         index,
                         files: names(&files),
                         reason,
-                    });
+                    })?;
                 }
                 ReloadEvent::Adapters { plugins } => {
-                    swap_adapters(index, &plugins, None, self.planner, self.sink);
+                    let swapped = swap_adapters(index, &plugins, None, self.planner, self.sink);
+                    self.recorded(swapped)?;
                 }
             }
         }
-        changed
+        ControlFlow::Continue(changed)
     }
 }
 
@@ -100,7 +101,7 @@ fn swap_adapters(
     since: Option<Instant>,
     planner: &mut dyn Replanner,
     sink: &mut dyn EventSink,
-) {
+) -> Result<(), Unrecorded> {
     for p in plugins {
         match planner.set_adapter(p) {
             Ok(true) => sink.event(&Event::AdapterReloaded {
@@ -109,13 +110,14 @@ fn swap_adapters(
                 plugin: p.info.name.clone(),
                 version: p.info.version.clone(),
                 latency_ms: since.map(|t| t.elapsed().as_secs_f64() * 1e3),
-            }),
+            })?,
             Ok(false) => {}
             Err(reason) => sink.event(&Event::ReloadRejected {
                 index,
                 files: vec![p.file.display().to_string()],
                 reason,
-            }),
+            })?,
         }
     }
+    Ok(())
 }

@@ -13,7 +13,7 @@ use std::ops::ControlFlow;
 use momastage_runtime::skills::{FailureKind, StepOutcome};
 use momastage_ssg as ssg;
 
-use super::{Event, EventSink, Executor, Replanner, RunEnd, RunReport};
+use super::{AskError, Event, EventSink, Executor, Replanner, RunEnd, RunReport, Unrecorded};
 use crate::events::TerminalCause;
 use crate::monitor::{self, Observation};
 
@@ -104,10 +104,21 @@ impl Executor<'_> {
                 break end;
             }
         };
+        let end = match run.sink.event(&Event::Finished { end: end.clone() }) {
+            Ok(()) => end,
+            Err(_) if matches!(end, RunEnd::LogFailed(_)) => end,
+            // The record of how the run ended is missing: it did not end
+            // as recorded.
+            Err(e) => {
+                let end =
+                    RunEnd::LogFailed(format!("recording the run's end ({}): {e}", end.status()));
+                let _ = run.sink.event(&Event::Finished { end: end.clone() });
+                end
+            }
+        };
         span.record("end", end.status());
-        run.sink.event(&Event::Finished { end: end.clone() });
         let terminal = match &end {
-            RunEnd::Succeeded | RunEnd::Cancelled => None,
+            RunEnd::Succeeded | RunEnd::Cancelled | RunEnd::LogFailed(_) => None,
             RunEnd::ForceLimit(_) => Some(TerminalCause::Fle),
             RunEnd::Unrecoverable(_) | RunEnd::GaveUp(_) | RunEnd::Failed(_) => run.cause,
         };
@@ -121,11 +132,32 @@ impl Executor<'_> {
             unconfirmed: run.unconfirmed,
             terminal,
             final_state: run.state,
+            safe_stop: momastage_runtime::caps::SafeStop::default(),
+            attempts: Vec::new(),
         }
     }
 }
 
 impl Running<'_, '_> {
+    /// Send `event` before acting on it; a run whose log cannot take it
+    /// ends here.
+    pub(super) fn emit(&mut self, event: &Event) -> Turn {
+        let sent = self.sink.event(event);
+        self.recorded(sent)
+    }
+
+    /// Go on when a record was written; otherwise end the run
+    /// `log-failed` (the session then stops the robot).
+    pub(super) fn recorded(&mut self, written: Result<(), Unrecorded>) -> Turn {
+        match written {
+            Ok(()) => ControlFlow::Continue(()),
+            Err(e) => {
+                tracing::error!(error = %e, "the run stops: its log cannot be written");
+                ControlFlow::Break(RunEnd::LogFailed(e.0))
+            }
+        }
+    }
+
     /// Verification from the current state, edge-checked after the last
     /// completed step.
     ///
@@ -184,7 +216,7 @@ impl Running<'_, '_> {
         let index = self.index;
         let span = tracing::info_span!("step", index, node = %step.node);
         let _entered = span.enter();
-        self.sink.event(&Event::StepStarted {
+        self.emit(&Event::StepStarted {
             index,
             position: self.completed.len() + 1,
             total: self.completed.len() + self.remaining.len() + 1,
@@ -199,7 +231,7 @@ impl Running<'_, '_> {
                 .runner
                 .plugin_of(step.node.as_str())
                 .map(str::to_owned),
-        });
+        })?;
         if let Some(w) = self.ex.world {
             w.begin_step(node, &step.args);
         }
@@ -209,14 +241,22 @@ impl Running<'_, '_> {
         }
         self.executed.push(step_text(step));
         let mut obs = monitor::observe(self.ex.robot, self.ex.scene, &self.state, expected);
-        self.sink.event(&Event::StepFinished {
+        self.emit(&Event::StepFinished {
             index,
             node: step.node.to_string(),
             outcome: outcome.clone(),
             observed: obs.state.clone(),
             expected: expected.clone(),
             mismatches: obs.mismatches.clone(),
-        });
+        })?;
+        // A robot that could not be made safe after a step does not move
+        // again in this run.
+        if let Some(stop) = &outcome.unsafe_after {
+            return ControlFlow::Break(RunEnd::Unrecoverable(format!(
+                "step {index} {}: the robot could not be made safe after it: {stop}",
+                step.node
+            )));
+        }
         match outcome.failure {
             Some(FailureKind::Cancelled) => return ControlFlow::Break(RunEnd::Cancelled),
             // FLE: the episode ends, nothing is replanned.
@@ -267,23 +307,24 @@ impl Running<'_, '_> {
         let index = self.index;
         let (holds, explanation) = match self.planner.check(node, expected) {
             Ok(verdict) => verdict,
-            Err(e) => {
+            Err(AskError::Unrecorded(e)) => return self.recorded(Err(e)),
+            Err(AskError::Failed(e)) => {
                 self.unconfirmed += 1;
-                self.sink.event(&Event::Unconfirmed {
+                self.emit(&Event::Unconfirmed {
                     index,
                     node: step.node.to_string(),
                     reason: format!("the semantic check could not be answered: {e}"),
-                });
+                })?;
                 obs.unconfirmed.push(format!("semantic check failed: {e}"));
                 return ControlFlow::Continue(());
             }
         };
-        self.sink.event(&Event::SemanticCheck {
+        self.emit(&Event::SemanticCheck {
             index,
             node: step.node.to_string(),
             holds,
             explanation: explanation.clone(),
-        });
+        })?;
         if !holds {
             obs.state = unseen(&self.state, &obs.state, expected);
             obs.mismatches.push(format!(

@@ -24,6 +24,38 @@ struct FakeModel {
     errors: VecDeque<AdapterError>,
     told: Vec<(usize, Option<String>)>,
     requests: Vec<PlanRequest>,
+    /// Looks into the run log at each call.
+    probe: Option<Probe>,
+}
+
+/// A second connection to the run log a planner writes: at each plan call
+/// it counts the attempts already committed, and at call `lock_at` (1-based)
+/// it takes the write lock and keeps it, as another writer would.
+struct Probe {
+    conn: rusqlite::Connection,
+    lock_at: Option<usize>,
+    committed: Vec<i64>,
+}
+
+impl Probe {
+    fn new(path: &std::path::Path, lock_at: Option<usize>) -> Probe {
+        Probe {
+            conn: rusqlite::Connection::open(path).unwrap(),
+            lock_at,
+            committed: Vec::new(),
+        }
+    }
+
+    fn look(&mut self) {
+        let n: i64 = self
+            .conn
+            .query_row("SELECT COUNT(*) FROM attempts", [], |r| r.get(0))
+            .unwrap();
+        self.committed.push(n);
+        if self.lock_at == Some(self.committed.len()) {
+            self.conn.execute_batch("BEGIN IMMEDIATE").unwrap();
+        }
+    }
 }
 
 impl FakeModel {
@@ -31,6 +63,7 @@ impl FakeModel {
         FakeModel {
             errors: VecDeque::new(),
             requests: Vec::new(),
+            probe: None,
             info: AdapterInfo {
                 name: "fake-model".into(),
                 version: "0.0.0".into(),
@@ -66,6 +99,9 @@ impl Model for FakeModel {
             .map(|c| c.message.clone());
         self.told.push((request.rejected.len(), last));
         self.requests.push(request.clone());
+        if let Some(p) = &mut self.probe {
+            p.look();
+        }
         if let Some(e) = self.errors.pop_front() {
             return Ok(Call {
                 result: Err(e),
@@ -118,6 +154,17 @@ fn plan_as(
     method: Method,
     profile: PromptProfile,
 ) -> super::Planned {
+    plan_recorded(model, max_attempts, method, profile, None)
+}
+
+/// [`plan_as`], committing the attempts through `record`.
+fn plan_recorded(
+    model: &mut FakeModel,
+    max_attempts: usize,
+    method: Method,
+    profile: PromptProfile,
+    record: Option<crate::db::Recorder<'_>>,
+) -> super::Planned {
     let scene = fakes::scene();
     let vocabulary = scene.vocabulary().unwrap();
     let mut planner = Planner {
@@ -132,7 +179,8 @@ fn plan_as(
         profile,
         robot: None,
         backoff: Duration::ZERO,
-        log: Vec::new(),
+        record,
+        history: Vec::new(),
     };
     planner.plan_task(&scene.initial_state().unwrap(), &goals())
 }
@@ -323,7 +371,8 @@ fn the_bridge_repairs_a_broken_plan_without_a_model_call() {
             profile: PromptProfile::Paper,
             robot: None,
             backoff: Duration::ZERO,
-            log: Vec::new(),
+            record: None,
+            history: Vec::new(),
         }
         .plan_task(&c0, &goals())
     };
@@ -452,4 +501,90 @@ fn gt_is_the_ground_truth_and_runs_open_loop() {
     assert!(!Method::Gt.closed_loop());
     assert!(Method::GtClosed.closed_loop());
     assert_eq!("gt-closed".parse::<Method>(), Ok(Method::GtClosed));
+}
+
+/// A run log in a fresh folder with one run started.
+fn run_log(busy: Duration) -> (tempfile::TempDir, crate::db::RunDb, i64) {
+    let dir = tempfile::tempdir().unwrap();
+    let db = crate::db::RunDb::open_with(&dir.path().join("runs.sqlite"), busy).unwrap();
+    let run = db.start_run(&crate::db::RunInfo::default()).unwrap();
+    (dir, db, run)
+}
+
+#[test]
+fn every_attempt_is_committed_before_the_next_request_builds_on_it() {
+    let (dir, db, run) = run_log(crate::db::BUSY_TIMEOUT);
+    let mut model = FakeModel::new(vec![
+        vec![TO_COUNTER, PICK, PLACE],
+        vec![PLACE],
+        vec![PICK, TO_COUNTER, PLACE],
+    ]);
+    model.probe = Some(Probe::new(&dir.path().join("runs.sqlite"), None));
+    let planned = plan_recorded(
+        &mut model,
+        3,
+        Method::Momastage,
+        PromptProfile::Paper,
+        Some(db.recorder(run)),
+    );
+    assert!(planned.plan.is_some() && planned.unrecorded.is_none());
+    // Before call k, the k - 1 attempts before it were in the log.
+    assert_eq!(model.probe.as_ref().unwrap().committed, [0, 1, 2]);
+    let (_, _, logged) = db.show(run).unwrap().unwrap();
+    let logged: Vec<&str> = logged.iter().map(|a| a.verdict.as_str()).collect();
+    assert_eq!(logged, verdicts(&planned));
+}
+
+#[test]
+fn an_attempt_the_log_cannot_take_withholds_the_plan_and_stops_the_round() {
+    // Another writer holds the log from the second call on.
+    let (dir, db, run) = run_log(Duration::from_millis(50));
+    let mut model = FakeModel::new(vec![
+        vec![TO_COUNTER, PICK, PLACE],
+        vec![PICK, TO_COUNTER, PLACE],
+        vec![PICK, TO_COUNTER, PLACE],
+    ]);
+    model.probe = Some(Probe::new(&dir.path().join("runs.sqlite"), Some(2)));
+    let planned = plan_recorded(
+        &mut model,
+        3,
+        Method::Momastage,
+        PromptProfile::Paper,
+        Some(db.recorder(run)),
+    );
+    // The second proposal verifies, but its attempt is not in the log:
+    // the plan is not given out, and no third call is made.
+    assert_eq!(planned.plan, None);
+    assert!(!planned.verified);
+    let why = planned
+        .unrecorded
+        .as_ref()
+        .expect("the failure is reported");
+    assert!(why.0.contains("locked by another writer"), "{why}");
+    assert_eq!(model.requests.len(), 2);
+    assert_eq!(model.probe.as_ref().unwrap().committed, [0, 1]);
+}
+
+#[test]
+fn an_open_loop_plan_is_logged_with_the_note_it_runs_under() {
+    let (_dir, db, run) = run_log(crate::db::BUSY_TIMEOUT);
+    let mut model = FakeModel::new(vec![vec![TO_COUNTER, PICK, PLACE]]);
+    let planned = plan_recorded(
+        &mut model,
+        3,
+        Method::VlmDirect,
+        PromptProfile::Paper,
+        Some(db.recorder(run)),
+    );
+    assert!(planned.plan.is_some());
+    let (_, _, logged) = db.show(run).unwrap().unwrap();
+    assert_eq!(logged.len(), 1);
+    assert!(
+        logged[0]
+            .verdict
+            .contains("the plan runs unverified: the SSG would reject it"),
+        "{}",
+        logged[0].verdict
+    );
+    assert_eq!(logged[0].verdict, planned.attempts[0].verdict);
 }

@@ -57,8 +57,8 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 use wasmtime::{Engine, Store};
 
-use crate::bindings::adapter::{VlmAdapter, VlmAdapterPre};
 use crate::caps::{Detached, LogLine, PluginState};
+use crate::compat::adapter::{VlmAdapter, VlmAdapterPre};
 use crate::engine::Runtime;
 use crate::error::{At as _, Error, Result};
 use crate::http::{
@@ -73,7 +73,10 @@ pub use crate::contract;
 mod wire;
 
 use crate::bindings::adapter::exports::momastage::platform::adapter::Setting;
-use contract::{AdapterError, CheckRequest, PlanRequest, Proposal, Usage, Verdict};
+use contract::{
+    AdapterError, CheckRequest, DecomposeRequest, Decomposition, PlanRequest, Proposal, Usage,
+    Verdict,
+};
 
 /// The default `timeout-ms` of one call.
 pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(120);
@@ -622,6 +625,45 @@ impl Adapter {
                 Ok(r.map(wire::verdict).map_err(wire::error))
             },
         )
+    }
+
+    /// Ask for a decomposition of the instruction into subgoal
+    /// instructions (the `deco` baseline). An adapter of the 0.1.0
+    /// contract, which has no `decompose`, answers
+    /// [`AdapterError::Refused`] without a call; so may any adapter that
+    /// cannot decompose.
+    ///
+    /// # Errors
+    /// As [`Adapter::plan`].
+    pub fn decompose(&mut self, request: &DecomposeRequest) -> Result<Call<Decomposition>> {
+        let stripped;
+        let request = if !self.info.accepts_images && !request.images.is_empty() {
+            stripped = DecomposeRequest {
+                images: Vec::new(),
+                ..request.clone()
+            };
+            &stripped
+        } else {
+            request
+        };
+        let request = wire::decompose_request(request);
+        self.run(
+            "decompose",
+            |d: &Decomposition| d.usage,
+            |i, store| {
+                let r = i
+                    .momastage_platform_adapter()
+                    .call_decompose(store, &request)?;
+                Ok(r.map(wire::decomposition).map_err(wire::error))
+            },
+        )
+    }
+
+    /// Whether the adapter's component has `decompose` (contract 0.2.0 or
+    /// later).
+    #[must_use]
+    pub fn can_decompose(&self) -> bool {
+        self.pre.contract() >= crate::compat::Contract::V0_2
     }
 }
 

@@ -106,6 +106,15 @@ pub(crate) fn plan_request(r: &host::PlanRequest) -> w::PlanRequest {
             })
             .collect(),
         nodes: r.nodes.iter().map(node_to_wit).collect(),
+        receptacles: r
+            .receptacles
+            .iter()
+            .map(|x| w::Receptacle {
+                name: x.id.to_string(),
+                flag: x.flag.to_string(),
+                reach_region: x.region.as_ref().map(ToString::to_string),
+            })
+            .collect(),
         state: state_to_wit(&r.state),
         goals: r.goals.iter().map(goal).collect(),
         rejected: r.rejected.iter().map(rejected).collect(),
@@ -122,6 +131,26 @@ pub(crate) fn check_request(r: &host::CheckRequest) -> w::CheckRequest {
         expected: state_to_wit(&r.expected),
         observation: r.observation.clone(),
         images: r.images.iter().cloned().map(Into::into).collect(),
+    }
+}
+
+/// A decomposition request in the contract's form.
+pub(crate) fn decompose_request(r: &host::DecomposeRequest) -> w::DecomposeRequest {
+    w::DecomposeRequest {
+        instruction: r.instruction.clone(),
+        prompt: prompt(&r.prompt),
+        goals: r.goals.iter().map(goal).collect(),
+        images: r.images.iter().cloned().map(Into::into).collect(),
+    }
+}
+
+/// An adapter's decomposition as the host's.
+pub(crate) fn decomposition(d: w::Decomposition) -> host::Decomposition {
+    host::Decomposition {
+        subgoals: d.subgoals,
+        usage: usage(d.usage),
+        reply: d.reply,
+        model: d.model,
     }
 }
 

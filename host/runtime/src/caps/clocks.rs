@@ -113,6 +113,7 @@ impl Pollable for RobotSleep {
 
 /// The data the monotonic clock's host functions see.
 pub(crate) struct RobotClockView<'a> {
+    plugin: &'a str,
     robot: &'a Arc<dyn Robot>,
     control: &'a CallControl,
     overran: &'a Arc<AtomicBool>,
@@ -131,9 +132,25 @@ impl RobotClockView<'_> {
     }
 }
 
+impl RobotClockView<'_> {
+    /// `f`, with a panic in the robot backend turned into a trap of `call`.
+    fn caught<T>(
+        &mut self,
+        call: &str,
+        f: impl FnOnce(&mut Self) -> wasmtime::Result<T>,
+    ) -> wasmtime::Result<T> {
+        let plugin = self.plugin;
+        // As in the capability calls: the call traps and its instance is
+        // discarded, so nothing `f` touched is used as it was left.
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(self))).unwrap_or_else(
+            |payload| Err(super::panic_trap(plugin, call.to_owned(), payload.as_ref())),
+        )
+    }
+}
+
 impl monotonic_clock::Host for RobotClockView<'_> {
     fn now(&mut self) -> wasmtime::Result<u64> {
-        Ok(nanos(self.robot.now()))
+        self.caught("monotonic-clock.now()", |v| Ok(nanos(v.robot.now())))
     }
 
     fn resolution(&mut self) -> wasmtime::Result<u64> {
@@ -141,15 +158,16 @@ impl monotonic_clock::Host for RobotClockView<'_> {
     }
 
     fn subscribe_instant(&mut self, when: u64) -> wasmtime::Result<Resource<DynPollable>> {
-        self.sleep_until(Duration::from_nanos(when))
+        self.caught("monotonic-clock.subscribe-instant()", |v| {
+            v.sleep_until(Duration::from_nanos(when))
+        })
     }
 
     fn subscribe_duration(&mut self, duration: u64) -> wasmtime::Result<Resource<DynPollable>> {
-        let until = self
-            .robot
-            .now()
-            .saturating_add(Duration::from_nanos(duration));
-        self.sleep_until(until)
+        self.caught("monotonic-clock.subscribe-duration()", |v| {
+            let until = v.robot.now().saturating_add(Duration::from_nanos(duration));
+            v.sleep_until(until)
+        })
     }
 }
 
@@ -168,6 +186,7 @@ pub(crate) fn shadow_monotonic_clock(linker: &mut Linker<PluginState>) -> wasmti
     linker.allow_shadowing(true);
     let r =
         monotonic_clock::add_to_linker::<PluginState, RobotClocks>(linker, |s| RobotClockView {
+            plugin: &s.plugin,
             robot: &s.robot,
             control: &s.control,
             overran: &s.overran,

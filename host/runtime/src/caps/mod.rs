@@ -10,6 +10,11 @@
 //!
 //! WASI sleeps and clocks follow the same rules, on the robot's clock (see
 //! the `clocks` module).
+//!
+//! A backend that panics inside a call does not unwind through the guest:
+//! the host function returns a [`HostPanic`] trap naming the call, the
+//! plugin's call fails as a trap and its instance is discarded, and the
+//! skill runner makes the robot safe as after any call.
 
 mod clocks;
 mod detached;
@@ -19,7 +24,8 @@ mod wire;
 
 pub(crate) use clocks::shadow_monotonic_clock;
 pub use detached::Detached;
-pub use state::{CallControl, LogLine, PluginState};
+pub use state::{CallControl, HostPanic, LogLine, PluginState, panic_becomes_trap};
+pub(crate) use state::{catching, panic_trap};
 
 use std::time::Duration;
 

@@ -1,5 +1,7 @@
 //! The per-store state of a plugin instance and the capability `Host`
-//! implementations over it.
+//! implementations over it. Each host function runs its backend call under
+//! [`catching`]: a panic in the backend becomes a [`HostPanic`] trap of
+//! the calling plugin instead of unwinding through the guest.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -15,10 +17,87 @@ use crate::bindings::skill::momastage::platform::{
     arm, base, clock, errors, gripper, log, perception, policy, types,
 };
 
-/// A capability call's result in the contract's form.
-type Wire<T> = Result<T, errors::CapabilityError>;
 use crate::http::HttpPolicy;
 use crate::limits::{CallSpec, Interrupt, Limiter};
+
+/// A capability call's result in the contract's form.
+type Wire<T> = Result<T, errors::CapabilityError>;
+/// What a host function returns: its value, or the trap that ends the call.
+type Trappable<T> = wasmtime::Result<T>;
+
+/// A capability implementation panicked while a plugin called it. The
+/// host function returns this as a trap, so the panic ends the plugin's
+/// call (and its instance) rather than unwinding through the guest.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("the host panicked in {call}: {message}")]
+pub struct HostPanic {
+    /// The capability call, as traced: `arm.wait(left, 4000 ms)`.
+    pub call: String,
+    /// The panic's message.
+    pub message: String,
+}
+
+thread_local! {
+    /// How many host functions on this thread are running a backend call
+    /// under [`catching`].
+    static CATCHING: std::cell::Cell<u32> = const { std::cell::Cell::new(0) };
+}
+
+/// Whether a panic on this thread now would be caught by the capability
+/// layer and become a trap of the plugin calling it (see [`HostPanic`]). A
+/// process-wide panic hook uses it to tell a panic the runtime turns into
+/// a failed step from one that unwinds.
+#[must_use]
+pub fn panic_becomes_trap() -> bool {
+    CATCHING.with(|c| c.get() > 0)
+}
+
+/// `f`, with a panic caught (and [`panic_becomes_trap`] true while it
+/// runs).
+pub(crate) fn catching<T>(f: impl FnOnce() -> T) -> std::thread::Result<T> {
+    struct Depth;
+    impl Drop for Depth {
+        fn drop(&mut self) {
+            CATCHING.with(|c| c.set(c.get().saturating_sub(1)));
+        }
+    }
+    CATCHING.with(|c| c.set(c.get().saturating_add(1)));
+    let _depth = Depth;
+    // Unwind safety: after a panic the call traps, the instance is
+    // discarded with its state and the robot is made safe; nothing `f`
+    // touched is used as it was left.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+}
+
+/// The trap for a panic of `plugin`'s call `call`, logged.
+pub(crate) fn panic_trap(
+    plugin: &str,
+    call: String,
+    payload: &(dyn std::any::Any + Send),
+) -> wasmtime::Error {
+    let p = HostPanic {
+        call,
+        message: panic_message(payload),
+    };
+    tracing::error!(
+        plugin,
+        call = %p.call,
+        panic = %p.message,
+        "a capability implementation panicked; the plugin's call traps"
+    );
+    wasmtime::Error::new(p)
+}
+
+/// The message of a panic payload (`panic!` gives a `&str` or a `String`).
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_owned()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "(a panic without a message)".to_owned()
+    }
+}
 
 /// The deadline and cancel flag of the call in progress.
 #[derive(Debug, Clone, Default)]
@@ -165,6 +244,30 @@ impl PluginState {
         }
     }
 
+    /// One capability call: traced as `call` says, and a panic inside `f`
+    /// turned into a trap.
+    fn host<T>(
+        &mut self,
+        call: impl Fn() -> String,
+        f: impl FnOnce(&mut PluginState) -> T,
+    ) -> Trappable<T> {
+        self.note(&call);
+        catching(|| f(self)).map_err(|payload| self.panicked(call(), payload.as_ref()))
+    }
+
+    /// [`PluginState::host`] for a call that is not traced.
+    fn host_quiet<T>(
+        &mut self,
+        call: &'static str,
+        f: impl FnOnce(&mut PluginState) -> T,
+    ) -> Trappable<T> {
+        catching(|| f(self)).map_err(|payload| self.panicked(call.to_owned(), payload.as_ref()))
+    }
+
+    fn panicked(&self, call: String, payload: &(dyn std::any::Any + Send)) -> wasmtime::Error {
+        panic_trap(&self.plugin, call, payload)
+    }
+
     fn guard(&self) -> Result<(), CapabilityError> {
         if self.control.cancelled() {
             return Err(CapabilityError::Cancelled);
@@ -196,144 +299,210 @@ impl types::Host for PluginState {}
 impl errors::Host for PluginState {}
 
 impl arm::Host for PluginState {
-    fn arms(&mut self) -> Vec<String> {
-        self.note(|| "arm.arms()".to_owned());
-        self.robot.arms()
+    fn arms(&mut self) -> Trappable<Vec<String>> {
+        self.host(|| "arm.arms()".to_owned(), |s| s.robot.arms())
     }
 
-    fn move_joints(&mut self, arm: String, positions: Vec<f64>, speed: f64) -> Wire<()> {
-        self.note(|| format!("arm.move-joints({arm}, {positions:.3?}, speed {speed})"));
-        self.guard()?;
-        out(self.robot.move_joints(&arm, &positions, speed))
+    fn move_joints(&mut self, arm: String, positions: Vec<f64>, speed: f64) -> Trappable<Wire<()>> {
+        self.host(
+            || format!("arm.move-joints({arm}, {positions:.3?}, speed {speed})"),
+            |s| -> Wire<()> {
+                s.guard()?;
+                out(s.robot.move_joints(&arm, &positions, speed))
+            },
+        )
     }
 
-    fn move_pose(&mut self, arm: String, target: arm::Pose, speed: f64) -> Wire<()> {
-        self.note(|| {
-            format!(
-                "arm.move-pose({arm}, ({:.3}, {:.3}, {:.3}), speed {speed})",
-                target.x, target.y, target.z
-            )
-        });
-        self.guard()?;
-        out(self.robot.move_pose(&arm, target.into(), speed))
+    fn move_pose(&mut self, arm: String, target: arm::Pose, speed: f64) -> Trappable<Wire<()>> {
+        self.host(
+            || {
+                format!(
+                    "arm.move-pose({arm}, ({:.3}, {:.3}, {:.3}), speed {speed})",
+                    target.x, target.y, target.z
+                )
+            },
+            |s| -> Wire<()> {
+                s.guard()?;
+                out(s.robot.move_pose(&arm, target.into(), speed))
+            },
+        )
     }
 
-    fn move_home(&mut self, arm: String, speed: f64) -> Wire<()> {
-        self.note(|| format!("arm.move-home({arm}, speed {speed})"));
-        self.guard()?;
-        out(self.robot.move_home(&arm, speed))
+    fn move_home(&mut self, arm: String, speed: f64) -> Trappable<Wire<()>> {
+        self.host(
+            || format!("arm.move-home({arm}, speed {speed})"),
+            |s| -> Wire<()> {
+                s.guard()?;
+                out(s.robot.move_home(&arm, speed))
+            },
+        )
     }
 
-    fn wait(&mut self, arm: String, timeout_ms: u32) -> Wire<arm::ArmState> {
-        self.note(|| format!("arm.wait({arm}, {timeout_ms} ms)"));
-        self.guard()?;
-        let budget = self.wait_budget(timeout_ms);
-        out(self.robot.arm_wait(&arm, budget, &self.control))
+    fn wait(&mut self, arm: String, timeout_ms: u32) -> Trappable<Wire<arm::ArmState>> {
+        self.host(
+            || format!("arm.wait({arm}, {timeout_ms} ms)"),
+            |s| -> Wire<arm::ArmState> {
+                s.guard()?;
+                let budget = s.wait_budget(timeout_ms);
+                out(s.robot.arm_wait(&arm, budget, &s.control))
+            },
+        )
     }
 
-    fn halt(&mut self, arm: String) -> Wire<()> {
-        self.note(|| format!("arm.halt({arm})"));
-        out(self.robot.arm_halt(&arm))
+    fn halt(&mut self, arm: String) -> Trappable<Wire<()>> {
+        self.host(
+            || format!("arm.halt({arm})"),
+            |s| out(s.robot.arm_halt(&arm)),
+        )
     }
 
-    fn state(&mut self, arm: String) -> Wire<arm::ArmState> {
-        self.note(|| format!("arm.state({arm})"));
-        self.guard()?;
-        out(self.robot.arm_state(&arm))
+    fn state(&mut self, arm: String) -> Trappable<Wire<arm::ArmState>> {
+        self.host(
+            || format!("arm.state({arm})"),
+            |s| -> Wire<arm::ArmState> {
+                s.guard()?;
+                out(s.robot.arm_state(&arm))
+            },
+        )
     }
 }
 
 impl gripper::Host for PluginState {
-    fn grippers(&mut self) -> Vec<String> {
-        self.note(|| "gripper.grippers()".to_owned());
-        self.robot.grippers()
+    fn grippers(&mut self) -> Trappable<Vec<String>> {
+        self.host(|| "gripper.grippers()".to_owned(), |s| s.robot.grippers())
     }
 
-    fn command(&mut self, gripper: String, width: f64, effort: f64) -> Wire<()> {
-        self.note(|| format!("gripper.command({gripper}, width {width:.3} m, effort {effort:.2})"));
-        self.guard()?;
-        out(self.robot.gripper_command(&gripper, width, effort))
+    fn command(&mut self, gripper: String, width: f64, effort: f64) -> Trappable<Wire<()>> {
+        self.host(
+            || format!("gripper.command({gripper}, width {width:.3} m, effort {effort:.2})"),
+            |s| -> Wire<()> {
+                s.guard()?;
+                out(s.robot.gripper_command(&gripper, width, effort))
+            },
+        )
     }
 
-    fn wait(&mut self, gripper: String, timeout_ms: u32) -> Wire<gripper::GripperReading> {
-        self.note(|| format!("gripper.wait({gripper}, {timeout_ms} ms)"));
-        self.guard()?;
-        let budget = self.wait_budget(timeout_ms);
-        out(self.robot.gripper_wait(&gripper, budget, &self.control))
+    fn wait(
+        &mut self,
+        gripper: String,
+        timeout_ms: u32,
+    ) -> Trappable<Wire<gripper::GripperReading>> {
+        self.host(
+            || format!("gripper.wait({gripper}, {timeout_ms} ms)"),
+            |s| -> Wire<gripper::GripperReading> {
+                s.guard()?;
+                let budget = s.wait_budget(timeout_ms);
+                out(s.robot.gripper_wait(&gripper, budget, &s.control))
+            },
+        )
     }
 
-    fn state(&mut self, gripper: String) -> Wire<gripper::GripperReading> {
-        self.note(|| format!("gripper.state({gripper})"));
-        self.guard()?;
-        out(self.robot.gripper_state(&gripper))
+    fn state(&mut self, gripper: String) -> Trappable<Wire<gripper::GripperReading>> {
+        self.host(
+            || format!("gripper.state({gripper})"),
+            |s| -> Wire<gripper::GripperReading> {
+                s.guard()?;
+                out(s.robot.gripper_state(&gripper))
+            },
+        )
     }
 }
 
 impl base::Host for PluginState {
-    fn set_velocity(&mut self, linear: f64, angular: f64) -> Wire<()> {
-        self.note(|| format!("base.set-velocity({linear:.2} m/s, {angular:.2} rad/s)"));
-        self.guard()?;
-        out(self.robot.base_set_velocity(linear, angular))
+    fn set_velocity(&mut self, linear: f64, angular: f64) -> Trappable<Wire<()>> {
+        self.host(
+            || format!("base.set-velocity({linear:.2} m/s, {angular:.2} rad/s)"),
+            |s| -> Wire<()> {
+                s.guard()?;
+                out(s.robot.base_set_velocity(linear, angular))
+            },
+        )
     }
 
-    fn stop(&mut self) -> Wire<()> {
-        self.note(|| "base.stop()".to_owned());
-        out(self.robot.base_stop())
+    fn stop(&mut self) -> Trappable<Wire<()>> {
+        self.host(|| "base.stop()".to_owned(), |s| out(s.robot.base_stop()))
     }
 
-    fn odometry(&mut self) -> Wire<base::OdometryReading> {
-        self.note(|| "base.odometry()".to_owned());
-        self.guard()?;
-        out(self.robot.base_odometry())
+    fn odometry(&mut self) -> Trappable<Wire<base::OdometryReading>> {
+        self.host(
+            || "base.odometry()".to_owned(),
+            |s| -> Wire<base::OdometryReading> {
+                s.guard()?;
+                out(s.robot.base_odometry())
+            },
+        )
     }
 
-    fn region_goal(&mut self, region: String) -> Wire<base::Pose2d> {
-        self.note(|| format!("base.region-goal({region})"));
-        self.guard()?;
-        out(self.robot.region_goal(&region))
+    fn region_goal(&mut self, region: String) -> Trappable<Wire<base::Pose2d>> {
+        self.host(
+            || format!("base.region-goal({region})"),
+            |s| -> Wire<base::Pose2d> {
+                s.guard()?;
+                out(s.robot.region_goal(&region))
+            },
+        )
     }
 }
 
 impl perception::Host for PluginState {
-    fn cameras(&mut self) -> Vec<String> {
-        self.note(|| "perception.cameras()".to_owned());
-        self.robot.cameras()
+    fn cameras(&mut self) -> Trappable<Vec<String>> {
+        self.host(|| "perception.cameras()".to_owned(), |s| s.robot.cameras())
     }
 
-    fn capture(&mut self, camera: String) -> Wire<types::Image> {
-        self.note(|| format!("perception.capture({camera})"));
-        self.guard()?;
-        out(self.robot.capture(&camera))
+    fn capture(&mut self, camera: String) -> Trappable<Wire<types::Image>> {
+        self.host(
+            || format!("perception.capture({camera})"),
+            |s| -> Wire<types::Image> {
+                s.guard()?;
+                out(s.robot.capture(&camera))
+            },
+        )
     }
 }
 
 impl policy::Host for PluginState {
-    fn run(&mut self, name: String, obs: policy::Observation) -> Wire<policy::ActionChunk> {
-        self.note(|| format!("policy.run({name})"));
-        self.guard()?;
-        out(self.robot.run_policy(&name, obs.into()))
+    fn run(
+        &mut self,
+        name: String,
+        obs: policy::Observation,
+    ) -> Trappable<Wire<policy::ActionChunk>> {
+        self.host(
+            || format!("policy.run({name})"),
+            |s| -> Wire<policy::ActionChunk> {
+                s.guard()?;
+                out(s.robot.run_policy(&name, obs.into()))
+            },
+        )
     }
 }
 
 impl clock::Host for PluginState {
-    fn now_ms(&mut self) -> u64 {
-        u64::try_from(self.robot.now().as_millis()).unwrap_or(u64::MAX)
+    fn now_ms(&mut self) -> Trappable<u64> {
+        self.host_quiet("clock.now-ms()", |s| {
+            u64::try_from(s.robot.now().as_millis()).unwrap_or(u64::MAX)
+        })
     }
 
-    fn remaining_ms(&mut self) -> u32 {
-        u32::try_from(self.remaining().as_millis()).unwrap_or(u32::MAX)
+    fn remaining_ms(&mut self) -> Trappable<u32> {
+        self.host_quiet("clock.remaining-ms()", |s| {
+            u32::try_from(s.remaining().as_millis()).unwrap_or(u32::MAX)
+        })
     }
 
-    fn sleep(&mut self, ms: u32) -> Wire<()> {
-        self.note(|| format!("clock.sleep({ms} ms)"));
-        self.guard()?;
-        let want = Duration::from_millis(u64::from(ms));
-        let left = self.remaining();
-        if want > left {
-            self.robot.sleep(left, &self.control)?;
-            return Err(CapabilityError::Timeout.into());
-        }
-        out(self.robot.sleep(want, &self.control))
+    fn sleep(&mut self, ms: u32) -> Trappable<Wire<()>> {
+        self.host(
+            || format!("clock.sleep({ms} ms)"),
+            |s| -> Wire<()> {
+                s.guard()?;
+                let want = Duration::from_millis(u64::from(ms));
+                let left = s.remaining();
+                if want > left {
+                    s.robot.sleep(left, &s.control)?;
+                    return Err(CapabilityError::Timeout.into());
+                }
+                out(s.robot.sleep(want, &s.control))
+            },
+        )
     }
 }
 
@@ -359,5 +528,35 @@ impl log::Host for PluginState {
             log::Level::Error => "error",
         };
         self.logs.push(LogLine { level, message });
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, reason = "tests fail loudly")]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_caught_panic_becomes_a_trap_naming_the_call() {
+        assert!(!panic_becomes_trap());
+        let payload = catching(|| -> u32 {
+            assert!(panic_becomes_trap(), "inside: a panic here is caught");
+            panic!("odometry frame out of range")
+        })
+        .unwrap_err();
+        assert!(!panic_becomes_trap(), "the depth is back to zero");
+        let trap = panic_trap("p", "base.odometry()".to_owned(), payload.as_ref());
+        assert_eq!(
+            trap.downcast_ref::<HostPanic>(),
+            Some(&HostPanic {
+                call: "base.odometry()".to_owned(),
+                message: "odometry frame out of range".to_owned(),
+            })
+        );
+        assert_eq!(
+            trap.to_string(),
+            "the host panicked in base.odometry(): odometry frame out of range"
+        );
+        assert_eq!(catching(|| 7).unwrap(), 7);
     }
 }

@@ -19,15 +19,22 @@
 //! | --- | --- | --- | --- |
 //! | `<g>-arm-pick-<o>` | semantic | `free(g), here(o)` (+ `set(f)` when `o` is inside a receptacle with flag `f`) | `ADD(g, o)` |
 //! | `<g>-arm-place-<o>` | semantic | `holding(g, o)` | `SUB(g, o)` |
-//! | `<g>-arm-pick` (`object`) | semantic | `free(g), here($object)` | `ADD(g, $object)` |
-//! | `<g>-arm-place` (`object`) | semantic | `holding(g, $object)` | `SUB(g, $object)` |
-//! | `<g>-arm-regrasp` (`object`) | action | `free(g), here($object)` | `ADD(g, $object)` |
+//! | `<g>-arm-pick` (`object`) | semantic | `free(g), here($object), set(receptacle-of($object))` | `ADD(g, $object)` |
+//! | `<g>-arm-place` (`object`) | semantic | `holding(g, $object), set(receptacle-here())` | `SUB(g, $object)` |
+//! | `<g>-arm-regrasp` (`object`) | action | `free(g), here($object)` (+ `set(receptacle-of($object))` in agnostic mode) | `ADD(g, $object)` |
 //!
 //! ## Receptacles in agnostic mode
 //!
-//! A precondition's flag requirements are literal flags, fixed when the
-//! node is described, so one `pick` that serves every object cannot
-//! require `fridge-open` only when its object is in the fridge. With
+//! One `pick` serves every object, so it cannot name `fridge-open`; it
+//! requires *the receptacle its object is in* to be open
+//! (`set(receptacle-of($object))`, contract 0.2.0), and `place` the
+//! receptacle it puts the object into (`set(receptacle-here())`). The host
+//! resolves both through the scene's receptacles when it verifies a plan:
+//! an object rests in a receptacle when its current place is the
+//! receptacle's reach region; outside every receptacle they demand
+//! nothing.
+//!
+//! The older alternative stays available: with
 //! `receptacle-picks = "per-receptacle"` the requirement is carried by the
 //! region instead: for each receptacle of the scene (the
 //! `receptacle.<name> = "<region> <reach-region> <flag>"` settings) there
@@ -41,7 +48,7 @@
 //! | `<g>-arm-regrasp` / `<g>-arm-regrasp-from-<rec>` | action | as the picks | `ADD(g, $object)` |
 //!
 //! This costs one semantic node per receptacle; with `shared` (the
-//! default) the agnostic pick has no flag requirement.
+//! default) the one agnostic pick carries the receptacle requirement.
 //!
 //! A place puts the object down in the region the robot stands in.
 //!
@@ -166,6 +173,22 @@ impl Scope {
             Scope::Anywhere => b,
             Scope::OneOf(rs) => b.in_one_of(rs.iter().map(String::as_str)),
             Scope::Inside(r) => b.in_region(r.reach.as_str()).flag(&r.flag, true),
+        }
+    }
+}
+
+/// The receptacle requirement of an object-agnostic pick that reaches
+/// anywhere: the receptacle its object is in, if any, must be open. Picks
+/// scoped to a receptacle (or kept out of all) carry it in their region.
+trait ReceptacleIfShared {
+    fn receptacle_if_shared(self, scope: &Scope) -> Self;
+}
+
+impl ReceptacleIfShared for node::NodeBuilder {
+    fn receptacle_if_shared(self, scope: &Scope) -> Self {
+        match scope {
+            Scope::Anywhere => self.receptacle_open(node::param("object")),
+            Scope::OneOf(_) | Scope::Inside(_) => self,
         }
     }
 }
@@ -513,6 +536,7 @@ impl Skill for PickPlace {
                         nodes.push(
                             region
                                 .apply(b)
+                                .receptacle_if_shared(region)
                                 .gripper_free(g)
                                 .object_here(node::param("object"))
                                 .adds(g, node::param("object"))
@@ -534,6 +558,7 @@ impl Skill for PickPlace {
                         )
                         .object_param("object")
                         .gripper_holding(g, node::param("object"))
+                        .receptacle_here_open()
                         .subs(g, node::param("object"))
                         .budget_ms(30_000)
                         .build(),
@@ -558,10 +583,14 @@ impl Skill for PickPlace {
                     format!("reopen and grasp the given object again{what}{arm_words}"),
                 )
                 .object_param("object");
+                let b = region.apply(b);
+                let b = if mode == "agnostic" {
+                    b.receptacle_if_shared(region)
+                } else {
+                    b
+                };
                 nodes.push(
-                    region
-                        .apply(b)
-                        .gripper_free(g)
+                    b.gripper_free(g)
                         .object_here(node::param("object"))
                         .adds(g, node::param("object"))
                         .budget_ms(20_000)

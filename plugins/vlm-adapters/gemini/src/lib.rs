@@ -16,11 +16,11 @@
 //! "generationConfig": {"temperature", "maxOutputTokens", "seed",
 //! "responseMimeType": "application/json", "responseSchema"}}`. Images go
 //! inline as base64; the schema (with `structured-output = true`, the
-//! default) is the plan or verdict in Gemini's OpenAPI subset.
+//! default) is the plan, verdict or subgoal list in Gemini's OpenAPI subset.
 //!
 //! ## Reply
 //! The text parts of `candidates[0].content` (thought parts skipped) are
-//! parsed as the plan or verdict; `usageMetadata` gives
+//! parsed as the plan, verdict or subgoal list; `usageMetadata` gives
 //! `promptTokenCount`, `candidatesTokenCount`, `thoughtsTokenCount` and
 //! `totalTokenCount`. A blocked prompt or candidate is `refused`.
 
@@ -99,6 +99,7 @@ impl ChatApi for Gemini {
                     enumerate,
                 } => reply::plan_openapi_schema(vocabulary, enumerate),
                 Wanted::Verdict => reply::verdict_openapi_schema(),
+                Wanted::Subgoals => reply::subgoals_openapi_schema(),
             };
         }
         let mut body = json!({

@@ -53,7 +53,12 @@ pub fn node(n: &wit::SkillNode) -> Result<ssg::SkillNode> {
         precondition = precondition.gripper(gripper, condition);
     }
     for f in &pre.flags {
-        precondition = precondition.flag(named("flag", &f.flag, ssg::FlagId::new)?, f.value);
+        let flag = match &f.flag {
+            wit::FlagRef::Named(n) => ssg::FlagRef::Named(named("flag", n, ssg::FlagId::new)?),
+            wit::FlagRef::ReceptacleOf(t) => ssg::FlagRef::ReceptacleOf(term(t)),
+            wit::FlagRef::ReceptacleHere => ssg::FlagRef::ReceptacleHere,
+        };
+        precondition = precondition.flag_ref(flag, f.value);
     }
     for o in &pre.objects_here {
         precondition = precondition.here(term(o));
@@ -157,4 +162,37 @@ pub fn step(s: &ssg::PlanStep) -> wit::PlanStep {
             })
             .collect(),
     }
+}
+
+/// The receptacles of the request, and the regions and objects it names,
+/// as a scene vocabulary: receptacle flag references resolve through it.
+pub fn vocabulary(
+    receptacles: &[wit::Receptacle],
+    names: &crate::instruction::Names,
+) -> Result<ssg::SceneVocabulary> {
+    let mut v = ssg::SceneVocabulary::default();
+    let mut regions = names.regions.clone();
+    for r in receptacles {
+        let reach = r
+            .reach_region
+            .as_ref()
+            .map(|x| named("region", x, ssg::RegionId::new))
+            .transpose()?;
+        if let Some(x) = &reach {
+            regions.insert(x.to_string());
+        }
+        v = v.receptacle(
+            named("receptacle", &r.name, ssg::ReceptacleId::new)?,
+            &[],
+            named("flag", &r.flag, ssg::FlagId::new)?,
+            reach,
+        );
+    }
+    for r in regions {
+        v = v.region(named("region", &r, ssg::RegionId::new)?, &[]);
+    }
+    for o in &names.objects {
+        v = v.object(named("object", o, ssg::ObjectId::new)?, &[], None);
+    }
+    Ok(v)
 }

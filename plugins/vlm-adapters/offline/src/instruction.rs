@@ -9,6 +9,7 @@
 //! | `bring` / `take` / `carry` / `move` the X to the Y | X rests in region Y |
 //! | `put` / `place` / `set` the X in / on / into / onto / at the Y | X rests in region Y |
 //! | `go` / `navigate` / `drive` / `move` / `return` to the Y | the robot is in Y |
+//! | `open` / `close` the R | receptacle R's flag is set / clear |
 //!
 //! X and Y are matched to kebab-case names as whole words (`blue plate` is
 //! `blue-plate`), singular or plural, or by their last words when that is
@@ -24,6 +25,8 @@ use momastage_ssg as ssg;
 pub struct Names {
     pub objects: BTreeSet<String>,
     pub regions: BTreeSet<String>,
+    /// Receptacles (from the request) and their flags.
+    pub receptacles: std::collections::BTreeMap<String, String>,
 }
 
 impl Names {
@@ -164,7 +167,18 @@ fn clause(ws: &[String], names: &Names) -> Result<ssg::Goal, NotUnderstood> {
             ssg::RegionId::new(r).map_err(|e| NotUnderstood(e.to_string()))?,
         ))
     };
+    let flag = |receptacle: &[String], value: bool| -> Result<ssg::Goal, NotUnderstood> {
+        let known: BTreeSet<String> = names.receptacles.keys().cloned().collect();
+        let r = resolve(receptacle, &known, "receptacle")?;
+        let flag = names.receptacles.get(&r).cloned().unwrap_or_default();
+        Ok(ssg::Goal::Flag(ssg::FlagValue {
+            flag: ssg::FlagId::new(flag).map_err(|e| NotUnderstood(e.to_string()))?,
+            value,
+        }))
+    };
     match verb.as_str() {
+        "open" => flag(rest, true),
+        "close" | "shut" => flag(rest, false),
         "go" | "navigate" | "drive" | "return" | "head" => {
             let (_, region) = split_at(rest, &["to", "into"]).ok_or_else(bad)?;
             go(region)

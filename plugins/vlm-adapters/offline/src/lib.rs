@@ -30,6 +30,9 @@ use momastage_ssg as ssg;
 
 /// The model name proposals carry.
 const MODEL: &str = "offline-search";
+/// The model name decompositions carry: derived from the structured
+/// goals, an oracle's answer.
+const DECOMPOSE_MODEL: &str = "offline-oracle-goals";
 
 #[derive(Default)]
 struct Offline {
@@ -87,10 +90,49 @@ impl Offline {
             }
             builder = builder.scene_edges(edges);
         }
+        if !request.receptacles.is_empty() {
+            let state = convert::state(&request.state).map_err(refused("invalid state"))?;
+            let mut names = instruction::Names::collect(&nodes, &state);
+            names.receptacles = receptacle_flags(request);
+            builder = builder.vocabulary(
+                convert::vocabulary(&request.receptacles, &names)
+                    .map_err(refused("invalid receptacle"))?,
+            );
+        }
         builder
             .nodes(nodes)
             .build()
             .map_err(|e| AdapterError::Refused(format!("cannot build the graph: {e}")))
+    }
+}
+
+/// The request's receptacles and their flags.
+fn receptacle_flags(request: &PlanRequest) -> std::collections::BTreeMap<String, String> {
+    request
+        .receptacles
+        .iter()
+        .map(|r| (r.name.clone(), r.flag.clone()))
+        .collect()
+}
+
+/// A goal as an instruction the planner reads back (see [`instruction`]).
+fn subgoal(g: &momastage_sdk::types::Goal) -> Option<String> {
+    use momastage_sdk::types::Goal;
+    let words = |s: &str| s.replace('-', " ");
+    match g {
+        Goal::ObjectAt(p) => Some(format!(
+            "bring the {} to the {}",
+            words(&p.object),
+            words(&p.region)
+        )),
+        Goal::RobotAt(r) => Some(format!("go to the {}", words(r))),
+        Goal::Flag(f) => {
+            let receptacle = f.flag.strip_suffix("-open")?;
+            let verb = if f.value { "open" } else { "close" };
+            Some(format!("{verb} the {}", words(receptacle)))
+        }
+        // Grippers end free when every object is put down: no subgoal.
+        Goal::Gripper(_) | Goal::AllGrippersFree => None,
     }
 }
 
@@ -117,7 +159,8 @@ impl VlmAdapter for Offline {
         let graph = Self::graph(request)?;
         let state = convert::state(&request.state).map_err(refused("invalid state"))?;
         let goals = if request.goals.is_empty() {
-            let names = instruction::Names::collect(graph.nodes(), &state);
+            let mut names = instruction::Names::collect(graph.nodes(), &state);
+            names.receptacles = receptacle_flags(request);
             instruction::goals(&request.instruction, &names).map_err(|why| {
                 AdapterError::NeedsLanguageModel(format!(
                     "the offline planner cannot map {:?} to goals ({}); it reads \"bring the X \
@@ -159,6 +202,32 @@ impl VlmAdapter for Offline {
             usage: zero_usage(),
             reply,
             model: MODEL.to_owned(),
+        })
+    }
+
+    /// An oracle's decomposition: one subgoal per structured goal, in the
+    /// goals' order, phrased as instructions this planner reads back. The
+    /// model name says `oracle` so the run log cannot take it for a
+    /// model's decomposition.
+    fn decompose(
+        &mut self,
+        request: &momastage_sdk::types::DecomposeRequest,
+    ) -> Result<momastage_sdk::types::Decomposition, AdapterError> {
+        if request.goals.is_empty() {
+            return Err(AdapterError::NeedsLanguageModel(format!(
+                "the offline planner decomposes only a task's structured goals; {:?} has none                  (decomposing free text needs a language-model adapter)",
+                request.instruction
+            )));
+        }
+        let subgoals: Vec<String> = request.goals.iter().filter_map(subgoal).collect();
+        if subgoals.is_empty() {
+            return Err(AdapterError::EmptyPlan);
+        }
+        Ok(momastage_sdk::types::Decomposition {
+            reply: serde_json::json!({ "subgoals": subgoals }).to_string(),
+            subgoals,
+            usage: zero_usage(),
+            model: DECOMPOSE_MODEL.to_owned(),
         })
     }
 

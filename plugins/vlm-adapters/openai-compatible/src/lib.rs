@@ -18,11 +18,12 @@
 //! images, a list of a `text` part and `image_url` parts holding base64
 //! `data:` URLs. With `structured-output = true` (the default)
 //! `response_format` is `{"type": "json_schema", "json_schema": {"name",
-//! "strict": true, "schema"}}` for the plan (node ids as an enum) or the
-//! verdict.
+//! "strict": true, "schema"}}` for the plan (node ids as an enum), the
+//! verdict, or the subgoal list of a decomposition (`{"subgoals": [...]}`).
 //!
 //! ## Reply
-//! `choices[0].message.content` is parsed as the plan or verdict (strict,
+//! `choices[0].message.content` is parsed as the plan, verdict or subgoal
+//! list (strict,
 //! then tolerant, see `momastage_sdk::reply`); `usage` gives
 //! `prompt_tokens`, `completion_tokens`, `total_tokens` and
 //! `completion_tokens_details.reasoning_tokens`. HTTP 429 is
@@ -89,6 +90,7 @@ impl ChatApi for OpenAiCompatible {
                     enumerate,
                 } => ("plan", reply::plan_json_schema(vocabulary, enumerate)),
                 Wanted::Verdict => ("verdict", reply::verdict_json_schema()),
+                Wanted::Subgoals => ("subgoals", reply::subgoals_json_schema()),
             };
             body["response_format"] = json!({
                 "type": "json_schema",

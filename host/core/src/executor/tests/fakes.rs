@@ -15,7 +15,7 @@ use momastage_runtime::skills::{FailureKind, StepOutcome};
 use momastage_scene::Scene;
 use momastage_ssg as ssg;
 
-use crate::executor::{Event, EventSink, Reloads, Replanner, Skills};
+use crate::executor::{AskError, Event, EventSink, Reloads, Replanner, Skills, Unrecorded};
 
 const SCENE: &str = r#"
 name = "test-table"
@@ -269,6 +269,7 @@ pub(crate) fn ok(node: &'static str, after: Readings) -> Scripted {
             logs: Vec::new(),
             calls: Vec::new(),
             duration_ms: 0,
+            unsafe_after: None,
         },
         after,
         cancel: false,
@@ -383,12 +384,13 @@ impl Replanner for FakeReplanner {
         state: &ssg::RobotState,
         _goals: &[ssg::Goal],
         after: Option<&ssg::SkillId>,
-    ) -> Result<Vec<ssg::PlanStep>, String> {
+    ) -> Result<Vec<ssg::PlanStep>, AskError> {
         self.asked
             .push((state.clone(), after.map(ToString::to_string)));
         self.plans
             .pop_front()
             .unwrap_or_else(|| panic!("an unscripted replan from {state:?}"))
+            .map_err(AskError::Failed)
     }
 
     fn set_graph(&mut self, _graph: Arc<ssg::SkillGraph>) {
@@ -399,11 +401,12 @@ impl Replanner for FakeReplanner {
         &mut self,
         node: &ssg::SkillNode,
         _expected: &ssg::RobotState,
-    ) -> Result<(bool, String), String> {
+    ) -> Result<(bool, String), AskError> {
         self.checked.push(node.id.to_string());
         self.checks
             .pop_front()
             .unwrap_or_else(|| panic!("an unscripted scene check of {}", node.id))
+            .map_err(AskError::Failed)
     }
 }
 
@@ -437,8 +440,27 @@ pub(crate) fn update(file: &str, graph: Arc<ssg::SkillGraph>) -> ReloadEvent {
 pub(crate) struct Events(pub Vec<Event>);
 
 impl EventSink for Events {
-    fn event(&mut self, event: &Event) {
+    fn event(&mut self, event: &Event) -> Result<(), Unrecorded> {
         self.0.push(event.clone());
+        Ok(())
+    }
+}
+
+/// A run log that takes the first `n` events, then fails every write (a
+/// full disk); it keeps every event it was given.
+#[derive(Debug, Default)]
+pub(crate) struct FailingLog {
+    pub(crate) events: Events,
+    pub(crate) takes: usize,
+}
+
+impl EventSink for FailingLog {
+    fn event(&mut self, event: &Event) -> Result<(), Unrecorded> {
+        self.events.0.push(event.clone());
+        if self.events.0.len() > self.takes {
+            return Err(Unrecorded("disk full".to_owned()));
+        }
+        Ok(())
     }
 }
 

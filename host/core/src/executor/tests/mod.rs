@@ -3,6 +3,7 @@
 
 pub(crate) mod fakes;
 
+use momastage_runtime::caps::SafeStop;
 use momastage_runtime::skills::FailureKind::{
     Blocked, Cancelled, ForceLimit, GraspMissed, PrecedingFailed, Timeout,
 };
@@ -11,8 +12,9 @@ use momastage_ssg as ssg;
 use super::{Event, ExecOptions, Executor, Reloads, RunEnd, RunReport};
 use crate::events::TerminalCause;
 use fakes::{
-    Events, FakeReloads, FakeReplanner, FakeRobot, FakeSkills, OPEN, PICK, PLACE, Scripted,
-    TO_COUNTER, TO_TABLE, failed, goals, graph, graph_of, node, nodes, ok, reads, steps, update,
+    Events, FailingLog, FakeReloads, FakeReplanner, FakeRobot, FakeSkills, OPEN, PICK, PLACE,
+    Scripted, TO_COUNTER, TO_TABLE, failed, goals, graph, graph_of, node, nodes, ok, reads, steps,
+    update,
 };
 
 /// What one run did.
@@ -132,6 +134,8 @@ fn a_plan_that_goes_as_expected_succeeds() {
             unconfirmed: 0,
             terminal: None,
             final_state: after(&TASK),
+            safe_stop: SafeStop::default(),
+            attempts: Vec::new(),
         }
     );
     assert_eq!(planner.checked, [PLACE]);
@@ -277,6 +281,8 @@ fn a_missed_grasp_is_answered_by_a_recovery_prefix_and_a_replan() {
             unconfirmed: 0,
             terminal: None,
             final_state: after(&TASK),
+            safe_stop: SafeStop::default(),
+            attempts: Vec::new(),
         }
     );
 }
@@ -324,6 +330,8 @@ fn more_deviations_than_the_budget_give_up() {
             unconfirmed: 0,
             terminal: Some(TerminalCause::Tle),
             final_state: after(&[PICK]),
+            safe_stop: SafeStop::default(),
+            attempts: Vec::new(),
         }
     );
 }
@@ -358,6 +366,8 @@ fn a_force_limit_ends_the_run_without_replanning() {
             unconfirmed: 0,
             terminal: Some(TerminalCause::Fle),
             final_state: c0(),
+            safe_stop: SafeStop::default(),
+            attempts: Vec::new(),
         }
     );
     assert!(planner.asked.is_empty());
@@ -692,6 +702,8 @@ fn a_failed_semantic_check_is_a_deviation_replanned_from_what_was_observed() {
             unconfirmed: 0,
             terminal: Some(TerminalCause::Tle),
             final_state: after(&[PICK, TO_COUNTER]),
+            safe_stop: SafeStop::default(),
+            attempts: Vec::new(),
         }
     );
 }
@@ -1006,6 +1018,8 @@ fn a_run_cancelled_during_a_step_ends_before_the_next() {
             unconfirmed: 0,
             terminal: None,
             final_state: after(&[PICK]),
+            safe_stop: SafeStop::default(),
+            attempts: Vec::new(),
         }
     );
 }
@@ -1096,4 +1110,97 @@ fn open_loop_an_unknown_skill_fails_the_run_at_its_step() {
     );
     assert_eq!(ran.report.deviations, 1);
     assert_eq!(ran.report.executed, names(&[PICK]));
+}
+
+#[test]
+fn a_run_whose_log_fails_stops_before_the_step_it_could_not_record() {
+    let scene = fakes::scene();
+    let robot = FakeRobot::new(reads("table", false));
+    // Only the first step may run: an unscripted one would panic.
+    let mut skills = FakeSkills::new(&robot, vec![ok(PICK, reads("table", true))]);
+    let mut planner = FakeReplanner::default();
+    // Takes step 1's start and finish, refuses step 2's start.
+    let mut log = FailingLog {
+        takes: 2,
+        ..FailingLog::default()
+    };
+    let report = Executor {
+        runner: &mut skills,
+        graph: graph(&scene),
+        scene: &scene,
+        robot: &robot,
+        world: None,
+        options: closed(),
+        reloads: None,
+    }
+    .run(&c0(), steps(&TASK), &goals(), &mut planner, &mut log);
+    assert_eq!(report.end, RunEnd::LogFailed("disk full".into()));
+    assert_eq!(report.executed, names(&[PICK]));
+    assert!(skills.left_over().is_empty());
+    assert_eq!(
+        log.events.digest(),
+        [
+            "start 1 left-arm-pick-cup 1/3",
+            "finish 1 left-arm-pick-cup ok []",
+            "start 2 navigate-from-table-to-counter 2/3",
+            "finished log-failed",
+        ]
+    );
+    assert_eq!(report.terminal, None);
+}
+
+#[test]
+fn a_run_whose_end_cannot_be_recorded_ends_log_failed() {
+    let mut planner = FakeReplanner::with_checks(vec![holds("the cup is on the counter")]);
+    let scene = fakes::scene();
+    let robot = FakeRobot::new(reads("table", false));
+    let mut skills = FakeSkills::new(&robot, task_script());
+    // Everything but the end: 6 step events and the check.
+    let mut log = FailingLog {
+        takes: 7,
+        ..FailingLog::default()
+    };
+    let report = Executor {
+        runner: &mut skills,
+        graph: graph(&scene),
+        scene: &scene,
+        robot: &robot,
+        world: None,
+        options: closed(),
+        reloads: None,
+    }
+    .run(&c0(), steps(&TASK), &goals(), &mut planner, &mut log);
+    assert!(
+        matches!(&report.end, RunEnd::LogFailed(why) if why.contains("succeeded")),
+        "{:?}",
+        report.end
+    );
+    let digest = log.events.digest();
+    assert_eq!(
+        &digest[digest.len() - 2..],
+        ["finished succeeded", "finished log-failed"]
+    );
+}
+
+#[test]
+fn a_robot_that_could_not_be_made_safe_after_a_step_does_not_move_again() {
+    let mut pick = ok(PICK, reads("table", true));
+    pick.outcome.unsafe_after = Some(SafeStop {
+        devices: vec![momastage_runtime::caps::DeviceSafeStop {
+            device: "base".into(),
+            action: "not made safe".into(),
+            error: Some("bus-off".into()),
+        }],
+    });
+    let mut planner = FakeReplanner::default();
+    // Only the pick is scripted: a second step would panic.
+    let ran = run(&TASK, vec![pick], &mut planner, closed(), None, None);
+    assert!(
+        matches!(&ran.report.end, RunEnd::Unrecoverable(why)
+            if why.contains("could not be made safe") && why.contains("bus-off")),
+        "{:?}",
+        ran.report.end
+    );
+    assert_eq!(ran.report.executed, names(&[PICK]));
+    assert!(planner.asked.is_empty(), "nothing is replanned");
 }
