@@ -4,6 +4,7 @@ mod adapters;
 mod durability;
 mod eval;
 mod harness;
+mod legacy;
 mod load;
 mod prompts;
 mod reload;
