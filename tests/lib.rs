@@ -137,3 +137,35 @@ pub fn events_so_far(db: &Path) -> usize {
         })
         .unwrap_or(0)
 }
+
+/// Where a session's simulated robot is once the session has opened it.
+pub type SimSlot = std::sync::Arc<std::sync::OnceLock<momastage_backend::setup::SimRobot>>;
+
+/// A session builder on the kitchen with the bundled plugins, the shared
+/// compile cache and the simulated Cobot Magic (seed 0, no noise), and the
+/// slot the simulation lands in when the session opens, so a test can read
+/// (or upset) the simulated devices.
+pub fn simulated_session() -> (momastage_core::session::SessionBuilder, SimSlot) {
+    use momastage_backend::setup::{self, SimSetup};
+    use momastage_core::session::{Backend, BackendInfo, Session};
+    let slot = SimSlot::default();
+    let keep = slot.clone();
+    let builder = Session::builder()
+        .scene("cobot-magic-kitchen")
+        .plugins(plugins_dir())
+        .runtime(momastage_runtime::engine::RuntimeOptions {
+            cache_dir: Some(shared_cache()),
+            ..momastage_runtime::engine::RuntimeOptions::default()
+        })
+        .robot(move |scene| {
+            let sim = setup::simulated(scene, &SimSetup::default())?;
+            let backend = Backend {
+                robot: sim.robot.clone(),
+                world: Some(sim.world.clone()),
+                info: BackendInfo::simulated(0, "off"),
+            };
+            let _ = keep.set(sim);
+            Ok(backend)
+        });
+    (builder, slot)
+}

@@ -50,6 +50,25 @@ impl Reply {
         }
     }
 
+    /// An OpenAI-style chat completion whose message is `content`, with
+    /// 100 prompt and 20 completion tokens.
+    pub fn chat(content: &str) -> Reply {
+        Reply::json(
+            200,
+            &serde_json::json!({
+                "id": "chatcmpl-scripted",
+                "object": "chat.completion",
+                "model": "scripted",
+                "choices": [{
+                    "index": 0,
+                    "message": { "role": "assistant", "content": content },
+                    "finish_reason": "stop"
+                }],
+                "usage": { "prompt_tokens": 100, "completion_tokens": 20, "total_tokens": 120 }
+            }),
+        )
+    }
+
     pub fn header(mut self, k: &str, v: &str) -> Reply {
         self.headers.push((k.into(), v.into()));
         self

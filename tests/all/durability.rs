@@ -8,13 +8,12 @@ use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use momastage_backend::setup::{self, CobotMagic, SimSetup};
+use momastage_backend::setup::CobotMagic;
 use momastage_core::db::RunDb;
 use momastage_core::executor::{Event, EventSink, RunEnd, Unrecorded};
-use momastage_core::session::{Backend, BackendInfo, RunOptions, Session};
+use momastage_core::session::RunOptions;
 use momastage_runtime::caps::Robot;
-use momastage_runtime::engine::RuntimeOptions;
-use momastage_tests::{events_so_far, host_binary, plugins_dir, shared_cache};
+use momastage_tests::{events_so_far, host_binary, plugins_dir, shared_cache, simulated_session};
 
 /// Takes the run log's write lock from a second connection when step 2
 /// starts (a writer that never lets go), and lets go once the run has
@@ -49,30 +48,14 @@ impl EventSink for SecondWriter {
 fn a_run_whose_log_cannot_be_written_stops_the_robot_and_ends_log_failed() {
     let dir = tempfile::tempdir().expect("tempdir");
     let db = dir.path().join("runs.sqlite");
-    let devices: Arc<Mutex<Option<Arc<CobotMagic>>>> = Arc::default();
-    let keep = devices.clone();
-    let session = Session::builder()
-        .scene("cobot-magic-kitchen")
-        .plugins(plugins_dir())
-        .runtime(RuntimeOptions {
-            cache_dir: Some(shared_cache()),
-            ..RuntimeOptions::default()
-        })
-        .robot(move |scene| {
-            let sim = setup::simulated(scene, &SimSetup::default())?;
-            *keep.lock().expect("devices") = Some(sim.devices.clone());
-            Ok(Backend {
-                robot: sim.robot,
-                world: Some(sim.world),
-                info: BackendInfo::simulated(0, "off"),
-            })
-        })
+    let (builder, sim) = simulated_session();
+    let session = builder
         .run_log(&db)
         .run_log_busy_timeout(Duration::from_millis(100))
         .open()
         .expect("session");
     let robot: Arc<dyn Robot> = session.robot().cloned().expect("a robot");
-    let devices = devices.lock().expect("devices").clone().expect("simulated");
+    let devices = sim.get().expect("simulated").devices.clone();
     let task = session.task("medium-breakfast").expect("task");
     let mut run = session
         .start_run(&task, RunOptions::default())
@@ -174,29 +157,10 @@ impl EventSink for PanicsAtSecondStep {
 fn a_panic_during_a_watched_run_stops_the_robot_and_does_not_hang() {
     let dir = tempfile::tempdir().expect("tempdir");
     let db = dir.path().join("runs.sqlite");
-    let devices: Arc<Mutex<Option<Arc<CobotMagic>>>> = Arc::default();
-    let keep = devices.clone();
-    let session = Session::builder()
-        .scene("cobot-magic-kitchen")
-        .plugins(plugins_dir())
-        .runtime(RuntimeOptions {
-            cache_dir: Some(shared_cache()),
-            ..RuntimeOptions::default()
-        })
-        .robot(move |scene| {
-            let sim = setup::simulated(scene, &SimSetup::default())?;
-            *keep.lock().expect("devices") = Some(sim.devices.clone());
-            Ok(Backend {
-                robot: sim.robot,
-                world: Some(sim.world),
-                info: BackendInfo::simulated(0, "off"),
-            })
-        })
-        .run_log(&db)
-        .open()
-        .expect("session");
+    let (builder, sim) = simulated_session();
+    let session = builder.run_log(&db).open().expect("session");
     let robot: Arc<dyn Robot> = session.robot().cloned().expect("a robot");
-    let devices = devices.lock().expect("devices").clone().expect("simulated");
+    let devices = sim.get().expect("simulated").devices.clone();
     let task = session.task("medium-breakfast").expect("task");
     // Watching the plugin folder: the watcher thread must end with the run.
     let mut run = session

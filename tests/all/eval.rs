@@ -58,20 +58,7 @@ fn records(db: &Path) -> BTreeMap<String, Value> {
 }
 
 fn chat(content: &str) -> Reply {
-    Reply::json(
-        200,
-        &json!({
-            "id": "chatcmpl-eval",
-            "object": "chat.completion",
-            "model": "scripted",
-            "choices": [{
-                "index": 0,
-                "message": { "role": "assistant", "content": content },
-                "finish_reason": "stop"
-            }],
-            "usage": { "prompt_tokens": 100, "completion_tokens": 20, "total_tokens": 120 }
-        }),
-    )
+    Reply::chat(content)
 }
 
 fn plan(nodes: &[&str]) -> String {

@@ -246,49 +246,6 @@ fn the_agnostic_set_table_opens_the_receptacles_before_reaching_in() {
 }
 
 #[test]
-fn a_killed_run_leaves_its_log_and_is_marked_interrupted() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let db = dir.path().join("runs.sqlite");
-    let mut child = Command::new(host_binary())
-        .arg("run")
-        .arg("--plugins")
-        .arg(plugins_dir())
-        .arg("--db")
-        .arg(&db)
-        .args(["--task", "hard-rearrange-everything", "--method", "gt"])
-        .env("MOMASTAGE_CACHE_DIR", shared_cache())
-        .stdout(std::process::Stdio::null())
-        .spawn()
-        .expect("spawn");
-    // Wait until a few steps are recorded, then kill -9 (generous: the
-    // host may first compile every component on a loaded machine).
-    let deadline = Instant::now() + Duration::from_secs(600);
-    let seen = loop {
-        let n = events_so_far(&db);
-        if n >= 4 {
-            break n;
-        }
-        assert!(Instant::now() < deadline, "the run never got going");
-        if let Ok(Some(status)) = child.try_wait() {
-            panic!("the run ended ({status}) before it could be killed");
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    };
-    child.kill().expect("kill -9");
-    let _ = child.wait();
-
-    let (status, events) = events(&db);
-    assert_eq!(status, "interrupted");
-    assert!(
-        events.len() >= seen,
-        "{} events after kill, {seen} before",
-        events.len()
-    );
-    assert!(events.iter().all(|(k, _)| k != "finished"));
-    assert_eq!(events[0].0, "step-started");
-}
-
-#[test]
 fn a_robot_table_in_the_configuration_drives_the_real_robot_and_names_a_missing_interface() {
     let dir = tempfile::tempdir().expect("tempdir");
     let db = dir.path().join("runs.sqlite");

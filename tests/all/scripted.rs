@@ -12,22 +12,8 @@ use momastage_tests::server::{Reply, Seen, Server};
 use momastage_tests::{host_binary, newest_run, plugins_dir, shared_cache};
 use serde_json::{Value, json};
 
-/// A chat-completions reply whose message is `content`.
 fn chat(content: &str) -> Reply {
-    Reply::json(
-        200,
-        &json!({
-            "id": "chatcmpl-e2e",
-            "object": "chat.completion",
-            "model": "scripted",
-            "choices": [{
-                "index": 0,
-                "message": { "role": "assistant", "content": content },
-                "finish_reason": "stop"
-            }],
-            "usage": { "prompt_tokens": 100, "completion_tokens": 20, "total_tokens": 120 }
-        }),
-    )
+    Reply::chat(content)
 }
 
 fn plan_json(nodes: &[&str]) -> String {

@@ -18,7 +18,7 @@ use momastage_backend::robot::DriverRobot;
 use momastage_backend::setup::{self, CobotMagic, PiperFault, SimRobot, SimSetup};
 use momastage_core::executor::{Event, EventSink, RunEnd, Unrecorded};
 use momastage_core::monitor;
-use momastage_core::session::{Backend, BackendInfo, RunOptions, Session};
+use momastage_core::session::RunOptions;
 use momastage_runtime::caps::{
     ActionChunk, ArmState, CallControl, CapabilityError, GripperReading, Image, Observation,
     OdometryReading, Pose, Pose2d, Robot, SafeStop,
@@ -391,32 +391,9 @@ impl EventSink for SilenceLeftArm {
 
 #[test]
 fn an_arm_falling_silent_mid_run_is_a_deviation_and_the_arm_is_halted() {
-    let held: Arc<Mutex<Option<SimRobot>>> = Arc::new(Mutex::new(None));
-    let keep = held.clone();
-    let session = Session::builder()
-        .scene("cobot-magic-kitchen")
-        .plugins(plugins_dir())
-        .runtime(RuntimeOptions {
-            cache_dir: Some(shared_cache()),
-            ..RuntimeOptions::default()
-        })
-        .robot(move |scene| {
-            let sim = setup::simulated(scene, &SimSetup::default())?;
-            let backend = Backend {
-                robot: sim.robot.clone(),
-                world: Some(sim.world.clone()),
-                info: BackendInfo::simulated(0, "off"),
-            };
-            *keep.lock().unwrap_or_else(PoisonError::into_inner) = Some(sim);
-            Ok(backend)
-        })
-        .open()
-        .expect("session");
-    let sim = held
-        .lock()
-        .unwrap_or_else(PoisonError::into_inner)
-        .take()
-        .expect("the simulation");
+    let (builder, slot) = momastage_tests::simulated_session();
+    let session = builder.open().expect("session");
+    let sim = slot.get().expect("the simulation");
     let task = session.task("easy-plate-to-cupboard").expect("task");
     let mut run = session
         .start_run(&task, RunOptions::default())

@@ -1112,16 +1112,18 @@ fn open_loop_an_unknown_skill_fails_the_run_at_its_step() {
     assert_eq!(ran.report.executed, names(&[PICK]));
 }
 
-#[test]
-fn a_run_whose_log_fails_stops_before_the_step_it_could_not_record() {
+/// Run [`TASK`] with the skills playing `script` into a run log that
+/// takes `takes` events; every scripted step must run.
+fn run_into_failing_log(
+    script: Vec<Scripted>,
+    planner: &mut FakeReplanner,
+    takes: usize,
+) -> (RunReport, FailingLog) {
     let scene = fakes::scene();
     let robot = FakeRobot::new(reads("table", false));
-    // Only the first step may run: an unscripted one would panic.
-    let mut skills = FakeSkills::new(&robot, vec![ok(PICK, reads("table", true))]);
-    let mut planner = FakeReplanner::default();
-    // Takes step 1's start and finish, refuses step 2's start.
+    let mut skills = FakeSkills::new(&robot, script);
     let mut log = FailingLog {
-        takes: 2,
+        takes,
         ..FailingLog::default()
     };
     let report = Executor {
@@ -1133,10 +1135,19 @@ fn a_run_whose_log_fails_stops_before_the_step_it_could_not_record() {
         options: closed(),
         reloads: None,
     }
-    .run(&c0(), steps(&TASK), &goals(), &mut planner, &mut log);
+    .run(&c0(), steps(&TASK), &goals(), planner, &mut log);
+    assert!(skills.left_over().is_empty(), "{:?}", skills.left_over());
+    (report, log)
+}
+
+#[test]
+fn a_run_whose_log_fails_stops_before_the_step_it_could_not_record() {
+    // Only the first step may run: an unscripted one would panic. The log
+    // takes step 1's start and finish, and refuses step 2's start.
+    let mut planner = FakeReplanner::default();
+    let (report, log) = run_into_failing_log(vec![ok(PICK, reads("table", true))], &mut planner, 2);
     assert_eq!(report.end, RunEnd::LogFailed("disk full".into()));
     assert_eq!(report.executed, names(&[PICK]));
-    assert!(skills.left_over().is_empty());
     assert_eq!(
         log.events.digest(),
         [
@@ -1152,24 +1163,8 @@ fn a_run_whose_log_fails_stops_before_the_step_it_could_not_record() {
 #[test]
 fn a_run_whose_end_cannot_be_recorded_ends_log_failed() {
     let mut planner = FakeReplanner::with_checks(vec![holds("the cup is on the counter")]);
-    let scene = fakes::scene();
-    let robot = FakeRobot::new(reads("table", false));
-    let mut skills = FakeSkills::new(&robot, task_script());
     // Everything but the end: 6 step events and the check.
-    let mut log = FailingLog {
-        takes: 7,
-        ..FailingLog::default()
-    };
-    let report = Executor {
-        runner: &mut skills,
-        graph: graph(&scene),
-        scene: &scene,
-        robot: &robot,
-        world: None,
-        options: closed(),
-        reloads: None,
-    }
-    .run(&c0(), steps(&TASK), &goals(), &mut planner, &mut log);
+    let (report, log) = run_into_failing_log(task_script(), &mut planner, 7);
     assert!(
         matches!(&report.end, RunEnd::LogFailed(why) if why.contains("succeeded")),
         "{:?}",
