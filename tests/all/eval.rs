@@ -293,3 +293,46 @@ fn sharded_and_merged_or_interrupted_and_resumed_equals_one_run() {
         "{err}"
     );
 }
+
+#[test]
+fn an_evaluation_recorded_to_cassettes_replays_offline_to_the_same_records() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let server = scripted();
+    let config = |endpoint: &str| {
+        format!(
+            "[adapters.scripted]\nplugin = \"openai-compatible\"\nendpoint = \"{endpoint}\"\nmodel = \"scripted\"\ntimeout-ms = 10000\n"
+        )
+    };
+    std::fs::write(d.join("live.toml"), config(&server.url("/v1"))).expect("config");
+    let run = |config: &str, results: &str, cassettes: (&str, &str)| {
+        ok(&eval(
+            d,
+            &[
+                "smoke",
+                "--adapter",
+                "scripted",
+                "--config",
+                config,
+                "--results",
+                results,
+                "--out",
+                &format!("{results}.out"),
+                cassettes.0,
+                cassettes.1,
+            ],
+        ))
+    };
+    run("live.toml", "recorded.sqlite", ("--record", "cassettes"));
+    let recorded = records(&d.join("recorded.sqlite"));
+    assert_eq!(recorded.len(), 12);
+    let files = std::fs::read_dir(d.join("cassettes"))
+        .expect("cassettes")
+        .count();
+    assert_eq!(files, 12, "one cassette per episode");
+
+    // Offline: the endpoint now refuses every connection.
+    std::fs::write(d.join("offline.toml"), config("http://127.0.0.1:9/v1")).expect("config");
+    run("offline.toml", "replayed.sqlite", ("--replay", "cassettes"));
+    assert_eq!(records(&d.join("replayed.sqlite")), recorded);
+}

@@ -428,3 +428,76 @@ fn db_totals(db: &Path) -> i64 {
     let row = log.runs().expect("runs").into_iter().next().expect("a run");
     row.totals.expect("totals at the end").model_calls
 }
+
+/// A run recorded to a cassette replays offline: the same verdicts, steps,
+/// tokens and outcome, without a request to the model; a replay asked a
+/// different question stops naming the first difference.
+#[test]
+fn a_recorded_run_replays_from_its_cassette_without_the_model() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let db = dir.path().join("runs.sqlite");
+    let cassette = dir.path().join("run.cassette.jsonl");
+    let cassette_arg = cassette.to_string_lossy().into_owned();
+    // A broken first proposal, then the repair.
+    let (server, prompts) = model(vec![
+        plan_json(&[
+            "navigate-from-dining-table-to-cupboard",
+            "left-arm-place-blue-plate",
+            "navigate-from-cupboard-to-dining-table",
+        ]),
+        plan_json(&GROUND_TRUTH),
+    ]);
+    let task = ["--task", "easy-plate-to-cupboard"];
+    let out = run(
+        &db,
+        &server,
+        &[&task[..], &["--record", &cassette_arg]].concat(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let recorded = newest_run(&db);
+    let asked = prompts.lock().expect("prompts").len();
+    assert_eq!(asked, 2);
+
+    let out = run(
+        &db,
+        &server,
+        &[&task[..], &["--replay", &cassette_arg]].concat(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        prompts.lock().expect("prompts").len(),
+        asked,
+        "the replay sent nothing to the model"
+    );
+    let replayed = newest_run(&db);
+    assert_eq!(replayed.status, recorded.status);
+    assert_eq!(replayed.verdicts, recorded.verdicts);
+    assert_eq!(nodes_run(&replayed.events), nodes_run(&recorded.events));
+    assert_eq!(db_totals(&db), {
+        let log = momastage_core::db::RunDb::open(&db).expect("run db");
+        let rows = log.runs().expect("runs");
+        rows[1].totals.expect("totals").model_calls
+    });
+
+    // Another task asks other questions: the replay refuses to answer them.
+    let out = run(
+        &db,
+        &server,
+        &["--task", "easy-bread-to-table", "--replay", &cassette_arg],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("request 1 (plan) has another prompt than recorded"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("run.cassette.jsonl"), "{stderr}");
+}

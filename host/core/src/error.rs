@@ -97,6 +97,17 @@ pub enum Error {
     /// A record of a run could not be written; the run stopped there.
     #[error(transparent)]
     Unrecorded(#[from] crate::events::Unrecorded),
+    /// A cassette of model exchanges that cannot be read or written.
+    #[error("cassette {}: {what}", path.display())]
+    Cassette {
+        path: PathBuf,
+        what: String,
+        #[source]
+        source: Option<std::io::Error>,
+    },
+    /// A replayed cassette does not answer the run's requests.
+    #[error("{0}")]
+    CassetteMismatch(String),
     /// A database error with nothing to add.
     #[error(transparent)]
     Db(#[from] rusqlite::Error),

@@ -201,6 +201,10 @@ pub struct RunReport {
     /// What making the robot safe at the end of the run did to each device
     /// (empty until the session has made it safe).
     pub safe_stop: momastage_runtime::caps::SafeStop,
+    /// The first request a replayed cassette could not answer: the run
+    /// did not go as recorded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cassette_mismatch: Option<String>,
     /// The model calls of the execution (replans, scene checks), in order;
     /// the run log has them already (not repeated in the summary).
     #[serde(skip)]

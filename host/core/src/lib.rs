@@ -50,6 +50,7 @@
 //! written — with the runtime's, the scene's or the backend's error as its
 //! cause.
 
+pub mod cassette;
 pub mod db;
 mod error;
 pub mod events;

@@ -2,8 +2,8 @@
 //! nodes, and the initial state read from the robot.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
 
 use crate::error::{BoxError, Error, Result};
 use momastage_runtime::adapter::{self, Adapter, AdapterConfig};
@@ -13,11 +13,12 @@ use momastage_runtime::skills::SkillRunner;
 use momastage_scene::DEFAULT_SCENE;
 use momastage_ssg as ssg;
 
+use crate::cassette::{Cassette, Recording, Replaying};
 use crate::db::{PluginRecord, Recorder, RunDb, RunInfo};
 use crate::events::Unrecorded;
 use crate::executor::{Event, EventSink, ExecOptions, Executor, Reloads, RunReport};
 use crate::observe::SceneObserver;
-use crate::planner::{Method, Planned, Planner};
+use crate::planner::{Method, Model, Planned, Planner};
 use crate::prompt::PromptProfile;
 
 use momastage_runtime::caps::Robot;
@@ -343,6 +344,9 @@ pub struct RunOptions {
     /// Watch the plugin folder and swap changed skills and the adapter in
     /// between steps.
     pub watch: bool,
+    /// Record every model exchange to a cassette, or answer from one
+    /// instead of calling the model.
+    pub cassette: Option<Cassette>,
 }
 
 impl Default for RunOptions {
@@ -354,6 +358,7 @@ impl Default for RunOptions {
             max_recoveries: ExecOptions::default().max_recoveries,
             retry_backoff: std::time::Duration::from_secs(1),
             watch: false,
+            cassette: None,
         }
     }
 }
@@ -438,6 +443,24 @@ impl Session {
         Task::from_scene(&self.scene, id)
     }
 
+    /// The model a planning round asks: the adapter, recording to a
+    /// cassette when asked, or a cassette's replay (no adapter starts);
+    /// with the replay's mismatch handle.
+    fn model(&self, options: &RunOptions) -> Result<(Box<dyn Model>, Option<Mismatch>)> {
+        Ok(match &options.cassette {
+            None => (Box::new(self.start_adapter()?), None),
+            Some(Cassette::Record(path)) => (
+                Box::new(Recording::create(self.start_adapter()?, path)?),
+                None,
+            ),
+            Some(Cassette::Replay(path)) => {
+                let replay = Replaying::open(path)?;
+                let mismatch = replay.mismatch();
+                (Box::new(replay), Some(mismatch))
+            }
+        })
+    }
+
     fn start_adapter(&self) -> Result<Adapter> {
         let (name, plugin, config) = &self.adapter;
         let loaded = adapter::find(&self.plugins, plugin).ok_or_else(|| Error::NoAdapter {
@@ -452,7 +475,7 @@ impl Session {
     /// `backend` gives its camera frames and scene observations.
     fn planner<'a>(
         &'a self,
-        adapter: &'a mut Adapter,
+        adapter: &'a mut dyn Model,
         task: &Task,
         options: &RunOptions,
         backend: Option<&'a Backend>,
@@ -484,10 +507,13 @@ impl Session {
     /// [`Planned::plan`] is `None`.
     pub fn plan(&self, task: &Task, options: &RunOptions) -> Result<PlanOutcome> {
         let c0 = self.scene.initial_state()?;
-        let mut adapter = self.start_adapter()?;
+        let (mut model, mismatch) = self.model(options)?;
         let planned = self
-            .planner(&mut adapter, task, options, None, None)
+            .planner(model.as_mut(), task, options, None, None)
             .plan_task(&c0, &task.goals);
+        if let Some(why) = mismatch.and_then(|m| take_mismatch(&m)) {
+            return Err(Error::CassetteMismatch(why));
+        }
         Ok(PlanOutcome {
             initial: c0,
             planned,
@@ -515,7 +541,7 @@ impl Session {
             }
             None => None,
         };
-        let adapter = self.start_adapter()?;
+        let (model, mismatch) = self.model(&options)?;
         let runner = SkillRunner::new(
             &self.runtime,
             &self.plugins.plugins,
@@ -528,7 +554,8 @@ impl Session {
             task: task.clone(),
             options,
             initial: c0,
-            adapter,
+            model,
+            mismatch,
             runner,
             log,
             planned: None,
@@ -565,6 +592,13 @@ impl Session {
                 .collect(),
         }
     }
+}
+
+/// Where a replayed cassette keeps its first mismatch.
+type Mismatch = Arc<Mutex<Option<String>>>;
+
+fn take_mismatch(m: &Mismatch) -> Option<String> {
+    m.lock().unwrap_or_else(PoisonError::into_inner).clone()
 }
 
 /// How long a run waits for the robot's first fresh readings (robot
@@ -636,7 +670,9 @@ pub struct Run<'s> {
     task: Task,
     options: RunOptions,
     initial: ssg::RobotState,
-    adapter: Adapter,
+    model: Box<dyn Model>,
+    /// A replayed cassette's first mismatch.
+    mismatch: Option<Mismatch>,
     runner: SkillRunner<'s>,
     log: Option<(&'s RunDb, i64)>,
     planned: Option<Planned>,
@@ -657,6 +693,16 @@ impl<'s> Run<'s> {
     #[must_use]
     pub fn id(&self) -> Option<i64> {
         self.log.map(|(_, id)| id)
+    }
+
+    /// The first request a replayed cassette could not answer (another
+    /// kind or prompt than recorded, or past its end); `None` when the
+    /// run replays no cassette or every request matched so far.
+    #[must_use]
+    pub fn cassette_mismatch(&self) -> Option<String> {
+        self.mismatch
+            .as_ref()
+            .and_then(|m| m.lock().unwrap_or_else(PoisonError::into_inner).clone())
     }
 
     /// The state observed before anything moved.
@@ -680,7 +726,7 @@ impl<'s> Run<'s> {
     fn planner(&mut self) -> Planner<'_> {
         let record = self.log.map(|(db, id)| db.recorder(id));
         self.session.planner(
-            &mut self.adapter,
+            self.model.as_mut(),
             &self.task,
             &self.options,
             Some(self.backend),
@@ -700,6 +746,12 @@ impl<'s> Run<'s> {
         let initial = self.initial.clone();
         let goals = self.task.goals.clone();
         let planned = self.planner().plan_task(&initial, &goals);
+        if let Some(why) = self.cassette_mismatch() {
+            if let Some((db, id)) = self.log {
+                let _ = db.end_run(id, "no-plan", &planned.attempts);
+            }
+            return Err(Error::CassetteMismatch(why));
+        }
         if let Some((db, id)) = self.log {
             if let Some(e) = &planned.unrecorded {
                 // Best effort: the log already failed once.
@@ -758,6 +810,7 @@ impl<'s> Run<'s> {
         let stop = guard.stop_now();
         let mut result = result?;
         result.safe_stop = stop;
+        result.cassette_mismatch = self.cassette_mismatch();
         if let Some((db, id)) = log {
             db.end_run(id, result.end.status(), &result)?;
         }
@@ -789,7 +842,7 @@ impl<'s> Run<'s> {
         // Field by field, so the executor can borrow the runner beside it.
         let record = self.log.map(|(db, id)| db.recorder(id));
         let mut planner = self.session.planner(
-            &mut self.adapter,
+            self.model.as_mut(),
             &self.task,
             &self.options,
             Some(self.backend),

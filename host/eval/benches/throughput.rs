@@ -50,6 +50,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         },
         stop: Arc::new(Stop::default()),
         limit: None,
+        cassettes: None,
     };
     let started = Instant::now();
     let summary = runner::run(&protocol, &results, &options, factory, &mut |_| {})?;

@@ -18,6 +18,7 @@
 //!     shard: Shard::ALL,
 //!     stop: Arc::new(Stop::default()),
 //!     limit: None,
+//!     cassettes: None,
 //! };
 //! let factory = Arc::new(|adapter: &str| Ok(Session::builder().adapter(adapter, adapter, Default::default())));
 //! let summary = runner::run(&protocol, &results, &options, factory, &mut |p| eprintln!("{}", p.line()))?;

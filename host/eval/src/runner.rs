@@ -20,6 +20,7 @@ use std::time::{Duration, Instant};
 
 use momastage_backend::outcomes::OutcomeModel;
 use momastage_backend::setup::SimSetup;
+use momastage_core::cassette::Cassette;
 use momastage_core::events::Unrecorded;
 use momastage_core::executor::{Event, EventSink, RunEnd};
 use momastage_core::prompt::PromptProfile;
@@ -50,6 +51,29 @@ pub struct RunnerOptions {
     pub stop: Arc<Stop>,
     /// Stop after this many episodes (for benchmarks and tests).
     pub limit: Option<usize>,
+    /// Record each episode's model exchanges to a cassette in this folder,
+    /// or replay them from one (see [`Cassettes`]).
+    pub cassettes: Option<Cassettes>,
+}
+
+/// A folder of cassettes, one per episode (`<episode id with / as ~>.jsonl`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Cassettes {
+    /// Call the model and record every exchange.
+    Record(PathBuf),
+    /// Answer from the recorded exchanges; no model is called.
+    Replay(PathBuf),
+}
+
+impl Cassettes {
+    /// The cassette of `key`.
+    fn of(&self, key: &crate::protocol::EpisodeKey) -> Cassette {
+        let file = format!("{}.jsonl", key.id().replace('/', "~"));
+        match self {
+            Cassettes::Record(dir) => Cassette::Record(dir.join(file)),
+            Cassettes::Replay(dir) => Cassette::Replay(dir.join(file)),
+        }
+    }
 }
 
 /// Where a run stands.
@@ -171,6 +195,7 @@ pub fn run(
         max_recoveries: protocol.max_recoveries,
         plugins: options.plugins.clone(),
         models,
+        cassettes: options.cassettes.clone(),
     };
     std::thread::scope(|scope| -> Result<()> {
         for _ in 0..options.workers.max(1) {
@@ -228,6 +253,7 @@ struct Settings {
     max_recoveries: usize,
     plugins: PathBuf,
     models: BTreeMap<String, Option<Arc<OutcomeModel>>>,
+    cassettes: Option<Cassettes>,
 }
 
 /// Runs of at most 64 episodes sharing an adapter and a scene.
@@ -399,6 +425,7 @@ fn episode(
                 max_recoveries: settings.max_recoveries,
                 retry_backoff: Duration::from_secs(1),
                 watch: false,
+                cassette: settings.cassettes.as_ref().map(|c| c.of(&e.key)),
             },
         )
         .map_err(|err| chain(&err))?;
@@ -415,6 +442,9 @@ fn episode(
             let report = run.execute(&mut Discard).map_err(|err| chain(&err))?;
             if report.end == RunEnd::Cancelled {
                 return Ok(None);
+            }
+            if let Some(why) = &report.cassette_mismatch {
+                return Err(format!("episode {}: {why}", e.key.id()));
             }
             if let (Some(r), Some(t0)) = (robot, t0) {
                 timing.robot_s = r.now().saturating_sub(t0).as_secs_f64();

@@ -57,7 +57,7 @@ pub struct Edge {
 
 /// One step of a plan as an adapter proposed it: a node name (not yet
 /// known to be a skill id) and the values of its parameters.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct PlanStep {
     pub node: String,
     pub args: Vec<ssg::Argument>,
@@ -105,7 +105,7 @@ pub struct PlanRequest {
 }
 
 /// Tokens the back end reports for one call.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Usage {
     pub prompt_tokens: u32,
     pub completion_tokens: u32,
@@ -115,7 +115,7 @@ pub struct Usage {
 }
 
 /// An adapter's plan.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Proposal {
     pub steps: Vec<PlanStep>,
     pub usage: Usage,
@@ -138,7 +138,7 @@ pub struct DecomposeRequest {
 }
 
 /// An adapter's decomposition.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Decomposition {
     /// Subgoal instructions, in order.
     pub subgoals: Vec<String>,
@@ -166,7 +166,7 @@ pub struct CheckRequest {
 }
 
 /// An adapter's answer to a scene check.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Verdict {
     /// The scene shows the expected outcome.
     pub holds: bool,
@@ -176,7 +176,7 @@ pub struct Verdict {
 }
 
 /// An error status from the back end.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct HttpFailure {
     pub status: u16,
     /// The start of the response body.
@@ -184,7 +184,7 @@ pub struct HttpFailure {
 }
 
 /// A reply that could not be read as a plan or verdict.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Malformed {
     /// What was wrong, e.g. "truncated JSON at byte 812".
     pub reason: String,
@@ -194,7 +194,7 @@ pub struct Malformed {
 
 /// An adapter's own error (the call ran; the adapter says why it has no
 /// answer).
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error, serde::Serialize, serde::Deserialize)]
 pub enum AdapterError {
     /// A required setting is missing or invalid.
     #[error("not configured: {0}")]

@@ -71,6 +71,15 @@ pub struct RunEvalArgs {
     /// Stop after this many episodes (the rest run next time).
     #[arg(long)]
     pub limit: Option<usize>,
+    /// Record every episode's model exchanges to a cassette in this folder
+    /// (one file per episode).
+    #[arg(long, value_name = "DIR", conflicts_with = "replay")]
+    pub record: Option<PathBuf>,
+    /// Answer every model request from the cassettes in this folder, as
+    /// recorded: offline, no model called; a request that differs from its
+    /// recording stops the evaluation naming it.
+    #[arg(long, value_name = "DIR")]
+    pub replay: Option<PathBuf>,
     /// No progress line.
     #[arg(long)]
     pub quiet: bool,
@@ -247,6 +256,11 @@ fn run_protocol(a: &RunEvalArgs) -> Result<ExitCode> {
         shard: a.shard,
         stop: stop.clone(),
         limit: a.limit,
+        cassettes: match (&a.record, &a.replay) {
+            (Some(dir), _) => Some(runner::Cassettes::Record(dir.clone())),
+            (None, Some(dir)) => Some(runner::Cassettes::Replay(dir.clone())),
+            (None, None) => None,
+        },
     };
     let config = Arc::new(config);
     let factory: Arc<runner::SessionFactory> = Arc::new(move |adapter: &str| {

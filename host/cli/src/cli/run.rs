@@ -392,6 +392,9 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
     let started = std::time::Instant::now();
     let t_robot = robot.now();
     let result = run.execute(&mut sink)?;
+    if let Some(why) = &result.cassette_mismatch {
+        eprintln!("error: the run did not go as recorded: {why}");
+    }
     let status = db::status_of(&result.end);
     let robot_s = robot.now().saturating_sub(t_robot).as_secs_f64();
     print_summary(status, &result, &task, robot_s, started);
@@ -401,11 +404,13 @@ pub fn run(a: &RunArgs) -> Result<ExitCode> {
             db.path().display()
         );
     }
-    Ok(if result.end == RunEnd::Succeeded {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    Ok(
+        if result.end == RunEnd::Succeeded && result.cassette_mismatch.is_none() {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        },
+    )
 }
 
 /// The session on `a`'s scene, adapter, plugins, robot and run log, and

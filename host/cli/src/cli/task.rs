@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
+use momastage_core::cassette::Cassette;
 use momastage_core::monitor::state_text;
 use momastage_core::planner::Attempt;
 use momastage_core::planner::Method;
@@ -49,6 +50,14 @@ pub struct TaskArgs {
     /// Proposals verified per planning round before giving up.
     #[arg(long, default_value_t = 3)]
     pub max_attempts: usize,
+    /// Record every model exchange (prompt and reply) to this cassette.
+    #[arg(long, value_name = "FILE", conflicts_with = "replay")]
+    pub record: Option<PathBuf>,
+    /// Answer every model request from this cassette, as recorded: offline,
+    /// no model is called; a request that differs from its recording ends
+    /// the run naming it.
+    #[arg(long, value_name = "FILE")]
+    pub replay: Option<PathBuf>,
 }
 
 impl TaskArgs {
@@ -59,6 +68,11 @@ impl TaskArgs {
             method: self.method,
             profile: self.prompt_profile,
             max_attempts: self.max_attempts,
+            cassette: match (&self.record, &self.replay) {
+                (Some(f), _) => Some(Cassette::Record(f.clone())),
+                (None, Some(f)) => Some(Cassette::Replay(f.clone())),
+                (None, None) => None,
+            },
             ..RunOptions::default()
         }
     }

@@ -133,6 +133,7 @@ impl Executor<'_> {
             terminal,
             final_state: run.state,
             safe_stop: momastage_runtime::caps::SafeStop::default(),
+            cassette_mismatch: None,
             attempts: Vec::new(),
         }
     }

@@ -135,6 +135,7 @@ fn a_plan_that_goes_as_expected_succeeds() {
             terminal: None,
             final_state: after(&TASK),
             safe_stop: SafeStop::default(),
+            cassette_mismatch: None,
             attempts: Vec::new(),
         }
     );
@@ -282,6 +283,7 @@ fn a_missed_grasp_is_answered_by_a_recovery_prefix_and_a_replan() {
             terminal: None,
             final_state: after(&TASK),
             safe_stop: SafeStop::default(),
+            cassette_mismatch: None,
             attempts: Vec::new(),
         }
     );
@@ -331,6 +333,7 @@ fn more_deviations_than_the_budget_give_up() {
             terminal: Some(TerminalCause::Tle),
             final_state: after(&[PICK]),
             safe_stop: SafeStop::default(),
+            cassette_mismatch: None,
             attempts: Vec::new(),
         }
     );
@@ -367,6 +370,7 @@ fn a_force_limit_ends_the_run_without_replanning() {
             terminal: Some(TerminalCause::Fle),
             final_state: c0(),
             safe_stop: SafeStop::default(),
+            cassette_mismatch: None,
             attempts: Vec::new(),
         }
     );
@@ -703,6 +707,7 @@ fn a_failed_semantic_check_is_a_deviation_replanned_from_what_was_observed() {
             terminal: Some(TerminalCause::Tle),
             final_state: after(&[PICK, TO_COUNTER]),
             safe_stop: SafeStop::default(),
+            cassette_mismatch: None,
             attempts: Vec::new(),
         }
     );
@@ -1019,6 +1024,7 @@ fn a_run_cancelled_during_a_step_ends_before_the_next() {
             terminal: None,
             final_state: after(&[PICK]),
             safe_stop: SafeStop::default(),
+            cassette_mismatch: None,
             attempts: Vec::new(),
         }
     );
