@@ -279,6 +279,22 @@ fn test() -> Result<()> {
     }
     build()?;
     run(cargo().args(["test"]))?;
+    // The guest crates' own tests, natively: the SDK once per world (one
+    // world per invocation), the adapters with its adapter world.
+    run(cargo().args(["test", "-p", "momastage-sdk", "--features", "skill"]))?;
+    run(cargo().args([
+        "test",
+        "-p",
+        "momastage-sdk",
+        "--features",
+        "adapter",
+        "-p",
+        "momastage-adapter-offline",
+        "-p",
+        "momastage-adapter-openai-compatible",
+        "-p",
+        "momastage-adapter-gemini",
+    ]))?;
     let own = scaffold::skill_crates_with_tests();
     if !own.is_empty() {
         run(cargo()

@@ -63,7 +63,11 @@ pub fn parse_verdict(reply: &str) -> Result<(bool, String), AdapterError> {
 /// `malformed-reply` as for [`parse_plan`] (a subgoal that is no string or
 /// is empty, too); `empty-plan` for no subgoals.
 pub fn parse_subgoals(reply: &str) -> Result<Vec<String>, AdapterError> {
-    let value = find_json(reply)?;
+    // An object (`{"subgoals": [...]}`), or else a bare list in the text.
+    let value = match find_json(reply) {
+        Ok(v) => v,
+        Err(e) => find_list(reply).ok_or(e)?,
+    };
     let list = match &value {
         Value::Array(a) => a,
         Value::Object(o) => match o.get("subgoals") {
@@ -124,6 +128,17 @@ pub fn subgoals_openapi_schema() -> Value {
 
 /// The JSON value of the reply: all of it when it is JSON, else the first
 /// complete JSON object inside it.
+/// The first JSON list in `reply` (prose around it allowed).
+fn find_list(reply: &str) -> Option<Value> {
+    reply.match_indices('[').find_map(|(i, _)| {
+        serde_json::Deserializer::from_str(&reply[i..])
+            .into_iter::<Value>()
+            .next()
+            .and_then(Result::ok)
+            .filter(Value::is_array)
+    })
+}
+
 fn find_json(reply: &str) -> Result<Value, AdapterError> {
     let trimmed = reply.trim();
     if trimmed.is_empty() {

@@ -237,6 +237,7 @@ mod tests {
             regions: ["dining-table", "pantry", "cupboard"]
                 .map(String::from)
                 .into(),
+            receptacles: std::collections::BTreeMap::new(),
         }
     }
 
