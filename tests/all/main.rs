@@ -12,5 +12,6 @@ mod run;
 mod sandbox;
 mod scenes;
 mod scripted;
+mod serve;
 mod session;
 mod stop;

@@ -66,6 +66,8 @@ const RULES: &[Rule] = &[
     rule(Named("momastage-core"), Not(Named("momastage-backend")), "core never depends on the robot backends"),
     rule(Named("momastage-core"), NotExternal(&["clap"]), "core never depends on clap, not even through a workspace crate"),
     rule(Named("momastage-harness"), Only(&["momastage-runtime", "momastage-scene", "momastage-ssg"]), "harness depends on no workspace crate but runtime, scene and ssg"),
+    rule(Named("momastage-serve"), Only(&["momastage-core", "momastage-runtime", "momastage-scene", "momastage-ssg"]), "serve depends on no workspace crate but core, runtime, scene and ssg"),
+    rule(Named("momastage-serve"), NotExternal(&["clap"]), "serve never depends on clap, not even through a workspace crate"),
     rule(Under("drivers"), Not(Under("host")), "drivers never depend on host crates"),
 ];
 

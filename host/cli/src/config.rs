@@ -139,6 +139,26 @@ pub struct HostConfig {
     /// The sandbox's limits.
     #[serde(default)]
     pub sandbox: SandboxConfig,
+    /// The HTTP server of `serve`.
+    #[serde(default)]
+    pub serve: ServeSection,
+}
+
+/// `[serve]`: what `momastage-host serve` takes from the configuration.
+#[derive(Clone, Default, PartialEq, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct ServeSection {
+    /// The bearer token every request must carry (`MOMASTAGE_SERVE_TOKEN`
+    /// overrides it); required to bind beyond loopback.
+    pub token: Option<String>,
+}
+
+impl std::fmt::Debug for ServeSection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ServeSection")
+            .field("token", &self.token.as_ref().map(|_| ".."))
+            .finish()
+    }
 }
 
 impl HostConfig {

@@ -44,6 +44,12 @@ enum Command {
     Show(cli::show::ShowArgs),
     /// Run an evaluation protocol, merge shards, report beside the paper.
     Eval(cli::eval::EvalArgs),
+    /// Serve the HTTP API: plugins, graph, planning, runs, events, stop.
+    Serve(cli::serve::ServeArgs),
+    /// Print the Skill-State Graph as Graphviz DOT or JSON.
+    Graph(cli::graph::GraphArgs),
+    /// Verify a plan from a file against the graph.
+    Verify(cli::verify::VerifyArgs),
 }
 
 fn main() -> ExitCode {
@@ -59,6 +65,9 @@ fn main() -> ExitCode {
         Command::Show(a) => cli::show::run(&a),
         Command::Eval(a) => cli::eval::run(&a),
         Command::Test(a) => cli::test::run(&a),
+        Command::Serve(a) => cli::serve::run(&a),
+        Command::Graph(a) => cli::graph::run(&a),
+        Command::Verify(a) => cli::verify::run(&a),
     };
     match result {
         Ok(code) => code,

@@ -59,7 +59,11 @@ pub const DEFAULT_NOISE: Noise = Noise {
     force_limit: 0.0,
 };
 
-fn parse_noise(text: &str) -> Result<Noise> {
+/// The noise `text` (`off`, `on` or a TOML table) sets.
+///
+/// # Errors
+/// Text that is none of these.
+pub fn parse_noise(text: &str) -> Result<Noise> {
     match text {
         "off" => Ok(Noise::OFF),
         "on" => Ok(DEFAULT_NOISE),
@@ -293,15 +297,25 @@ fn backend(
     a: &RunArgs,
     config: &HostConfig,
 ) -> Result<impl FnOnce(&Scene) -> Result<Backend, BoxError> + 'static> {
-    let noise = parse_noise(&a.noise)?;
-    let forced = parse_forced(&a.forced)?;
+    backend_with(a.seed, &a.noise, &a.forced, config)
+}
+
+/// The robot a run drives, as [`backend`], from the seed, the noise text
+/// and the forced outcomes.
+pub fn backend_with(
+    seed: u64,
+    noise_text: &str,
+    forced: &[String],
+    config: &HostConfig,
+) -> Result<impl FnOnce(&Scene) -> Result<Backend, BoxError> + 'static> {
+    let noise = parse_noise(noise_text)?;
+    let forced = parse_forced(forced)?;
     let real = config.robot.clone();
-    if real.is_some() && (a.noise != "off" || !forced.is_empty()) {
+    if real.is_some() && (noise_text != "off" || !forced.is_empty()) {
         bail!("--noise and --force apply to the simulated robot only");
     }
     let policies = Policies::from_config(&config.policies)?;
-    let seed = a.seed;
-    let noise_text = a.noise.clone();
+    let noise_text = noise_text.to_owned();
     Ok(move |scene: &Scene| -> Result<Backend, BoxError> {
         match real {
             Some(rc) => {

@@ -1,0 +1,116 @@
+//! `momastage-host serve`: the HTTP API over the configured robot (the
+//! simulated Cobot Magic unless the configuration names a real one), every
+//! run recorded in the run database.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use momastage_core::BoxError;
+use momastage_core::db::RunDb;
+use momastage_core::session::Session;
+use momastage_scene::{DEFAULT_SCENE, Scene};
+use momastage_serve::{RobotRequest, ServeConfig, Server, SessionRequest, SessionSource};
+
+use crate::config::HostConfig;
+
+/// The environment variable that holds the bearer token.
+pub const TOKEN_VAR: &str = "MOMASTAGE_SERVE_TOKEN";
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// The address to listen on; beyond loopback, a bearer token is
+    /// required (`MOMASTAGE_SERVE_TOKEN` or `[serve] token`).
+    #[arg(long, default_value_t = ServeConfig::default().bind)]
+    pub bind: SocketAddr,
+    /// A built-in scene name or a scene file.
+    #[arg(long, default_value = DEFAULT_SCENE)]
+    pub scene: String,
+    /// The plugin folder.
+    #[arg(long, default_value = "plugins")]
+    pub plugins: PathBuf,
+    /// The host configuration file (default: `$MOMASTAGE_CONFIG`, else
+    /// `momastage.toml` when present).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// The run database runs started through the API are recorded in.
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    /// The largest request body taken, in bytes.
+    #[arg(long, default_value_t = momastage_serve::DEFAULT_BODY_LIMIT)]
+    pub body_limit: usize,
+}
+
+/// Sessions as the configuration describes them.
+struct Configured {
+    config: HostConfig,
+    scene: Scene,
+    plugins: PathBuf,
+    db: PathBuf,
+}
+
+impl SessionSource for Configured {
+    fn open(&self, request: &SessionRequest) -> Result<Session, BoxError> {
+        let builder = self
+            .config
+            .session(&request.adapter)
+            .map_err(BoxError::from)?
+            .scene_loaded(self.scene.clone())
+            .plugins(&self.plugins);
+        let builder = match &request.robot {
+            None => builder,
+            Some(r) => builder
+                .robot(
+                    super::run::backend_with(r.seed, &r.noise, &[], &self.config)
+                        .map_err(BoxError::from)?,
+                )
+                .run_log(&self.db),
+        };
+        Ok(builder.open()?)
+    }
+
+    fn configured_adapters(&self) -> Vec<String> {
+        self.config.adapters.keys().cloned().collect()
+    }
+
+    fn check_robot(&self, robot: &RobotRequest) -> Result<(), (&'static str, String)> {
+        if self.config.robot.is_some() && robot.noise != "off" {
+            return Err(("noise", "applies to the simulated robot only".to_owned()));
+        }
+        super::run::parse_noise(&robot.noise)
+            .map(|_| ())
+            .map_err(|e| ("noise", format!("{e:#}")))
+    }
+}
+
+/// `serve`: bind, then serve until the process ends.
+pub fn run(a: &ServeArgs) -> Result<ExitCode> {
+    let config = HostConfig::load(a.config.as_deref())?;
+    let token = std::env::var(TOKEN_VAR)
+        .ok()
+        .filter(|t| !t.is_empty())
+        .or_else(|| config.serve.token.clone());
+    let source = Configured {
+        scene: Scene::load(&a.scene)?,
+        plugins: a.plugins.clone(),
+        db: a.db.clone().unwrap_or_else(RunDb::default_path),
+        config,
+    };
+    let server = Server::bind(
+        ServeConfig {
+            bind: a.bind,
+            token,
+            body_limit: a.body_limit,
+        },
+        source,
+    )
+    .context("serve")?;
+    println!(
+        "serving on http://{} (OpenAPI at /openapi.json)",
+        server.local_addr()
+    );
+    server.run()?;
+    Ok(ExitCode::SUCCESS)
+}
