@@ -92,7 +92,7 @@ fn smoke_against_a_scripted_model_reports_every_table_with_the_repair_counted() 
     std::fs::write(
         dir.path().join("host.toml"),
         format!(
-            "[adapters.scripted]\nplugin = \"openai-compatible\"\nendpoint = \"{}\"\nmodel = \"scripted\"\ntimeout-ms = 10000\n",
+            "[adapters.scripted]\nplugin = \"openai-compatible\"\nendpoint = \"{}\"\nmodel = \"scripted\"\ntimeout-ms = 10000\nrequests-per-minute = 60000\ntokens-per-minute = 10000000\n",
             server.url("/v1")
         ),
     )
@@ -110,6 +110,12 @@ fn smoke_against_a_scripted_model_reports_every_table_with_the_repair_counted() 
         ],
     ));
     assert!(stdout.contains("12 of 12 episodes done"), "{stdout}");
+    // Every request the server saw went through the adapter's limiter.
+    let calls = server.seen().len();
+    assert!(
+        stdout.contains(&format!("scripted: {calls} calls, ")),
+        "{calls} requests: {stdout}"
+    );
 
     let recs = records(&dir.path().join("eval/smoke.sqlite"));
     assert_eq!(recs.len(), 12);

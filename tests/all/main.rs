@@ -1,8 +1,11 @@
 //! The integration tests: one binary, a module per area.
 
 mod adapters;
+mod browser;
 mod durability;
 mod eval;
+mod export;
+mod faults;
 mod harness;
 mod legacy;
 mod load;

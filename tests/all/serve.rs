@@ -24,9 +24,9 @@ use serde_json::{Value, json};
 /// Sessions on the kitchen: the simulated Cobot Magic for runs (each
 /// run's simulation kept for the test to read), none for planning. A
 /// planning session can be held back, as a slow request.
-struct Simulated {
+pub(crate) struct Simulated {
     db: PathBuf,
-    sims: Mutex<Vec<SimSlot>>,
+    pub(crate) sims: Mutex<Vec<SimSlot>>,
     /// While set, opening a planning session waits for this to be sent to.
     hold: Mutex<Option<mpsc::Receiver<()>>>,
     /// Told when a planning session is being held.
@@ -75,14 +75,17 @@ impl SessionSource for Simulated {
     fn check_robot(&self, robot: &RobotRequest) -> Result<(), (&'static str, String)> {
         match robot.noise.as_str() {
             "off" => Ok(()),
-            other => Err(("noise", format!("{other:?}: this test's robot has no noise"))),
+            other => Err((
+                "noise",
+                format!("{other:?}: this test's robot has no noise"),
+            )),
         }
     }
 }
 
-struct Served {
-    handle: ServerHandle,
-    source: Arc<Simulated>,
+pub(crate) struct Served {
+    pub(crate) handle: ServerHandle,
+    pub(crate) source: Arc<Simulated>,
     _dir: tempfile::TempDir,
 }
 
@@ -96,12 +99,19 @@ impl SessionSource for Shared {
     fn check_robot(&self, robot: &RobotRequest) -> Result<(), (&'static str, String)> {
         self.0.check_robot(robot)
     }
+    fn run_log(&self) -> Option<PathBuf> {
+        Some(self.0.db.clone())
+    }
 }
 
 fn serve_with(config: ServeConfig) -> Served {
+    serve_built(config, |s| s)
+}
+
+fn serve_built(config: ServeConfig, with: impl FnOnce(Server) -> Server) -> Served {
     let dir = tempfile::tempdir().expect("tempdir");
     let source = Arc::new(Simulated::new(dir.path().join("runs.sqlite")));
-    let server = Server::bind(config, Shared(source.clone())).expect("server binds");
+    let server = with(Server::bind(config, Shared(source.clone())).expect("server binds"));
     Served {
         handle: server.spawn().expect("server starts"),
         source,
@@ -109,26 +119,29 @@ fn serve_with(config: ServeConfig) -> Served {
     }
 }
 
-fn serve() -> Served {
-    serve_with(ServeConfig {
+pub(crate) fn serve() -> Served {
+    serve_with(loopback())
+}
+
+fn loopback() -> ServeConfig {
+    ServeConfig {
         bind: SocketAddr::from(([127, 0, 0, 1], 0)),
         token: None,
         body_limit: 16 * 1024,
-    })
+    }
 }
 
 /// One answer: status, content type, body.
 #[derive(Debug)]
-struct Answer {
-    status: u16,
-    content_type: String,
-    body: String,
+pub(crate) struct Answer {
+    pub(crate) status: u16,
+    pub(crate) content_type: String,
+    pub(crate) body: String,
 }
 
 impl Answer {
-    fn json(&self) -> Value {
-        serde_json::from_str(&self.body)
-            .unwrap_or_else(|e| panic!("not JSON ({e}): {}", self.body))
+    pub(crate) fn json(&self) -> Value {
+        serde_json::from_str(&self.body).unwrap_or_else(|e| panic!("not JSON ({e}): {}", self.body))
     }
 }
 
@@ -159,7 +172,13 @@ fn send(
     s
 }
 
-fn request(addr: SocketAddr, method: &str, path: &str, headers: &[(&str, &str)], body: &[u8]) -> Answer {
+pub(crate) fn request(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    headers: &[(&str, &str)],
+    body: &[u8],
+) -> Answer {
     let mut s = send(addr, method, path, headers, body);
     let mut raw = Vec::new();
     let _ = s.read_to_end(&mut raw);
@@ -205,7 +224,7 @@ fn dechunk(mut text: &str) -> String {
     out
 }
 
-fn get(addr: SocketAddr, path: &str) -> Answer {
+pub(crate) fn get(addr: SocketAddr, path: &str) -> Answer {
     request(addr, "GET", path, &[], b"")
 }
 
@@ -218,7 +237,10 @@ fn refused(a: &Answer, status: u16, field: &str) {
     assert_eq!(a.status, status, "{}", a.body);
     let body = a.json();
     assert_eq!(body["field"], field, "{body}");
-    assert!(body["error"].as_str().is_some_and(|e| !e.is_empty()), "{body}");
+    assert!(
+        body["error"].as_str().is_some_and(|e| !e.is_empty()),
+        "{body}"
+    );
 }
 
 /// One Server-Sent Event: its id, name and data.
@@ -255,11 +277,20 @@ fn read_events(s: TcpStream, limit: usize) -> Vec<Sse> {
     for line in lines {
         let Ok(line) = line else { break };
         // Chunk sizes of the chunked body come as lines of their own.
-        if let Some(v) = line.strip_prefix("event: ").or_else(|| line.strip_prefix("event:")) {
+        if let Some(v) = line
+            .strip_prefix("event: ")
+            .or_else(|| line.strip_prefix("event:"))
+        {
             current.event = v.to_owned();
-        } else if let Some(v) = line.strip_prefix("id: ").or_else(|| line.strip_prefix("id:")) {
+        } else if let Some(v) = line
+            .strip_prefix("id: ")
+            .or_else(|| line.strip_prefix("id:"))
+        {
             current.id = Some(v.to_owned());
-        } else if let Some(v) = line.strip_prefix("data: ").or_else(|| line.strip_prefix("data:")) {
+        } else if let Some(v) = line
+            .strip_prefix("data: ")
+            .or_else(|| line.strip_prefix("data:"))
+        {
             current.data = serde_json::from_str(v).unwrap_or(Value::String(v.to_owned()));
         } else if line.is_empty() && !current.event.is_empty() {
             let done = current.event == "end" || current.event == "lagged";
@@ -280,7 +311,7 @@ fn read_events(s: TcpStream, limit: usize) -> Vec<Sse> {
 }
 
 /// Poll run `id` until `until` holds of it.
-fn wait_run(addr: SocketAddr, id: u64, until: impl Fn(&Value) -> bool) -> Value {
+pub(crate) fn wait_run(addr: SocketAddr, id: u64, until: impl Fn(&Value) -> bool) -> Value {
     let start = Instant::now();
     loop {
         let run = get(addr, &format!("/runs/{id}")).json();
@@ -326,20 +357,29 @@ fn the_catalogue_routes_describe_plugins_graph_scene_and_tasks() {
         .iter()
         .filter_map(|n| n["id"].as_str())
         .collect();
-    assert!(ids.contains("navigate-from-dining-table-to-pantry"), "{ids:?}");
+    assert!(
+        ids.contains("navigate-from-dining-table-to-pantry"),
+        "{ids:?}"
+    );
     assert!(!graph["edges"].as_array().expect("edges").is_empty());
 
     let dot = get(addr, "/graph/dot");
     assert_eq!(dot.status, 200);
     assert_eq!(dot.content_type, "text/vnd.graphviz");
     assert!(dot.body.starts_with("digraph ssg {"), "{}", dot.body);
-    assert!(dot.body.contains("\"navigate-from-dining-table-to-pantry\""));
+    assert!(
+        dot.body
+            .contains("\"navigate-from-dining-table-to-pantry\"")
+    );
 
     let scenes = get(addr, "/scenes").json();
     assert_eq!(scenes["current"], "cobot-magic-kitchen");
     assert!(scenes["builtin"].as_array().expect("builtin").len() > 1);
     let scene = get(addr, "/scene").json();
-    assert_eq!(scene["regions"], json!(["cupboard", "dining-table", "pantry"]));
+    assert_eq!(
+        scene["regions"],
+        json!(["cupboard", "dining-table", "pantry"])
+    );
     let tasks = get(addr, "/tasks").json();
     assert_eq!(tasks, scene["tasks"]);
     let task = get(addr, "/tasks/medium-breakfast").json();
@@ -359,7 +399,10 @@ fn plan_and_verify_answer_with_the_trace_or_the_structured_error() {
     let planned = planned.json();
     assert_eq!(planned["verified"], true, "{planned}");
     let plan = planned["plan"].as_array().expect("a plan").clone();
-    assert_eq!(planned["trace"].as_array().expect("trace").len(), plan.len() + 1);
+    assert_eq!(
+        planned["trace"].as_array().expect("trace").len(),
+        plan.len() + 1
+    );
     assert_eq!(planned["goals_met"], planned["goals"]);
     assert_eq!(planned["attempts"][0]["verdict"], "accepted");
 
@@ -380,21 +423,66 @@ fn plan_and_verify_answer_with_the_trace_or_the_structured_error() {
     let conflict = &v["rejection"]["conflicts"][0];
     assert_eq!(conflict["step"], 2, "{v}");
     assert_eq!(conflict["node"], first.as_str(), "{v}");
-    assert!(conflict["variable"].as_str().is_some_and(|x| !x.is_empty()), "{v}");
+    assert!(
+        conflict["variable"].as_str().is_some_and(|x| !x.is_empty()),
+        "{v}"
+    );
     let prefix = format!("step 2 {first}: ");
     assert!(
-        v["message"].as_str().is_some_and(|m| m.starts_with(&prefix)),
+        v["message"]
+            .as_str()
+            .is_some_and(|m| m.starts_with(&prefix)),
         "{v}"
     );
 
     refused(&post(addr, "/verify", &json!({ "plan": 3 })), 422, "plan");
-    refused(&post(addr, "/verify", &json!({ "plan": "x", "initial": { "region": 7 } })), 422, "initial");
-    refused(&post(addr, "/plan", &json!({ "task": "no-such-task" })), 422, "task");
+    refused(
+        &post(
+            addr,
+            "/verify",
+            &json!({ "plan": "x", "initial": { "region": 7 } }),
+        ),
+        422,
+        "initial",
+    );
+    refused(
+        &post(addr, "/plan", &json!({ "task": "no-such-task" })),
+        422,
+        "task",
+    );
     refused(&post(addr, "/plan", &json!({ "task": 12 })), 422, "task");
-    refused(&post(addr, "/plan", &json!({ "task": "easy-plate-to-cupboard", "method": "guess" })), 422, "method");
-    refused(&post(addr, "/plan", &json!({ "task": "easy-plate-to-cupboard", "adapter": "nobody" })), 422, "adapter");
-    refused(&post(addr, "/plan", &json!({ "task": "easy-plate-to-cupboard", "max_attempts": 0 })), 422, "max_attempts");
-    refused(&post(addr, "/plan", &json!({ "tsk": "easy-plate-to-cupboard" })), 422, "tsk");
+    refused(
+        &post(
+            addr,
+            "/plan",
+            &json!({ "task": "easy-plate-to-cupboard", "method": "guess" }),
+        ),
+        422,
+        "method",
+    );
+    refused(
+        &post(
+            addr,
+            "/plan",
+            &json!({ "task": "easy-plate-to-cupboard", "adapter": "nobody" }),
+        ),
+        422,
+        "adapter",
+    );
+    refused(
+        &post(
+            addr,
+            "/plan",
+            &json!({ "task": "easy-plate-to-cupboard", "max_attempts": 0 }),
+        ),
+        422,
+        "max_attempts",
+    );
+    refused(
+        &post(addr, "/plan", &json!({ "tsk": "easy-plate-to-cupboard" })),
+        422,
+        "tsk",
+    );
     refused(&post(addr, "/plan", &json!({})), 422, "task");
     let malformed = request(addr, "POST", "/plan", &[], b"{\"task\": ");
     assert_eq!(malformed.status, 400, "{}", malformed.body);
@@ -404,11 +492,47 @@ fn plan_and_verify_answer_with_the_trace_or_the_structured_error() {
 fn bad_run_requests_are_refused_naming_the_field_and_oversized_bodies_with_413() {
     let s = serve();
     let addr = s.handle.addr();
-    refused(&post(addr, "/runs", &json!({ "task": "easy-plate-to-cupboard", "seed": "three" })), 422, "seed");
-    refused(&post(addr, "/runs", &json!({ "task": "easy-plate-to-cupboard", "seed": -1 })), 422, "seed");
-    refused(&post(addr, "/runs", &json!({ "task": "easy-plate-to-cupboard", "noise": "on" })), 422, "noise");
-    refused(&post(addr, "/runs", &json!({ "task": "nope" })), 422, "task");
-    refused(&post(addr, "/runs", &json!({ "task": "easy-plate-to-cupboard", "instruction": "also" })), 422, "instruction");
+    refused(
+        &post(
+            addr,
+            "/runs",
+            &json!({ "task": "easy-plate-to-cupboard", "seed": "three" }),
+        ),
+        422,
+        "seed",
+    );
+    refused(
+        &post(
+            addr,
+            "/runs",
+            &json!({ "task": "easy-plate-to-cupboard", "seed": -1 }),
+        ),
+        422,
+        "seed",
+    );
+    refused(
+        &post(
+            addr,
+            "/runs",
+            &json!({ "task": "easy-plate-to-cupboard", "noise": "on" }),
+        ),
+        422,
+        "noise",
+    );
+    refused(
+        &post(addr, "/runs", &json!({ "task": "nope" })),
+        422,
+        "task",
+    );
+    refused(
+        &post(
+            addr,
+            "/runs",
+            &json!({ "task": "easy-plate-to-cupboard", "instruction": "also" }),
+        ),
+        422,
+        "instruction",
+    );
     refused(&get(addr, "/runs/abc"), 422, "id");
     refused(&get(addr, "/runs/999"), 404, "id");
     assert_eq!(get(addr, "/runs").json(), json!([]), "nothing was started");
@@ -416,7 +540,11 @@ fn bad_run_requests_are_refused_naming_the_field_and_oversized_bodies_with_413()
     let big = json!({ "task": "easy-plate-to-cupboard", "instruction": "x".repeat(32 * 1024) });
     let a = post(addr, "/runs", &big);
     assert_eq!(a.status, 413, "{}", a.body);
-    assert!(a.json()["error"].as_str().is_some_and(|e| e.contains("larger")));
+    assert!(
+        a.json()["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("larger"))
+    );
 }
 
 #[test]
@@ -457,7 +585,10 @@ fn beyond_loopback_a_token_is_required_and_checked_on_every_request() {
     // The stop and a run start are refused as well without it.
     assert_eq!(request(addr, "POST", "/stop", &[], b"").status, 401);
     let start = json!({ "task": "easy-plate-to-cupboard" }).to_string();
-    assert_eq!(request(addr, "POST", "/runs", &[], start.as_bytes()).status, 401);
+    assert_eq!(
+        request(addr, "POST", "/runs", &[], start.as_bytes()).status,
+        401
+    );
     assert_eq!(
         get_with(addr, "/runs", "open-sesame").json(),
         json!([]),
@@ -474,7 +605,11 @@ fn get_with(addr: SocketAddr, path: &str, token: &str) -> Answer {
 fn two_clients_stream_the_same_run_which_is_recorded_and_a_leaving_client_holds_nothing_up() {
     let s = serve();
     let addr = s.handle.addr();
-    let started = post(addr, "/runs", &json!({ "task": "easy-plate-to-cupboard", "seed": 4 }));
+    let started = post(
+        addr,
+        "/runs",
+        &json!({ "task": "easy-plate-to-cupboard", "seed": 4 }),
+    );
     assert_eq!(started.status, 202, "{}", started.body);
     let run = started.json();
     let id = run["id"].as_u64().expect("an id");
@@ -492,7 +627,15 @@ fn two_clients_stream_the_same_run_which_is_recorded_and_a_leaving_client_holds_
     assert_eq!(a, b, "both clients saw the same events");
     assert_eq!(early[..], a[..2]);
     let kinds: Vec<&str> = a.iter().map(|e| e.event.as_str()).collect();
-    for kind in ["initial-state", "plan", "step-started", "step-finished", "state", "finished", "end"] {
+    for kind in [
+        "initial-state",
+        "plan",
+        "step-started",
+        "step-finished",
+        "state",
+        "finished",
+        "end",
+    ] {
         assert!(kinds.contains(&kind), "{kind} in {kinds:?}");
     }
     assert_eq!(kinds.first(), Some(&"initial-state"));
@@ -545,16 +688,27 @@ fn stop_stops_a_running_simulated_robot_while_a_slow_request_waits() {
         .recv_timeout(Duration::from_secs(60))
         .expect("the slow request is under way");
 
-    let run = post(addr, "/runs", &json!({ "task": "hard-rearrange-everything" })).json();
+    let run = post(
+        addr,
+        "/runs",
+        &json!({ "task": "hard-rearrange-everything" }),
+    )
+    .json();
     let id = run["id"].as_u64().expect("an id");
     // Wait for a navigation step to be under way.
     wait_run(addr, id, |r| {
-        r["node"].as_str().is_some_and(|n| n.starts_with("navigate-")) || r["ended"] == true
+        r["node"]
+            .as_str()
+            .is_some_and(|n| n.starts_with("navigate-"))
+            || r["ended"] == true
     });
     let stop = post(addr, "/stop", &json!({}));
     assert_eq!(stop.status, 200, "{}", stop.body);
     let stop = stop.json();
-    assert!(!slow.is_finished(), "the stop did not wait for the slow request");
+    assert!(
+        !slow.is_finished(),
+        "the stop did not wait for the slow request"
+    );
     assert_eq!(stop["ok"], true, "{stop}");
     assert_eq!(stop["stopped"][0]["run"], id, "{stop}");
     let devices: Vec<&str> = stop["stopped"][0]["devices"]
@@ -568,8 +722,14 @@ fn stop_stops_a_running_simulated_robot_while_a_slow_request_waits() {
     let ended = wait_run(addr, id, |r| r["ended"] == true);
     assert_eq!(ended["status"], "cancelled", "{ended}");
     let plan_len = ended["plan"].as_array().expect("plan").len();
-    let completed = ended["report"]["completed"].as_array().expect("completed").len();
-    assert!(completed < plan_len, "stopped before the end: {completed} of {plan_len}");
+    let completed = ended["report"]["completed"]
+        .as_array()
+        .expect("completed")
+        .len();
+    assert!(
+        completed < plan_len,
+        "stopped before the end: {completed} of {plan_len}"
+    );
 
     // The simulated base itself: commanded to stand, and standing.
     let sims = s.source.sims.lock().expect("sims");
@@ -591,14 +751,19 @@ fn a_run_cancelled_through_the_api_ends_cancelled() {
     let addr = s.handle.addr();
     let run = post(addr, "/runs", &json!({ "task": "hard-swap-stores" })).json();
     let id = run["id"].as_u64().expect("an id");
-    wait_run(addr, id, |r| r["position"].as_u64().is_some() || r["ended"] == true);
+    wait_run(addr, id, |r| {
+        r["position"].as_u64().is_some() || r["ended"] == true
+    });
     let c = post(addr, &format!("/runs/{id}/cancel"), &json!({}));
     assert_eq!(c.status, 200, "{}", c.body);
     let ended = wait_run(addr, id, |r| r["ended"] == true);
     assert_eq!(ended["status"], "cancelled", "{ended}");
     let log_id = ended["log_id"].as_i64().expect("recorded");
     let db = RunDb::open(&s.source.db).expect("run log");
-    assert_eq!(db.show(log_id).expect("show").expect("run").0.status, "cancelled");
+    assert_eq!(
+        db.show(log_id).expect("show").expect("run").0.status,
+        "cancelled"
+    );
 }
 
 #[test]
@@ -606,8 +771,14 @@ fn the_openapi_document_lists_exactly_the_routes_served() {
     let s = serve();
     let addr = s.handle.addr();
     let doc = get(addr, "/openapi.json").json();
-    assert!(doc["openapi"].as_str().is_some_and(|v| v.starts_with("3.")), "{doc}");
-    assert_eq!(doc, serde_json::to_value(momastage_serve::openapi()).expect("doc"));
+    assert!(
+        doc["openapi"].as_str().is_some_and(|v| v.starts_with("3.")),
+        "{doc}"
+    );
+    assert_eq!(
+        doc,
+        serde_json::to_value(momastage_serve::openapi()).expect("doc")
+    );
     let run = post(addr, "/runs", &json!({ "task": "easy-plate-to-cupboard" })).json();
     let id = run["id"].as_u64().expect("id");
     wait_run(addr, id, |r| r["ended"] == true);
@@ -617,10 +788,20 @@ fn the_openapi_document_lists_exactly_the_routes_served() {
     for (path, ops) in paths {
         for method in ops.as_object().expect("operations").keys() {
             let concrete = path
-                .replace("{id}", if path.starts_with("/tasks") { "easy-plate-to-cupboard" } else { "1" });
+                .replace(
+                    "{id}",
+                    if path.starts_with("/tasks") {
+                        "easy-plate-to-cupboard"
+                    } else {
+                        "1"
+                    },
+                )
+                .replace("{name}", "validity.svg");
             let a = request(addr, &method.to_uppercase(), &concrete, &[], b"");
+            // A 404 of the route's own (no such run, no evaluation given)
+            // is served; the router's own says "no route".
             assert!(
-                a.status != 404 && a.status != 405,
+                a.status != 405 && !(a.status == 404 && a.body.contains("no route")),
                 "{method} {path} is documented but not served: {} {}",
                 a.status,
                 a.body
@@ -630,14 +811,229 @@ fn the_openapi_document_lists_exactly_the_routes_served() {
     }
     // And what is served is documented: the routes the tests above use.
     for route in [
-        "GET /plugins", "GET /nodes", "GET /graph", "GET /graph/dot", "GET /scenes", "GET /scene",
-        "GET /tasks", "GET /tasks/{id}", "POST /plan", "POST /verify", "POST /runs", "GET /runs",
-        "GET /runs/{id}", "POST /runs/{id}/cancel", "GET /runs/{id}/events", "POST /stop",
+        "GET /plugins",
+        "GET /nodes",
+        "GET /graph",
+        "GET /graph/dot",
+        "GET /scenes",
+        "GET /scene",
+        "GET /tasks",
+        "GET /tasks/{id}",
+        "POST /plan",
+        "POST /verify",
+        "POST /runs",
+        "GET /runs",
+        "GET /runs/{id}",
+        "POST /runs/{id}/cancel",
+        "GET /runs/{id}/events",
+        "POST /stop",
         "GET /openapi.json",
+        "GET /history",
+        "GET /history/{id}",
+        "GET /eval",
+        "GET /eval/report.html",
+        "GET /eval/plots/{name}",
     ] {
         assert!(seen.contains(route), "{route} is not documented: {seen:?}");
     }
-    assert_eq!(seen.len(), 17, "{seen:?}");
+    assert_eq!(seen.len(), 22, "{seen:?}");
+    // The dashboard's page and assets are served but are not API routes:
+    // the rule is that they, and only they, stay out of the document.
+    for page in DASHBOARD {
+        assert_eq!(get(addr, page).status, 200, "{page}");
+        assert!(!paths.contains_key(*page), "{page} is in the API document");
+    }
+}
+
+/// The dashboard's page and assets.
+const DASHBOARD: &[&str] = &["/", "/assets/dashboard.js", "/assets/dashboard.css"];
+
+#[test]
+fn the_dashboard_is_served_from_the_binary_with_its_assets() {
+    let s = serve();
+    let addr = s.handle.addr();
+    let page = get(addr, "/");
+    assert_eq!(page.status, 200, "{}", page.body);
+    assert!(
+        page.content_type.starts_with("text/html"),
+        "{}",
+        page.content_type
+    );
+    for id in [
+        "start-form",
+        "stop",
+        "graph",
+        "steps",
+        "plan",
+        "trace",
+        "state",
+        "history",
+        "eval",
+    ] {
+        assert!(
+            page.body.contains(&format!("id=\"{id}\"")),
+            "no #{id} in the page"
+        );
+    }
+    // Everything the page loads is local.
+    assert!(
+        !page.body.contains("http://") && !page.body.contains("https://"),
+        "{}",
+        page.body
+    );
+    let script = get(addr, "/assets/dashboard.js");
+    assert!(
+        script.content_type.starts_with("text/javascript"),
+        "{}",
+        script.content_type
+    );
+    for route in ["/graph", "/tasks", "/runs", "/stop", "/history", "/eval"] {
+        assert!(
+            script.body.contains(&format!("\"{route}")),
+            "the script never calls {route}"
+        );
+    }
+    assert!(
+        get(addr, "/assets/dashboard.css")
+            .content_type
+            .starts_with("text/css")
+    );
+    let missing = get(addr, "/assets/nothing.js");
+    assert_eq!(missing.status, 404);
+    assert!(
+        missing.json()["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("no route"))
+    );
+}
+
+#[test]
+fn history_lists_the_run_log_and_gives_a_run_with_its_stored_events() {
+    let s = serve();
+    let addr = s.handle.addr();
+    // Before any run, the log does not exist: a clear 404.
+    let none = get(addr, "/history");
+    assert_eq!(none.status, 404, "{}", none.body);
+    assert!(
+        none.json()["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("no run has been recorded"))
+    );
+
+    let run = post(
+        addr,
+        "/runs",
+        &json!({ "task": "easy-plate-to-cupboard", "seed": 4 }),
+    )
+    .json();
+    let id = run["id"].as_u64().expect("id");
+    let ended = wait_run(addr, id, |r| r["ended"] == true);
+    let log_id = ended["log_id"].as_i64().expect("recorded");
+
+    let list = get(addr, "/history");
+    assert_eq!(list.status, 200, "{}", list.body);
+    let rows = list.json();
+    let rows = rows.as_array().expect("rows");
+    assert_eq!(rows.len(), 1, "{rows:?}");
+    assert_eq!(rows[0]["id"], log_id);
+    assert_eq!(rows[0]["task"], "easy-plate-to-cupboard");
+    assert_eq!(rows[0]["status"], "succeeded");
+    assert_eq!(rows[0]["seed"], 4);
+    let filtered = get(addr, "/history?status=cancelled").json();
+    assert_eq!(filtered.as_array().map(Vec::len), Some(0), "{filtered}");
+
+    let one = get(addr, &format!("/history/{log_id}"));
+    assert_eq!(one.status, 200, "{}", one.body);
+    let one = one.json();
+    assert_eq!(one["run"]["id"], log_id);
+    assert_eq!(
+        one["summary"]["end"]["end"], "succeeded",
+        "{}",
+        one["summary"]
+    );
+    // The stored events are those the live stream carried, in order.
+    let db = RunDb::open(&s.source.db).expect("run log");
+    let stored = db.events(log_id).expect("events");
+    let events = one["events"].as_array().expect("events");
+    assert_eq!(events.len(), stored.len());
+    for (e, row) in events.iter().zip(&stored) {
+        assert_eq!(e["seq"], row.seq);
+        assert_eq!(e["kind"], row.kind.as_str());
+        assert_eq!(e["data"]["event"], row.kind.as_str(), "{e}");
+    }
+    let steps: Vec<&str> = events
+        .iter()
+        .filter(|e| e["kind"] == "step-finished")
+        .filter_map(|e| e["data"]["node"].as_str())
+        .collect();
+    let completed: Vec<&str> = ended["report"]["completed"]
+        .as_array()
+        .expect("completed")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert_eq!(steps, completed);
+    assert!(
+        one["snapshots"].as_array().is_some_and(|s| !s.is_empty()),
+        "{}",
+        one["snapshots"]
+    );
+
+    refused(&get(addr, "/history/seven"), 422, "id");
+    refused(&get(addr, "/history/999"), 404, "id");
+    refused(&get(addr, "/history?limit=many"), 422, "limit");
+    refused(&get(addr, "/history?colour=red"), 422, "colour");
+}
+
+/// A fixed evaluation report, as the CLI's results database gives one.
+struct FixedEval;
+
+impl momastage_serve::EvalSource for FixedEval {
+    fn report(&self) -> Result<momastage_serve::EvalReport, String> {
+        Ok(momastage_serve::EvalReport {
+            report: json!({ "provenance": { "protocol": "smoke" }, "tables": [] }),
+            page: "<!doctype html><h1>Evaluation: smoke</h1>".to_owned(),
+            plots: vec![("validity.svg".to_owned(), "<svg id=\"v\"></svg>".to_owned())],
+        })
+    }
+}
+
+#[test]
+fn eval_routes_serve_the_report_and_plots_or_say_how_to_give_one() {
+    let s = serve();
+    let addr = s.handle.addr();
+    for path in ["/eval", "/eval/report.html", "/eval/plots/validity.svg"] {
+        let a = get(addr, path);
+        assert_eq!(a.status, 404, "{path}: {}", a.body);
+        assert!(
+            a.json()["error"]
+                .as_str()
+                .is_some_and(|e| e.contains("--eval")),
+            "{}",
+            a.body
+        );
+    }
+
+    let s = serve_built(loopback(), |server| server.eval(FixedEval));
+    let addr = s.handle.addr();
+    let tables = get(addr, "/eval");
+    assert_eq!(tables.status, 200, "{}", tables.body);
+    let tables = tables.json();
+    assert_eq!(tables["report"]["provenance"]["protocol"], "smoke");
+    assert_eq!(tables["plots"], json!(["validity.svg"]));
+    let page = get(addr, "/eval/report.html");
+    assert!(
+        page.content_type.starts_with("text/html"),
+        "{}",
+        page.content_type
+    );
+    assert!(page.body.contains("Evaluation: smoke"));
+    let plot = get(addr, "/eval/plots/validity.svg");
+    assert_eq!(plot.content_type, "image/svg+xml");
+    assert_eq!(plot.body, "<svg id=\"v\"></svg>");
+    let missing = get(addr, "/eval/plots/nothing.svg");
+    refused(&missing, 404, "name");
+    assert!(missing.body.contains("validity.svg"), "{}", missing.body);
 }
 
 fn host(args: &[&str]) -> std::process::Output {
@@ -654,7 +1050,11 @@ fn the_cli_prints_the_graph_and_verifies_a_plan_file() {
     let plugins = plugins_dir();
     let plugins = plugins.to_str().expect("a UTF-8 path");
     let dot = host(&["graph", "--plugins", plugins]);
-    assert!(dot.status.success(), "{}", String::from_utf8_lossy(&dot.stderr));
+    assert!(
+        dot.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dot.stderr)
+    );
     let dot = String::from_utf8_lossy(&dot.stdout);
     assert!(dot.starts_with("digraph ssg {"), "{dot}");
     let doc = host(&["graph", "--format", "json", "--plugins", plugins]);
@@ -665,7 +1065,10 @@ fn the_cli_prints_the_graph_and_verifies_a_plan_file() {
         .iter()
         .filter_map(|n| n["id"].as_str())
         .collect();
-    assert!(ids.contains(&"navigate-from-dining-table-to-pantry"), "{ids:?}");
+    assert!(
+        ids.contains(&"navigate-from-dining-table-to-pantry"),
+        "{ids:?}"
+    );
     for id in &ids {
         assert!(dot.contains(&format!("\"{id}\"")), "{id} in the DOT");
     }
@@ -679,16 +1082,36 @@ fn the_cli_prints_the_graph_and_verifies_a_plan_file() {
         .join("\n");
     let good = dir.path().join("good.txt");
     std::fs::write(&good, &gt).expect("write");
-    let ok = host(&["verify", "--plan", good.to_str().expect("path"), "--plugins", plugins]);
+    let ok = host(&[
+        "verify",
+        "--plan",
+        good.to_str().expect("path"),
+        "--plugins",
+        plugins,
+    ]);
     let text = String::from_utf8_lossy(&ok.stdout);
-    assert!(ok.status.success(), "{text}{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(
+        ok.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
     assert!(text.starts_with("verified ("), "{text}");
 
     let bad = dir.path().join("bad.txt");
-    let first = scene.task("easy-plate-to-cupboard").expect("task").ground_truth[0].clone();
+    let first = scene
+        .task("easy-plate-to-cupboard")
+        .expect("task")
+        .ground_truth[0]
+        .clone();
     std::fs::write(&bad, format!("{first}\n{first}\n")).expect("write");
     let refused = host(&[
-        "verify", "--plan", bad.to_str().expect("path"), "--plugins", plugins, "--format", "json",
+        "verify",
+        "--plan",
+        bad.to_str().expect("path"),
+        "--plugins",
+        plugins,
+        "--format",
+        "json",
     ]);
     assert_eq!(refused.status.code(), Some(1));
     let v: Value = serde_json::from_slice(&refused.stdout).expect("verdict JSON");
@@ -708,6 +1131,21 @@ fn the_cli_serves_and_refuses_to_bind_beyond_loopback_without_a_token() {
     assert_eq!(refused.status.code(), Some(1));
     let err = String::from_utf8_lossy(&refused.stderr);
     assert!(err.contains("MOMASTAGE_SERVE_TOKEN"), "{err}");
+    let no_eval = host(&[
+        "serve",
+        "--bind",
+        "127.0.0.1:0",
+        "--plugins",
+        plugins,
+        "--eval",
+        "/no/such.sqlite",
+    ]);
+    assert_eq!(no_eval.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&no_eval.stderr);
+    assert!(
+        err.contains("--eval /no/such.sqlite: no such results database"),
+        "{err}"
+    );
 
     let dir = tempfile::tempdir().expect("tempdir");
     let db = dir.path().join("runs.sqlite");
@@ -730,7 +1168,11 @@ fn the_cli_serves_and_refuses_to_bind_beyond_loopback_without_a_token() {
         .and_then(|a| a.parse().ok())
         .unwrap_or_else(|| panic!("{line:?}"));
     let scene = get(addr, "/scene");
-    let run = post(addr, "/runs", &json!({ "task": "easy-plate-to-cupboard", "noise": "sometimes" }));
+    let run = post(
+        addr,
+        "/runs",
+        &json!({ "task": "easy-plate-to-cupboard", "noise": "sometimes" }),
+    );
     let _ = child.kill();
     let _ = child.wait();
     assert_eq!(scene.json()["name"], "cobot-magic-kitchen");
@@ -739,5 +1181,11 @@ fn the_cli_serves_and_refuses_to_bind_beyond_loopback_without_a_token() {
 
 fn refused_noise(a: &Answer) {
     refused(a, 422, "noise");
-    assert!(a.json()["error"].as_str().is_some_and(|e| e.contains("sometimes")), "{}", a.body);
+    assert!(
+        a.json()["error"]
+            .as_str()
+            .is_some_and(|e| e.contains("sometimes")),
+        "{}",
+        a.body
+    );
 }

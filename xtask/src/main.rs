@@ -4,17 +4,20 @@
 //! | command | what it does |
 //! | --- | --- |
 //! | `build` | adds the `wasm32-wasip2` target if missing, builds every guest component into `plugins/` (bundled skills and adapters) and `target/test-programs/` (host test fixtures), builds the Python and JavaScript skill examples into `plugins/` (installing componentize-py and jco under `target/tools/` when missing), builds the host |
-//! | `test` | `cargo fmt --check`, `deps`, clippy (`-D warnings`) on native and guest crates, `build`, then every test, the tests of skill crates that have their own, and every skill's `cases.toml` through `momastage-host test` |
+//! | `test` | `cargo fmt --check`, `deps`, clippy (`-D warnings`) on native and guest crates, `build`, installs Chromium and chromedriver when missing (for the dashboard's browser test; `MOMASTAGE_BROWSER_TEST=skip` skips both), then every test, the tests of skill crates that have their own, and every skill's `cases.toml` through `momastage-host test` |
 //! | `new-skill <name>` | scaffolds a Rust skill crate in `plugins/skills/<name>` with a test through `momastage-harness` |
 //! | `demo` | `build`, then the main job on the embedded default: load the bundled plugins, then run a medium kitchen task on the simulated Cobot Magic with the offline planner and outcome noise on |
 //! | `vendor-wit` | copies the WASI WIT packages the contract depends on into `wit/deps/` from the pinned wasmtime-wasi-http crate |
+//! | `fuzz [--time S] [target…]` | installs the nightly toolchain and cargo-fuzz when missing, runs each fuzz target of `fuzz/` (or the ones named) for `S` seconds (default 60) from its seed corpus, prints executions and exec/s per target, fails on any crash |
 //! | `deps` | checks the dependency rules between workspace packages (normal and build dependencies; dev-dependencies are exempt) and that no native crate has a cycle between its top-level modules; prints each broken rule and cycle, fails if there is one |
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
+mod browser;
 mod deps;
 mod foreign;
+mod fuzz;
 mod modules;
 mod scaffold;
 
@@ -33,6 +36,7 @@ fn main() -> ExitCode {
         Some("vendor-wit") => vendor_wit(),
         Some("new-skill") => scaffold::new_skill(&args[1..]),
         Some("deps") => deps::run(),
+        Some("fuzz") => fuzz::run_fuzz(&args[1..]),
         _ => {
             eprintln!("usage: cargo xtask <build|test|demo|vendor-wit|deps|new-skill <name>>");
             return ExitCode::from(2);
@@ -278,6 +282,7 @@ fn test() -> Result<()> {
             .args(["--", "-D", "warnings"]))?;
     }
     build()?;
+    browser::ensure()?;
     run(cargo().args(["test"]))?;
     // The guest crates' own tests, natively: the SDK once per world (one
     // world per invocation), the adapters with its adapter world.

@@ -19,7 +19,9 @@ use crate::policies::Policies;
 use momastage_runtime::caps::{
     ActionChunk, ArmState, GripperReading, Image, Observation, OdometryReading, Pose, Pose2d,
 };
-use momastage_runtime::caps::{CallControl, CapabilityError, DeviceSafeStop, Robot, SafeStop};
+use momastage_runtime::caps::{
+    CallControl, CapabilityError, DeviceSafeStop, Robot, SafeStop, Sensor,
+};
 use momastage_scene::Scene;
 
 /// How often blocking waits look at the feedback.
@@ -481,6 +483,14 @@ impl Robot for DriverRobot {
             linear: t.linear,
             angular: t.angular,
         })
+    }
+
+    fn reading_age(&self, sensor: Sensor<'_>) -> Option<Duration> {
+        match sensor {
+            Sensor::Arm(name) => self.robot.arm(name)?.joints_age(),
+            Sensor::Gripper(name) => self.robot.gripper(name)?.reading_age(),
+            Sensor::Base => self.robot.base().odometry_age(),
+        }
     }
 
     fn region_goal(&self, region: &str) -> Result<Pose2d, CapabilityError> {

@@ -42,8 +42,10 @@ enum Command {
     Runs(cli::runs::RunsArgs),
     /// Print one recorded run.
     Show(cli::show::ShowArgs),
+    /// Write one recorded run as MCAP for robotics viewers.
+    Export(cli::export::ExportArgs),
     /// Run an evaluation protocol, merge shards, report beside the paper.
-    Eval(cli::eval::EvalArgs),
+    Eval(Box<cli::eval::EvalArgs>),
     /// Serve the HTTP API: plugins, graph, planning, runs, events, stop.
     Serve(cli::serve::ServeArgs),
     /// Print the Skill-State Graph as Graphviz DOT or JSON.
@@ -63,6 +65,7 @@ fn main() -> ExitCode {
         Command::Run(a) => cli::run::run(&a),
         Command::Runs(a) => cli::runs::run(&a),
         Command::Show(a) => cli::show::run(&a),
+        Command::Export(a) => cli::export::run(&a),
         Command::Eval(a) => cli::eval::run(&a),
         Command::Test(a) => cli::test::run(&a),
         Command::Serve(a) => cli::serve::run(&a),

@@ -1,11 +1,14 @@
 //! The run log: an embedded SQLite database of runs, plan attempts, steps,
-//! events and state snapshots.
+//! events (the robot's telemetry and camera frames among them) and state
+//! snapshots.
 //!
 //! Every record is committed before the host acts on what it records, with
 //! `synchronous = FULL` in WAL mode, so a crash or `kill -9` loses nothing
 //! already decided: each attempt (plan, repair, replan, check) as it is
 //! made, each event before the step it announces, and a finished step's
-//! event, step row and state snapshot in one transaction. A run still
+//! event, step row and state snapshot in one transaction. A camera frame's
+//! event row keeps its metadata (camera, encoding, size, byte count) and
+//! its bytes go to the `frames` table in the same transaction. A run still
 //! marked `running` whose process is gone is marked `interrupted` the next
 //! time the database is opened.
 //!
@@ -102,6 +105,14 @@ const MIGRATIONS: &[&str] = &[
      ALTER TABLE runs ADD COLUMN planning_ms REAL;
      ALTER TABLE events ADD COLUMN at TEXT;
      ALTER TABLE events ADD COLUMN robot_ms INTEGER;",
+    // 4: camera frames, one blob per `frame` event (`seq` is the event's),
+    // so the events table keeps only their metadata.
+    "CREATE TABLE IF NOT EXISTS frames (
+         run_id INTEGER NOT NULL REFERENCES runs(id),
+         seq    INTEGER NOT NULL,
+         data   BLOB NOT NULL,
+         PRIMARY KEY (run_id, seq)
+     );",
 ];
 
 /// How long a write waits for another writer of the same file.
@@ -500,11 +511,21 @@ impl RunDb {
     /// On a database error.
     pub fn record_at(&self, run: i64, event: &Event, robot_time: Option<Duration>) -> Result<()> {
         let robot_ms = robot_time.map(|t| i64::try_from(t.as_millis()).unwrap_or(i64::MAX));
-        let body = serde_json::to_string(event)?;
-        let kind = serde_json::to_value(event)?
+        let mut value = serde_json::to_value(event)?;
+        let kind = value
             .get("event")
             .and_then(|v| v.as_str().map(str::to_owned))
             .unwrap_or_default();
+        // A frame's bytes go to `frames`; its event row says how many.
+        let frame = match (event, value.as_object_mut()) {
+            (Event::Frame(f), Some(fields)) => {
+                fields.remove("data");
+                fields.insert("bytes".to_owned(), f.data.len().into());
+                Some(f.data.as_slice())
+            }
+            _ => None,
+        };
+        let body = serde_json::to_string(&value)?;
         let observed = match event {
             Event::StepFinished { observed, .. } => Some(serde_json::to_string(observed)?),
             _ => None,
@@ -517,6 +538,12 @@ impl RunDb {
                  VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
                 params![run, seq, kind, body, now(), robot_ms],
             )?;
+            if let Some(data) = frame {
+                tx.execute(
+                    "INSERT INTO frames (run_id, seq, data) VALUES (?1, ?2, ?3)",
+                    params![run, seq, data],
+                )?;
+            }
             if let (
                 Event::StepFinished {
                     index,
@@ -587,6 +614,21 @@ impl RunDb {
             })?
             .collect::<rusqlite::Result<_>>()?;
         Ok(rows)
+    }
+
+    /// The bytes of the frame recorded with event `seq` of `run`.
+    ///
+    /// # Errors
+    /// On a database error.
+    pub fn frame(&self, run: i64, seq: i64) -> Result<Option<Vec<u8>>> {
+        Ok(self
+            .conn
+            .query_row(
+                "SELECT data FROM frames WHERE run_id = ?1 AND seq = ?2",
+                params![run, seq],
+                |r| r.get(0),
+            )
+            .optional()?)
     }
 
     /// A run's snapshots (label, JSON state), in order.
@@ -1132,6 +1174,36 @@ mod tests {
             (count("events"), count("steps"), count("snapshots")),
             (1, 1, 1)
         );
+    }
+
+    #[test]
+    fn a_frame_keeps_its_metadata_in_the_event_and_its_bytes_apart() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let db = RunDb::open(&dir.path().join("runs.sqlite")).expect("open");
+        let run = db.start_run(&info("momastage", 0)).expect("run");
+        let frame = crate::telemetry::Frame {
+            index: 1,
+            camera: "head".into(),
+            encoding: crate::telemetry::FrameEncoding::Png,
+            width: 2,
+            height: 2,
+            data: vec![0x89, b'P', b'N', b'G', 0, 7],
+        };
+        db.record(run, &Event::Frame(frame)).expect("recorded");
+        let rows = db.events(run).expect("events");
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0].kind, "frame");
+        let body: serde_json::Value = serde_json::from_str(&rows[0].body).expect("JSON");
+        assert_eq!(
+            body,
+            serde_json::json!({"event": "frame", "index": 1, "camera": "head",
+                               "encoding": "png", "width": 2, "height": 2, "bytes": 6})
+        );
+        assert_eq!(
+            db.frame(run, rows[0].seq).expect("frame"),
+            Some(vec![0x89, b'P', b'N', b'G', 0, 7])
+        );
+        assert_eq!(db.frame(run, rows[0].seq + 1).expect("no frame"), None);
     }
 
     #[test]

@@ -106,6 +106,12 @@ pub enum Event {
         files: Vec<String>,
         reason: String,
     },
+    /// The robot's proprioception, sampled at the run's start, at each
+    /// step's start and finish, and at the run's end.
+    Telemetry(crate::telemetry::Telemetry),
+    /// One camera's image, at the run's start and after each step (when
+    /// the run records frames).
+    Frame(crate::telemetry::Frame),
     Finished {
         end: RunEnd,
     },
@@ -235,4 +241,67 @@ pub struct Attempt {
     pub logs: Vec<String>,
     /// Its HTTP exchanges, one line each (method, URL, outcome).
     pub http: Vec<String>,
+}
+
+#[cfg(test)]
+mod telemetry_tests {
+    use super::Event;
+    use crate::telemetry::*;
+    use serde_json::json;
+
+    #[test]
+    fn events_carry_their_kind_and_a_frame_its_bytes_in_base64() {
+        let frame = Event::Frame(Frame {
+            index: 2,
+            camera: "head".to_owned(),
+            encoding: FrameEncoding::Png,
+            width: 4,
+            height: 3,
+            data: vec![1, 2, 3],
+        });
+        assert_eq!(
+            serde_json::to_value(&frame).expect("JSON"),
+            json!({"event": "frame", "index": 2, "camera": "head", "encoding": "png",
+                   "width": 4, "height": 3, "data": "AQID"})
+        );
+        let sample = Event::Telemetry(Telemetry {
+            index: 0,
+            point: SamplePoint::RunStarted,
+            arms: vec![ArmSample {
+                arm: "left".to_owned(),
+                reading: Reading::Ok(Joints {
+                    positions: vec![0.5],
+                    velocities: Vec::new(),
+                    efforts: Vec::new(),
+                    age_ms: Some(4.0),
+                }),
+            }],
+            grippers: vec![GripperSample {
+                gripper: "left".to_owned(),
+                reading: Reading::Failed {
+                    error: "unavailable: silent".to_owned(),
+                },
+            }],
+            base: Reading::Failed {
+                error: "timeout".to_owned(),
+            },
+        });
+        let value = serde_json::to_value(&sample).expect("JSON");
+        assert_eq!(
+            value,
+            json!({"event": "telemetry", "index": 0, "point": "run-started",
+                   "arms": [{"arm": "left", "reading":
+                       {"status": "ok", "positions": [0.5], "age_ms": 4.0}}],
+                   "grippers": [{"gripper": "left", "reading":
+                       {"status": "failed", "error": "unavailable: silent"}}],
+                   "base": {"status": "failed", "error": "timeout"}})
+        );
+        let Event::Telemetry(t) = sample else {
+            unreachable!()
+        };
+        assert_eq!(
+            serde_json::from_value::<Telemetry>(value).expect("reads back"),
+            t
+        );
+    }
 }

@@ -4,9 +4,10 @@
 //! prompts the model sees, the planner with its repair rounds and the
 //! baselines, the executor that runs a verified plan step by step, the
 //! ego-state monitor that confirms each step from proprioception, the
-//! events of a run and the run log. It reaches the robot through the
-//! runtime's [`Robot`](momastage_runtime::caps::Robot) backend and a
-//! simulated world only through [`observe::SceneObserver`].
+//! events of a run with the robot's telemetry and camera frames, and the
+//! run log. It reaches the robot through the runtime's
+//! [`Robot`](momastage_runtime::caps::Robot) backend and a simulated world
+//! only through [`observe::SceneObserver`].
 //!
 //! # A run from Rust
 //!
@@ -59,7 +60,9 @@ pub mod monitor;
 pub mod observe;
 pub mod planner;
 pub mod prompt;
+pub mod ratelimit;
 pub mod session;
 pub mod strategies;
+pub mod telemetry;
 
 pub use error::{BoxError, Error, Result};

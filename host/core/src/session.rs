@@ -20,6 +20,7 @@ use crate::executor::{Event, EventSink, ExecOptions, Executor, Reloads, RunRepor
 use crate::observe::SceneObserver;
 use crate::planner::{Method, Model, Planned, Planner};
 use crate::prompt::PromptProfile;
+use crate::ratelimit::{RateLimited, SharedLimiter};
 
 use momastage_runtime::caps::Robot;
 use momastage_runtime::engine::Runtime;
@@ -347,6 +348,13 @@ pub struct RunOptions {
     /// Record every model exchange to a cassette, or answer from one
     /// instead of calling the model.
     pub cassette: Option<Cassette>,
+    /// Record each camera's image at the run's start and after each step
+    /// ([`Event::Frame`]). The robot's telemetry is recorded in every run.
+    pub frames: bool,
+    /// Request and token limits shared with every other run calling the
+    /// same back end (an evaluation's episodes in flight); `None` calls the
+    /// model as fast as the run asks. A replayed cassette is never limited.
+    pub rate_limit: Option<SharedLimiter>,
 }
 
 impl Default for RunOptions {
@@ -359,6 +367,8 @@ impl Default for RunOptions {
             retry_backoff: std::time::Duration::from_secs(1),
             watch: false,
             cassette: None,
+            frames: true,
+            rate_limit: None,
         }
     }
 }
@@ -447,10 +457,22 @@ impl Session {
     /// cassette when asked, or a cassette's replay (no adapter starts);
     /// with the replay's mismatch handle.
     fn model(&self, options: &RunOptions) -> Result<(Box<dyn Model>, Option<Mismatch>)> {
+        let limited = |a: Adapter| -> Box<dyn Model> {
+            match &options.rate_limit {
+                Some(l) => Box::new(RateLimited::new(a, l.limiter())),
+                None => Box::new(a),
+            }
+        };
         Ok(match &options.cassette {
-            None => (Box::new(self.start_adapter()?), None),
+            None => (limited(self.start_adapter()?), None),
             Some(Cassette::Record(path)) => (
-                Box::new(Recording::create(self.start_adapter()?, path)?),
+                match &options.rate_limit {
+                    Some(l) => Box::new(Recording::create(
+                        RateLimited::new(self.start_adapter()?, l.limiter()),
+                        path,
+                    )?),
+                    None => Box::new(Recording::create(self.start_adapter()?, path)?),
+                },
                 None,
             ),
             Some(Cassette::Replay(path)) => {
@@ -821,6 +843,8 @@ impl<'s> Run<'s> {
     fn exec_options(&self) -> ExecOptions {
         let o = ExecOptions {
             max_recoveries: self.options.max_recoveries,
+            telemetry: true,
+            frames: self.options.frames,
             ..ExecOptions::default()
         };
         if self.options.method.closed_loop() {

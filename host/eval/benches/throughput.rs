@@ -51,6 +51,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         stop: Arc::new(Stop::default()),
         limit: None,
         cassettes: None,
+        limits: Default::default(),
     };
     let started = Instant::now();
     let summary = runner::run(&protocol, &results, &options, factory, &mut |_| {})?;

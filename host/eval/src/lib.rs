@@ -19,6 +19,7 @@
 //!     stop: Arc::new(Stop::default()),
 //!     limit: None,
 //!     cassettes: None,
+//!     limits: Default::default(),
 //! };
 //! let factory = Arc::new(|adapter: &str| Ok(Session::builder().adapter(adapter, adapter, Default::default())));
 //! let summary = runner::run(&protocol, &results, &options, factory, &mut |p| eprintln!("{}", p.line()))?;

@@ -24,6 +24,7 @@ use momastage_core::cassette::Cassette;
 use momastage_core::events::Unrecorded;
 use momastage_core::executor::{Event, EventSink, RunEnd};
 use momastage_core::prompt::PromptProfile;
+use momastage_core::ratelimit::{Limiter, LimiterStats, RateLimit, SharedLimiter};
 use momastage_core::session::{
     Backend, BackendInfo, CancelHandle, RunOptions, Session, SessionBuilder,
 };
@@ -54,6 +55,9 @@ pub struct RunnerOptions {
     /// Record each episode's model exchanges to a cassette in this folder,
     /// or replay them from one (see [`Cassettes`]).
     pub cassettes: Option<Cassettes>,
+    /// Request and token limits by adapter name, each kept over every
+    /// episode in flight that calls the adapter.
+    pub limits: BTreeMap<String, RateLimit>,
 }
 
 /// A folder of cassettes, one per episode (`<episode id with / as ~>.jsonl`).
@@ -130,6 +134,8 @@ pub struct Summary {
     /// Episodes that could not run, with why (they stay to do).
     pub failed: Vec<(String, String)>,
     pub cancelled: bool,
+    /// What each adapter's rate limiter did (adapters with limits only).
+    pub limited: Vec<(String, LimiterStats)>,
 }
 
 /// Outcome models by configuration name.
@@ -196,6 +202,16 @@ pub fn run(
         plugins: options.plugins.clone(),
         models,
         cassettes: options.cassettes.clone(),
+        limiters: options
+            .limits
+            .iter()
+            .filter(|(_, l)| l.is_limited())
+            .map(|(name, l)| {
+                l.validate(&format!("adapter {name}"))
+                    .map(|()| (name.clone(), SharedLimiter::new(Limiter::new(*l))))
+                    .map_err(Error::Protocol)
+            })
+            .collect::<Result<_>>()?,
     };
     std::thread::scope(|scope| -> Result<()> {
         for _ in 0..options.workers.max(1) {
@@ -232,6 +248,11 @@ pub fn run(
         Ok(())
     })?;
     summary.cancelled = options.stop.stopped();
+    summary.limited = settings
+        .limiters
+        .iter()
+        .map(|(name, l)| (name.clone(), l.limiter().stats()))
+        .collect();
     Ok(summary)
 }
 
@@ -254,6 +275,7 @@ struct Settings {
     plugins: PathBuf,
     models: BTreeMap<String, Option<Arc<OutcomeModel>>>,
     cassettes: Option<Cassettes>,
+    limiters: BTreeMap<String, SharedLimiter>,
 }
 
 /// Runs of at most 64 episodes sharing an adapter and a scene.
@@ -426,6 +448,10 @@ fn episode(
                 retry_backoff: Duration::from_secs(1),
                 watch: false,
                 cassette: settings.cassettes.as_ref().map(|c| c.of(&e.key)),
+                // Episodes keep telemetry but not camera frames: they are
+                // many, and frames are for watching one run.
+                frames: false,
+                rate_limit: settings.limiters.get(&e.key.adapter).cloned(),
             },
         )
         .map_err(|err| chain(&err))?;

@@ -182,6 +182,9 @@ impl Robot for SlotRobot {
     fn base_odometry(&self) -> Result<OdometryReading, CapabilityError> {
         self.0.current().robot.base_odometry()
     }
+    fn reading_age(&self, sensor: momastage_runtime::caps::Sensor<'_>) -> Option<Duration> {
+        self.0.current().robot.reading_age(sensor)
+    }
     fn region_goal(&self, region: &str) -> Result<Pose2d, CapabilityError> {
         self.0.current().robot.region_goal(region)
     }

@@ -1,6 +1,13 @@
 //! The routes, the state they share, and the OpenAPI document generated
 //! from the handlers' annotations.
 
+pub(crate) mod dashboard;
+pub(crate) mod eval;
+pub(crate) mod history;
+pub(crate) mod planning;
+pub(crate) mod runs;
+pub(crate) mod stop;
+
 use std::sync::Arc;
 
 use axum::Json;
@@ -13,15 +20,15 @@ use axum::routing::{get, post};
 use tracing::Instrument as _;
 use utoipa::OpenApi;
 
+use self::eval::{EvalSource, EvalView};
+use self::history::{HistoryRun, Snapshot, StoredEvent};
+use self::planning::{AttemptView, PlanRequest, PlanResponse, VerifyRequest, VerifyResponse};
+use self::runs::{RunRequest, RunView, Runs};
+use self::stop::{DeviceStop, RunStop, StopReport};
 use crate::SessionSource;
 use crate::auth::{self, Token};
 use crate::body::{ApiError, ErrorBody};
 use crate::catalog::{Catalog, PluginView, SceneView, ScenesView, TaskView};
-use crate::planning::{
-    self, AttemptView, PlanRequest, PlanResponse, VerifyRequest, VerifyResponse,
-};
-use crate::runs::{self, RunRequest, RunView, Runs};
-use crate::stop::{self, DeviceStop, RunStop, StopReport};
 
 /// What every handler shares. Nothing here is locked for longer than a
 /// copy: slow work (planning, a run) happens on threads of its own.
@@ -29,6 +36,8 @@ pub struct App {
     pub catalog: Catalog,
     pub source: Arc<dyn SessionSource>,
     pub runs: Runs,
+    /// The evaluation `/eval` reports, when one was given.
+    pub eval: Option<Arc<dyn EvalSource>>,
 }
 
 impl std::fmt::Debug for App {
@@ -46,12 +55,13 @@ impl std::fmt::Debug for App {
         plugins, nodes, graph, graph_dot, scenes, scene, tasks, task,
         planning::plan, planning::verify,
         runs::start, runs::list, runs::get, runs::cancel, runs::events,
+        history::list, history::get, eval::tables, eval::page, eval::plot,
         stop::stop, openapi_json,
     ),
     components(schemas(
         ErrorBody, PluginView, SceneView, ScenesView, TaskView, PlanRequest, PlanResponse,
         AttemptView, VerifyRequest, VerifyResponse, RunRequest, RunView, StopReport, RunStop,
-        DeviceStop,
+        DeviceStop, HistoryRun, StoredEvent, Snapshot, EvalView,
     )),
     modifiers(&BearerAuth),
     security(("bearer" = [])),
@@ -78,7 +88,9 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
 }
 
 /// The router over `app`, every request checked against `token` when one
-/// is set, bodies past `body_limit` bytes refused.
+/// is set, bodies past `body_limit` bytes refused. The dashboard's page
+/// and assets (`/`, `/assets/…`) are not API routes and are left out of
+/// the OpenAPI document; every other route is in it.
 pub fn router(app: Arc<App>, token: Option<Token>, body_limit: usize) -> Router {
     let routes = Router::new()
         .route("/plugins", get(plugins))
@@ -95,8 +107,14 @@ pub fn router(app: Arc<App>, token: Option<Token>, body_limit: usize) -> Router 
         .route("/runs/{id}", get(runs::get))
         .route("/runs/{id}/cancel", post(runs::cancel))
         .route("/runs/{id}/events", get(runs::events))
+        .route("/history", get(history::list))
+        .route("/history/{id}", get(history::get))
+        .route("/eval", get(eval::tables))
+        .route("/eval/report.html", get(eval::page))
+        .route("/eval/plots/{name}", get(eval::plot))
         .route("/stop", post(stop::stop))
         .route("/openapi.json", get(openapi_json))
+        .merge(dashboard::routes())
         .fallback(not_found)
         .with_state(app)
         .layer(DefaultBodyLimit::max(body_limit));

@@ -158,7 +158,11 @@ mod tests {
 
         let e = error_of(r#"{"seed": 3}"#);
         assert_eq!(e.body.field.as_deref(), Some("task"));
-        assert_eq!(e.body.error, "task: missing field `task`");
+        assert!(
+            e.body.error.starts_with("task: missing field `task`"),
+            "{}",
+            e.body.error
+        );
 
         let e = error_of(r#"{"task": "t", "sed": 3}"#);
         assert_eq!(e.body.field.as_deref(), Some("sed"));

@@ -30,22 +30,28 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! Every route is described by the OpenAPI 3 document at `/openapi.json`,
-//! generated from the handlers' request and response types.
+//! The run log is read back at `/history` (every recorded run, and one
+//! run's stored events to replay), an evaluation's report at `/eval` when
+//! [`Server::eval`] was given one, and `/` serves the dashboard: a page
+//! embedded in the binary that draws the skill graph, starts, follows,
+//! stops and replays runs through these same routes.
+//!
+//! Every API route is described by the OpenAPI 3 document at
+//! `/openapi.json`, generated from the handlers' request and response
+//! types; the dashboard's page and assets are not API routes and are not
+//! in it.
 
 mod api;
 mod auth;
 mod body;
 mod catalog;
 mod error;
-mod planning;
-mod runs;
 mod server;
-mod stop;
 
+pub use api::eval::{EvalReport, EvalSource};
 pub use api::openapi;
+pub use api::planning::{VerifyResponse, verify_text as verify_plan};
 pub use error::{Error, Result};
-pub use planning::{VerifyResponse, verify_text as verify_plan};
 pub use server::{DEFAULT_BODY_LIMIT, DEFAULT_PORT, ServeConfig, Server, ServerHandle};
 
 use momastage_core::BoxError;
@@ -75,6 +81,12 @@ pub trait SessionSource: Send + Sync + 'static {
     fn check_robot(&self, robot: &RobotRequest) -> std::result::Result<(), (&'static str, String)> {
         let _ = robot;
         Ok(())
+    }
+
+    /// The run log runs are recorded in, which `/history` reads; `None`
+    /// when this source records none.
+    fn run_log(&self) -> Option<std::path::PathBuf> {
+        None
     }
 }
 

@@ -5,11 +5,12 @@ use std::sync::Arc;
 
 use crate::SessionRequest;
 use crate::SessionSource;
+use crate::api::eval::EvalSource;
+use crate::api::runs::Runs;
 use crate::api::{App, router};
 use crate::auth::Token;
 use crate::catalog::Catalog;
 use crate::error::{Error, Result};
-use crate::runs::Runs;
 
 /// The port `serve` listens on by default.
 pub const DEFAULT_PORT: u16 = 8765;
@@ -51,7 +52,7 @@ impl Default for ServeConfig {
 #[derive(Debug)]
 pub struct Server {
     listener: std::net::TcpListener,
-    app: Arc<App>,
+    app: App,
     token: Option<Token>,
     body_limit: usize,
 }
@@ -88,14 +89,22 @@ impl Server {
         })?;
         Ok(Server {
             listener,
-            app: Arc::new(App {
+            app: App {
                 catalog,
                 source: Arc::new(source),
                 runs: Runs::default(),
-            }),
+                eval: None,
+            },
             token,
             body_limit: config.body_limit,
         })
+    }
+
+    /// Serve the evaluation report of `source` at `/eval`.
+    #[must_use]
+    pub fn eval(mut self, source: impl EvalSource) -> Server {
+        self.app.eval = Some(Arc::new(source));
+        self
     }
 
     /// The address bound (the port chosen, for port 0).
@@ -148,7 +157,7 @@ impl Server {
     ) -> Result<()> {
         self.listener.set_nonblocking(true).map_err(Error::Serve)?;
         let listener = tokio::net::TcpListener::from_std(self.listener).map_err(Error::Serve)?;
-        let app = router(self.app, self.token, self.body_limit);
+        let app = router(Arc::new(self.app), self.token, self.body_limit);
         axum::serve(listener, app)
             .with_graceful_shutdown(until)
             .await

@@ -9,6 +9,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
+use momastage_core::ratelimit::RateLimit;
 use momastage_eval::runner::{self, Progress, RunnerOptions, Stop};
 use momastage_eval::{Protocol, Results, Shard, calibrate, protocol, report};
 
@@ -26,7 +27,7 @@ pub struct EvalArgs {
 #[derive(Debug, Subcommand)]
 pub enum EvalCommand {
     /// Run a protocol (the same as `eval <protocol>`).
-    Run(RunEvalArgs),
+    Run(Box<RunEvalArgs>),
     /// Regenerate the tables and plots from a results database.
     Report(ReportArgs),
     /// Combine the results of shards of one protocol.
@@ -71,6 +72,14 @@ pub struct RunEvalArgs {
     /// Stop after this many episodes (the rest run next time).
     #[arg(long)]
     pub limit: Option<usize>,
+    /// Requests a minute to each adapter, over every episode in flight
+    /// (default: the adapter table's `requests-per-minute`, else none).
+    #[arg(long, value_name = "N")]
+    pub requests_per_minute: Option<u32>,
+    /// Model tokens a minute to each adapter (default: the adapter table's
+    /// `tokens-per-minute`, else none).
+    #[arg(long, value_name = "N")]
+    pub tokens_per_minute: Option<u32>,
     /// Record every episode's model exchanges to a cassette in this folder
     /// (one file per episode).
     #[arg(long, value_name = "DIR", conflicts_with = "replay")]
@@ -261,7 +270,35 @@ fn run_protocol(a: &RunEvalArgs) -> Result<ExitCode> {
             (None, Some(dir)) => Some(runner::Cassettes::Replay(dir.clone())),
             (None, None) => None,
         },
+        limits: protocol
+            .adapters
+            .iter()
+            .map(|n| {
+                let (cfg, _) = config.adapter(n);
+                let limit = RateLimit {
+                    requests_per_minute: a
+                        .requests_per_minute
+                        .or(cfg.requests_per_minute)
+                        .map(f64::from),
+                    tokens_per_minute: a.tokens_per_minute.or(cfg.tokens_per_minute).map(f64::from),
+                };
+                (n.clone(), limit)
+            })
+            .collect(),
     };
+    for (n, l) in &options.limits {
+        l.validate(&format!("adapter {n}"))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        if l.is_limited() {
+            eprintln!(
+                "{n}: at most {} requests and {} tokens a minute",
+                l.requests_per_minute
+                    .map_or_else(|| "any".to_owned(), |v| v.to_string()),
+                l.tokens_per_minute
+                    .map_or_else(|| "any".to_owned(), |v| v.to_string())
+            );
+        }
+    }
     let config = Arc::new(config);
     let factory: Arc<runner::SessionFactory> = Arc::new(move |adapter: &str| {
         config
@@ -304,6 +341,15 @@ fn run_protocol(a: &RunEvalArgs) -> Result<ExitCode> {
     }
     if summary.failed.len() > 10 {
         println!("  … and {} more not run", summary.failed.len() - 10);
+    }
+    for (name, s) in &summary.limited {
+        println!(
+            "  {name}: {} calls, {} tokens; {} calls waited {:.1} s in all for the rate limits",
+            s.calls,
+            s.tokens,
+            s.waited_calls,
+            s.waited.as_secs_f64()
+        );
     }
     write_reports(&results, &out)?;
     if summary.cancelled {

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod eval;
+pub mod export;
 pub mod graph;
 pub mod load;
 pub mod plan;

@@ -17,6 +17,7 @@ use momastage_core::db::{self, RunDb};
 use momastage_core::executor::{Event, EventSink, RunEnd, RunReport, Unrecorded};
 use momastage_core::monitor::state_text;
 use momastage_core::session::{Backend, BackendInfo, CancelHandle, RunOptions, Session, Task};
+use momastage_core::telemetry::Reading;
 use momastage_runtime::caps::Robot;
 use momastage_scene::Scene;
 
@@ -92,6 +93,17 @@ fn parse_forced(items: &[String]) -> Result<Vec<Forced>> {
             })
         })
         .collect()
+}
+
+/// `kind name: could not be read: why`, for a reading that failed.
+fn failed<T>(kind: &str, name: &str, reading: &Reading<T>) -> Option<String> {
+    match reading {
+        Reading::Ok(_) => None,
+        Reading::Failed { error } if name.is_empty() => {
+            Some(format!("{kind}: could not be read: {error}"))
+        }
+        Reading::Failed { error } => Some(format!("{kind} {name}: could not be read: {error}")),
+    }
 }
 
 /// Prints the live view (the run log has the event already).
@@ -191,6 +203,24 @@ impl EventSink for LiveSink {
                     files.join(", ")
                 );
             }
+            // Proprioception and frames are for the run log and the
+            // viewers; the live view names only reads that failed.
+            Event::Telemetry(t) => {
+                let problems = t
+                    .arms
+                    .iter()
+                    .filter_map(|a| failed("arm", &a.arm, &a.reading))
+                    .chain(
+                        t.grippers
+                            .iter()
+                            .filter_map(|g| failed("gripper", &g.gripper, &g.reading)),
+                    )
+                    .chain(failed("base", "", &t.base));
+                for line in problems {
+                    println!("        ! {line}");
+                }
+            }
+            Event::Frame(_) => {}
             Event::Finished { end } => println!("run ended: {}", end_text(end)),
         }
         Ok(())

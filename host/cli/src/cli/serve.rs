@@ -12,7 +12,9 @@ use momastage_core::BoxError;
 use momastage_core::db::RunDb;
 use momastage_core::session::Session;
 use momastage_scene::{DEFAULT_SCENE, Scene};
-use momastage_serve::{RobotRequest, ServeConfig, Server, SessionRequest, SessionSource};
+use momastage_serve::{
+    EvalReport, EvalSource, RobotRequest, ServeConfig, Server, SessionRequest, SessionSource,
+};
 
 use crate::config::HostConfig;
 
@@ -38,6 +40,10 @@ pub struct ServeArgs {
     /// The run database runs started through the API are recorded in.
     #[arg(long)]
     pub db: Option<PathBuf>,
+    /// An evaluation's results database whose report (tables, plots) the
+    /// server shows at `/eval` and on the dashboard.
+    #[arg(long, value_name = "RESULTS")]
+    pub eval: Option<PathBuf>,
     /// The largest request body taken, in bytes.
     #[arg(long, default_value_t = momastage_serve::DEFAULT_BODY_LIMIT)]
     pub body_limit: usize,
@@ -71,6 +77,10 @@ impl SessionSource for Configured {
         Ok(builder.open()?)
     }
 
+    fn run_log(&self) -> Option<PathBuf> {
+        Some(self.db.clone())
+    }
+
     fn configured_adapters(&self) -> Vec<String> {
         self.config.adapters.keys().cloned().collect()
     }
@@ -82,6 +92,23 @@ impl SessionSource for Configured {
         super::run::parse_noise(&robot.noise)
             .map(|_| ())
             .map_err(|e| ("noise", format!("{e:#}")))
+    }
+}
+
+/// The report of an evaluation's results database, read afresh at each
+/// request so an evaluation under way shows its episodes so far.
+struct Evaluation(PathBuf);
+
+impl EvalSource for Evaluation {
+    fn report(&self) -> Result<EvalReport, String> {
+        let at = |e: momastage_eval::Error| format!("{}: {e}", self.0.display());
+        let results = momastage_eval::Results::open(&self.0).map_err(at)?;
+        let report = momastage_eval::report::Report::of(&results).map_err(at)?;
+        Ok(EvalReport {
+            report: serde_json::to_value(&report).map_err(|e| e.to_string())?,
+            page: momastage_eval::report::page(&report),
+            plots: momastage_eval::report::plots(&report),
+        })
     }
 }
 
@@ -107,6 +134,14 @@ pub fn run(a: &ServeArgs) -> Result<ExitCode> {
         source,
     )
     .context("serve")?;
+    let server = match &a.eval {
+        // Opening a missing file would create an empty database.
+        Some(path) if !path.is_file() => {
+            anyhow::bail!("--eval {}: no such results database", path.display())
+        }
+        Some(path) => server.eval(Evaluation(path.clone())),
+        None => server,
+    };
     println!(
         "serving on http://{} (OpenAPI at /openapi.json)",
         server.local_addr()

@@ -302,6 +302,15 @@ fn event_lines(kind: &str, v: &Value) -> Vec<String> {
             list(v, "files").join(", "),
             text(v, "reason")
         )],
+        "telemetry" => vec![telemetry_line(v)],
+        "frame" => vec![format!(
+            "frame {} {}×{} {} ({} bytes)",
+            text(v, "camera"),
+            text(v, "width"),
+            text(v, "height"),
+            text(v, "encoding"),
+            text(v, "bytes")
+        )],
         "finished" => {
             let end = v.get("end").cloned().unwrap_or(Value::Null);
             let reason = text(&end, "reason");
@@ -317,6 +326,53 @@ fn event_lines(kind: &str, v: &Value) -> Vec<String> {
         }
         other => vec![format!("{other}: {v}")],
     }
+}
+
+/// A telemetry sample in one line: the base's pose, each gripper's width,
+/// how many arms were read, and every read that failed.
+fn telemetry_line(v: &Value) -> String {
+    let failed = |r: &Value| {
+        (text(r, "status") == "failed").then(|| format!("FAILED ({})", text(r, "error")))
+    };
+    let mut parts = Vec::new();
+    let base = v.get("base").cloned().unwrap_or(Value::Null);
+    parts.push(failed(&base).map_or_else(
+        || {
+            let n = |k: &str| base.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
+            format!("base ({:.2}, {:.2}, {:.2})", n("x"), n("y"), n("theta"))
+        },
+        |f| format!("base {f}"),
+    ));
+    for g in v
+        .get("grippers")
+        .and_then(Value::as_array)
+        .into_iter()
+        .flatten()
+    {
+        let r = g.get("reading").cloned().unwrap_or(Value::Null);
+        let what = failed(&r).unwrap_or_else(|| {
+            format!(
+                "{:.3} m",
+                r.get("width").and_then(Value::as_f64).unwrap_or(f64::NAN)
+            )
+        });
+        parts.push(format!("{} gripper {what}", text(g, "gripper")));
+    }
+    let arms = v
+        .get("arms")
+        .and_then(Value::as_array)
+        .cloned()
+        .unwrap_or_default();
+    let mut read = 0;
+    for a in &arms {
+        let r = a.get("reading").cloned().unwrap_or(Value::Null);
+        match failed(&r) {
+            Some(f) => parts.push(format!("arm {} {f}", text(a, "arm"))),
+            None => read += 1,
+        }
+    }
+    parts.push(format!("{read}/{} arms read", arms.len()));
+    format!("telemetry ({}): {}", text(v, "point"), parts.join("; "))
 }
 
 /// The step after `index` (a reload applies before it).
@@ -477,5 +533,44 @@ mod tests {
             "           ~ replanned after step 1 (1 steps): left-arm-pick-cup"
         );
         assert_eq!(lines[6], "    9.0 s  run ended: succeeded");
+    }
+
+    #[test]
+    fn telemetry_and_frames_are_one_line_each_naming_failed_reads() {
+        let row = |seq: i64, kind: &str, body: Value| EventRow {
+            seq,
+            kind: kind.to_owned(),
+            body: body.to_string(),
+            at: None,
+            robot_ms: Some(1500),
+        };
+        let lines = timeline(&[
+            row(
+                1,
+                "telemetry",
+                serde_json::json!({"event": "telemetry", "index": 0, "point": "run-started",
+                    "arms": [
+                        {"arm": "left", "reading": {"status": "ok", "positions": [0.0]}},
+                        {"arm": "right", "reading": {"status": "failed", "error": "timeout"}}],
+                    "grippers": [{"gripper": "left",
+                        "reading": {"status": "failed", "error": "unavailable: silent"}}],
+                    "base": {"status": "ok", "x": 1.0, "y": 0.5, "theta": 0.25,
+                        "linear": 0.0, "angular": 0.0}}),
+            ),
+            row(
+                2,
+                "frame",
+                serde_json::json!({"event": "frame", "index": 0, "camera": "head",
+                    "encoding": "png", "width": 320, "height": 240, "bytes": 900}),
+            ),
+        ]);
+        assert_eq!(
+            lines,
+            [
+                "    1.5 s  telemetry (run-started): base (1.00, 0.50, 0.25); left gripper \
+                 FAILED (unavailable: silent); arm right FAILED (timeout); 1/2 arms read",
+                "    1.5 s  frame head 320×240 png (900 bytes)",
+            ]
+        );
     }
 }

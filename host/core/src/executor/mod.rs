@@ -19,6 +19,10 @@
 //! the same way. The open-loop methods ([`ExecOptions::recover`] off) never
 //! replan: any of the four ends their run as [`RunEnd::Failed`].
 //!
+//! With [`ExecOptions::telemetry`] and [`ExecOptions::frames`] the loop
+//! also records the robot's proprioception and camera frames around each
+//! step, as events like any other.
+//!
 //! The parts: `run` is the loop and one step; `recovery` handles
 //! deviations and replanning; `reload` swaps reloaded plugin sets in
 //! between steps; [`Skills`] is what steps run through (the skill
@@ -133,6 +137,13 @@ pub struct ExecOptions {
     pub recover: bool,
     /// Ask the adapter for semantic scene checks.
     pub semantic_checks: bool,
+    /// Record the robot's proprioception as [`Event::Telemetry`] at the
+    /// run's start, at each step's start and finish, and at its end. A
+    /// session's runs always do; the loop's own tests leave it off.
+    pub telemetry: bool,
+    /// Record each camera's image as [`Event::Frame`] at the run's start
+    /// and after each step.
+    pub frames: bool,
 }
 
 impl Default for ExecOptions {
@@ -141,6 +152,8 @@ impl Default for ExecOptions {
             max_recoveries: 6,
             recover: true,
             semantic_checks: true,
+            telemetry: false,
+            frames: false,
         }
     }
 }

@@ -16,6 +16,7 @@ use momastage_ssg as ssg;
 use super::{AskError, Event, EventSink, Executor, Replanner, RunEnd, RunReport, Unrecorded};
 use crate::events::TerminalCause;
 use crate::monitor::{self, Observation};
+use crate::telemetry::{self, SamplePoint};
 
 /// What a turn (or part of one) decided: go on, or end the run.
 pub(super) type Turn = ControlFlow<RunEnd>;
@@ -99,10 +100,26 @@ impl Executor<'_> {
             cause: None,
             index: 0,
         };
-        let end = loop {
-            if let ControlFlow::Break(end) = run.turn() {
-                break end;
-            }
+        let started = match run.telemetry(SamplePoint::RunStarted) {
+            ControlFlow::Continue(()) => run.frames(),
+            failed => failed,
+        };
+        let end = match started {
+            ControlFlow::Break(end) => end,
+            ControlFlow::Continue(()) => loop {
+                if let ControlFlow::Break(end) = run.turn() {
+                    break end;
+                }
+            },
+        };
+        // The robot as the run left it; a log that failed takes nothing
+        // more.
+        let end = match end {
+            RunEnd::LogFailed(_) => end,
+            end => match run.telemetry(SamplePoint::RunFinished) {
+                ControlFlow::Break(failed) => failed,
+                ControlFlow::Continue(()) => end,
+            },
         };
         let end = match run.sink.event(&Event::Finished { end: end.clone() }) {
             Ok(()) => end,
@@ -145,6 +162,26 @@ impl Running<'_, '_> {
     pub(super) fn emit(&mut self, event: &Event) -> Turn {
         let sent = self.sink.event(event);
         self.recorded(sent)
+    }
+
+    /// Record the robot's proprioception now, when the run records it.
+    pub(super) fn telemetry(&mut self, point: SamplePoint) -> Turn {
+        if !self.ex.options.telemetry {
+            return ControlFlow::Continue(());
+        }
+        let sample = telemetry::sample(self.ex.robot, self.index, point);
+        self.emit(&Event::Telemetry(sample))
+    }
+
+    /// Record each camera's image now, when the run records frames.
+    pub(super) fn frames(&mut self) -> Turn {
+        if !self.ex.options.frames {
+            return ControlFlow::Continue(());
+        }
+        for frame in telemetry::capture(self.ex.robot, self.index) {
+            self.emit(&Event::Frame(frame))?;
+        }
+        ControlFlow::Continue(())
     }
 
     /// Go on when a record was written; otherwise end the run
@@ -233,6 +270,7 @@ impl Running<'_, '_> {
                 .plugin_of(step.node.as_str())
                 .map(str::to_owned),
         })?;
+        self.telemetry(SamplePoint::StepStarted)?;
         if let Some(w) = self.ex.world {
             w.begin_step(node, &step.args);
         }
@@ -250,6 +288,8 @@ impl Running<'_, '_> {
             expected: expected.clone(),
             mismatches: obs.mismatches.clone(),
         })?;
+        self.telemetry(SamplePoint::StepFinished)?;
+        self.frames()?;
         // A robot that could not be made safe after a step does not move
         // again in this run.
         if let Some(stop) = &outcome.unsafe_after {

@@ -20,6 +20,7 @@ use crate::metrics::{self, CellMetrics};
 use crate::protocol::Protocol;
 use crate::results::Results;
 
+pub use html::{page, plots};
 pub use tables::{Row, Table, tables};
 
 /// What produced a report.

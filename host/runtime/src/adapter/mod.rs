@@ -116,6 +116,13 @@ pub struct AdapterConfig {
     /// Further settings passed to `configure` as they are.
     #[serde(default)]
     pub settings: BTreeMap<String, String>,
+    /// Requests a minute the host lets through to this adapter, over every
+    /// run calling it (an evaluation's episodes in flight). Kept by the
+    /// host, not passed to the component.
+    pub requests_per_minute: Option<u32>,
+    /// Model tokens (prompt and completion, as the back end reports them)
+    /// a minute, likewise.
+    pub tokens_per_minute: Option<u32>,
 }
 
 /// The `[adapters]` table: configured adapters by name.

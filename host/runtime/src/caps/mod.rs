@@ -31,7 +31,7 @@ use std::time::Duration;
 
 pub use types::{
     ActionChunk, ArmState, CapabilityError, DeviceSafeStop, GripperReading, Image, ImageEncoding,
-    Observation, OdometryReading, Pose, Pose2d, SafeStop,
+    Observation, OdometryReading, Pose, Pose2d, SafeStop, Sensor,
 };
 
 /// The robot as the capability interfaces see it: simulated devices on a
@@ -74,6 +74,15 @@ pub trait Robot: Send + Sync {
     fn base_set_velocity(&self, linear: f64, angular: f64) -> Result<(), CapabilityError>;
     fn base_stop(&self) -> Result<(), CapabilityError>;
     fn base_odometry(&self) -> Result<OdometryReading, CapabilityError>;
+
+    /// How old the last reading of `sensor` is now, by the robot's clock,
+    /// when the backend dates its feedback; `None` when it does not (or
+    /// has no such device). Read right after a reading, it is that
+    /// reading's age.
+    fn reading_age(&self, sensor: Sensor<'_>) -> Option<Duration> {
+        let _ = sensor;
+        None
+    }
     fn region_goal(&self, region: &str) -> Result<Pose2d, CapabilityError>;
 
     fn cameras(&self) -> Vec<String>;

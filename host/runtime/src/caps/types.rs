@@ -67,6 +67,18 @@ pub struct OdometryReading {
     pub angular: f64,
 }
 
+/// A device whose readings a backend may date (see
+/// [`crate::caps::Robot::reading_age`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sensor<'a> {
+    /// The named arm's joint feedback.
+    Arm(&'a str),
+    /// The named gripper's width and effort.
+    Gripper(&'a str),
+    /// The base's odometry.
+    Base,
+}
+
 /// How an image's bytes are encoded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ImageEncoding {

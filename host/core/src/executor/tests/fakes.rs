@@ -529,6 +529,28 @@ fn digest(e: &Event) -> String {
         Event::Reloaded { index, files, .. } => format!("reloaded {index} {files:?}"),
         Event::AdapterReloaded { index, plugin, .. } => format!("adapter {index} {plugin}"),
         Event::ReloadRejected { index, reason, .. } => format!("reload-rejected {index} {reason}"),
+        Event::Telemetry(t) => {
+            let failed: Vec<String> = t
+                .arms
+                .iter()
+                .filter(|a| a.reading.ok().is_none())
+                .map(|a| format!("arm {}", a.arm))
+                .chain(
+                    t.grippers
+                        .iter()
+                        .filter(|g| g.reading.ok().is_none())
+                        .map(|g| format!("gripper {}", g.gripper)),
+                )
+                .chain(t.base.ok().is_none().then(|| "base".to_owned()))
+                .collect();
+            format!(
+                "telemetry {} {:?} failed [{}]",
+                t.index,
+                t.point,
+                failed.join(", ")
+            )
+        }
+        Event::Frame(f) => format!("frame {} {}", f.index, f.camera),
         Event::Finished { end } => format!("finished {}", end.status()),
     }
 }

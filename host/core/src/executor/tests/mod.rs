@@ -1205,3 +1205,76 @@ fn a_robot_that_could_not_be_made_safe_after_a_step_does_not_move_again() {
     assert_eq!(ran.report.executed, names(&[PICK]));
     assert!(planner.asked.is_empty(), "nothing is replanned");
 }
+
+#[test]
+fn telemetry_is_sampled_around_every_step_and_keeps_failed_reads() {
+    use crate::telemetry::{Jaws, Reading};
+    let scene = fakes::scene();
+    // The gripper has not reported when the run starts.
+    let robot = FakeRobot::new(fakes::Readings {
+        pose: (0.5, 0.5),
+        grippers: Vec::new(),
+    });
+    let mut skills = FakeSkills::new(&robot, task_script());
+    let mut planner = FakeReplanner::with_checks(vec![holds("the cup is on the counter")]);
+    let mut events = Events::default();
+    let report = Executor {
+        runner: &mut skills,
+        graph: graph(&scene),
+        scene: &scene,
+        robot: &robot,
+        world: None,
+        options: ExecOptions {
+            telemetry: true,
+            frames: true,
+            ..closed()
+        },
+        reloads: None,
+    }
+    .run(&c0(), steps(&TASK), &goals(), &mut planner, &mut events);
+    assert_eq!(report.end, RunEnd::Succeeded);
+    let digest = events.digest();
+    // The fake robot's arm never answers; its cameras are none.
+    assert_eq!(
+        digest[..5],
+        [
+            "telemetry 0 RunStarted failed [arm left, gripper left]",
+            "start 1 left-arm-pick-cup 1/3",
+            "telemetry 1 StepStarted failed [arm left, gripper left]",
+            "finish 1 left-arm-pick-cup ok []",
+            "telemetry 1 StepFinished failed [arm left]",
+        ]
+    );
+    assert_eq!(
+        digest[digest.len() - 2..],
+        [
+            "telemetry 3 RunFinished failed [arm left]",
+            "finished succeeded",
+        ]
+    );
+    assert_eq!(
+        digest.iter().filter(|d| d.starts_with("telemetry")).count(),
+        8
+    );
+    let Event::Telemetry(first) = &events.0[0] else {
+        panic!("{:?}", events.0[0]);
+    };
+    assert_eq!(
+        first.grippers[0].reading,
+        Reading::Failed {
+            error: "unavailable: a fake robot".to_owned()
+        },
+        "a gripper that did not answer is not read as closed"
+    );
+    let Event::Telemetry(after_pick) = &events.0[4] else {
+        panic!("{:?}", events.0[4]);
+    };
+    assert_eq!(
+        after_pick.grippers[0].reading,
+        Reading::Ok(Jaws {
+            width: 0.05,
+            effort: 1.0,
+            age_ms: None,
+        })
+    );
+}
