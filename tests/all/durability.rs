@@ -70,13 +70,14 @@ fn a_run_whose_log_cannot_be_written_stops_the_robot_and_ends_log_failed() {
     };
     let report = run.execute(&mut sink).expect("the end is recorded");
 
-    // Step 2 ran; its end could not be recorded, so nothing after it ran.
+    // Step 2 was announced; the telemetry sampled as it started could not
+    // be recorded, so it never ran, and nothing after it.
     assert!(
         matches!(&report.end, RunEnd::LogFailed(why) if why.contains("locked by another writer")),
         "{:?}",
         report.end
     );
-    assert_eq!(report.executed.len(), 2, "{:?}", report.executed);
+    assert_eq!(report.executed.len(), 1, "{:?}", report.executed);
     assert!(
         !sink
             .events

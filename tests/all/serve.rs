@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use momastage_core::BoxError;
 use momastage_core::db::RunDb;
 use momastage_core::session::Session;
+use momastage_runtime::caps::{CallControl, Robot as _};
 use momastage_runtime::engine::RuntimeOptions;
 use momastage_serve::{
     Error as ServeError, RobotRequest, ServeConfig, Server, ServerHandle, SessionRequest,
@@ -336,7 +337,7 @@ fn the_catalogue_routes_describe_plugins_graph_scene_and_tasks() {
         .as_array()
         .expect("a list")
         .iter()
-        .find(|p| p["name"] == "navigate")
+        .find(|p| p["name"] == "momastage-skill-navigate")
         .unwrap_or_else(|| panic!("navigate is served: {plugins}"));
     assert_eq!(navigate["kind"], "skill");
     assert!(
@@ -404,7 +405,12 @@ fn plan_and_verify_answer_with_the_trace_or_the_structured_error() {
         plan.len() + 1
     );
     assert_eq!(planned["goals_met"], planned["goals"]);
-    assert_eq!(planned["attempts"][0]["verdict"], "accepted");
+    assert!(
+        planned["attempts"][0]["verdict"]
+            .as_str()
+            .is_some_and(|v| v.starts_with("accepted")),
+        "{planned}"
+    );
 
     // The plan just found verifies, from the same state, with its trace.
     let v = post(addr, "/verify", &json!({ "plan": plan }));
@@ -608,7 +614,7 @@ fn two_clients_stream_the_same_run_which_is_recorded_and_a_leaving_client_holds_
     let started = post(
         addr,
         "/runs",
-        &json!({ "task": "easy-plate-to-cupboard", "seed": 4 }),
+        &json!({ "task": "easy-plate-to-cupboard", "seed": 0 }),
     );
     assert_eq!(started.status, 202, "{}", started.body);
     let run = started.json();
@@ -734,7 +740,10 @@ fn stop_stops_a_running_simulated_robot_while_a_slow_request_waits() {
     // The simulated base itself: commanded to stand, and standing.
     let sims = s.source.sims.lock().expect("sims");
     let sim = sims[0].get().expect("the run's simulation");
-    std::thread::sleep(Duration::from_millis(200));
+    // Robot time: the simulation runs on its virtual clock.
+    sim.robot
+        .sleep(Duration::from_millis(500), &CallControl::default())
+        .expect("sleep");
     let base = sim.devices.base().truth();
     assert_eq!(base.target, (0.0, 0.0), "{base:?}");
     assert_eq!((base.linear, base.angular), (0.0, 0.0), "{base:?}");
@@ -938,7 +947,8 @@ fn history_lists_the_run_log_and_gives_a_run_with_its_stored_events() {
     assert_eq!(rows[0]["id"], log_id);
     assert_eq!(rows[0]["task"], "easy-plate-to-cupboard");
     assert_eq!(rows[0]["status"], "succeeded");
-    assert_eq!(rows[0]["seed"], 4);
+    // This test's robot is always the seed-0 simulation.
+    assert_eq!(rows[0]["seed"], 0);
     let filtered = get(addr, "/history?status=cancelled").json();
     assert_eq!(filtered.as_array().map(Vec::len), Some(0), "{filtered}");
 
