@@ -20,6 +20,9 @@ pub enum CanError {
     /// The peer or the bus is gone (a virtual node whose bus was dropped, a closed socket).
     #[error("transport closed")]
     Closed,
+    /// The controller is bus-off: it takes no part in bus traffic and refuses to send.
+    #[error("bus off: the CAN controller accepts no frames")]
+    BusOff,
     /// The operating system's CAN socket failed.
     #[error("CAN socket I/O on {interface}: {source}")]
     Io {

@@ -9,6 +9,7 @@
 //! | [`Frame`], [`CanId`], [`IdFilter`] | classic CAN frame (≤ 8 bytes), 11/29-bit identifier, mask filter with SocketCAN semantics |
 //! | [`CanTransport`] | `send`, `recv_timeout`, `try_recv`, `set_filters`; `&self` methods, shareable in an `Arc` |
 //! | [`VirtualBus`] / [`VirtualNode`] | in-process bus, any number of nodes, injectable loss, delay and bit corruption ([`FaultConfig`]), deterministic per seed |
+//! | [`FaultLayer`], [`FaultControl`] | a transport wrapper applying seeded loss, delay, reordering, bit flips, wrong lengths ([`LinkFaults`]) per direction, and bus-off, changeable while a test runs |
 //! | [`SocketCanTransport`] | Linux SocketCAN (`can0`, `vcan0`, slcan); feature `socketcan`, on by default |
 //! | [`candump`] | parse and write `candump -l` logs, [`candump::Recorder`] to record a live transport, [`candump::Replay`] to play a log back as a transport |
 //! | [`Runtime`], [`BusTask`], [`VirtualClock`] | run driver and device tasks on threads in real time, or on a virtual clock faster than real time |
@@ -110,6 +111,7 @@
 pub mod candump;
 mod clock;
 mod error;
+mod fault_layer;
 mod frame;
 #[cfg(all(target_os = "linux", feature = "socketcan"))]
 mod socketcan;
@@ -121,6 +123,7 @@ mod virtual_bus;
 
 pub use clock::{Clock, Job, MIN_JOB_STEP, SystemClock, VirtualClock};
 pub use error::{CanError, Result};
+pub use fault_layer::{FaultControl, FaultLayer, FaultStats, LinkFaults, LinkStats};
 pub use frame::{CanId, Frame, IdFilter, MAX_EXTENDED_ID, MAX_STANDARD_ID, passes};
 #[cfg(all(target_os = "linux", feature = "socketcan"))]
 pub use socketcan::SocketCanTransport;

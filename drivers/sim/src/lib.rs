@@ -8,15 +8,22 @@
 //! | device | ticks | sends | reacts to |
 //! |---|---|---|---|
 //! | [`SimPiperHandle`] | 5 ms | 0x2A1-0x2A8 and 0x251-0x256 every 5 ms (200 Hz); 0x261-0x266 every 25 ms (40 Hz); replies 0x473, 0x476, 0x478, 0x47B, 0x47C, 0x47E, 0x4AF | 0x150 e-stop / reset (reset disables the motors, as the vendor warns), 0x151, 0x155-0x157, 0x15A-0x15F, 0x159, 0x470, 0x471, 0x472, 0x474, 0x475, 0x477, 0x479, 0x47A, 0x47D, 0x4AF |
-//! | [`SimTracerHandle`] | 20 ms | 0x211, 0x221, 0x231, 0x251/0x252, 0x311 every 20 ms; 0x261/0x262 and 0x361 every 100 ms | 0x421 (command mode), 0x111 (velocity), 0x441 (fault clear); stops after 500 ms without 0x111 |
+//! | [`SimTracerHandle`] | 20 ms | 0x211, 0x221, 0x231, 0x251/0x252, 0x311 every 20 ms; 0x261/0x262 and 0x361 every 100 ms | 0x421 (command mode), 0x111 (velocity), 0x121 (front light, reported back on 0x231), 0x441 (fault clear: all, motor 1, motor 2); stops after 500 ms without 0x111 |
 //!
 //! Joint motion is rate-limited at each motor's maximum speed × the commanded speed %. The
 //! gripper closes at 0.1 m/s; with an object between the fingers
 //! ([`SimPiperHandle::set_object_between_fingers`]) it stops at the object's width and
 //! reports the commanded effort, so "closed on an object" reads wider and with more effort
 //! than "closed empty". Faults: [`PiperFault`] (communication loss, feedback-only loss,
-//! collision, over-limit, motor not enabled) and [`TracerFault`] (communication loss, e-stop,
-//! latched motor over-temperature, battery low).
+//! collision, over-limit, motor not enabled, latched joint or gripper driver error) and
+//! [`TracerFault`] (communication loss, e-stop, latched motor over-temperature on one or
+//! both motors, battery low).
+//!
+//! A [`SimPiper`] or [`SimTracer`] talks to its bus through a
+//! [`momastage_can::FaultLayer`]; [`SimPiper::link`] and [`SimTracer::link`] give the
+//! [`FaultControl`] for it, where *outbound* is what the device sends (feedback) and
+//! *inbound* what it receives (commands). Its faults are seeded with 0 until
+//! [`FaultControl::reseed`].
 //!
 //! ## Time
 //!
@@ -68,7 +75,8 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use momastage_can::{
-    CanError, CanTransport, FaultConfig, Runtime, TaskHandle, VirtualBus, VirtualClock,
+    CanError, CanTransport, FaultConfig, FaultControl, FaultLayer, Runtime, TaskHandle, VirtualBus,
+    VirtualClock,
 };
 
 pub use piper::{
@@ -307,6 +315,7 @@ pub fn run_tracer_on(
 pub struct SimPiper {
     bus: VirtualBus,
     handle: SimPiperHandle,
+    link: FaultControl,
     _task: TaskHandle,
 }
 
@@ -317,12 +326,14 @@ impl SimPiper {
     /// [`SimError::Start`].
     pub fn start(rt: &Runtime, config: SimPiperConfig) -> Result<Self, SimError> {
         let bus = VirtualBus::with_clock("can_arm", rt.clock());
+        let device = FaultLayer::new(Arc::new(bus.node("piper")), rt.clock(), 0);
+        let link = device.control();
         let handle = SimPiperHandle {
             inner: Arc::new(Mutex::new(piper::PiperSim::new(config))),
         };
         let task = rt.spawn(
             "sim-arm",
-            Arc::new(bus.node("piper")),
+            Arc::new(device),
             piper::PiperTask {
                 inner: Arc::clone(&handle.inner),
             },
@@ -330,8 +341,16 @@ impl SimPiper {
         Ok(Self {
             bus,
             handle,
+            link,
             _task: task,
         })
+    }
+
+    /// The faults between the device and its bus: outbound = what the device sends,
+    /// inbound = what it receives.
+    #[must_use]
+    pub fn link(&self) -> &FaultControl {
+        &self.link
     }
 
     /// A new host-side endpoint.
@@ -358,6 +377,7 @@ impl SimPiper {
 pub struct SimTracer {
     bus: VirtualBus,
     handle: SimTracerHandle,
+    link: FaultControl,
     _task: TaskHandle,
 }
 
@@ -368,12 +388,14 @@ impl SimTracer {
     /// [`SimError::Start`].
     pub fn start(rt: &Runtime, config: SimTracerConfig) -> Result<Self, SimError> {
         let bus = VirtualBus::with_clock("can_base", rt.clock());
+        let device = FaultLayer::new(Arc::new(bus.node("tracer")), rt.clock(), 0);
+        let link = device.control();
         let handle = SimTracerHandle {
             inner: Arc::new(Mutex::new(tracer::TracerSim::new(config))),
         };
         let task = rt.spawn(
             "sim-base",
-            Arc::new(bus.node("tracer")),
+            Arc::new(device),
             tracer::TracerTask {
                 inner: Arc::clone(&handle.inner),
             },
@@ -381,8 +403,16 @@ impl SimTracer {
         Ok(Self {
             bus,
             handle,
+            link,
             _task: task,
         })
+    }
+
+    /// The faults between the device and its bus: outbound = what the device sends,
+    /// inbound = what it receives.
+    #[must_use]
+    pub fn link(&self) -> &FaultControl {
+        &self.link
     }
 
     /// A new host-side endpoint.

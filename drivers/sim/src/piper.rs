@@ -44,6 +44,15 @@ pub enum PiperFault {
         /// Joint 1..=6.
         joint: u8,
     },
+    /// A joint driver latches an error (0x261-0x266 B5 bit 5) and the arm stops moving
+    /// until 0x475 clears that joint's error (its number or 7) or a reset `0x150 02`.
+    DriverError {
+        /// Joint 1..=6.
+        joint: u8,
+    },
+    /// The gripper driver latches an error (0x2A8 B6 bit 5), disables itself and refuses
+    /// to enable until 0x159 carries a clear-error code (0x02 or 0x03) or a reset `0x150 02`.
+    GripperDriverError,
 }
 
 /// Parameters of a simulated arm.
@@ -132,6 +141,8 @@ pub(crate) struct PiperSim {
     estop: bool,
     leader: bool,
     gripper: Gripper,
+    /// The gripper driver's latched error (0x2A8 B6 bit 5).
+    gripper_error: bool,
     object_width: Option<f64>,
     faults: Vec<PiperFault>,
     motor_limits: [MotorLimits; 6],
@@ -179,6 +190,7 @@ impl PiperSim {
                 enabled: false,
                 homed: true,
             },
+            gripper_error: false,
             object_width: None,
             faults: Vec::new(),
             motor_limits,
@@ -267,8 +279,9 @@ impl PiperSim {
                     self.ctrl_mode = CtrlMode::Standby;
                     self.targets = self.joints;
                     for b in &mut self.driver_bits {
-                        *b = b.with(4, false).with(7, false);
+                        *b = b.with(4, false).with(5, false).with(7, false);
                     }
+                    self.gripper_error = false;
                     self.faults.retain(|f| {
                         !matches!(
                             f,
@@ -302,8 +315,14 @@ impl PiperSim {
                 self.set_joint_target(i, m.position);
             }
             Command::GripperCtrl(g) if !self.estop && !self.leader => {
+                if matches!(
+                    g.code,
+                    GripperCode::DisableClearError | GripperCode::EnableClearError
+                ) {
+                    self.gripper_error = false;
+                }
                 match g.code {
-                    GripperCode::Enable | GripperCode::EnableClearError => {
+                    GripperCode::Enable | GripperCode::EnableClearError if !self.gripper_error => {
                         self.gripper.enabled = true;
                         self.gripper.target = g.stroke.clamp(0.0, self.gripper_params.max_stroke);
                         self.gripper.effort_limit = g.effort;
@@ -472,7 +491,9 @@ impl PiperSim {
                 _ => {}
             }
         }
-        let frozen = self.estop || !self.enabled.iter().all(|e| *e);
+        let frozen = self.estop
+            || !self.enabled.iter().all(|e| *e)
+            || self.driver_bits.iter().any(|b| b.driver_error());
         let scale = f64::from(self.speed_percent.clamp(1, 100)) / 100.0;
         for i in 0..6 {
             let before = self.joints[i];
@@ -562,6 +583,7 @@ impl PiperSim {
             stroke: self.gripper.width,
             effort: self.gripper_effort(),
             status: GripperStatusBits::default()
+                .with(5, self.gripper_error)
                 .with(6, self.gripper.enabled)
                 .with(7, self.gripper.homed),
         }));
@@ -649,10 +671,25 @@ impl SimPiperHandle {
     pub fn inject(&self, fault: PiperFault) {
         tracing::info!(?fault, "sim piper: injecting a fault");
         let mut s = self.lock();
-        if let PiperFault::MotorNotEnabled { joint } = fault {
-            let i = usize::from(joint.clamp(1, 6) - 1);
-            s.enabled[i] = false;
-            s.enable_at[i] = None;
+        match fault {
+            PiperFault::MotorNotEnabled { joint } => {
+                let i = usize::from(joint.clamp(1, 6) - 1);
+                s.enabled[i] = false;
+                s.enable_at[i] = None;
+            }
+            // Latched at once and cleared only over the bus, as the real drivers do.
+            PiperFault::DriverError { joint } => {
+                let i = usize::from(joint.clamp(1, 6) - 1);
+                s.driver_bits[i] = s.driver_bits[i].with(5, true);
+                s.targets = s.joints;
+                return;
+            }
+            PiperFault::GripperDriverError => {
+                s.gripper_error = true;
+                s.gripper.enabled = false;
+                return;
+            }
+            _ => {}
         }
         s.faults.push(fault);
     }
@@ -680,7 +717,9 @@ impl SimPiperHandle {
             }
             PiperFault::CommLoss
             | PiperFault::FeedbackLoss
-            | PiperFault::MotorNotEnabled { .. } => {}
+            | PiperFault::MotorNotEnabled { .. }
+            | PiperFault::DriverError { .. }
+            | PiperFault::GripperDriverError => {}
         }
     }
 

@@ -26,8 +26,15 @@ pub enum TracerFault {
     CommLoss,
     /// The e-stop button is pressed: vehicle state 0x01, no motion.
     EmergencyStop,
-    /// Motor over-temperature protection latches: motion ignored until 0x441.
+    /// Motor over-temperature protection latches on both motors: motion ignored until 0x441
+    /// clears both (code 0x00, or 0x01 and 0x02).
     MotorOverTemperature,
+    /// Over-temperature protection latches on one motor (1 or 2): motion ignored until
+    /// 0x441 clears that motor (its own code or 0x00).
+    MotorOverTemperatureOn {
+        /// Motor 1 or 2.
+        motor: u8,
+    },
     /// Battery under-voltage warning bit.
     BatteryLow,
 }
@@ -82,7 +89,21 @@ pub struct TracerTruth {
     pub timeouts: u64,
     /// Motion commands accepted.
     pub commands: u64,
+    /// Per motor (index 0 = motor 1): over-temperature protection latched.
+    pub latched: [bool; 2],
+    /// The front light as the base shows it (and reports on 0x231).
+    pub light: Light,
+    /// 0x441 frames received, by code (0x00, 0x01, 0x02).
+    pub fault_clears: [u64; 3],
 }
+
+/// The light the base shows while it controls the lights itself.
+const BASE_LIGHT: Light = Light {
+    host_control: false,
+    front_mode: LightMode::On,
+    front_brightness: 0,
+    count: 0,
+};
 
 pub(crate) struct TracerSim {
     cfg: SimTracerConfig,
@@ -94,7 +115,9 @@ pub(crate) struct TracerSim {
     last_cmd: Option<Duration>,
     timed_out: bool,
     mode: ControlMode,
-    latched: bool,
+    latched: [bool; 2],
+    light: Light,
+    fault_clears: [u64; 3],
     faults: Vec<TracerFault>,
     wheels: (f64, f64),
     rng: SplitMix64,
@@ -120,7 +143,9 @@ impl TracerSim {
             } else {
                 ControlMode::Other(0)
             },
-            latched: false,
+            latched: [false; 2],
+            light: BASE_LIGHT,
+            fault_clears: [0; 3],
             faults: Vec::new(),
             wheels: (0.0, 0.0),
             rng: SplitMix64::new(cfg.seed),
@@ -137,13 +162,25 @@ impl TracerSim {
         self.faults.contains(&f)
     }
 
+    fn any_latched(&self) -> bool {
+        self.latched.iter().any(|l| *l)
+    }
+
     fn handle(&mut self, cmd: Command, now: Duration) {
         match cmd {
             Command::SetControlMode(m) => self.mode = m,
-            Command::ClearFaults(_) => self.latched = false,
+            Command::ClearFaults(t) => {
+                self.fault_clears[usize::from(t.to_byte())] += 1;
+                for motor in [1, 2] {
+                    if t.covers(motor) {
+                        self.latched[usize::from(motor - 1)] = false;
+                    }
+                }
+            }
+            Command::Light(l) => self.light = if l.host_control { l } else { BASE_LIGHT },
             Command::Motion { linear, angular }
                 if self.mode == ControlMode::CanCommand
-                    && !self.latched
+                    && !self.any_latched()
                     && !self.has(TracerFault::EmergencyStop) =>
             {
                 self.target = (
@@ -163,8 +200,14 @@ impl TracerSim {
             .last_tick
             .map_or(0.0, |t| now.saturating_sub(t).as_secs_f64());
         self.last_tick = Some(now);
-        if self.has(TracerFault::MotorOverTemperature) {
-            self.latched = true;
+        for f in &self.faults {
+            match *f {
+                TracerFault::MotorOverTemperature => self.latched = [true; 2],
+                TracerFault::MotorOverTemperatureOn { motor: m @ (1 | 2) } => {
+                    self.latched[usize::from(m - 1)] = true;
+                }
+                _ => {}
+            }
         }
         let stale = self
             .last_cmd
@@ -175,7 +218,7 @@ impl TracerSim {
             tracing::info!("sim tracer: no motion command for 500 ms, stopping");
         }
         let blocked = stale
-            || self.latched
+            || self.any_latched()
             || self.has(TracerFault::EmergencyStop)
             || self.mode != ControlMode::CanCommand;
         if blocked {
@@ -208,7 +251,7 @@ impl TracerSim {
 
     fn periodic(&mut self) -> Vec<Feedback> {
         let mut errors = BaseErrorBits::default();
-        if self.latched {
+        if self.any_latched() {
             errors.0 |= 0x0100;
         }
         if self.has(TracerFault::BatteryLow) {
@@ -241,10 +284,8 @@ impl TracerSim {
                 angular: self.w,
             },
             Feedback::LightState(Light {
-                host_control: false,
-                front_mode: LightMode::On,
-                front_brightness: 0,
                 count,
+                ..self.light
             }),
             Feedback::MotorHighSpeed(MotorHighSpeed {
                 motor: 1,
@@ -264,13 +305,15 @@ impl TracerSim {
             },
         ];
         if self.ticks.is_multiple_of(LOW_SPEED_DIVIDER) {
-            for motor in [1, 2] {
+            for motor in [1u8, 2] {
+                let hot = self.latched[usize::from(motor - 1)];
                 out.push(Feedback::MotorLowSpeed(MotorLowSpeed {
                     motor,
                     driver_voltage: 25.0,
                     driver_temperature: 30.0,
-                    motor_temperature: if self.latched { 90.0 } else { 35.0 },
-                    status: if self.latched { 0x02 } else { 0 },
+                    motor_temperature: if hot { 90.0 } else { 35.0 },
+                    // Scout V2 manual bit 1: motor over-temperature.
+                    status: if hot { 0x02 } else { 0 },
                 }));
             }
             out.push(Feedback::Bms(Bms {
@@ -294,6 +337,9 @@ impl TracerSim {
             command_mode: self.mode == ControlMode::CanCommand,
             timeouts: self.timeouts,
             commands: self.commands,
+            latched: self.latched,
+            light: self.light,
+            fault_clears: self.fault_clears,
         }
     }
 }

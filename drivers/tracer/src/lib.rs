@@ -13,21 +13,26 @@
 //! | frame | content | SI here | wire | period |
 //! |---|---|---|---|---|
 //! | 0x111 → | linear, angular velocity | m/s, rad/s | i16 mm/s, i16 0.001 rad/s | client: 20 ms; firmware timeout 500 ms |
-//! | 0x121 → | lights | — | bytes | on demand |
+//! | 0x121 → | front light: host/base control, mode, brightness, rolling count | % | u8 | on demand ([`BaseClient::set_lights`]) |
 //! | 0x421 → | control mode (0x01 = CAN) | — | DLC 1 or 8 (configurable) | at start, after fault clear |
-//! | 0x441 → | fault clear | — | DLC 1 or 8 | on demand |
+//! | 0x441 → | fault clear: 0x00 all, 0x01 motor 1, 0x02 motor 2 | — | DLC 1 or 8 | on demand ([`BaseClient::clear_fault`]) |
 //! | ← 0x211 | state, mode, battery, error bits | V | u16 0.1 V, u16 bits | 20 ms |
 //! | ← 0x221 | body velocity | m/s, rad/s | as 0x111 | 20 ms |
+//! | ← 0x231 | light state (as 0x121) | % | u8 | 20 ms |
 //! | ← 0x251/0x252 | motor speed (+ generic current, pulses) | rad/s, A | i16 rpm, i16 0.1 A | 20 ms |
 //! | ← 0x261/0x262 | driver voltage, temperatures, status | V, °C | u16 0.1 V, i16, i8 | 100 ms |
 //! | ← 0x311 | cumulative wheel travel | m | i32 mm | 20 ms |
 //! | ← 0x361/0x362 | BMS | %, V, A, °C | generic layout, unconfirmed | — |
 //! | ← 0x41A / 0x4A1 | version | — | uncertain id (configurable) | on request |
 //!
+//! Not encoded: 0x131 (braking) and 0x141 (motion-mode set) are generic protocol-V2
+//! identifiers that the reference marks unused on the Tracer, with no layout for it.
+//!
 //! Sign convention: + linear is forward, + angular counter-clockwise.
 //!
 //! Freshness: readings carry their arrival time on the client's clock ([`BaseState`]'s
-//! `pose_at`, `twist_at`, `system_at`); [`BaseClient::odometry_age`] is the age of the
+//! `pose_at`, `twist_at`, `system_at`, `motors_high_at`, `motors_low_at`, `light_at`);
+//! [`BaseClient::odometry_age`] is the age of the
 //! pose-and-velocity reading, for refusing stale odometry.
 //!
 //! ## Stop behaviour

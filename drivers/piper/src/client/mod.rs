@@ -933,6 +933,27 @@ impl ArmClient {
         }))
     }
 
+    /// Clear the gripper driver's latched error (0x159 code 0x02, disable + clear error; with
+    /// `enable`, code 0x03, enable + clear error, holding at the current opening). The
+    /// reading in [`ArmState::gripper`] shows the error bit (`status.driver_error()`).
+    ///
+    /// # Errors
+    /// Transport errors.
+    pub fn gripper_clear_error(&self, enable: bool) -> Result<()> {
+        tracing::info!(arm = %self.name, enable, "clearing the gripper error");
+        let stroke = lock(&self.shared).state.gripper.width.max(0.0);
+        self.send_raw(&Command::GripperCtrl(GripperCtrl {
+            stroke,
+            effort: 0.0,
+            code: if enable {
+                GripperCode::EnableClearError
+            } else {
+                GripperCode::DisableClearError
+            },
+            set_zero: false,
+        }))
+    }
+
     /// Quick emergency stop (`0x150 01`): the arm halts and reports `EmergencyStop`.
     ///
     /// # Errors
@@ -959,7 +980,8 @@ impl ArmClient {
         self.bring_up()
     }
 
-    /// Clear a joint's error (0x475 with B5 = 0xAE).
+    /// Clear a joint's error (0x475 with B5 = 0xAE): one joint (1..=6), every joint (code
+    /// 7), or every joint and the gripper (code 0xFF).
     ///
     /// # Errors
     /// Transport errors.

@@ -1075,6 +1075,18 @@ fn feedback_offset_moves_0x2ax() {
 // ---- errors --------------------------------------------------------------------------
 
 #[test]
+fn x121_light_control_has_no_layout_and_is_refused() {
+    // AGILEX_CAN.md A.1 lists 0x121 in the identifier table only, with no encoder or layout
+    // (tag `?`): the codec refuses it in both directions rather than guess one.
+    let c = Codec::default();
+    for len in [0u8, 1, 8] {
+        let f = Frame::standard_short(0x121, [1; 8], len);
+        assert_eq!(c.decode_command(&f), Err(ProtocolError::UnknownId(0x121)));
+        assert_eq!(c.decode_feedback(&f), Err(ProtocolError::UnknownId(0x121)));
+    }
+}
+
+#[test]
 fn malformed_frames_give_typed_errors() {
     let c = Codec::default();
     assert_eq!(

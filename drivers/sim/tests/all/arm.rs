@@ -365,3 +365,92 @@ fn joint_stream_in_real_time_runs_when_its_priority_is_refused() {
     assert!(stats.sent >= 5, "{stats:?}");
     assert_eq!(stats.errors, 0);
 }
+
+#[test]
+fn every_joint_fault_clear_code_clears_what_it_names() {
+    use momastage_piper::protocol::MotorSelect;
+    let (rt, sim, arm) = up();
+    let latched = |arm: &ArmClient| -> Vec<u8> {
+        (1..=6u8)
+            .filter(|j| arm.state().motors[usize::from(j - 1)].status.driver_error())
+            .collect()
+    };
+    // 0x475 motor 1..=6: that joint only.
+    for joint in 1..=6u8 {
+        sim.handle().inject(PiperFault::DriverError { joint });
+        sim.handle().inject(PiperFault::DriverError {
+            joint: joint % 6 + 1,
+        });
+        rt.sleep(Duration::from_millis(120));
+        assert_eq!(latched(&arm).len(), 2, "joint {joint}");
+        arm.clear_joint_error(MotorSelect::Joint(joint)).unwrap();
+        rt.sleep(Duration::from_millis(120));
+        assert_eq!(latched(&arm), vec![joint % 6 + 1]);
+        arm.clear_joint_error(MotorSelect::Joint(joint % 6 + 1))
+            .unwrap();
+        rt.sleep(Duration::from_millis(120));
+        assert!(latched(&arm).is_empty());
+    }
+    // Code 7: every joint; a latched driver error stops motion until it is cleared.
+    for joint in [2, 5] {
+        sim.handle().inject(PiperFault::DriverError { joint });
+    }
+    let q = [0.3, 0.4, -0.4, 0.0, 0.2, 0.0];
+    rt.sleep(Duration::from_millis(20));
+    let before = sim.handle().truth().joints;
+    arm.move_joints(q).unwrap();
+    rt.sleep(Duration::from_millis(300));
+    assert_eq!(
+        sim.handle().truth().joints,
+        before,
+        "frozen by the driver error"
+    );
+    arm.clear_joint_error(MotorSelect::All).unwrap();
+    rt.sleep(Duration::from_millis(120));
+    assert!(latched(&arm).is_empty());
+    arm.move_joints(q).unwrap();
+    arm.wait_joints(q, 1e-3, Duration::from_secs(3)).unwrap();
+    // 0x475 takes motors 1..=6 and 7 only (0xFF is a 0x471 code): refused before sending.
+    assert!(matches!(
+        arm.clear_joint_error(MotorSelect::AllWithGripper),
+        Err(ArmError::Protocol { .. })
+    ));
+    // A reset (0x150 02) clears every latched error, the gripper's too.
+    sim.handle().inject(PiperFault::DriverError { joint: 4 });
+    sim.handle().inject(PiperFault::GripperDriverError);
+    rt.sleep(Duration::from_millis(120));
+    assert_eq!(latched(&arm), vec![4]);
+    assert!(arm.state().gripper.status.driver_error());
+    arm.resume().unwrap();
+    rt.sleep(Duration::from_millis(120));
+    assert!(latched(&arm).is_empty());
+    assert!(!arm.state().gripper.status.driver_error());
+}
+
+#[test]
+fn gripper_clear_error_codes_release_a_latched_gripper() {
+    let (rt, sim, arm) = up();
+    for enable in [false, true] {
+        sim.handle().inject(PiperFault::GripperDriverError);
+        rt.sleep(Duration::from_millis(20));
+        let st = arm.state();
+        assert!(st.gripper.status.driver_error());
+        assert!(!st.gripper.status.enabled());
+        assert!(st.gripper_age(rt.now()).unwrap() <= Duration::from_millis(5));
+        // Refused while latched: the fingers do not move.
+        arm.gripper(0.05, 1.0).unwrap();
+        rt.sleep(Duration::from_millis(300));
+        assert_eq!(sim.handle().truth().gripper_width, 0.0);
+        // Code 0x02 clears and leaves it disabled; 0x03 clears and enables.
+        arm.gripper_clear_error(enable).unwrap();
+        rt.sleep(Duration::from_millis(20));
+        let st = arm.state();
+        assert!(!st.gripper.status.driver_error(), "enable = {enable}");
+        assert_eq!(st.gripper.status.enabled(), enable);
+        arm.gripper(0.05, 1.0).unwrap();
+        rt.sleep(Duration::from_millis(1500));
+        assert!((sim.handle().truth().gripper_width - 0.05).abs() < 1e-3);
+        arm.gripper(0.0, 1.0).unwrap();
+        rt.sleep(Duration::from_millis(1500));
+    }
+}

@@ -207,3 +207,93 @@ fn velocity_limits_clamp_or_refuse() {
     ));
     assert_eq!(strict.state().target.linear, 0.0);
 }
+
+#[test]
+fn lights_follow_the_host_and_are_reported_back_with_their_age() {
+    use momastage_tracer::protocol::{Light, LightMode};
+    let (rt, sim, base) = setup(BaseConfig::default());
+    // Until the host takes them, the base lights its own front light and says so on 0x231.
+    let own = base.state().light.unwrap();
+    assert!(!own.host_control);
+    for (i, mode) in LightMode::ALL.into_iter().enumerate() {
+        let sent = base.set_lights(mode, 60).unwrap();
+        assert_eq!(usize::from(sent.count), i, "rolling count");
+        rt.sleep(Duration::from_millis(40));
+        let seen = sim.handle().truth().light;
+        assert_eq!((seen.host_control, seen.front_mode), (true, mode));
+        let reported = base.state().light.unwrap();
+        assert_eq!((reported.front_mode, reported.front_brightness), (mode, 60));
+        // 0x231 streams every 20 ms, so the reading is never older than one period.
+        assert!(base.state().light_age(rt.now()).unwrap() <= Duration::from_millis(20));
+    }
+    assert!(matches!(
+        base.set_lights(LightMode::Custom, 101),
+        Err(BaseError::Protocol { .. })
+    ));
+    base.release_lights().unwrap();
+    rt.sleep(Duration::from_millis(40));
+    let back: Light = base.state().light.unwrap();
+    assert_eq!(
+        (back.host_control, back.front_mode),
+        (false, own.front_mode)
+    );
+}
+
+#[test]
+fn each_fault_clear_code_clears_what_it_names() {
+    use momastage_tracer::protocol::FaultClearTarget;
+    let (rt, sim, base) = setup(BaseConfig::default());
+    let latch_both = || {
+        for motor in [1, 2] {
+            sim.handle()
+                .inject(TracerFault::MotorOverTemperatureOn { motor });
+        }
+        rt.sleep(Duration::from_millis(40));
+        for motor in [1, 2] {
+            sim.handle()
+                .clear(TracerFault::MotorOverTemperatureOn { motor });
+        }
+        assert_eq!(sim.handle().truth().latched, [true, true]);
+    };
+    latch_both();
+    base.clear_fault(FaultClearTarget::Motor1).unwrap();
+    rt.sleep(Duration::from_millis(20));
+    assert_eq!(sim.handle().truth().latched, [false, true]);
+    drive(&rt, &base, 0.3, 0.0, Duration::from_millis(300));
+    assert_eq!(sim.handle().truth().linear, 0.0, "motor 2 still latched");
+    base.clear_fault(FaultClearTarget::Motor2).unwrap();
+    rt.sleep(Duration::from_millis(20));
+    assert_eq!(sim.handle().truth().latched, [false, false]);
+    drive(&rt, &base, 0.3, 0.0, Duration::from_millis(600));
+    assert!(sim.handle().truth().linear > 0.25);
+    base.stop().unwrap();
+
+    latch_both();
+    base.clear_fault(FaultClearTarget::All).unwrap();
+    rt.sleep(Duration::from_millis(20));
+    assert_eq!(sim.handle().truth().latched, [false, false]);
+    assert_eq!(sim.handle().truth().fault_clears, [1, 1, 1]);
+}
+
+#[test]
+fn both_motors_report_driver_feedback_with_its_age() {
+    let (rt, sim, base) = setup(BaseConfig::default());
+    sim.handle()
+        .inject(TracerFault::MotorOverTemperatureOn { motor: 2 });
+    drive(&rt, &base, 0.0, 0.5, Duration::from_millis(400));
+    let s = base.state();
+    let now = rt.now();
+    for motor in [1u8, 2] {
+        let i = usize::from(motor - 1);
+        assert_eq!(s.motors_high[i].unwrap().motor, motor);
+        assert_eq!(s.motors_low[i].unwrap().motor, motor);
+        let (high, low) = s.motor_ages(motor, now);
+        assert!(high.unwrap() <= Duration::from_millis(20), "{high:?}");
+        // 0x261/0x262 come every 100 ms.
+        assert!(low.unwrap() <= Duration::from_millis(100), "{low:?}");
+    }
+    // Motor 2's low-speed status carries its over-temperature bit (bit 1), motor 1's not.
+    assert_eq!(s.motors_low[0].unwrap().status & 0x02, 0);
+    assert_eq!(s.motors_low[1].unwrap().status & 0x02, 0x02);
+    assert_eq!(s.motor_ages(3, now), (None, None));
+}

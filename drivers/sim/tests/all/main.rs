@@ -6,5 +6,6 @@
 mod arm;
 mod base;
 mod determinism;
+mod faults;
 mod replay;
 mod safety;

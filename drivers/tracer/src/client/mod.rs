@@ -12,8 +12,8 @@ use momastage_can::{
 use serde::{Deserialize, Serialize};
 
 use crate::protocol::{
-    Bms, Codec, Command, ControlMode, FaultClearTarget, Feedback, MotorHighSpeed, MotorLowSpeed,
-    ProtocolOptions, SystemState, VehicleState,
+    Bms, Codec, Command, ControlMode, FaultClearTarget, Feedback, Light, LightMode, MotorHighSpeed,
+    MotorLowSpeed, ProtocolOptions, SystemState, VehicleState,
 };
 
 /// What to do with a request outside a limit.
@@ -200,10 +200,18 @@ pub struct BaseState {
     pub system: Option<SystemState>,
     /// When the last 0x211 arrived.
     pub system_at: Option<Duration>,
-    /// Last 0x251/0x252.
+    /// Last 0x251/0x252 (index 0 = motor 1; the Tracer numbers two motors).
     pub motors_high: [Option<MotorHighSpeed>; 2],
+    /// When each 0x251/0x252 arrived.
+    pub motors_high_at: [Option<Duration>; 2],
     /// Last 0x261/0x262.
     pub motors_low: [Option<MotorLowSpeed>; 2],
+    /// When each 0x261/0x262 arrived.
+    pub motors_low_at: [Option<Duration>; 2],
+    /// Last 0x231: who controls the lights and how they are lit.
+    pub light: Option<Light>,
+    /// When the last 0x231 arrived.
+    pub light_at: Option<Duration>,
     /// Last 0x361.
     pub bms: Option<Bms>,
     /// Velocity the caller asked for (after limits).
@@ -230,6 +238,24 @@ impl BaseState {
     pub fn odometry_age(&self, now: Duration) -> Option<Duration> {
         let oldest = self.pose_at?.min(self.twist_at?);
         Some(now.saturating_sub(oldest))
+    }
+
+    /// Age at `now` of motor `motor`'s (1 or 2) latest driver readings: high-speed
+    /// (0x251/0x252) and low-speed (0x261/0x262); each `None` until it arrived or for a
+    /// motor the protocol does not number.
+    #[must_use]
+    pub fn motor_ages(&self, motor: u8, now: Duration) -> (Option<Duration>, Option<Duration>) {
+        let Some(i) = motor_index(motor) else {
+            return (None, None);
+        };
+        let age = |at: Option<Duration>| at.map(|t| now.saturating_sub(t));
+        (age(self.motors_high_at[i]), age(self.motors_low_at[i]))
+    }
+
+    /// Age at `now` of the light state (0x231); `None` until it arrived.
+    #[must_use]
+    pub fn light_age(&self, now: Duration) -> Option<Duration> {
+        self.light_at.map(|t| now.saturating_sub(t))
     }
 
     /// Whether the base reports CAN command mode and no fault.
@@ -302,6 +328,11 @@ struct Shared {
 
 fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Index into the per-motor arrays for motor 1 or 2.
+fn motor_index(motor: u8) -> Option<usize> {
+    matches!(motor, 1 | 2).then(|| usize::from(motor - 1))
 }
 
 fn step_toward(current: f64, target: f64, max_step: f64) -> f64 {
@@ -400,11 +431,21 @@ impl BusTask for StreamTask {
                 sh.state.twist_at = Some(now);
             }
             Feedback::Odometry { left, right } => sh.state.wheels = Some((left, right)),
-            Feedback::MotorHighSpeed(m) if m.motor == 1 || m.motor == 2 => {
-                sh.state.motors_high[usize::from(m.motor - 1)] = Some(m);
+            Feedback::MotorHighSpeed(m) => {
+                if let Some(i) = motor_index(m.motor) {
+                    sh.state.motors_high[i] = Some(m);
+                    sh.state.motors_high_at[i] = Some(now);
+                }
             }
-            Feedback::MotorLowSpeed(m) if m.motor == 1 || m.motor == 2 => {
-                sh.state.motors_low[usize::from(m.motor - 1)] = Some(m);
+            Feedback::MotorLowSpeed(m) => {
+                if let Some(i) = motor_index(m.motor) {
+                    sh.state.motors_low[i] = Some(m);
+                    sh.state.motors_low_at[i] = Some(now);
+                }
+            }
+            Feedback::LightState(l) => {
+                sh.state.light = Some(l);
+                sh.state.light_at = Some(now);
             }
             Feedback::Bms(b) => sh.state.bms = Some(b),
             _ => {}
@@ -498,6 +539,7 @@ pub struct BaseClient {
     rt: Runtime,
     shared: Arc<Mutex<Shared>>,
     task: Option<TaskHandle>,
+    light_count: Mutex<u8>,
 }
 
 impl fmt::Debug for BaseClient {
@@ -532,6 +574,7 @@ impl BaseClient {
             rt: rt.clone(),
             shared: Arc::clone(&shared),
             task: None,
+            light_count: Mutex::new(0),
             config,
         };
         client.send(&Command::SetControlMode(ControlMode::CanCommand))?;
@@ -643,8 +686,52 @@ impl BaseClient {
     /// # Errors
     /// [`BaseError::Transport`].
     pub fn clear_faults(&self) -> Result<()> {
-        self.send(&Command::ClearFaults(FaultClearTarget::All))?;
+        self.clear_fault(FaultClearTarget::All)
+    }
+
+    /// Clear the latched errors `target` names (0x441 with code 0x00 all, 0x01 motor 1,
+    /// 0x02 motor 2) and re-enter CAN command mode, which the base may have left.
+    ///
+    /// # Errors
+    /// [`BaseError::Transport`].
+    pub fn clear_fault(&self, target: FaultClearTarget) -> Result<()> {
+        tracing::info!(base = %self.name, ?target, "clearing latched faults");
+        self.send(&Command::ClearFaults(target))?;
         self.send(&Command::SetControlMode(ControlMode::CanCommand))
+    }
+
+    /// Take the front light (0x121 B0 = 0x01) and light it in `mode`; `brightness` (0..=100
+    /// %) counts only in [`LightMode::Custom`]. Each frame carries the next rolling count. The
+    /// base answers on 0x231 ([`BaseState::light`]). Returns the frame's payload.
+    ///
+    /// # Errors
+    /// [`BaseError::Protocol`] for a brightness above 100; [`BaseError::Transport`].
+    pub fn set_lights(&self, mode: LightMode, brightness: u8) -> Result<Light> {
+        self.send_light(true, mode, brightness)
+    }
+
+    /// Hand the lights back to the base (0x121 B0 = 0x00); it then lights them itself.
+    ///
+    /// # Errors
+    /// [`BaseError::Transport`].
+    pub fn release_lights(&self) -> Result<Light> {
+        self.send_light(false, LightMode::Off, 0)
+    }
+
+    fn send_light(&self, host_control: bool, mode: LightMode, brightness: u8) -> Result<Light> {
+        let mut count = self
+            .light_count
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        let light = Light {
+            host_control,
+            front_mode: mode,
+            front_brightness: brightness,
+            count: *count,
+        };
+        self.send(&Command::Light(light))?;
+        *count = count.wrapping_add(1);
+        Ok(light)
     }
 
     /// Wait until the base reports CAN command mode with no fault.

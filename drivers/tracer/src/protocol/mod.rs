@@ -242,7 +242,8 @@ impl BaseErrorBits {
     }
 }
 
-/// 0x121 / 0x231 light mode.
+/// 0x121 B1 / 0x231 B1 light mode. The protocol defines 0x00..=0x03; any other byte is
+/// refused by the decoders ([`ProtocolError::InvalidValue`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum LightMode {
     /// 0x00.
@@ -253,20 +254,21 @@ pub enum LightMode {
     Breathing,
     /// 0x03, brightness from the brightness byte.
     Custom,
-    /// Other values.
-    Unknown(u8),
 }
 
 impl LightMode {
-    /// Decode.
+    /// Every defined mode, in wire order.
+    pub const ALL: [Self; 4] = [Self::Off, Self::On, Self::Breathing, Self::Custom];
+
+    /// Decode; `None` for a byte the protocol does not define.
     #[must_use]
-    pub const fn from_byte(b: u8) -> Self {
+    pub const fn from_byte(b: u8) -> Option<Self> {
         match b {
-            0 => Self::Off,
-            1 => Self::On,
-            2 => Self::Breathing,
-            3 => Self::Custom,
-            o => Self::Unknown(o),
+            0 => Some(Self::Off),
+            1 => Some(Self::On),
+            2 => Some(Self::Breathing),
+            3 => Some(Self::Custom),
+            _ => None,
         }
     }
     /// Encode.
@@ -277,33 +279,73 @@ impl LightMode {
             Self::On => 1,
             Self::Breathing => 2,
             Self::Custom => 3,
-            Self::Unknown(b) => b,
         }
     }
 }
 
-/// 0x121 and 0x231 payload.
+/// Highest brightness 0x121 B2 / 0x231 B2 may carry (percent).
+pub const LIGHT_BRIGHTNESS_MAX: u8 = 100;
+
+/// 0x121 and 0x231 payload. The Tracer has a front light only: B3-6 are reserved (the
+/// generic V2 layout puts a rear light there) and are sent as zero and ignored.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Light {
-    /// B0: the host controls the lights (else the base does).
+    /// B0: the host controls the lights (0x01), else the base does (0x00).
     pub host_control: bool,
     /// B1.
     pub front_mode: LightMode,
-    /// B2: 0..=100, used in custom mode.
+    /// B2: 0..=100 %, used only in [`LightMode::Custom`].
     pub front_brightness: u8,
-    /// B7: rolling counter.
+    /// B7: rolling counter, +1 per frame.
     pub count: u8,
 }
 
-/// 0x441 B0.
+/// 0x441 B0: which latched error to clear. These three codes are every value the protocol
+/// defines; the decoder refuses any other byte.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum FaultClearTarget {
     /// 0x00: every error.
     All,
-    /// 0x01.
+    /// 0x01: motor 1's errors.
     Motor1,
-    /// 0x02.
+    /// 0x02: motor 2's errors.
     Motor2,
+}
+
+impl FaultClearTarget {
+    /// Every defined code, in wire order.
+    pub const ALL: [Self; 3] = [Self::All, Self::Motor1, Self::Motor2];
+
+    /// Decode; `None` for a byte the protocol does not define.
+    #[must_use]
+    pub const fn from_byte(b: u8) -> Option<Self> {
+        match b {
+            0 => Some(Self::All),
+            1 => Some(Self::Motor1),
+            2 => Some(Self::Motor2),
+            _ => None,
+        }
+    }
+
+    /// Encode.
+    #[must_use]
+    pub const fn to_byte(self) -> u8 {
+        match self {
+            Self::All => 0,
+            Self::Motor1 => 1,
+            Self::Motor2 => 2,
+        }
+    }
+
+    /// Whether clearing with this code clears motor `motor` (1 or 2).
+    #[must_use]
+    pub const fn covers(self, motor: u8) -> bool {
+        match self {
+            Self::All => true,
+            Self::Motor1 => motor == 1,
+            Self::Motor2 => motor == 2,
+        }
+    }
 }
 
 /// Every host → base frame.
@@ -530,10 +572,7 @@ impl Codec {
                 Frame::standard8(ids::MOTION_CMD, d)
             }
             Command::Light(l) => {
-                d[0] = u8::from(l.host_control);
-                d[1] = l.front_mode.to_byte();
-                d[2] = l.front_brightness;
-                d[7] = l.count;
+                put_light(&mut d, l)?;
                 Frame::standard8(ids::LIGHT_CMD, d)
             }
             Command::SetControlMode(m) => {
@@ -541,11 +580,7 @@ impl Codec {
                 Frame::standard_short(ids::CONTROL_MODE, d, short)
             }
             Command::ClearFaults(t) => {
-                d[0] = match t {
-                    FaultClearTarget::All => 0,
-                    FaultClearTarget::Motor1 => 1,
-                    FaultClearTarget::Motor2 => 2,
-                };
+                d[0] = t.to_byte();
                 Frame::standard_short(ids::FAULT_CLEAR, d, short)
             }
             Command::VersionRequest => {
@@ -575,17 +610,15 @@ impl Codec {
             ids::CONTROL_MODE => {
                 Command::SetControlMode(ControlMode::from_byte(need(frame, id, 1)?[0]))
             }
-            ids::FAULT_CLEAR => Command::ClearFaults(match need(frame, id, 1)?[0] {
-                0 => FaultClearTarget::All,
-                1 => FaultClearTarget::Motor1,
-                2 => FaultClearTarget::Motor2,
-                raw => {
-                    return Err(ProtocolError::InvalidValue {
+            ids::FAULT_CLEAR => {
+                let raw = need(frame, id, 1)?[0];
+                Command::ClearFaults(FaultClearTarget::from_byte(raw).ok_or(
+                    ProtocolError::InvalidValue {
                         field: "fault_clear",
                         raw: raw.into(),
-                    });
-                }
-            }),
+                    },
+                )?)
+            }
             _ if id == self.opts.version_request_id && need(frame, id, 1)?[0] == 0x01 => {
                 Command::VersionRequest
             }
@@ -626,10 +659,7 @@ impl Codec {
                 ids::MOTION_STATE
             }
             Feedback::LightState(l) => {
-                d[0] = u8::from(l.host_control);
-                d[1] = l.front_mode.to_byte();
-                d[2] = l.front_brightness;
-                d[7] = l.count;
+                put_light(&mut d, l)?;
                 ids::LIGHT_STATE
             }
             Feedback::RcState(r) => {
@@ -807,19 +837,37 @@ impl Codec {
     }
 }
 
+fn put_light(d: &mut [u8; 8], l: &Light) -> ProtocolResult<()> {
+    if l.front_brightness > LIGHT_BRIGHTNESS_MAX {
+        return Err(ProtocolError::OutOfRange {
+            field: "light.front_brightness",
+            value: f64::from(l.front_brightness),
+        });
+    }
+    d[0] = u8::from(l.host_control);
+    d[1] = l.front_mode.to_byte();
+    d[2] = l.front_brightness;
+    d[7] = l.count;
+    Ok(())
+}
+
 fn light(d: &[u8; 8]) -> ProtocolResult<Light> {
+    let invalid = |field: &'static str, raw: u8| ProtocolError::InvalidValue {
+        field,
+        raw: raw.into(),
+    };
+    let host_control = match d[0] {
+        0 => false,
+        1 => true,
+        raw => return Err(invalid("light.enable", raw)),
+    };
+    let front_mode = LightMode::from_byte(d[1]).ok_or_else(|| invalid("light.front_mode", d[1]))?;
+    if d[2] > LIGHT_BRIGHTNESS_MAX {
+        return Err(invalid("light.front_brightness", d[2]));
+    }
     Ok(Light {
-        host_control: match d[0] {
-            0 => false,
-            1 => true,
-            raw => {
-                return Err(ProtocolError::InvalidValue {
-                    field: "light.enable",
-                    raw: raw.into(),
-                });
-            }
-        },
-        front_mode: LightMode::from_byte(d[1]),
+        host_control,
+        front_mode,
         front_brightness: d[2],
         count: d[7],
     })

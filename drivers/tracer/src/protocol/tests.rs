@@ -63,6 +63,115 @@ fn x121_light() {
 }
 
 #[test]
+fn x121_x231_every_light_mode() {
+    // B1 is the mode byte: off 0x00, on 0x01, breathing 0x02, custom 0x03.
+    for (mode, byte) in [
+        (LightMode::Off, 0x00),
+        (LightMode::On, 0x01),
+        (LightMode::Breathing, 0x02),
+        (LightMode::Custom, 0x03),
+    ] {
+        let light = Light {
+            host_control: true,
+            front_mode: mode,
+            front_brightness: 100,
+            count: 0xFF,
+        };
+        golden_cmd(
+            Command::Light(light),
+            0x121,
+            [0x01, byte, 0x64, 0, 0, 0, 0, 0xFF],
+        );
+        assert_eq!(
+            golden_fb(
+                Feedback::LightState(light),
+                0x231,
+                [0x01, byte, 0x64, 0, 0, 0, 0, 0xFF]
+            ),
+            Feedback::LightState(light)
+        );
+        assert_eq!(LightMode::from_byte(byte), Some(mode));
+    }
+    assert_eq!(LightMode::ALL.map(LightMode::to_byte), [0, 1, 2, 3]);
+}
+
+#[test]
+fn x121_released_to_the_base() {
+    // B0 = 0x00: the base controls its lights again.
+    golden_cmd(
+        Command::Light(Light {
+            host_control: false,
+            front_mode: LightMode::Off,
+            front_brightness: 0,
+            count: 1,
+        }),
+        0x121,
+        [0x00, 0x00, 0x00, 0, 0, 0, 0, 0x01],
+    );
+}
+
+#[test]
+fn x121_x231_refuse_undefined_bytes_and_short_payloads() {
+    let c = Codec::default();
+    for id in [0x121, 0x231] {
+        let decode = |bytes: [u8; 8], len: u8| {
+            let f = Frame::standard_short(id, bytes, len);
+            if id == 0x121 {
+                c.decode_command(&f).map(|_| ())
+            } else {
+                c.decode_feedback(&f).map(|_| ())
+            }
+        };
+        assert_eq!(
+            decode([0x01, 0x04, 0, 0, 0, 0, 0, 0], 8),
+            Err(ProtocolError::InvalidValue {
+                field: "light.front_mode",
+                raw: 0x04
+            })
+        );
+        assert_eq!(
+            decode([0x01, 0x03, 101, 0, 0, 0, 0, 0], 8),
+            Err(ProtocolError::InvalidValue {
+                field: "light.front_brightness",
+                raw: 101
+            })
+        );
+        assert_eq!(
+            decode([0x02, 0x01, 0, 0, 0, 0, 0, 0], 8),
+            Err(ProtocolError::InvalidValue {
+                field: "light.enable",
+                raw: 0x02
+            })
+        );
+        assert_eq!(
+            decode([0x01, 0x01, 0, 0, 0, 0, 0, 0], 2),
+            Err(ProtocolError::ShortFrame {
+                id,
+                len: 2,
+                need: 3
+            })
+        );
+    }
+    let too_bright = Light {
+        host_control: true,
+        front_mode: LightMode::Custom,
+        front_brightness: 101,
+        count: 0,
+    };
+    assert_eq!(
+        c.encode_command(&Command::Light(too_bright)),
+        Err(ProtocolError::OutOfRange {
+            field: "light.front_brightness",
+            value: 101.0
+        })
+    );
+    assert!(
+        c.encode_feedback(&Feedback::LightState(too_bright))
+            .is_err()
+    );
+}
+
+#[test]
 fn x421_control_mode_both_dlcs() {
     golden_cmd(
         Command::SetControlMode(ControlMode::CanCommand),
@@ -81,17 +190,64 @@ fn x421_control_mode_both_dlcs() {
 }
 
 #[test]
-fn x441_clear_faults() {
-    golden_cmd(
-        Command::ClearFaults(FaultClearTarget::All),
-        0x441,
-        [0x00, 0, 0, 0, 0, 0, 0, 0],
+fn x441_every_fault_clear_code() {
+    for (target, byte) in [
+        (FaultClearTarget::All, 0x00),
+        (FaultClearTarget::Motor1, 0x01),
+        (FaultClearTarget::Motor2, 0x02),
+    ] {
+        golden_cmd(
+            Command::ClearFaults(target),
+            0x441,
+            [byte, 0, 0, 0, 0, 0, 0, 0],
+        );
+        let one = Codec::new(ProtocolOptions {
+            control_frame_dlc: ShortFrameDlc::One,
+            ..ProtocolOptions::default()
+        });
+        golden_cmd_with(
+            one,
+            Command::ClearFaults(target),
+            Frame::standard_short(0x441, [byte, 0, 0, 0, 0, 0, 0, 0], 1),
+        );
+    }
+    assert!(FaultClearTarget::All.covers(1) && FaultClearTarget::All.covers(2));
+    assert!(FaultClearTarget::Motor1.covers(1) && !FaultClearTarget::Motor1.covers(2));
+    assert!(!FaultClearTarget::Motor2.covers(1) && FaultClearTarget::Motor2.covers(2));
+}
+
+#[test]
+fn x441_refuses_undefined_codes_and_empty_payloads() {
+    let c = Codec::default();
+    for raw in [0x03u8, 0x10, 0xFF] {
+        assert_eq!(
+            c.decode_command(&Frame::standard8(0x441, [raw, 0, 0, 0, 0, 0, 0, 0])),
+            Err(ProtocolError::InvalidValue {
+                field: "fault_clear",
+                raw: raw.into()
+            })
+        );
+    }
+    assert_eq!(
+        c.decode_command(&Frame::standard_short(0x441, [0; 8], 0)),
+        Err(ProtocolError::ShortFrame {
+            id: 0x441,
+            len: 0,
+            need: 1
+        })
     );
-    golden_cmd(
-        Command::ClearFaults(FaultClearTarget::Motor2),
-        0x441,
-        [0x02, 0, 0, 0, 0, 0, 0, 0],
-    );
+}
+
+#[test]
+fn x131_x141_are_not_tracer_frames() {
+    // Braking and motion-mode set are unused on the Tracer (AGILEX_CAN.md B.1).
+    let c = Codec::default();
+    for id in [0x131u16, 0x141] {
+        assert_eq!(
+            c.decode_command(&Frame::standard8(id, [0; 8])),
+            Err(ProtocolError::UnknownId(id.into()))
+        );
+    }
 }
 
 #[test]
