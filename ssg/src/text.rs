@@ -472,6 +472,25 @@ impl FromStr for PlanStep {
     }
 }
 
+/// Arguments of a JSON plan obey the name rules of the text form, so that
+/// every plan prints to text that reads back; `at` is where the JSON starts.
+fn check_json_arguments(steps: &[PlanStep], at: usize) -> Result<()> {
+    for (i, step) in steps.iter().enumerate() {
+        for a in &step.args {
+            for text in [&a.name, &a.value] {
+                if let Some(reason) = crate::id::name_problem(text) {
+                    return Err(err(
+                        "plan",
+                        at,
+                        format!("step {}: name {:?} {reason}", i + 1, cut(text)),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 fn parse_step(p: Piece<'_>) -> Result<PlanStep> {
     const WHAT: &str = "plan step";
     let p = p.trim();
@@ -520,6 +539,7 @@ pub fn parse_plan(text: &str) -> Result<Plan> {
             return Ok(names.into_iter().map(PlanStep::new).collect());
         }
         let steps: Vec<PlanStep> = serde_json::from_str(trimmed)?;
+        check_json_arguments(&steps, text.len() - text.trim_start().len())?;
         return Ok(Plan(steps));
     }
     let mut steps = Vec::new();
@@ -649,6 +669,24 @@ mod tests {
         }
         let names = parse_plan(r#"["a", "b"]"#).expect("json names");
         assert_eq!(names.len(), 2);
+    }
+
+    #[test]
+    fn json_plan_arguments_follow_the_name_rules() {
+        // Found by fuzzing: a JSON plan carried a value its printed text form
+        // could not read back.
+        let e = parse_plan(r#" [{"node":"navigate","args":[{"name":"to","value":"tab.le"}]}]"#)
+            .err()
+            .map(|e| e.to_string());
+        assert_eq!(
+            e.as_deref(),
+            Some(
+                "cannot parse plan at byte 1: step 1: name \"tab.le\" has characters other than \
+                 a-z, 0-9 and '-'"
+            )
+        );
+        let e = parse_plan(r#"[{"node":"a","args":[{"name":"","value":"cup"}]}]"#);
+        assert!(e.is_err());
     }
 
     #[test]
