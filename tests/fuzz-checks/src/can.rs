@@ -50,6 +50,22 @@ fn piper_options(selector: u8) -> piper::ProtocolOptions {
     }
 }
 
+/// When `frame` decodes as `what`, the value re-encodes to a frame that
+/// decodes to the same value.
+fn round_trip<T: PartialEq + std::fmt::Debug, D, E: std::fmt::Display>(
+    what: &str,
+    frame: &Frame,
+    decode: impl Fn(&Frame) -> Result<T, D>,
+    encode: impl Fn(&T) -> Result<Frame, E>,
+) {
+    if let Ok(value) = decode(frame) {
+        let again = encode(&value)
+            .unwrap_or_else(|e| panic!("decoded {what} {value:?} from {frame:?} re-encodes: {e}"));
+        let back = decode(&again);
+        assert_eq!(back.as_ref().ok(), Some(&value), "{frame:?} → {again:?}");
+    }
+}
+
 /// A Piper frame: whatever decodes as a command or as feedback re-encodes to
 /// a frame that decodes to the same value.
 ///
@@ -60,20 +76,18 @@ pub fn check_piper_frame(data: &[u8]) {
         return;
     };
     let codec = piper::Codec::new(piper_options(selector));
-    if let Ok(cmd) = codec.decode_command(&frame) {
-        let again = codec
-            .encode_command(&cmd)
-            .unwrap_or_else(|e| panic!("decoded command {cmd:?} from {frame:?} re-encodes: {e}"));
-        let back = codec.decode_command(&again);
-        assert_eq!(back.as_ref().ok(), Some(&cmd), "{frame:?} → {again:?}");
-    }
-    if let Ok(fb) = codec.decode_feedback(&frame) {
-        let again = codec
-            .encode_feedback(&fb)
-            .unwrap_or_else(|e| panic!("decoded feedback {fb:?} from {frame:?} re-encodes: {e}"));
-        let back = codec.decode_feedback(&again);
-        assert_eq!(back.as_ref().ok(), Some(&fb), "{frame:?} → {again:?}");
-    }
+    round_trip(
+        "command",
+        &frame,
+        |f| codec.decode_command(f),
+        |c| codec.encode_command(c),
+    );
+    round_trip(
+        "feedback",
+        &frame,
+        |f| codec.decode_feedback(f),
+        |c| codec.encode_feedback(c),
+    );
 }
 
 /// A Tracer frame: the same round trip as [`check_piper_frame`].
@@ -92,20 +106,18 @@ pub fn check_tracer_frame(data: &[u8]) {
         },
         ..tracer::ProtocolOptions::default()
     });
-    if let Ok(cmd) = codec.decode_command(&frame) {
-        let again = codec
-            .encode_command(&cmd)
-            .unwrap_or_else(|e| panic!("decoded command {cmd:?} from {frame:?} re-encodes: {e}"));
-        let back = codec.decode_command(&again);
-        assert_eq!(back.as_ref().ok(), Some(&cmd), "{frame:?} → {again:?}");
-    }
-    if let Ok(fb) = codec.decode_feedback(&frame) {
-        let again = codec
-            .encode_feedback(&fb)
-            .unwrap_or_else(|e| panic!("decoded feedback {fb:?} from {frame:?} re-encodes: {e}"));
-        let back = codec.decode_feedback(&again);
-        assert_eq!(back.as_ref().ok(), Some(&fb), "{frame:?} → {again:?}");
-    }
+    round_trip(
+        "command",
+        &frame,
+        |f| codec.decode_command(f),
+        |c| codec.encode_command(c),
+    );
+    round_trip(
+        "feedback",
+        &frame,
+        |f| codec.decode_feedback(f),
+        |c| codec.encode_feedback(c),
+    );
 }
 
 /// One candump log line: a line that parses prints (as the recorder writes
