@@ -314,6 +314,16 @@ mod tests {
         open.send(()).expect("open the gate");
         let stop = pending.recv().expect("the stop finished");
         assert_eq!(report_lines(&stop), "  base: stopped");
+        // The stop's thread lets go of its clone as it ends, which may be
+        // just after it has sent the report.
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        while Arc::strong_count(&robot) > 1 {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the stop's thread still holds the robot"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
 
         drop(registration);
         assert!(registered().is_none(), "unregistered");
