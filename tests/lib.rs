@@ -138,6 +138,31 @@ pub fn events_so_far(db: &Path) -> usize {
         .unwrap_or(0)
 }
 
+/// Wait until the newest run in `db` has recorded `n` events. Generous: on
+/// a loaded machine the host may first compile every component. A host
+/// that ends first fails the test with its exit status and, when its
+/// stderr is piped, what it printed there.
+///
+/// # Panics
+/// When the host exits before, or ten minutes pass.
+pub fn wait_for_events(db: &Path, child: &mut std::process::Child, n: usize) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+    while events_so_far(db) < n {
+        if let Ok(Some(status)) = child.try_wait() {
+            let mut stderr = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                let _ = std::io::Read::read_to_string(&mut e, &mut stderr);
+            }
+            panic!("the run ended ({status}) before {n} events were logged:\n{stderr}");
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the run never got going"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+}
+
 /// Where a session's simulated robot is once the session has opened it.
 pub type SimSlot = std::sync::Arc<std::sync::OnceLock<momastage_backend::setup::SimRobot>>;
 

@@ -4,9 +4,8 @@
 
 use std::path::Path;
 use std::process::{Command, Output};
-use std::time::{Duration, Instant};
 
-use momastage_tests::{events_so_far, host_binary, newest_run, plugins_dir, shared_cache};
+use momastage_tests::{host_binary, newest_run, plugins_dir, shared_cache, wait_for_events};
 use serde_json::Value;
 
 fn run(db: &Path, args: &[&str]) -> Output {
@@ -298,17 +297,8 @@ fn ctrl_c_cancels_the_run_at_once_and_the_log_says_so() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("spawn");
-    // Generous: on a loaded machine the host may first compile every
-    // component (the debug host compiles the Python and JavaScript ones
-    // slowly) while other tests do the same.
-    let deadline = Instant::now() + Duration::from_secs(600);
-    loop {
-        if events_so_far(&db) >= 2 {
-            break;
-        }
-        assert!(Instant::now() < deadline, "the run never got going");
-        std::thread::sleep(Duration::from_millis(2));
-    }
+    let mut child = child;
+    wait_for_events(&db, &mut child, 2);
     let sent = Command::new("kill")
         .args(["-INT", &child.id().to_string()])
         .status()

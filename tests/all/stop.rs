@@ -30,7 +30,7 @@ use momastage_runtime::skills::{FailureKind, SkillRunner};
 use momastage_scene::Scene;
 use momastage_ssg as ssg;
 use momastage_tests::{
-    events_so_far, host_binary, newest_run, plugin, plugins_dir, program, shared_cache,
+    host_binary, newest_run, plugin, plugins_dir, program, shared_cache, wait_for_events,
 };
 
 fn kitchen() -> Scene {
@@ -465,19 +465,6 @@ fn spawn_run(db: &Path, stdout: Stdio) -> Child {
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn momastage-host")
-}
-
-/// Wait until the run in `db` has recorded `n` events. Generous: on a
-/// loaded machine the host may first compile every component.
-fn wait_for_events(db: &Path, child: &mut Child, n: usize) {
-    let deadline = Instant::now() + Duration::from_secs(600);
-    while events_so_far(db) < n {
-        assert!(Instant::now() < deadline, "the run never got going");
-        if let Ok(Some(status)) = child.try_wait() {
-            panic!("the run ended ({status}) before the signal");
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
 }
 
 fn signal(child: &Child, sig: &str) {

@@ -313,21 +313,32 @@ impl RunDb {
             path: path.to_owned(),
             busy_timeout,
         };
-        db.conn
-            .execute_batch(
-                "PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;",
-            )
-            .map_err(|e| db.failed("opening", e))?;
-        db.conn
-            .execute_batch(SCHEMA)
-            .map_err(|source| match busy(&source) {
-                true => db.failed("opening", source),
-                false => Error::RunLog {
-                    what: format!("{} is not a run database", path.display()),
-                    source,
-                },
-            })?;
-        migrate(&db.conn).map_err(|e| db.failed("upgrading", e))?;
+        // Switching a new file to WAL, and reading a file another process
+        // is switching, can report busy at once without waiting in the
+        // busy handler: retry those until the busy timeout has passed.
+        let started = std::time::Instant::now();
+        let prepared = loop {
+            let step = db
+                .conn
+                .execute_batch(
+                    "PRAGMA journal_mode = WAL; PRAGMA synchronous = FULL; PRAGMA foreign_keys = ON;",
+                )
+                .map_err(|e| ("opening", e))
+                .and_then(|()| migrate(&db.conn));
+            match step {
+                Err((_, e)) if busy(&e) && started.elapsed() < busy_timeout => {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                other => break other,
+            }
+        };
+        prepared.map_err(|(doing, source)| match (doing, busy(&source)) {
+            ("opening", false) => Error::RunLog {
+                what: format!("{} is not a run database", path.display()),
+                source,
+            },
+            (doing, _) => db.failed(doing, source),
+        })?;
         db.mark_interrupted()?;
         Ok(db)
     }
@@ -852,25 +863,81 @@ fn json_list(text: &str) -> Vec<String> {
     serde_json::from_str(text).unwrap_or_default()
 }
 
-/// Brings a database created by an older host up to [`MIGRATIONS`], in
-/// one transaction.
-fn migrate(conn: &Connection) -> rusqlite::Result<()> {
-    let version: i64 = conn.query_row("PRAGMA user_version", [], |r| r.get(0))?;
-    let version = usize::try_from(version.max(1)).unwrap_or(1);
-    if version > MIGRATIONS.len() {
+/// The `user_version` of a database at the newest schema.
+fn current_version() -> i64 {
+    i64::try_from(MIGRATIONS.len() + 1).unwrap_or(i64::MAX)
+}
+
+/// Creates the tables of a new database, or brings one created by an older
+/// host up to [`MIGRATIONS`], in one `IMMEDIATE` transaction: the version
+/// is read again under the write lock, so two processes opening a new file
+/// at once (a host and a `show`, two evaluation workers) never both apply
+/// the same migration. A database already at the newest version is only
+/// read. The error names what was being done ("opening" when the file is
+/// not a database at all, "upgrading" otherwise).
+fn migrate(conn: &Connection) -> std::result::Result<(), (&'static str, rusqlite::Error)> {
+    let version = |conn: &Connection| -> rusqlite::Result<i64> {
+        conn.query_row("PRAGMA user_version", [], |r| r.get(0))
+    };
+    let opening = |e| ("opening", e);
+    if version(conn).map_err(opening)? >= current_version() {
         return Ok(());
     }
-    let tx = conn.unchecked_transaction()?;
-    for m in &MIGRATIONS[version - 1..] {
-        tx.execute_batch(m)?;
+    let tx = rusqlite::Transaction::new_unchecked(conn, rusqlite::TransactionBehavior::Immediate)
+        .map_err(|e| ("upgrading", e))?;
+    tx.execute_batch(SCHEMA).map_err(opening)?;
+    let upgrading = |e| ("upgrading", e);
+    let found = version(&tx).map_err(upgrading)?;
+    if found >= current_version() {
+        return Ok(());
     }
-    tx.execute_batch(&format!("PRAGMA user_version = {}", MIGRATIONS.len() + 1))?;
-    tx.commit()
+    let from = usize::try_from(found.max(1)).unwrap_or(1);
+    for m in &MIGRATIONS[from - 1..] {
+        tx.execute_batch(m).map_err(upgrading)?;
+    }
+    tx.execute_batch(&format!("PRAGMA user_version = {}", current_version()))
+        .map_err(upgrading)?;
+    tx.commit().map_err(upgrading)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn processes_opening_a_new_database_at_once_all_succeed() {
+        // The host creating its log while a reader (`show`, a test's
+        // poller) opens the same new file: both would apply the
+        // migrations, and the second one's `ADD COLUMN` would fail.
+        for _ in 0..20 {
+            let dir = tempfile::tempdir().expect("tempdir");
+            let path = dir.path().join("runs.sqlite");
+            let openers: Vec<_> = (0..4)
+                .map(|_| {
+                    let path = path.clone();
+                    std::thread::spawn(move || RunDb::open(&path).map(|_| ()))
+                })
+                .collect();
+            for o in openers {
+                o.join().expect("opener").expect("open");
+            }
+            let db = RunDb::open(&path).expect("open");
+            let version: i64 = db
+                .conn
+                .query_row("PRAGMA user_version", [], |r| r.get(0))
+                .expect("version");
+            assert_eq!(version, current_version());
+        }
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_database_is_named() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("runs.sqlite");
+        std::fs::write(&path, vec![b'x'; 4096]).expect("write");
+        let e = RunDb::open(&path).expect_err("not a database");
+        assert!(e.to_string().contains("runs.sqlite"), "{e}");
+    }
 
     #[test]
     fn runs_are_recorded_and_dead_runs_marked_interrupted() {
