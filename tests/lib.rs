@@ -171,6 +171,12 @@ pub type SimSlot = std::sync::Arc<std::sync::OnceLock<momastage_backend::setup::
 /// slot the simulation lands in when the session opens, so a test can read
 /// (or upset) the simulated devices.
 pub fn simulated_session() -> (momastage_core::session::SessionBuilder, SimSlot) {
+    simulated_session_seeded(0)
+}
+
+/// [`simulated_session`] with the simulation's seed `seed`.
+#[must_use]
+pub fn simulated_session_seeded(seed: u64) -> (momastage_core::session::SessionBuilder, SimSlot) {
     use momastage_backend::setup::{self, SimSetup};
     use momastage_core::session::{Backend, BackendInfo, Session};
     let slot = SimSlot::default();
@@ -183,11 +189,15 @@ pub fn simulated_session() -> (momastage_core::session::SessionBuilder, SimSlot)
             ..momastage_runtime::engine::RuntimeOptions::default()
         })
         .robot(move |scene| {
-            let sim = setup::simulated(scene, &SimSetup::default())?;
+            let setup = SimSetup {
+                seed,
+                ..SimSetup::default()
+            };
+            let sim = setup::simulated(scene, &setup)?;
             let backend = Backend {
                 robot: sim.robot.clone(),
                 world: Some(sim.world.clone()),
-                info: BackendInfo::simulated(0, "off"),
+                info: BackendInfo::simulated(seed, "off"),
             };
             let _ = keep.set(sim);
             Ok(backend)

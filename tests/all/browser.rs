@@ -18,7 +18,9 @@ use std::time::{Duration, Instant};
 use base64::Engine as _;
 use serde_json::{Value, json};
 
-use crate::serve::{get, request, serve};
+use momastage_serve::ServeConfig;
+
+use crate::serve::{get, request, serve, serve_with};
 
 /// How long any condition on the page is waited for.
 const PATIENCE: Duration = Duration::from_secs(90);
@@ -255,6 +257,10 @@ fn the_dashboard_starts_a_run_shows_it_live_and_its_stop_button_stops_the_robot(
         shown_state.as_str().is_some_and(|r| !r.is_empty()),
         "{shown_state}"
     );
+    // The offline planner's first proposal verified: nothing was rejected.
+    let rejected =
+        page.eval("return document.querySelectorAll('#incidents li[data-kind=rejected]').length;");
+    assert_eq!(rejected, json!(0), "an accepted proposal shown as rejected");
     let live = get(addr, &format!("/runs/{id}")).json();
     assert_eq!(live["ended"], false, "the run is still under way: {live}");
 
@@ -308,5 +314,73 @@ fn the_dashboard_starts_a_run_shows_it_live_and_its_stop_button_stops_the_robot(
         "the replay",
         "return document.getElementById('run-title').textContent.startsWith('replay of logged run') \
              && document.querySelectorAll('#steps li.step').length >= 2;",
+    );
+}
+
+#[test]
+fn beyond_loopback_the_dashboard_asks_for_the_token_and_sends_it_on_every_request() {
+    let Some((chromium, driver_path)) = browser() else {
+        return;
+    };
+    let s = serve_with(ServeConfig {
+        bind: SocketAddr::from(([0, 0, 0, 0], 0)),
+        token: Some("open-sesame".to_owned()),
+        body_limit: 16 * 1024,
+    });
+    let addr = SocketAddr::from(([127, 0, 0, 1], s.handle.addr().port()));
+    let driver = Driver::start(&driver_path);
+    let page = Browser::open(&driver, &chromium);
+    page.go(&format!("http://{addr}/"));
+    // The page loads; the API refuses it; it asks.
+    page.wait(
+        "the token form",
+        "return !document.getElementById('token-form').hidden \
+             && document.getElementById('token-why').textContent.includes('needs an access token');",
+    );
+    let ready = page.eval("return document.body.dataset.ready === 'true';");
+    assert_eq!(ready, json!(false), "nothing was read without the token");
+
+    // A wrong token is refused and said to be.
+    let submit = |token: &str| {
+        page.eval(&format!(
+            "document.getElementById('token').value = {}; \
+             document.getElementById('token-form').requestSubmit(); return true;",
+            json!(token)
+        ));
+    };
+    submit("open-sesam");
+    page.wait(
+        "the wrong token refused",
+        "return !document.getElementById('token-form').hidden \
+             && document.getElementById('token-why').textContent === 'the token was refused';",
+    );
+    submit("open-sesame");
+    page.wait(
+        "the catalogue",
+        "return document.body.dataset.ready === 'true';",
+    );
+
+    // A run started with it streams its events (a fetch, carrying the
+    // token) to its end.
+    page.click("#task option[value='easy-plate-to-cupboard']");
+    page.click("#start");
+    let run = page.wait(
+        "the run to start",
+        "return document.getElementById('run-title').dataset.run;",
+    );
+    let id: u64 = run.as_str().and_then(|r| r.parse().ok()).expect("a run id");
+    page.wait(
+        "the run to end on the page",
+        "return document.getElementById('run-status').dataset.status === 'succeeded' \
+             && document.querySelectorAll('#steps li[data-outcome=ok]').length >= 3;",
+    );
+    let auth = [("authorization", "Bearer open-sesame")];
+    let ended = request(addr, "GET", &format!("/runs/{id}"), &auth, b"").json();
+    assert_eq!(ended["status"], "succeeded", "{ended}");
+    // The stop button works with it too.
+    page.click("#stop");
+    page.wait(
+        "the stop's answer",
+        "return document.getElementById('notice').textContent.includes('the robot is idle');",
     );
 }

@@ -90,7 +90,8 @@ fn a_run_whose_log_cannot_be_written_stops_the_robot_and_ends_log_failed() {
         report.safe_stop
     );
     // The simulated devices, a moment later: the base does not move, the
-    // arms do not move.
+    // arms do not move (beyond settling onto the measured pose they hold,
+    // which lags the truth by at most one feedback period: 1e-4 rad).
     let arms = |d: &CobotMagic| [d.left_arm().truth().joints, d.right_arm().truth().joints];
     let before = arms(&devices);
     robot
@@ -105,7 +106,7 @@ fn a_run_whose_log_cannot_be_written_stops_the_robot_and_ends_log_failed() {
     for (b, a) in before.iter().zip(&after) {
         for (x, y) in b.iter().zip(a) {
             assert!(
-                (x - y).abs() < 1e-6,
+                (x - y).abs() < 1e-4,
                 "an arm moved: {before:?} -> {after:?}"
             );
         }

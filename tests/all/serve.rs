@@ -19,7 +19,7 @@ use momastage_serve::{
     Error as ServeError, RobotRequest, ServeConfig, Server, ServerHandle, SessionRequest,
     SessionSource,
 };
-use momastage_tests::{SimSlot, plugins_dir, shared_cache, simulated_session};
+use momastage_tests::{SimSlot, plugins_dir, shared_cache, simulated_session_seeded};
 use serde_json::{Value, json};
 
 /// Sessions on the kitchen: the simulated Cobot Magic for runs (each
@@ -65,8 +65,8 @@ impl SessionSource for Simulated {
                     })
                     .open()?)
             }
-            Some(_) => {
-                let (builder, slot) = simulated_session();
+            Some(robot) => {
+                let (builder, slot) = simulated_session_seeded(robot.seed);
                 self.sims.lock().expect("sims").push(slot);
                 Ok(builder.run_log(&self.db).open()?)
             }
@@ -105,7 +105,7 @@ impl SessionSource for Shared {
     }
 }
 
-fn serve_with(config: ServeConfig) -> Served {
+pub(crate) fn serve_with(config: ServeConfig) -> Served {
     serve_built(config, |s| s)
 }
 
@@ -180,10 +180,8 @@ pub(crate) fn request(
     headers: &[(&str, &str)],
     body: &[u8],
 ) -> Answer {
-    let mut s = send(addr, method, path, headers, body);
-    let mut raw = Vec::new();
-    let _ = s.read_to_end(&mut raw);
-    let text = String::from_utf8_lossy(&raw).into_owned();
+    let s = send(addr, method, path, headers, body);
+    let text = String::from_utf8_lossy(&read_answer(s)).into_owned();
     let (head, rest) = text
         .split_once("\r\n\r\n")
         .unwrap_or_else(|| panic!("no HTTP answer to {method} {path}: {text:?}"));
@@ -210,6 +208,71 @@ pub(crate) fn request(
         content_type: header("content-type"),
         body,
     }
+}
+
+/// One HTTP answer's bytes: the head, then as much body as its
+/// `content-length` says, or its chunks up to the last one, or (with
+/// neither) everything up to end of file. Some servers (chromedriver) keep
+/// the connection open after answering `connection: close`.
+fn read_answer(s: TcpStream) -> Vec<u8> {
+    let mut r = BufReader::new(s);
+    let mut raw = Vec::new();
+    let mut length = None;
+    let mut chunked = false;
+    loop {
+        let mut line = String::new();
+        match r.read_line(&mut line) {
+            Ok(0) | Err(_) => return raw,
+            Ok(_) => {}
+        }
+        raw.extend_from_slice(line.as_bytes());
+        if let Some((k, v)) = line.split_once(':') {
+            let (k, v) = (k.trim(), v.trim());
+            if k.eq_ignore_ascii_case("content-length") {
+                length = v.parse::<usize>().ok();
+            } else if k.eq_ignore_ascii_case("transfer-encoding") {
+                chunked = v.eq_ignore_ascii_case("chunked");
+            }
+        }
+        if line == "\r\n" {
+            break;
+        }
+    }
+    if chunked {
+        loop {
+            let mut size = String::new();
+            if r.read_line(&mut size).unwrap_or(0) == 0 {
+                return raw;
+            }
+            raw.extend_from_slice(size.as_bytes());
+            let n = usize::from_str_radix(size.trim(), 16).unwrap_or(0);
+            let mut chunk = vec![0; n + 2];
+            if r.read_exact(&mut chunk).is_err() {
+                return raw;
+            }
+            raw.extend_from_slice(&chunk);
+            if n == 0 {
+                return raw;
+            }
+        }
+    }
+    match length {
+        Some(n) => {
+            let mut body = vec![0; n];
+            let mut filled = 0;
+            while filled < n {
+                match r.read(&mut body[filled..]) {
+                    Ok(0) | Err(_) => break,
+                    Ok(k) => filled += k,
+                }
+            }
+            raw.extend_from_slice(&body[..filled]);
+        }
+        None => {
+            let _ = r.read_to_end(&mut raw);
+        }
+    }
+    raw
 }
 
 fn dechunk(mut text: &str) -> String {
@@ -588,6 +651,11 @@ fn beyond_loopback_a_token_is_required_and_checked_on_every_request() {
             refused(&a, 401, "authorization");
         }
     }
+    // The dashboard's page and assets (the same bytes for everyone, no
+    // data, no control) load without it, so a browser can ask for it.
+    for path in DASHBOARD {
+        assert_eq!(request(addr, "GET", path, &[], b"").status, 200, "{path}");
+    }
     // The stop and a run start are refused as well without it.
     assert_eq!(request(addr, "POST", "/stop", &[], b"").status, 401);
     let start = json!({ "task": "easy-plate-to-cupboard" }).to_string();
@@ -614,7 +682,7 @@ fn two_clients_stream_the_same_run_which_is_recorded_and_a_leaving_client_holds_
     let started = post(
         addr,
         "/runs",
-        &json!({ "task": "easy-plate-to-cupboard", "seed": 0 }),
+        &json!({ "task": "easy-plate-to-cupboard", "seed": 4 }),
     );
     assert_eq!(started.status, 202, "{}", started.body);
     let run = started.json();
@@ -947,8 +1015,7 @@ fn history_lists_the_run_log_and_gives_a_run_with_its_stored_events() {
     assert_eq!(rows[0]["id"], log_id);
     assert_eq!(rows[0]["task"], "easy-plate-to-cupboard");
     assert_eq!(rows[0]["status"], "succeeded");
-    // This test's robot is always the seed-0 simulation.
-    assert_eq!(rows[0]["seed"], 0);
+    assert_eq!(rows[0]["seed"], 4);
     let filtered = get(addr, "/history?status=cancelled").json();
     assert_eq!(filtered.as_array().map(Vec::len), Some(0), "{filtered}");
 

@@ -458,6 +458,11 @@ mod tests {
                 &[("momastage-backend", None, true), ("clap", None, false)],
             ),
             (
+                "momastage-serve",
+                "host/serve",
+                &[("momastage-core", None, true), ("axum", None, false)],
+            ),
+            (
                 "momastage-harness",
                 "tests/harness",
                 &[
@@ -540,10 +545,11 @@ mod tests {
                 "momastage-backend",
                 "momastage-core",
                 "momastage-runtime",
-                "momastage-scene"
+                "momastage-scene",
+                "momastage-serve"
             ]
         );
-        assert_eq!((out.checked, out.skipped), (3, 8));
+        assert_eq!((out.checked, out.skipped), (3, 10));
     }
 
     #[test]

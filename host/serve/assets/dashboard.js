@@ -24,13 +24,38 @@ function svg(tag, attrs, ...children) {
   return e;
 }
 
+// ---- Talking to the server ---------------------------------------------
+
+/// The bearer token, when the server was bound beyond loopback and asked
+/// for one: typed into the header's form, kept for this tab only.
+const auth = { token: sessionStorage.getItem("momastage-token") || "" };
+
+function headers(extra) {
+  const h = { ...(extra || {}) };
+  if (auth.token) h.authorization = `Bearer ${auth.token}`;
+  return h;
+}
+
+/// The server refused us for want of the right token: ask for it.
+function askForToken(why) {
+  $("token-form").hidden = false;
+  $("token-why").textContent = why;
+  $("token").focus();
+}
+
+async function authorised(path, init) {
+  const r = await fetch(path, { ...init, headers: headers(init && init.headers) });
+  if (r.status === 401) askForToken(auth.token ? "the token was refused" : "this server needs an access token");
+  return r;
+}
+
 async function api(method, path, body) {
   const init = { method, headers: {} };
   if (body !== undefined) {
     init.headers["content-type"] = "application/json";
     init.body = JSON.stringify(body);
   }
-  const r = await fetch(path, init);
+  const r = await authorised(path, init);
   const text = await r.text();
   let data = null;
   try { data = text ? JSON.parse(text) : null; } catch (_) { data = text; }
@@ -149,7 +174,7 @@ function markNodes(cls, ids) {
 // ---- A run's view ------------------------------------------------------
 
 const view = {
-  source: null,   // the EventSource of a live run
+  source: null,   // the event stream of a live run
   run: null,      // what is shown: { live, id, title }
   plan: [],
   done: [],
@@ -334,7 +359,7 @@ function apply(kind, e) {
     case "plan":
       showPlan(e.plan, e.trace, e.plan ? (e.verified ? "verified" : "not verified") : "no plan");
       for (const a of e.attempts || []) {
-        if (a.verdict && a.verdict !== "accepted") incident("rejected", `proposal rejected: ${a.verdict}`);
+        if (a.verdict && !a.verdict.startsWith("accepted")) incident("rejected", `proposal rejected: ${a.verdict}`);
       }
       setStatus(e.plan ? "executing" : "no-plan");
       break;
@@ -371,22 +396,64 @@ const STREAMED = ["initial-state", "plan", "step-started", "step-finished", "sta
   "unconfirmed", "deviation", "retry", "replanned", "reloaded", "adapter-reloaded", "reload-rejected",
   "telemetry", "frame", "finished", "end", "lagged"];
 
+/// A Server-Sent Events stream read with `fetch`, so that it carries the
+/// token (an `EventSource` cannot set headers). `onEvent(kind, data)` for
+/// each event; `close()` ends it.
+function eventStream(path, onEvent, onClosed) {
+  const abort = new AbortController();
+  const stream = { closed: false, close() { stream.closed = true; abort.abort(); } };
+  (async () => {
+    try {
+      const r = await authorised(path, { signal: abort.signal, headers: { accept: "text/event-stream" } });
+      if (!r.ok) throw new Error(`${r.status} ${await r.text()}`);
+      const reader = r.body.getReader();
+      const decoder = new TextDecoder();
+      let buffer = "";
+      let kind = "message";
+      let data = [];
+      for (;;) {
+        const { value, done } = await reader.read();
+        if (done) break;
+        buffer += decoder.decode(value, { stream: true });
+        let nl;
+        while ((nl = buffer.indexOf("\n")) >= 0) {
+          const line = buffer.slice(0, nl).replace(/\r$/, "");
+          buffer = buffer.slice(nl + 1);
+          if (line === "") {
+            if (data.length) onEvent(kind, data.join("\n"));
+            kind = "message";
+            data = [];
+          } else if (line.startsWith(":")) {
+            // a keep-alive comment
+          } else {
+            const colon = line.indexOf(":");
+            const field = colon < 0 ? line : line.slice(0, colon);
+            const v = colon < 0 ? "" : line.slice(colon + 1).replace(/^ /, "");
+            if (field === "event") kind = v;
+            else if (field === "data") data.push(v);
+          }
+          if (stream.closed) return;
+        }
+      }
+      if (!stream.closed) onClosed("the run's event stream closed");
+    } catch (err) {
+      if (!stream.closed) onClosed(`the run's event stream failed: ${err.message}`);
+    }
+  })();
+  return stream;
+}
+
 function follow(run) {
   resetView(`run ${run.id}: ${run.task || run.instruction} (${run.method}, seed ${run.seed})`, true);
   $("run-title").dataset.run = run.id;
-  const source = new EventSource(`/runs/${run.id}/events`);
+  const source = eventStream(`/runs/${run.id}/events`, (kind, text) => {
+    if (!STREAMED.includes(kind)) return;
+    let data = null;
+    try { data = JSON.parse(text); } catch (_) { data = {}; }
+    apply(kind, data);
+    if (kind === "end" || kind === "lagged") source.close();
+  }, notice);
   view.source = source;
-  for (const kind of STREAMED) {
-    source.addEventListener(kind, (m) => {
-      let data = null;
-      try { data = JSON.parse(m.data); } catch (_) { data = {}; }
-      apply(kind, data);
-      if (kind === "end" || kind === "lagged") source.close();
-    });
-  }
-  source.onerror = () => {
-    if (source.readyState === EventSource.CLOSED) notice("the run's event stream closed");
-  };
 }
 
 async function replay(id) {
@@ -459,8 +526,12 @@ async function loadEval() {
     const ev = await api("GET", "/eval");
     const p = ev.report.provenance;
     const parts = [el("p", {}, `${p.protocol}: ${p.episodes_recorded} episodes recorded. `,
-      el("a", { href: "/eval/report.html", target: "_blank" }, "full report"))];
-    for (const name of ev.plots) parts.push(el("img", { src: `/eval/plots/${encodeURIComponent(name)}`, alt: name }));
+      el("a", { href: "/eval/report.html", target: "_blank", onclick: openReport }, "full report"))];
+    for (const name of ev.plots) {
+      const img = el("img", { alt: name, "data-plot": name });
+      parts.push(img);
+      fetchedImage(img, `/eval/plots/${encodeURIComponent(name)}`);
+    }
     for (const t of ev.report.tables) {
       if (!t.rows.length) continue;
       const cell = (c) => (c.withheld ? "oracle" : c.ours ? c.ours.mean.toFixed(1) : "—") +
@@ -475,10 +546,50 @@ async function loadEval() {
   }
 }
 
-async function init() {
+/// An image from the API, fetched with the token (an `<img src>` cannot
+/// carry one).
+async function fetchedImage(img, path) {
+  try {
+    const r = await authorised(path, {});
+    if (!r.ok) throw new Error(`${r.status}`);
+    img.src = URL.createObjectURL(await r.blob());
+  } catch (err) {
+    img.alt = `${img.alt}: ${err.message}`;
+  }
+}
+
+/// The evaluation report in a new tab, fetched with the token.
+async function openReport(event) {
+  if (!auth.token) return;
+  event.preventDefault();
+  const tab = window.open("", "_blank");
+  const r = await authorised("/eval/report.html", {});
+  const url = URL.createObjectURL(new Blob([await r.text()], { type: "text/html" }));
+  if (tab) tab.location = url;
+}
+
+function useToken(event) {
+  event.preventDefault();
+  auth.token = $("token").value.trim();
+  if (auth.token) sessionStorage.setItem("momastage-token", auth.token);
+  else sessionStorage.removeItem("momastage-token");
+  $("token").value = "";
+  $("token-form").hidden = true;
+  notice("");
+  load();
+}
+
+function init() {
   $("start-form").addEventListener("submit", start);
   $("stop").addEventListener("click", stop);
   $("history-refresh").addEventListener("click", refreshHistory);
+  $("token-form").addEventListener("submit", useToken);
+  load();
+}
+
+/// Read the catalogue, the history and any live run; again after a token
+/// is given.
+async function load() {
   try {
     const [scene, tasks, doc, plugins] = await Promise.all([
       api("GET", "/scene"), api("GET", "/tasks"), api("GET", "/graph"), api("GET", "/plugins")]);

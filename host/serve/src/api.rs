@@ -87,12 +87,16 @@ pub fn openapi() -> utoipa::openapi::OpenApi {
     ApiDoc::openapi()
 }
 
-/// The router over `app`, every request checked against `token` when one
-/// is set, bodies past `body_limit` bytes refused. The dashboard's page
-/// and assets (`/`, `/assets/…`) are not API routes and are left out of
-/// the OpenAPI document; every other route is in it.
+/// The router over `app`, every API request checked against `token` when
+/// one is set, bodies past `body_limit` bytes refused. The dashboard's
+/// page and assets (`/`, `/assets/…`) are not API routes and are left out
+/// of the OpenAPI document; every other route is in it. The page and its
+/// assets are the same bytes for everyone, compiled into the binary, with
+/// no robot data and no control: they are served without the token, so a
+/// browser can load the dashboard, which then asks for the token and sends
+/// it with every API request it makes.
 pub fn router(app: Arc<App>, token: Option<Token>, body_limit: usize) -> Router {
-    let routes = Router::new()
+    let api = Router::new()
         .route("/plugins", get(plugins))
         .route("/nodes", get(nodes))
         .route("/graph", get(graph))
@@ -114,15 +118,17 @@ pub fn router(app: Arc<App>, token: Option<Token>, body_limit: usize) -> Router 
         .route("/eval/plots/{name}", get(eval::plot))
         .route("/stop", post(stop::stop))
         .route("/openapi.json", get(openapi_json))
-        .merge(dashboard::routes())
         .fallback(not_found)
-        .with_state(app)
+        .with_state(app.clone())
         .layer(DefaultBodyLimit::max(body_limit));
-    let routes = match token {
-        Some(t) => routes.layer(middleware::from_fn_with_state(t, auth::require)),
-        None => routes,
+    let api = match token {
+        Some(t) => api.layer(middleware::from_fn_with_state(t, auth::require)),
+        None => api,
     };
-    routes.layer(middleware::from_fn(traced))
+    dashboard::routes()
+        .with_state(app)
+        .merge(api)
+        .layer(middleware::from_fn(traced))
 }
 
 /// Each request in a span of the host's `tracing` subscriber.
