@@ -175,7 +175,6 @@ pub fn simulated_session() -> (momastage_core::session::SessionBuilder, SimSlot)
 }
 
 /// [`simulated_session`] with the simulation's seed `seed`.
-#[must_use]
 pub fn simulated_session_seeded(seed: u64) -> (momastage_core::session::SessionBuilder, SimSlot) {
     use momastage_backend::setup::{self, SimSetup};
     use momastage_core::session::{Backend, BackendInfo, Session};
