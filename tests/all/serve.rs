@@ -847,11 +847,9 @@ fn a_run_cancelled_through_the_api_ends_cancelled() {
 fn the_openapi_document_lists_exactly_the_routes_served() {
     let s = serve();
     let addr = s.handle.addr();
-    let doc = get(addr, "/openapi.json").json();
-    assert!(
-        doc["openapi"].as_str().is_some_and(|v| v.starts_with("3.")),
-        "{doc}"
-    );
+    let served = get(addr, "/openapi.json");
+    let doc = served.json();
+    validate_openapi(&served.body, &doc);
     assert_eq!(
         doc,
         serde_json::to_value(momastage_serve::openapi()).expect("doc")
@@ -920,6 +918,71 @@ fn the_openapi_document_lists_exactly_the_routes_served() {
         assert_eq!(get(addr, page).status, 200, "{page}");
         assert!(!paths.contains_key(*page), "{page} is in the API document");
     }
+}
+
+/// The document validates: it parses into an independent OpenAPI 3.1 model
+/// (`oas3`) at a version it supports; every `$ref` points at something in
+/// the document; every operation has an id, unique; every `{param}` of a
+/// path is declared by each of its operations as a required path parameter.
+fn validate_openapi(text: &str, doc: &Value) {
+    let spec = oas3::from_json(text).unwrap_or_else(|e| panic!("not an OpenAPI document: {e}"));
+    let version = spec
+        .validate_version()
+        .unwrap_or_else(|e| panic!("OpenAPI version: {e}"));
+    assert_eq!((version.major, version.minor), (3, 1), "{version}");
+
+    fn refs<'a>(v: &'a Value, out: &mut Vec<&'a str>) {
+        match v {
+            Value::Object(m) => {
+                if let Some(Value::String(r)) = m.get("$ref") {
+                    out.push(r);
+                }
+                m.values().for_each(|x| refs(x, out));
+            }
+            Value::Array(a) => a.iter().for_each(|x| refs(x, out)),
+            _ => {}
+        }
+    }
+    let mut all = Vec::new();
+    refs(doc, &mut all);
+    assert!(!all.is_empty(), "the document has no references at all");
+    for r in all {
+        let pointer = r
+            .strip_prefix('#')
+            .unwrap_or_else(|| panic!("{r}: not a reference inside the document"));
+        assert!(doc.pointer(pointer).is_some(), "{r} points at nothing");
+    }
+
+    let mut ids = BTreeSet::new();
+    let mut operations = 0;
+    for (path, method, op) in spec.operations() {
+        operations += 1;
+        let id = op
+            .operation_id
+            .clone()
+            .unwrap_or_else(|| panic!("{method} {path} has no operationId"));
+        assert!(ids.insert(id.clone()), "operationId {id} is used twice");
+        let declared: Vec<_> = op
+            .parameters
+            .iter()
+            .map(|p| {
+                p.resolve(&spec)
+                    .unwrap_or_else(|e| panic!("{method} {path}: a parameter: {e:?}"))
+            })
+            .collect();
+        for name in path
+            .split('/')
+            .filter_map(|seg| seg.strip_prefix('{')?.strip_suffix('}'))
+        {
+            assert!(
+                declared.iter().any(|p| p.name == name
+                    && matches!(p.location, oas3::spec::ParameterIn::Path)
+                    && p.required == Some(true)),
+                "{method} {path}: the path parameter {name} is not declared"
+            );
+        }
+    }
+    assert!(operations > 0, "no operations");
 }
 
 /// The dashboard's page and assets.

@@ -123,6 +123,7 @@ fn filter_of(query: &BTreeMap<String, String>) -> Result<RunFilter, ApiError> {
 #[utoipa::path(
     get,
     path = "/history",
+    operation_id = "list_history",
     params(
         ("limit" = Option<usize>, Query, description = "At most this many (default 50)"),
         ("status" = Option<String>, Query, description = "Only runs that ended so"),
@@ -154,6 +155,7 @@ pub async fn list(
 #[utoipa::path(
     get,
     path = "/history/{id}",
+    operation_id = "get_history",
     params(("id" = i64, Path, description = "The run's id in the run log")),
     responses(
         (status = 200, body = HistoryRun),

@@ -362,6 +362,7 @@ fn drive(slot: &RunSlot, source: &dyn SessionSource) -> Result<(), String> {
 #[utoipa::path(
     post,
     path = "/runs",
+    operation_id = "start_run",
     request_body = RunRequest,
     responses(
         (status = 202, description = "The run has started", body = RunView),
@@ -430,7 +431,7 @@ pub async fn start(
 }
 
 /// The runs this server started, newest first.
-#[utoipa::path(get, path = "/runs", responses((status = 200, body = Vec<RunView>)))]
+#[utoipa::path(get, path = "/runs", operation_id = "list_runs", responses((status = 200, body = Vec<RunView>)))]
 pub async fn list(State(app): State<Arc<App>>) -> Json<Vec<RunView>> {
     let slots: Vec<Arc<RunSlot>> = app.runs.table().values().rev().cloned().collect();
     Json(slots.iter().map(|s| s.view()).collect())
@@ -440,6 +441,7 @@ pub async fn list(State(app): State<Arc<App>>) -> Json<Vec<RunView>> {
 #[utoipa::path(
     get,
     path = "/runs/{id}",
+    operation_id = "get_run",
     params(("id" = u64, Path, description = "The run's id")),
     responses((status = 200, body = RunView), (status = 404, body = ErrorBody))
 )]
@@ -454,6 +456,7 @@ pub async fn get(
 #[utoipa::path(
     post,
     path = "/runs/{id}/cancel",
+    operation_id = "cancel_run",
     params(("id" = u64, Path, description = "The run's id")),
     responses(
         (status = 200, description = "Cancelled; the run ends `cancelled`", body = RunView),
@@ -490,6 +493,7 @@ fn run_id(text: &str) -> Result<u64, ApiError> {
 #[utoipa::path(
     get,
     path = "/runs/{id}/events",
+    operation_id = "run_events",
     params(("id" = u64, Path, description = "The run's id")),
     responses(
         (status = 200, description = "text/event-stream", content_type = "text/event-stream", body = String),
