@@ -283,16 +283,25 @@ fn the_watcher_turns_file_changes_into_reloads() {
         .expect("reloader")
         .with_grants(grants());
     let (tx, rx) = std::sync::mpsc::channel();
+    let (watching_tx, watching_rx) = std::sync::mpsc::channel();
     let stop = AtomicBool::new(false);
     std::thread::scope(|scope| {
         let watched = dir.path().to_path_buf();
         let stop = &stop;
-        scope.spawn(move || reload::watch(reloader, &watched, &tx, stop).expect("watch"));
+        scope.spawn(move || {
+            reload::watch_with(reloader, &watched, &tx, stop, move || {
+                // The test may have given up waiting; nothing to report then.
+                let _ = watching_tx.send(());
+            })
+            .expect("watch")
+        });
         // Stop the watcher however this scope ends, so a failed assertion
         // fails the test instead of leaving the scope waiting for it.
         let _stop = StopOnDrop(stop);
-        // Let the watch be registered before the first change.
-        std::thread::sleep(Duration::from_millis(200));
+        // The first change must come after the watch is registered.
+        watching_rx
+            .recv_timeout(Duration::from_secs(20))
+            .expect("the folder watched within 20 s");
         let next = || {
             rx.recv_timeout(Duration::from_secs(20))
                 .expect("a reload event within 20 s")

@@ -284,6 +284,9 @@ fn test() -> Result<()> {
     build()?;
     browser::ensure()?;
     run(cargo().args(["test"]))?;
+    // Every bench once, its asserts included: `--test` is criterion's
+    // check mode and makes the bench binaries of our own do a short run.
+    run(cargo().args(["test", "--bench", "*", "--", "--test"]))?;
     // The guest crates' own tests, natively: the SDK once per world (one
     // world per invocation), the adapters with its adapter world.
     run(cargo().args(["test", "-p", "momastage-sdk", "--features", "skill"]))?;
@@ -306,8 +309,14 @@ fn test() -> Result<()> {
             .arg("test")
             .args(own.iter().flat_map(|p| ["-p", p.as_str()])))?;
     }
-    foreign::run_cases()
+    foreign::run_cases()?;
+    // A bounded pass of every fuzz target (the corpora were replayed by
+    // `cargo test` through momastage-fuzz-checks).
+    fuzz::run_fuzz(&["--time".into(), FUZZ_SECONDS_IN_TEST.to_string()])
 }
+
+/// Seconds each fuzz target runs in `cargo xtask test`.
+const FUZZ_SECONDS_IN_TEST: u64 = 15;
 
 /// The main job on the embedded default: a medium kitchen task on the
 /// simulated Cobot Magic, planned by the offline adapter, with outcome

@@ -645,7 +645,16 @@ mod tests {
             )
             .unwrap();
         assert_eq!(h.scheduling(), &Scheduling::Normal);
-        std::thread::sleep(Duration::from_millis(60));
+        // Wait for ticks, not for a time: a busy machine may run the task late.
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        while at.lock().unwrap().len() < 3 {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "{} ticks in 20 s",
+                at.lock().unwrap().len()
+            );
+            std::thread::sleep(Duration::from_millis(2));
+        }
         drop(h);
         let at = at.lock().unwrap().clone();
         assert!(at.len() >= 3, "{} ticks", at.len());
@@ -688,7 +697,11 @@ mod tests {
             Scheduling::Fallback { priority: 0, .. }
         ));
         assert!(!h.scheduling().is_realtime());
-        assert!(peer.recv_timeout(Duration::from_secs(1)).unwrap().is_some());
+        assert!(
+            peer.recv_timeout(Duration::from_secs(20))
+                .unwrap()
+                .is_some()
+        );
         drop(h);
         assert!(stopped.load(Ordering::Acquire));
     }

@@ -202,7 +202,12 @@ fn main() {
     let periods = std::env::var("JOINT_STREAM_PERIODS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(1000);
+        .unwrap_or(if std::env::args().any(|a| a == "--test") {
+            // `cargo test --benches -- --test`: a short check that it runs.
+            50
+        } else {
+            1000
+        });
     let mut default = ArmConfig::default().stream_timing;
     if let Some(us) = std::env::var("JOINT_STREAM_SPIN_US")
         .ok()

@@ -24,7 +24,10 @@ fn main() {
     left.bring_up().unwrap();
     right.bring_up().unwrap();
 
-    let simulated = Duration::from_secs(60);
+    // `--test` (from `cargo test --benches -- --test`): one simulated
+    // second, to check the bench runs and its drivers keep up.
+    let quick = std::env::args().any(|a| a == "--test");
+    let simulated = Duration::from_secs(if quick { 1 } else { 60 });
     let step = Duration::from_millis(5);
     let steps = simulated.as_millis() / step.as_millis();
     let wall = Instant::now();
@@ -40,6 +43,8 @@ fn main() {
     }
     let wall = wall.elapsed();
     let frames = left.state().frames + right.state().frames;
+    assert!(frames > 0, "no arm feedback was decoded");
+    assert!(sim.base().truth().linear > 0.0, "the base never moved");
     println!(
         "cobot_magic: {:?} simulated in {:.3} s wall = {:.1}x real time ({} arm feedback frames decoded, {:.0} frames/s wall)",
         simulated,

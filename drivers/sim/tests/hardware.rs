@@ -6,7 +6,7 @@
 #![allow(clippy::unwrap_used, reason = "tests fail loudly")]
 
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use momastage_can::{Runtime, SocketCanTransport};
 use momastage_piper::{ArmClient, ArmConfig};
@@ -33,12 +33,19 @@ fn arm_and_base_over_socketcan() {
 
     let (base_sim, _t2) = run_tracer_on(&rt, socket(), SimTracerConfig::default()).unwrap();
     let base = BaseClient::start(&rt, socket(), BaseConfig::default()).unwrap();
-    base.wait_ready(Duration::from_secs(1)).unwrap();
+    base.wait_ready(Duration::from_secs(20)).unwrap();
     for _ in 0..50 {
         base.set_velocity(0.2, 0.0).unwrap();
         std::thread::sleep(Duration::from_millis(20));
     }
     drop(base);
-    std::thread::sleep(Duration::from_millis(300));
-    assert_eq!(base_sim.truth().linear, 0.0);
+    // Wait for the stop, not for a time: a busy machine may deliver it late.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while base_sim.truth().linear != 0.0 {
+        assert!(
+            Instant::now() < deadline,
+            "the base still moving 20 s after the drop"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }

@@ -120,10 +120,18 @@ impl std::fmt::Debug for Limiter {
     }
 }
 
-/// The estimate charged for `prompt` before its usage is known.
+/// The estimate charged for `prompt` before its usage is known: its text's
+/// tokens in the o200k_base encoding (the GPT-4o family's; other
+/// families' counts differ by tens of per cent, which the settlement with
+/// the reported usage corrects), or [`momastage_ssg::approx_tokens`] if
+/// the encoding cannot be loaded. Images are not counted.
 #[must_use]
 pub fn estimate_tokens(prompt: &Prompt) -> f64 {
-    ((prompt.system.len() + prompt.user.len()) as f64 / 4.0).ceil()
+    let count = |text: &str| {
+        momastage_ssg::count_tokens(text, momastage_ssg::Encoding::O200kBase)
+            .unwrap_or_else(|_| momastage_ssg::approx_tokens(text))
+    };
+    (count(&prompt.system) + count(&prompt.user)) as f64
 }
 
 impl Limiter {
@@ -377,6 +385,17 @@ mod tests {
         assert!((t - 2.0).abs() < 1e-6, "{t}");
         let stats = l.stats();
         assert_eq!((stats.calls, stats.waited_calls), (62, 2));
+    }
+
+    #[test]
+    fn the_estimate_is_the_prompt_text_in_o200k_tokens() {
+        let prompt = Prompt {
+            system: "hello world".into(),
+            user: "Put the cup on the table.".into(),
+        };
+        // o200k_base: "hello", " world" | "Put", " the", " cup", " on",
+        // " the", " table", ".".
+        assert_eq!(estimate_tokens(&prompt), 9.0);
     }
 
     #[test]

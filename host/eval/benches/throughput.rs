@@ -26,7 +26,10 @@ fn env_usize(name: &str, default: usize) -> usize {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let shards = env_usize("MOMASTAGE_BENCH_SHARDS", 100);
+    // `--test` (from `cargo test --benches -- --test`): about two episodes,
+    // to check the bench runs them.
+    let quick = std::env::args().any(|a| a == "--test");
+    let shards = env_usize("MOMASTAGE_BENCH_SHARDS", if quick { 5400 } else { 100 });
     let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     let workers = env_usize("MOMASTAGE_BENCH_WORKERS", cores);
     let protocol = Protocol::load("paper-main")?;
@@ -78,6 +81,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     for (id, why) in summary.failed.iter().take(5) {
         println!("  not run: {id}: {why}");
+    }
+    if quick {
+        assert!(summary.finished > 0, "no episode ran");
+        assert!(summary.failed.is_empty(), "{:?}", summary.failed);
     }
     Ok(())
 }

@@ -60,7 +60,13 @@ fn stats(name: &str, mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    // `cargo bench` passes `--bench`; nothing else is taken.
+    // `cargo bench` passes `--bench`; `--test` (from `cargo test --benches
+    // -- --test`) runs two rounds, to check the bench works.
+    let rounds = if std::env::args().any(|a| a == "--test") {
+        2
+    } else {
+        ROUNDS
+    };
     let runtime = Runtime::new(Some(CompileCache::default_dir())).unwrap();
     let versions = [program("versioned-one"), program("versioned-two")];
     let bytes: Vec<Vec<u8>> = versions.iter().map(|p| std::fs::read(p).unwrap()).collect();
@@ -87,7 +93,7 @@ fn main() {
         );
     }
     let mut direct = Vec::new();
-    for i in 0..ROUNDS {
+    for i in 0..rounds {
         let t = Instant::now();
         let r = loader.load_files(std::slice::from_ref(&versions[i % 2]), None);
         assert!(r.failures.is_empty());
@@ -111,9 +117,17 @@ fn main() {
     std::thread::scope(|scope| {
         let watched = dir.path().to_path_buf();
         let stop = &stop;
-        scope.spawn(move || reload::watch(reloader, &watched, &tx, stop).unwrap());
-        std::thread::sleep(Duration::from_millis(300));
-        for i in 1..=ROUNDS {
+        let (watching_tx, watching) = std::sync::mpsc::channel();
+        scope.spawn(move || {
+            reload::watch_with(reloader, &watched, &tx, stop, move || {
+                let _ = watching_tx.send(());
+            })
+            .unwrap();
+        });
+        watching
+            .recv_timeout(Duration::from_secs(20))
+            .expect("the folder watched");
+        for i in 1..=rounds {
             let want = if i % 2 == 1 { "version 2" } else { "version 1" };
             let t = Instant::now();
             std::fs::write(file.with_extension("toml"), &manifests[i % 2]).unwrap();
@@ -129,7 +143,7 @@ fn main() {
         }
         stop.store(true, Ordering::SeqCst);
     });
-    println!("reload, warm compile cache, {ROUNDS} rounds");
+    println!("reload, warm compile cache, {rounds} rounds");
     let base = stats("baseline: load and validate the file directly", direct);
     let m = stats(
         "file change -> new version serving (watch, debounce, swap)",

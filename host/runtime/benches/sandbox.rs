@@ -268,7 +268,7 @@ impl Bare {
         let mut linker: Linker<BareState> = Linker::new(&engine);
         wasmtime_wasi::p2::add_to_linker_sync(&mut linker).unwrap();
         linker
-            .instance("momastage:platform/gripper@0.1.0")
+            .instance("momastage:platform/gripper@0.2.0")
             .unwrap()
             .func_wrap(
                 "state",

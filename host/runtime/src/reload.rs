@@ -255,10 +255,27 @@ fn node_changes(
 /// # Errors
 /// [`Error::Watch`] when the folder cannot be watched.
 pub fn watch(
+    reloader: Reloader<'_>,
+    dir: &Path,
+    out: &Sender<ReloadEvent>,
+    stop: &AtomicBool,
+) -> Result<()> {
+    watch_with(reloader, dir, out, stop, || {})
+}
+
+/// As [`watch`], and calls `on_watching` once, as soon as the folder is
+/// being watched: a change made after that call is seen and reloaded.
+/// When the folder cannot be watched `on_watching` is dropped uncalled,
+/// so a channel sender passed in it disconnects.
+///
+/// # Errors
+/// [`Error::Watch`] when the folder cannot be watched.
+pub fn watch_with(
     mut reloader: Reloader<'_>,
     dir: &Path,
     out: &Sender<ReloadEvent>,
     stop: &AtomicBool,
+    on_watching: impl FnOnce(),
 ) -> Result<()> {
     let (tx, rx) = std::sync::mpsc::channel();
     let cannot_watch = |source| Error::Watch {
@@ -269,6 +286,7 @@ pub fn watch(
     watcher
         .watch(dir, notify::RecursiveMode::NonRecursive)
         .map_err(cannot_watch)?;
+    on_watching();
     while !stop.load(Ordering::SeqCst) {
         let Some((paths, since)) = next_batch(&rx, stop) else {
             continue;

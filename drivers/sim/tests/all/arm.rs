@@ -348,6 +348,10 @@ fn joint_stream_in_real_time_runs_when_its_priority_is_refused() {
             // Priority 0 is outside SCHED_FIFO's range, so it is refused even where real-time
             // scheduling is permitted.
             stream_timing: momastage_can::TickTiming::SENDER.with_realtime(0),
+            // Wall-clock bounds a busy machine cannot trip: a late feedback frame would halt
+            // the arm and end the stream.
+            enable_timeout: Duration::from_secs(20),
+            feedback_timeout: Duration::from_secs(20),
             ..ArmConfig::default()
         },
     )
@@ -360,7 +364,7 @@ fn joint_stream_in_real_time_runs_when_its_priority_is_refused() {
         stream.scheduling(),
         momastage_can::Scheduling::Fallback { priority: 0, .. }
     ));
-    std::thread::sleep(Duration::from_millis(100));
+    crate::wait_until("five batches sent", || stream.stats().sent >= 5, || {});
     let stats = stream.stats();
     assert!(stats.sent >= 5, "{stats:?}");
     assert_eq!(stats.errors, 0);

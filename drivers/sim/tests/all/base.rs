@@ -54,16 +54,22 @@ fn stream_in_real_time_runs_and_stops_when_its_priority_is_refused() {
         base.scheduling(),
         Some(momastage_can::Scheduling::Fallback { priority: 0, .. })
     ));
-    base.wait_ready(Duration::from_secs(1)).unwrap();
-    for _ in 0..10 {
-        base.set_velocity(0.3, 0.0).unwrap();
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    assert!(base.state().commands_sent >= 5);
-    assert!(sim.handle().truth().target.0 > 0.0);
+    base.wait_ready(Duration::from_secs(20)).unwrap();
+    // Keep commanding (the caller's heartbeat) until the stream has sent a few commands and
+    // the base has taken a forward target.
+    crate::wait_until(
+        "five commands sent and the base moving",
+        || base.state().commands_sent >= 5 && sim.handle().truth().target.0 > 0.0,
+        || {
+            base.set_velocity(0.3, 0.0).unwrap();
+        },
+    );
     drop(base);
-    std::thread::sleep(Duration::from_millis(50));
-    assert_eq!(sim.handle().truth().target, (0.0, 0.0));
+    crate::wait_until(
+        "the base stopped after the client was dropped",
+        || sim.handle().truth().target == (0.0, 0.0),
+        || {},
+    );
 }
 
 #[test]
