@@ -755,3 +755,115 @@ fn a_missing_key_variable_fails_at_start() {
     let err = start("openai-compatible", &AdapterConfig::default()).expect_err("no endpoint");
     assert!(format!("{err:#}").contains("endpoint"), "{err:#}");
 }
+
+// ---------------------------------------------------------------- secrets
+
+/// Whether `needle` occurs in `hay`.
+fn contains(hay: &[u8], needle: &[u8]) -> bool {
+    hay.windows(needle.len()).any(|w| w == needle)
+}
+
+#[test]
+fn the_key_never_reaches_an_adapters_memory_and_travels_only_in_the_header_the_host_adds() {
+    // A runtime of its own that keeps core dumps, so the adapter's linear
+    // memories can be read after its call.
+    let runtime = Runtime::with_options(momastage_runtime::engine::RuntimeOptions {
+        coredumps: true,
+        ..momastage_runtime::engine::RuntimeOptions::default()
+    })
+    .expect("runtime");
+    let files: Vec<_> = ["openai-compatible", "gemini"]
+        .into_iter()
+        .map(plugin)
+        .collect();
+    let report = Loader::new(&runtime)
+        .expect("loader")
+        .load_files(&files, None);
+    assert!(report.failures.is_empty(), "{:?}", report.failures);
+
+    let gemini_reply = json!({
+        "candidates": [{
+            "content": { "role": "model", "parts": [{ "text": GOOD_PLAN }] },
+            "finishReason": "STOP"
+        }],
+        "usageMetadata": { "promptTokenCount": 1, "candidatesTokenCount": 1, "totalTokenCount": 2 },
+        "modelVersion": "gemini-test-001"
+    });
+    for (name, reply, header, value, base) in [
+        (
+            "openai-compatible",
+            plan_reply(GOOD_PLAN),
+            "authorization",
+            format!("Bearer {SECRET}"),
+            "/v1",
+        ),
+        (
+            "gemini",
+            gemini_reply,
+            "x-goog-api-key",
+            SECRET.to_owned(),
+            "/v1beta",
+        ),
+    ] {
+        let server = Server::start(vec![Reply::json(200, &reply)]);
+        let config = AdapterConfig {
+            endpoint: Some(server.url(base)),
+            model: Some("test-model".into()),
+            api_key_env: Some(KEY_VAR.into()),
+            timeout_ms: Some(10_000),
+            ..AdapterConfig::default()
+        };
+        let p = adapter::find(&report, name).expect("adapter loaded");
+        let mut a = Adapter::start_with_env(&runtime, p, name, &config, &env).expect("starts");
+        let call = a.plan(&network_request()).expect("no trap");
+        assert!(call.result.is_ok(), "{name}: {:?}", call.result);
+        assert_no_secret(&a, &call);
+
+        // Every linear memory of the adapter's store after the call.
+        let memories = a.linear_memories().expect("memories");
+        assert!(!memories.is_empty(), "{name}: no memory read");
+        // The scan sees what the guest handled: the instruction it was
+        // given and the plan it read from the reply.
+        assert!(
+            memories
+                .iter()
+                .any(|m| contains(m, b"bring the cup to the pantry")),
+            "{name}: the instruction is not in the memories read"
+        );
+        assert!(
+            memories.iter().any(|m| contains(m, b"navigate-to-pantry")),
+            "{name}: the reply is not in the memories read"
+        );
+        for (i, m) in memories.iter().enumerate() {
+            assert!(
+                !contains(m, SECRET.as_bytes()),
+                "{name}: the key is in linear memory {i} ({} bytes)",
+                m.len()
+            );
+        }
+
+        // On the wire: the key exactly once, in the header the host added,
+        // and nowhere else (no other header, not the path or query, not
+        // the body).
+        let seen = server.seen();
+        assert_eq!(seen.len(), 1, "{name}");
+        let r = &seen[0];
+        assert_eq!(
+            r.headers.get(header),
+            Some(&value),
+            "{name}: {:?}",
+            r.headers
+        );
+        for (k, v) in &r.headers {
+            assert!(
+                k == header || !v.contains(SECRET),
+                "{name}: the key in header {k}"
+            );
+        }
+        assert!(!r.path.contains(SECRET), "{name}: the key in {}", r.path);
+        assert!(
+            !contains(&r.body, SECRET.as_bytes()),
+            "{name}: the key in the body"
+        );
+    }
+}

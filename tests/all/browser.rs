@@ -16,6 +16,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use base64::Engine as _;
+use momastage_runtime::caps::Robot as _;
 use serde_json::{Value, json};
 
 use momastage_serve::ServeConfig;
@@ -284,21 +285,20 @@ fn the_dashboard_starts_a_run_shows_it_live_and_its_stop_button_stops_the_robot(
         "{notice}"
     );
 
-    // The simulated base itself: commanded to stand, and standing.
-    let mut base = None;
-    wait_for("the base to stand", || {
+    // The simulated base itself: commanded to stand, and standing once it
+    // has had the robot time to ramp down (the simulation runs on its
+    // virtual clock, which nothing else advances once the run has ended).
+    let base = {
         let sims = s.source.sims.lock().expect("sims");
-        let truth = sims[0]
-            .get()
-            .expect("the run's simulation")
-            .devices
-            .base()
-            .truth();
-        let stands = truth.target == (0.0, 0.0) && (truth.linear, truth.angular) == (0.0, 0.0);
-        base = Some(truth);
-        stands
-    });
-    let base = base.expect("read");
+        let sim = sims[0].get().expect("the run's simulation");
+        sim.robot
+            .sleep(
+                Duration::from_millis(500),
+                &momastage_runtime::caps::CallControl::default(),
+            )
+            .expect("sleep");
+        sim.devices.base().truth()
+    };
     assert_eq!(base.target, (0.0, 0.0), "{base:?}");
     assert_eq!((base.linear, base.angular), (0.0, 0.0), "{base:?}");
 

@@ -254,6 +254,7 @@ impl HostConfig {
             cache_budget,
             limits,
             pool: (s.pooling != Some(false)).then(PoolSize::default),
+            ..RuntimeOptions::default()
         })
     }
 

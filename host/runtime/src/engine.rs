@@ -68,6 +68,11 @@ pub struct RuntimeOptions {
     pub limits: Limits,
     /// Instantiate from a pool of this size; `None` on demand.
     pub pool: Option<PoolSize>,
+    /// Attach a core dump to every trap: what
+    /// [`Adapter::linear_memories`](crate::adapter::Adapter::linear_memories)
+    /// needs to read a store's linear memories, for audits such as that no
+    /// credential ever reaches a component. Off by default.
+    pub coredumps: bool,
 }
 
 impl Default for RuntimeOptions {
@@ -77,6 +82,7 @@ impl Default for RuntimeOptions {
             cache_budget: CompileCache::DEFAULT_BUDGET,
             limits: Limits::default(),
             pool: Some(PoolSize::default()),
+            coredumps: false,
         }
     }
 }
@@ -91,9 +97,10 @@ pub struct Runtime {
     pooling: bool,
 }
 
-fn engine_config(limits: &Limits, pool: Option<PoolSize>) -> Config {
+fn engine_config(limits: &Limits, pool: Option<PoolSize>, coredumps: bool) -> Config {
     let mut config = Config::new();
     config.wasm_component_model(true);
+    config.coredump_on_trap(coredumps);
     config.epoch_interruption(true);
     config.consume_fuel(limits.fuel.is_some());
     config.cranelift_opt_level(wasmtime::OptLevel::Speed);
@@ -148,17 +155,18 @@ impl Runtime {
     pub fn with_options(options: RuntimeOptions) -> Result<Runtime> {
         let limits = options.limits;
         let (engine, pooling) = match options.pool {
-            Some(size) => match Engine::new(&engine_config(&limits, Some(size))) {
+            Some(size) => match Engine::new(&engine_config(&limits, Some(size), options.coredumps))
+            {
                 Ok(e) => (e, true),
                 Err(e) => {
                     tracing::warn!(
                         error = %crate::limits::one_line(&format!("{e:#}")),
                         "cannot reserve the instance pool; instantiating on demand"
                     );
-                    (on_demand(&limits)?, false)
+                    (on_demand(&limits, options.coredumps)?, false)
                 }
             },
-            None => (on_demand(&limits)?, false),
+            None => (on_demand(&limits, options.coredumps)?, false),
         };
         let ticker =
             Ticker::start(engine.clone()).map_err(|source| Error::EpochThread { source })?;
@@ -217,8 +225,8 @@ impl Runtime {
     }
 }
 
-fn on_demand(limits: &Limits) -> Result<Engine> {
-    Engine::new(&engine_config(limits, None)).map_err(|source| Error::Engine { source })
+fn on_demand(limits: &Limits, coredumps: bool) -> Result<Engine> {
+    Engine::new(&engine_config(limits, None, coredumps)).map_err(|source| Error::Engine { source })
 }
 
 impl Drop for Runtime {

@@ -666,6 +666,51 @@ impl Adapter {
         )
     }
 
+    /// The bytes of every linear memory in the live instance's store, as
+    /// the component left them after its last call: for audits, such as
+    /// that no credential ever reached the component. Empty when no
+    /// instance is live (none was started, or the last one trapped).
+    ///
+    /// Wasmtime lists a store's memories only in the core dump of a trap,
+    /// so this interrupts the instance at its next epoch check and reads
+    /// the memories from the dump; the next call starts a fresh instance.
+    ///
+    /// # Errors
+    /// [`Error::AdapterCall`] when the runtime does not take core dumps
+    /// ([`RuntimeOptions::coredumps`](crate::engine::RuntimeOptions::coredumps)).
+    pub fn linear_memories(&mut self) -> Result<Vec<Vec<u8>>> {
+        let Some(mut live) = self.live.take() else {
+            return Ok(Vec::new());
+        };
+        live.store.epoch_deadline_trap();
+        live.store.set_epoch_deadline(0);
+        let outcome = live
+            .instance
+            .momastage_platform_adapter()
+            .call_describe(&mut live.store);
+        let failed = |message: String| Error::AdapterCall {
+            adapter: self.name.clone(),
+            failure: CallFailure {
+                kind: FailureKind::Trap,
+                message,
+            },
+        };
+        let e = match outcome {
+            Ok(_) => return Err(failed("the instance was not interrupted".to_owned())),
+            Err(e) => e,
+        };
+        let dump = e.downcast_ref::<wasmtime::WasmCoreDump>().ok_or_else(|| {
+            failed(
+                "no core dump: the runtime was built without RuntimeOptions::coredumps".to_owned(),
+            )
+        })?;
+        Ok(dump
+            .memories()
+            .iter()
+            .map(|m| m.data(&live.store).to_vec())
+            .collect())
+    }
+
     /// Whether the adapter's component has `decompose` (contract 0.2.0 or
     /// later).
     #[must_use]
