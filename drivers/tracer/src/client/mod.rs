@@ -324,6 +324,11 @@ struct Shared {
     odo_ref: Option<(f64, f64)>,
     last_motion_at: Option<Duration>,
     last_tick: Option<Duration>,
+    /// The stop reason last logged as a warning, until its cause clears
+    /// (the base reports a normal state again, feedback returns, the
+    /// caller commands again), so a cause that persists while a skill
+    /// keeps commanding warns once, not on every frame.
+    logged: Option<StopReason>,
 }
 
 fn lock(m: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -354,7 +359,12 @@ struct StreamTask {
 impl StreamTask {
     fn force_stop(&self, sh: &mut Shared, reason: StopReason) {
         if sh.state.target != Twist::default() || sh.state.commanded != Twist::default() {
-            tracing::warn!(base = %self.name, ?reason, "stopping the base");
+            if sh.logged == Some(reason) {
+                tracing::debug!(base = %self.name, ?reason, "stopping the base again");
+            } else {
+                tracing::warn!(base = %self.name, ?reason, "stopping the base");
+                sh.logged = Some(reason);
+            }
         }
         sh.state.target = Twist::default();
         sh.state.last_stop = Some(reason);
@@ -417,6 +427,9 @@ impl BusTask for StreamTask {
             }
         };
         sh.state.last_feedback = Some(now);
+        if sh.logged == Some(StopReason::BaseSilent) {
+            sh.logged = None;
+        }
         self.integrate(&fb, now, &mut sh);
         match fb {
             Feedback::SystemState(s) => {
@@ -424,6 +437,8 @@ impl BusTask for StreamTask {
                 sh.state.system_at = Some(now);
                 if s.vehicle_state != VehicleState::Normal {
                     self.force_stop(&mut sh, StopReason::BaseFault);
+                } else if sh.logged == Some(StopReason::BaseFault) {
+                    sh.logged = None;
                 }
             }
             Feedback::MotionState { linear, angular } => {
@@ -566,6 +581,7 @@ impl BaseClient {
             odo_ref: None,
             last_motion_at: None,
             last_tick: None,
+            logged: None,
         }));
         let mut client = Self {
             name: config.name.clone(),
@@ -658,6 +674,9 @@ impl BaseClient {
         let mut sh = lock(&self.shared);
         sh.state.target = t;
         sh.last_call = self.rt.now();
+        if sh.logged == Some(StopReason::CallerQuiet) {
+            sh.logged = None;
+        }
         Ok(t)
     }
 

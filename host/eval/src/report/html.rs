@@ -49,7 +49,10 @@ fn survival_plot(config: &str, task: &str, cells: &[&CellMetrics]) -> Result<Str
             .max()
             .unwrap_or(1);
         let mut chart = ChartBuilder::on(&root)
-            .caption(format!("survival@k — {task}, {config}"), ("sans-serif", 18))
+            .caption(
+                format!("survival@k — {task}, {config} (× the paper's)"),
+                ("sans-serif", 18),
+            )
             .margin(12)
             .x_label_area_size(36)
             .y_label_area_size(44)
@@ -84,8 +87,11 @@ fn survival_plot(config: &str, task: &str, cells: &[&CellMetrics]) -> Result<Str
                 )
                 .map_err(|e| e.to_string())?;
         }
+        // Curves fall from 100 % at k = 0: the lower left is the emptiest
+        // corner.
         chart
             .configure_series_labels()
+            .position(SeriesLabelPosition::LowerLeft)
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .draw()
