@@ -296,6 +296,11 @@ fn post(addr: SocketAddr, path: &str, body: &Value) -> Answer {
     request(addr, "POST", path, &[], body.to_string().as_bytes())
 }
 
+/// Whether `a`'s JSON error message contains `text`.
+fn says(a: &Answer, text: &str) -> bool {
+    a.json()["error"].as_str().is_some_and(|e| e.contains(text))
+}
+
 /// Asserts `a` is a 4xx naming `field`.
 fn refused(a: &Answer, status: u16, field: &str) {
     assert_eq!(a.status, status, "{}", a.body);
@@ -609,11 +614,7 @@ fn bad_run_requests_are_refused_naming_the_field_and_oversized_bodies_with_413()
     let big = json!({ "task": "easy-plate-to-cupboard", "instruction": "x".repeat(32 * 1024) });
     let a = post(addr, "/runs", &big);
     assert_eq!(a.status, 413, "{}", a.body);
-    assert!(
-        a.json()["error"]
-            .as_str()
-            .is_some_and(|e| e.contains("larger"))
-    );
+    assert!(says(&a, "larger"));
 }
 
 #[test]
@@ -1040,11 +1041,7 @@ fn the_dashboard_is_served_from_the_binary_with_its_assets() {
     );
     let missing = get(addr, "/assets/nothing.js");
     assert_eq!(missing.status, 404);
-    assert!(
-        missing.json()["error"]
-            .as_str()
-            .is_some_and(|e| e.contains("no route"))
-    );
+    assert!(says(&missing, "no route"));
 }
 
 #[test]
@@ -1054,11 +1051,7 @@ fn history_lists_the_run_log_and_gives_a_run_with_its_stored_events() {
     // Before any run, the log does not exist: a clear 404.
     let none = get(addr, "/history");
     assert_eq!(none.status, 404, "{}", none.body);
-    assert!(
-        none.json()["error"]
-            .as_str()
-            .is_some_and(|e| e.contains("no run has been recorded"))
-    );
+    assert!(says(&none, "no run has been recorded"));
 
     let run = post(
         addr,
@@ -1145,13 +1138,7 @@ fn eval_routes_serve_the_report_and_plots_or_say_how_to_give_one() {
     for path in ["/eval", "/eval/report.html", "/eval/plots/validity.svg"] {
         let a = get(addr, path);
         assert_eq!(a.status, 404, "{path}: {}", a.body);
-        assert!(
-            a.json()["error"]
-                .as_str()
-                .is_some_and(|e| e.contains("--eval")),
-            "{}",
-            a.body
-        );
+        assert!(says(&a, "--eval"), "{}", a.body);
     }
 
     let s = serve_built(loopback(), |server| server.eval(FixedEval));
@@ -1321,11 +1308,5 @@ fn the_cli_serves_and_refuses_to_bind_beyond_loopback_without_a_token() {
 
 fn refused_noise(a: &Answer) {
     refused(a, 422, "noise");
-    assert!(
-        a.json()["error"]
-            .as_str()
-            .is_some_and(|e| e.contains("sometimes")),
-        "{}",
-        a.body
-    );
+    assert!(says(a, "sometimes"), "{}", a.body);
 }
