@@ -91,16 +91,18 @@ impl Driver {
 
     /// One WebDriver command; its answer's JSON.
     fn call(&self, method: &str, path: &str, body: Option<&Value>) -> Value {
+        let (status, v) = self.answer(method, path, body);
+        assert!(status < 300, "WebDriver {method} {path}: {status} {v}");
+        v
+    }
+
+    /// One WebDriver command; its status and JSON, whatever the status.
+    fn answer(&self, method: &str, path: &str, body: Option<&Value>) -> (u16, Value) {
         let bytes = body.map(Value::to_string).unwrap_or_default();
         let a = request(self.addr, method, path, &[], bytes.as_bytes());
         let v: Value = serde_json::from_str(&a.body)
             .unwrap_or_else(|e| panic!("WebDriver {method} {path}: not JSON ({e}): {}", a.body));
-        assert!(
-            a.status < 300,
-            "WebDriver {method} {path}: {} {v}",
-            a.status
-        );
-        v
+        (a.status, v)
     }
 }
 
@@ -153,19 +155,34 @@ impl<'d> Browser<'d> {
         )
     }
 
+    /// Click the element `css` names. The page re-renders parts of itself
+    /// as events arrive (the history table after a run ends): an element
+    /// replaced between being found and clicked is found again.
     fn click(&self, css: &str) {
-        let found = self.call(
-            "POST",
-            "/element",
-            Some(&json!({ "using": "css selector", "value": css })),
-        );
-        let id = found
-            .as_object()
-            .and_then(|o| o.values().next())
-            .and_then(Value::as_str)
-            .unwrap_or_else(|| panic!("no element {css}: {found}"))
-            .to_owned();
-        self.call("POST", &format!("/element/{id}/click"), Some(&json!({})));
+        for _ in 0..20 {
+            let found = self.call(
+                "POST",
+                "/element",
+                Some(&json!({ "using": "css selector", "value": css })),
+            );
+            let id = found
+                .as_object()
+                .and_then(|o| o.values().next())
+                .and_then(Value::as_str)
+                .unwrap_or_else(|| panic!("no element {css}: {found}"))
+                .to_owned();
+            let path = format!("/session/{}/element/{id}/click", self.session);
+            let (status, v) = self.driver.answer("POST", &path, Some(&json!({})));
+            if status < 300 {
+                return;
+            }
+            assert_eq!(
+                v["value"]["error"], "stale element reference",
+                "WebDriver click {css}: {status} {v}"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        panic!("{css} was replaced every time it was clicked");
     }
 
     fn screenshot(&self) -> Vec<u8> {
