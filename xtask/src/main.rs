@@ -1,18 +1,20 @@
 //! `cargo xtask`: the one entry point for building, testing and the demo.
 //! CI runs `cargo xtask test`, exactly what a developer runs.
+//! Every step prints how long it took, and each command its whole time.
 //!
 //! | command | what it does |
 //! | --- | --- |
-//! | `build` | adds the `wasm32-wasip2` target if missing, builds every guest component into `plugins/` (bundled skills and adapters) and `target/test-programs/` (host test fixtures), builds the Python and JavaScript skill examples into `plugins/` (installing componentize-py and jco under `target/tools/` when missing), builds the host |
+//! | `build` | adds the `wasm32-wasip2` target if missing, builds every guest component into `plugins/` (bundled skills and adapters) and `target/test-programs/` (host test fixtures), builds the Python and JavaScript skill examples into `plugins/` (installing componentize-py and jco under `target/tools/` when missing), builds the host, then compiles every component in `plugins/` into the host's compile cache so that the first `load` is warm |
 //! | `test` | `cargo fmt --check`, `deps`, clippy (`-D warnings`) on native and guest crates, `build`, installs Chromium and chromedriver when missing (for the dashboard's browser test; `MOMASTAGE_BROWSER_TEST=skip` skips both), then every test, the tests of skill crates that have their own, and every skill's `cases.toml` through `momastage-host test` |
 //! | `new-skill <name>` | scaffolds a Rust skill crate in `plugins/skills/<name>` with a test through `momastage-harness` |
-//! | `demo` | `build`, then the main job on the embedded default: load the bundled plugins, then run a medium kitchen task on the simulated Cobot Magic with the offline planner and outcome noise on |
+//! | `demo` | builds only what it runs (the bundled skills and adapters, the host; not the test fixtures nor the Python and JavaScript examples), then the main job on the embedded default: load the bundled plugins, then run a medium kitchen task on the simulated Cobot Magic with the offline planner and outcome noise on |
 //! | `vendor-wit` | copies the WASI WIT packages the contract depends on into `wit/deps/` from the pinned wasmtime-wasi-http crate |
 //! | `fuzz [--time S] [target…]` | installs the nightly toolchain and cargo-fuzz when missing, runs each fuzz target of `fuzz/` (or the ones named) for `S` seconds (default 60) from its seed corpus, prints executions and exec/s per target, fails on any crash |
 //! | `deps` | checks the dependency rules between workspace packages (normal and build dependencies; dev-dependencies are exempt) and that no native crate has a cycle between its top-level modules; prints each broken rule and cycle, fails if there is one |
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
+use std::time::{Duration, Instant};
 
 mod browser;
 mod deps;
@@ -30,9 +32,9 @@ type Result<T> = std::result::Result<T, String>;
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let result = match args.first().map(String::as_str) {
-        Some("build") => build(),
-        Some("test") => test(),
-        Some("demo") => demo(&args[1..]),
+        Some("build") => timed("build", build),
+        Some("test") => timed("test", test),
+        Some("demo") => timed("demo", || demo(&args[1..])),
         Some("vendor-wit") => vendor_wit(),
         Some("new-skill") => scaffold::new_skill(&args[1..]),
         Some("deps") => deps::run(),
@@ -80,14 +82,42 @@ fn cargo() -> Command {
 fn run(cmd: &mut Command) -> Result<()> {
     let shown = format!("{cmd:?}");
     eprintln!("xtask: {shown}");
+    let started = Instant::now();
     let status = cmd
         .status()
         .map_err(|e| format!("cannot run {shown}: {e}"))?;
+    let took = started.elapsed();
     if status.success() {
+        if took >= Duration::from_secs(1) {
+            eprintln!("xtask: took {}", minutes(took));
+        }
         Ok(())
     } else {
-        Err(format!("{shown} failed ({status})"))
+        Err(format!("{shown} failed ({status}) after {}", minutes(took)))
     }
+}
+
+/// A duration as `12 min 41 s` or `8.3 s`.
+fn minutes(d: Duration) -> String {
+    let s = d.as_secs_f64();
+    if s < 60.0 {
+        format!("{s:.1} s")
+    } else {
+        let whole = d.as_secs();
+        format!("{} min {:02} s", whole / 60, whole % 60)
+    }
+}
+
+/// Run one whole command (`build`, `test`, `demo`), then say how long it took.
+fn timed(what: &str, f: impl FnOnce() -> Result<()>) -> Result<()> {
+    let started = Instant::now();
+    let result = f();
+    let took = minutes(started.elapsed());
+    match &result {
+        Ok(()) => eprintln!("xtask: {what} done in {took}"),
+        Err(_) => eprintln!("xtask: {what} failed after {took}"),
+    }
+    result
 }
 
 /// A guest crate: its package name and folder.
@@ -149,15 +179,22 @@ fn guests(folder: &str) -> Result<Vec<Guest>> {
 }
 
 /// Guest groups, each built in its own cargo invocation so that the SDK's
-/// `skill` and `adapter` features are never unified into one build.
-fn groups() -> Result<Vec<(Vec<Guest>, PathBuf)>> {
+/// `skill` and `adapter` features are never unified into one build: the
+/// bundled skills, the bundled adapters, then (unless `bundled_only`) the
+/// host's test fixtures.
+fn groups(bundled_only: bool) -> Result<Vec<(Vec<Guest>, PathBuf)>> {
     let plugins = root().join("plugins");
-    let programs = target_dir().join("test-programs");
-    Ok(vec![
+    let mut out = vec![
         (guests("plugins/skills")?, plugins.clone()),
         (guests("plugins/vlm-adapters")?, plugins),
-        (guests("tests/programs")?, programs),
-    ])
+    ];
+    if !bundled_only {
+        out.push((
+            guests("tests/programs")?,
+            target_dir().join("test-programs"),
+        ));
+    }
+    Ok(out)
 }
 
 fn ensure_target() -> Result<()> {
@@ -181,9 +218,9 @@ fn package_args(group: &[Guest]) -> Vec<String> {
         .collect()
 }
 
-fn build_guests() -> Result<()> {
+fn build_guests(bundled_only: bool) -> Result<()> {
     ensure_target()?;
-    for (group, out_dir) in groups()? {
+    for (group, out_dir) in groups(bundled_only)? {
         if group.is_empty() {
             continue;
         }
@@ -261,10 +298,49 @@ fn write_manifest(g: &Guest, to: &Path) -> Result<()> {
     std::fs::write(to, out).map_err(|e| format!("cannot write {}: {e}", to.display()))
 }
 
+/// Everything: the bundled components, the test fixtures, the Python and
+/// JavaScript examples, the host; then the bundled components compiled
+/// into the host's cache, so that the first `load` is warm.
 fn build() -> Result<()> {
-    build_guests()?;
+    build_guests(false)?;
     foreign::build()?;
+    build_host()?;
+    precompile()
+}
+
+fn build_host() -> Result<()> {
     run(cargo().args(["build", "-p", "momastage-host"]))
+}
+
+/// The host binary `build_host` made.
+fn host_binary() -> PathBuf {
+    target_dir()
+        .join("debug")
+        .join(format!("momastage-host{}", std::env::consts::EXE_SUFFIX))
+}
+
+/// Compile every component in `plugins/` into the host's compile cache
+/// (`momastage-host load plugins`, its table kept out of the way).
+fn precompile() -> Result<()> {
+    let host = host_binary();
+    let shown = format!("{} load plugins", host.display());
+    eprintln!("xtask: {shown} (compiling the components into the host's cache)");
+    let started = Instant::now();
+    let out = Command::new(&host)
+        .args(["load", "plugins"])
+        .current_dir(root())
+        .output()
+        .map_err(|e| format!("cannot run {shown}: {e}"))?;
+    if !out.status.success() {
+        return Err(format!(
+            "{shown} failed ({}):\n{}{}",
+            out.status,
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        ));
+    }
+    eprintln!("xtask: took {}", minutes(started.elapsed()));
+    Ok(())
 }
 
 fn test() -> Result<()> {
@@ -272,7 +348,7 @@ fn test() -> Result<()> {
     deps::run()?;
     run(cargo().args(["clippy", "--all-targets", "--", "-D", "warnings"]))?;
     ensure_target()?;
-    for (group, _) in groups()? {
+    for (group, _) in groups(false)? {
         if group.is_empty() {
             continue;
         }
@@ -322,19 +398,20 @@ const FUZZ_SECONDS_IN_TEST: u64 = 15;
 /// simulated Cobot Magic, planned by the offline adapter, with outcome
 /// noise on. Seed 3 meets two missed grasps, both noticed from the gripper
 /// readings and recovered.
+///
+/// Builds only what it runs: the bundled skills and adapters and the host
+/// (not the test fixtures, nor the Python and JavaScript examples, which
+/// serve no node of the demo's scene).
 fn demo(extra: &[String]) -> Result<()> {
-    build()?;
-    run(cargo().args([
-        "run",
-        "--quiet",
-        "-p",
-        "momastage-host",
-        "--",
-        "load",
-        "plugins",
-    ]))?;
-    run(cargo()
-        .args(["run", "--quiet", "-p", "momastage-host", "--", "run"])
+    build_guests(true)?;
+    build_host()?;
+    let host = host_binary();
+    run(Command::new(&host)
+        .current_dir(root())
+        .args(["load", "plugins"]))?;
+    run(Command::new(&host)
+        .current_dir(root())
+        .arg("run")
         .args(["--task", "medium-breakfast", "--noise", "on", "--seed", "3"])
         .args(extra))
 }
