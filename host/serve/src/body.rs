@@ -44,6 +44,13 @@ impl ApiError {
         ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, error).field(field)
     }
 
+    /// 422 unless `text`, the `{id}` of a path, reads as an id of type `T`
+    /// (a live run's `u64`, a run log's `i64`).
+    pub fn path_id<T: std::str::FromStr>(text: &str) -> Result<T, ApiError> {
+        text.parse()
+            .map_err(|_| ApiError::invalid("id", format!("id: {text:?} is not a run id")))
+    }
+
     pub fn not_found(error: impl Into<String>) -> ApiError {
         ApiError::new(StatusCode::NOT_FOUND, error)
     }

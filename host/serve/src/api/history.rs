@@ -167,9 +167,7 @@ pub async fn get(
     State(app): State<Arc<App>>,
     Path(id): Path<String>,
 ) -> Result<Json<HistoryRun>, ApiError> {
-    let id: i64 = id
-        .parse()
-        .map_err(|_| ApiError::invalid("id", format!("id: {id:?} is not a run id")))?;
+    let id: i64 = ApiError::path_id(&id)?;
     let path = log_path(&app)?;
     let run = with_log(path, move |db| read_run(db, id)).await?;
     Ok(Json(run))

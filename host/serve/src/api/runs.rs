@@ -449,7 +449,7 @@ pub async fn get(
     State(app): State<Arc<App>>,
     Path(id): Path<String>,
 ) -> Result<Json<RunView>, ApiError> {
-    Ok(Json(app.runs.get(run_id(&id)?)?.view()))
+    Ok(Json(app.runs.get(ApiError::path_id::<u64>(&id)?)?.view()))
 }
 
 /// Cancel a run: the running skill is preempted and the robot stopped.
@@ -468,7 +468,7 @@ pub async fn cancel(
     State(app): State<Arc<App>>,
     Path(id): Path<String>,
 ) -> Result<Json<RunView>, ApiError> {
-    let slot = app.runs.get(run_id(&id)?)?;
+    let slot = app.runs.get(ApiError::path_id::<u64>(&id)?)?;
     let view = slot.view();
     if view.ended {
         return Err(ApiError::new(
@@ -478,11 +478,6 @@ pub async fn cancel(
     }
     let _ = slot.cancel();
     Ok(Json(slot.view()))
-}
-
-fn run_id(text: &str) -> Result<u64, ApiError> {
-    text.parse()
-        .map_err(|_| ApiError::invalid("id", format!("id: {text:?} is not a run id")))
 }
 
 /// The run's events as Server-Sent Events, from its first: `initial-state`,
@@ -504,7 +499,7 @@ pub async fn events(
     State(app): State<Arc<App>>,
     Path(id): Path<String>,
 ) -> Result<Sse<impl Stream<Item = Result<SseEvent, Infallible>>>, ApiError> {
-    let slot = app.runs.get(run_id(&id)?)?;
+    let slot = app.runs.get(ApiError::path_id::<u64>(&id)?)?;
     let (history, rx) = slot.subscribe();
     let feed = Feed {
         history: history.into_iter(),
