@@ -8,7 +8,9 @@
 //! the mentioned grippers are enumerated; flags and placements are then
 //! fixed directly (each has one best choice). The search is exact for the
 //! precondition language; it only gives up (and keeps the edge) when the
-//! product of parameter bindings exceeds [`MAX_BINDINGS`].
+//! product of parameter bindings exceeds [`MAX_BINDINGS`], or when the
+//! states it probes for one pair exceed [`MAX_PROBES`] (regions times every
+//! combination of gripper contents, per binding).
 //!
 //! Flag requirements resolved through the receptacles ("the receptacle the
 //! object is in is open") are taken as satisfiable: some state has the
@@ -20,6 +22,12 @@ use crate::node::ParameterKind;
 /// Above this many parameter bindings for one pair the edge is kept
 /// without proof.
 pub(crate) const MAX_BINDINGS: usize = 4096;
+
+/// Above this many probed states for one pair the edge is kept without
+/// proof, so hostile node descriptions cannot stall a graph build. No edge
+/// of the bundled graphs reaches it (their golden prompts, which list the
+/// edges, are unchanged).
+pub(crate) const MAX_PROBES: usize = 1 << 18;
 
 #[derive(Default)]
 struct Mentions {
@@ -129,6 +137,7 @@ pub(crate) fn derives(c: &Compiled, a: u32, b: Option<u32>) -> bool {
         .collect();
     let extra_region = next_reg;
     let mut idx = vec![0usize; domains.len()];
+    let mut budget = MAX_PROBES;
     loop {
         let binding: Vec<u32> = idx.iter().zip(&domains).map(|(&i, d)| d[i]).collect();
         let (args_a, args_b) = binding.split_at(ka.len());
@@ -140,6 +149,7 @@ pub(crate) fn derives(c: &Compiled, a: u32, b: Option<u32>) -> bool {
             &m,
             &gripper_fresh,
             extra_region,
+            &mut budget,
         ) {
             return true;
         }
@@ -159,6 +169,10 @@ pub(crate) fn derives(c: &Compiled, a: u32, b: Option<u32>) -> bool {
     }
 }
 
+#[allow(
+    clippy::too_many_arguments,
+    reason = "one call site, the parts of one derivation"
+)]
 fn witness(
     c: &Compiled,
     na: &CNode,
@@ -167,6 +181,7 @@ fn witness(
     m: &Mentions,
     gripper_fresh: &[u32],
     extra_region: u32,
+    budget: &mut usize,
 ) -> bool {
     let mut regions: Vec<u32> = m.regions.clone();
     let mut objects: Vec<u32> = m.objects.clone();
@@ -230,6 +245,11 @@ fn witness(
         }
         let mut gi = vec![0usize; cands.len()];
         loop {
+            // Out of probes: keep the edge without proof.
+            let Some(left) = budget.checked_sub(1) else {
+                return true;
+            };
+            *budget = left;
             probe.grippers.clear();
             let mut consistent = true;
             for (k, &g) in m.grippers.iter().enumerate() {
