@@ -138,8 +138,9 @@ pub fn events_so_far(db: &Path) -> usize {
         .unwrap_or(0)
 }
 
-/// Wait until the newest run in `db` has recorded `n` events. Generous: on
-/// a loaded machine the host may first compile every component. A host
+/// Wait until the newest run in `db` has recorded `n` events, looking every
+/// 25 ms (each look opens the database beside the host writing it).
+/// Generous: on a loaded machine the host may first compile every component. A host
 /// that ends first fails the test with its exit status and, when its
 /// stderr is piped, what it printed there.
 ///
@@ -159,7 +160,7 @@ pub fn wait_for_events(db: &Path, child: &mut std::process::Child, n: usize) {
             std::time::Instant::now() < deadline,
             "the run never got going"
         );
-        std::thread::sleep(std::time::Duration::from_millis(2));
+        std::thread::sleep(std::time::Duration::from_millis(25));
     }
 }
 
