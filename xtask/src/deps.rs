@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
-use crate::{Result, cargo, modules};
+use crate::{Result, captured, cargo, modules};
 
 /// The packages a rule is about.
 #[derive(Debug, Clone, Copy)]
@@ -306,17 +306,7 @@ fn native(p: &Package) -> bool {
 }
 
 pub fn run() -> Result<()> {
-    let out = cargo()
-        .args(["metadata", "--format-version", "1", "--no-deps"])
-        .output()
-        .map_err(|e| format!("cannot run cargo metadata: {e}"))?;
-    if !out.status.success() {
-        return Err(format!(
-            "cargo metadata failed ({}):\n{}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr).trim_end()
-        ));
-    }
+    let out = captured(cargo().args(["metadata", "--format-version", "1", "--no-deps"]))?;
     let ws = parse_metadata(&String::from_utf8_lossy(&out.stdout))?;
 
     println!("dependency rules (normal and build dependencies; dev-dependencies are exempt):");

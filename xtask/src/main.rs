@@ -323,24 +323,36 @@ fn host_binary() -> PathBuf {
 /// (`momastage-host load plugins`, its table kept out of the way).
 fn precompile() -> Result<()> {
     let host = host_binary();
-    let shown = format!("{} load plugins", host.display());
-    eprintln!("xtask: {shown} (compiling the components into the host's cache)");
+    eprintln!(
+        "xtask: {} load plugins (compiling the components into the host's cache)",
+        host.display()
+    );
     let started = Instant::now();
-    let out = Command::new(&host)
-        .args(["load", "plugins"])
-        .current_dir(root())
+    captured(
+        Command::new(&host)
+            .args(["load", "plugins"])
+            .current_dir(root()),
+    )?;
+    eprintln!("xtask: took {}", minutes(started.elapsed()));
+    Ok(())
+}
+
+/// Run `cmd` with its output captured; a failure carries what it printed.
+fn captured(cmd: &mut Command) -> Result<std::process::Output> {
+    let shown = format!("{cmd:?}");
+    let out = cmd
         .output()
         .map_err(|e| format!("cannot run {shown}: {e}"))?;
-    if !out.status.success() {
-        return Err(format!(
+    if out.status.success() {
+        Ok(out)
+    } else {
+        Err(format!(
             "{shown} failed ({}):\n{}{}",
             out.status,
             String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        ));
+            String::from_utf8_lossy(&out.stderr).trim_end()
+        ))
     }
-    eprintln!("xtask: took {}", minutes(started.elapsed()));
-    Ok(())
 }
 
 fn test() -> Result<()> {
