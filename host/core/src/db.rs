@@ -451,6 +451,18 @@ impl RunDb {
         Ok(())
     }
 
+    /// A write transaction that holds the write lock from its start.
+    ///
+    /// A deferred transaction that reads (the next sequence number) before
+    /// it writes would have to upgrade its read to a write while another
+    /// connection may hold the write lock (a reader opening a new log takes
+    /// it briefly to create the tables); SQLite fails such an upgrade at once
+    /// instead of waiting in the busy handler. Taking the lock first waits
+    /// for the other writer up to the busy timeout.
+    fn write(&self) -> rusqlite::Result<rusqlite::Transaction<'_>> {
+        rusqlite::Transaction::new_unchecked(&self.conn, rusqlite::TransactionBehavior::Immediate)
+    }
+
     fn next_seq(tx: &Connection, table: &str, run: i64) -> rusqlite::Result<i64> {
         let sql = format!("SELECT COALESCE(MAX(seq), 0) + 1 FROM {table} WHERE run_id = ?1");
         tx.query_row(&sql, params![run], |r| r.get(0))
@@ -462,7 +474,7 @@ impl RunDb {
     /// On a database error.
     pub fn attempt(&self, run: i64, a: &Attempt) -> Result<i64> {
         let insert = || -> rusqlite::Result<i64> {
-            let tx = self.conn.unchecked_transaction()?;
+            let tx = self.write()?;
             let seq = RunDb::next_seq(&tx, "attempts", run)?;
             tx.execute(
                 "INSERT INTO attempts (run_id, seq, purpose, prompt, reply, prompt_tokens,
@@ -542,7 +554,7 @@ impl RunDb {
             _ => None,
         };
         let write = || -> rusqlite::Result<()> {
-            let tx = self.conn.unchecked_transaction()?;
+            let tx = self.write()?;
             let seq = RunDb::next_seq(&tx, "events", run)?;
             tx.execute(
                 "INSERT INTO events (run_id, seq, kind, body, at, robot_ms)
@@ -594,7 +606,7 @@ impl RunDb {
     pub fn snapshot(&self, run: i64, label: &str, state: &impl Serialize) -> Result<()> {
         let state = serde_json::to_string(state)?;
         let write = || -> rusqlite::Result<()> {
-            let tx = self.conn.unchecked_transaction()?;
+            let tx = self.write()?;
             let seq = RunDb::next_seq(&tx, "snapshots", run)?;
             tx.execute(
                 "INSERT INTO snapshots VALUES (?1, ?2, ?3, ?4)",
@@ -1178,6 +1190,47 @@ mod tests {
             },
         )
         .expect("event");
+    }
+
+    /// A reader that opens a log before its tables exist takes the write
+    /// lock for a moment (to create them); a run writing beside it waits for
+    /// the lock instead of failing (every record reads its sequence number
+    /// before it writes).
+    #[test]
+    fn a_write_waits_out_another_connections_brief_write_lock() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("runs.sqlite");
+        let db = RunDb::open(&path).expect("open");
+        let run = db.start_run(&info("momastage", 0)).expect("run");
+        // Another connection holds the write lock for 150 ms from now.
+        let hold = || {
+            let other = Connection::open(&path).expect("second connection");
+            other.execute_batch("BEGIN IMMEDIATE").expect("lock");
+            std::thread::spawn(move || {
+                std::thread::sleep(Duration::from_millis(150));
+                other.execute_batch("ROLLBACK").expect("unlock");
+            })
+        };
+        let holder = hold();
+        db.snapshot(run, "start", &serde_json::json!({"at": "table"}))
+            .expect("the snapshot waits for the lock");
+        holder.join().expect("holder");
+        let holder = hold();
+        db.record(
+            run,
+            &Event::Retry {
+                index: 1,
+                reason: "x".into(),
+            },
+        )
+        .expect("the event waits for the lock");
+        holder.join().expect("holder");
+        let holder = hold();
+        db.attempt(run, &Attempt::default())
+            .expect("the attempt waits for the lock");
+        holder.join().expect("holder");
+        assert_eq!(db.events(run).expect("events").len(), 1);
+        assert_eq!(db.snapshots(run).expect("snapshots").len(), 1);
     }
 
     #[test]
