@@ -122,6 +122,10 @@ struct NodeQueue {
     capacity: usize,
     received: u64,
     overflowed: u64,
+    /// Receivers blocked in [`CanTransport::recv_timeout`] on this queue. A
+    /// sender wakes the node only when one waits: a wake-up is a system call,
+    /// and on a virtual clock nobody ever waits.
+    waiting: usize,
 }
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
@@ -176,6 +180,7 @@ impl VirtualBus {
                 capacity: capacity.max(1),
                 received: 0,
                 overflowed: 0,
+                waiting: 0,
             }),
             ready: Condvar::new(),
         });
@@ -310,8 +315,11 @@ impl CanTransport for VirtualNode {
             }
             q.frames.push_back((at, frame));
             delivered += 1;
+            let waiting = q.waiting > 0;
             drop(q);
-            wake.push(peer);
+            if waiting {
+                wake.push(peer);
+            }
         }
         st.stats.delivered += delivered;
         st.stats.overflowed += overflowed;
@@ -345,12 +353,14 @@ impl CanTransport for VirtualNode {
                 Some((at, _)) => left.min(at.saturating_sub(now)),
                 None => left,
             };
+            q.waiting += 1;
             q = self
                 .node
                 .ready
                 .wait_timeout(q, wait)
                 .unwrap_or_else(PoisonError::into_inner)
                 .0;
+            q.waiting -= 1;
         }
     }
 
