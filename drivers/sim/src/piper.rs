@@ -34,7 +34,9 @@ pub enum PiperFault {
         /// Joint 1..=6.
         joint: u8,
     },
-    /// A joint reports it is past its angle limit.
+    /// A joint reports it is past its angle limit, and the firmware refuses
+    /// to move it further: it holds where it is, so a motion that needs it
+    /// never reaches its target (the other joints move on).
     OverLimit {
         /// Joint 1..=6.
         joint: u8,
@@ -497,7 +499,10 @@ impl PiperSim {
         let scale = f64::from(self.speed_percent.clamp(1, 100)) / 100.0;
         for i in 0..6 {
             let before = self.joints[i];
-            if !frozen {
+            let held = self.faults.iter().any(
+                |f| matches!(*f, PiperFault::OverLimit { joint } if usize::from(joint) == i + 1),
+            );
+            if !frozen && !held {
                 let vmax = self.motor_limits[i].max_speed * scale;
                 let err = self.targets[i] - self.joints[i];
                 let step = vmax * dt;

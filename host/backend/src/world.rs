@@ -95,6 +95,9 @@ struct State {
     step_index: usize,
     /// The outcome model and the task it is applied for, if any.
     outcomes: Option<(Arc<OutcomeModel>, Option<String>)>,
+    /// Semantic steps of a known type the outcome model has let succeed
+    /// (the progress its stages count).
+    succeeded: usize,
 }
 
 /// An outcome forced onto a given step, for tests and demos.
@@ -165,6 +168,7 @@ impl SimWorld {
                 forced: Vec::new(),
                 step_index: 0,
                 outcomes: None,
+                succeeded: 0,
             }),
         }
     }
@@ -380,12 +384,9 @@ impl SimWorld {
             step.arm_fault = Some((arm, fault));
         }
         if force {
-            let arm = node
-                .delta
-                .grippers
-                .first()
-                .map(|g| g.gripper.to_string())
-                .unwrap_or_default();
+            // The arm the step uses: an opener changes no gripper, so it is
+            // the one its precondition names.
+            let arm = first_gripper(node);
             let fault = PiperFault::Collision { joint: 2 };
             self.arm_handle(&arm).inject(fault);
             step.arm_fault = Some((arm, fault));
@@ -541,7 +542,11 @@ fn roll_outcome(st: &mut State, node: &ssg::SkillNode) -> Trouble {
     };
     let fail = st.rng.next_f64();
     let how = st.rng.next_f64();
-    model.roll(task.as_deref(), kind, fail, how)
+    let trouble = model.roll(task.as_deref(), kind, st.succeeded, fail, how);
+    if trouble == Trouble::None {
+        st.succeeded += 1;
+    }
+    trouble
 }
 
 /// The gripper (and so the arm) a manipulation node uses: the one its

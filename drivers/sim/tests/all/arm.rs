@@ -198,6 +198,25 @@ fn collision_and_over_limit_faults_show_in_status() {
 }
 
 #[test]
+fn a_joint_over_its_limit_holds_while_the_others_move() {
+    let (rt, sim, arm) = up();
+    let start = arm.state().joints;
+    sim.handle().inject(PiperFault::OverLimit { joint: 2 });
+    let target = [0.3, 0.5, -0.5, 0.0, 0.2, 0.0];
+    arm.move_joints(target).unwrap();
+    rt.sleep(Duration::from_secs(5));
+    let q = arm.state().joints;
+    assert!((q[1] - start[1]).abs() < 1e-9, "joint 2 held: {q:?}");
+    for i in [0, 2, 4] {
+        assert!((q[i] - target[i]).abs() < 1e-3, "joint {} moved: {q:?}", i + 1);
+    }
+    // Cleared, the joint reaches its target too.
+    sim.handle().clear_faults();
+    rt.sleep(Duration::from_secs(5));
+    assert!((arm.state().joints[1] - target[1]).abs() < 1e-3);
+}
+
+#[test]
 fn mit_commands_move_joints_within_speed_limits() {
     let (rt, sim, arm) = up();
     let sent = arm
