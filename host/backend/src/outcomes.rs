@@ -9,7 +9,10 @@
 //! rather than ending short of the outcome (TLE, recoverable). The
 //! evaluation calibrates these against the paper's open-loop ground-truth
 //! survival and its FLE/TLE split; a model can also give one task its own
-//! probabilities (objects differ, so a task's skills do too).
+//! probabilities (objects differ, so a task's skills do too), and stages of
+//! progress at which that task's steps fail more (or less) often: from the
+//! stage's step on, a step of a type that succeeds with `p` succeeds with
+//! `p^hazard` (its log-loss is scaled by `hazard`).
 //!
 //! Each failure is injected into the simulated devices, never reported
 //! around them, so the drivers, the skill components and the monitor see
@@ -28,11 +31,12 @@
 //! ).unwrap();
 //! model.validate().unwrap();
 //! // Two uniform draws decide a step: whether it fails, then how.
-//! assert_eq!(model.roll(None, SkillType::Pick, 0.9, 0.1), Trouble::ForceLimit);
-//! assert_eq!(model.roll(None, SkillType::Pick, 0.9, 0.7), Trouble::Miss);
-//! assert_eq!(model.roll(None, SkillType::Pick, 0.1, 0.1), Trouble::None);
+//! // (The 0 is how many steps of the episode have succeeded before this one.)
+//! assert_eq!(model.roll(None, SkillType::Pick, 0, 0.9, 0.1), Trouble::ForceLimit);
+//! assert_eq!(model.roll(None, SkillType::Pick, 0, 0.9, 0.7), Trouble::Miss);
+//! assert_eq!(model.roll(None, SkillType::Pick, 0, 0.1, 0.1), Trouble::None);
 //! // Types the model does not name always succeed.
-//! assert_eq!(model.roll(None, SkillType::Navigate, 0.99, 0.0), Trouble::None);
+//! assert_eq!(model.roll(None, SkillType::Navigate, 0, 0.99, 0.0), Trouble::None);
 //! ```
 
 use std::collections::BTreeMap;
@@ -153,6 +157,21 @@ pub struct OutcomeModel {
     /// Per task id: types named here replace [`OutcomeModel::skills`].
     #[serde(default)]
     pub tasks: BTreeMap<String, BTreeMap<SkillType, SkillOutcome>>,
+    /// Per task id: stages of progress, in order of [`Stage::after`]. A
+    /// task without stages keeps every step's probability as it is.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub stages: BTreeMap<String, Vec<Stage>>,
+}
+
+/// A stage of a task's progress: once `after` of the episode's steps have
+/// succeeded, each step's log-loss `-ln p` is multiplied by `hazard`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub struct Stage {
+    /// Steps of the episode that have succeeded before the stage begins.
+    pub after: usize,
+    /// The factor on each step's log-loss (1 leaves it unchanged).
+    pub hazard: f64,
 }
 
 impl OutcomeModel {
@@ -166,19 +185,37 @@ impl OutcomeModel {
             .unwrap_or(SkillOutcome::RELIABLE)
     }
 
-    /// Decide one step of `kind` from two uniform draws in `[0, 1)`: the
-    /// step fails when `fail_draw >= success`; a failure is a force limit
-    /// when `kind_draw < force_share`.
+    /// The hazard of `task` once `done` steps have succeeded: that of the
+    /// last stage begun, 1 before the first or without stages.
+    #[must_use]
+    pub fn hazard(&self, task: Option<&str>, done: usize) -> f64 {
+        task.and_then(|t| self.stages.get(t))
+            .and_then(|stages| stages.iter().rev().find(|s| s.after <= done))
+            .map_or(1.0, |s| s.hazard)
+    }
+
+    /// The probability that a step of `kind` succeeds for `task` once
+    /// `done` steps of the episode have succeeded.
+    #[must_use]
+    pub fn success(&self, task: Option<&str>, kind: SkillType, done: usize) -> f64 {
+        self.outcome(task, kind).success.powf(self.hazard(task, done))
+    }
+
+    /// Decide one step of `kind`, after `done` of the episode's steps have
+    /// succeeded, from two uniform draws in `[0, 1)`: the step fails when
+    /// `fail_draw >=` its [success](OutcomeModel::success); a failure is a
+    /// force limit when `kind_draw < force_share`.
     #[must_use]
     pub fn roll(
         &self,
         task: Option<&str>,
         kind: SkillType,
+        done: usize,
         fail_draw: f64,
         kind_draw: f64,
     ) -> Trouble {
         let o = self.outcome(task, kind);
-        if fail_draw < o.success {
+        if fail_draw < self.success(task, kind, done) {
             return Trouble::None;
         }
         match kind {
@@ -221,6 +258,24 @@ impl OutcomeModel {
                 check(&format!("tasks.{t}."), *k, o)?;
             }
         }
+        for (t, stages) in &self.stages {
+            for (i, st) in stages.iter().enumerate() {
+                if !st.hazard.is_finite() || st.hazard < 0.0 {
+                    return Err(format!(
+                        "outcome model {:?}: stages.{t}[{i}].hazard = {} is not a factor >= 0",
+                        self.name, st.hazard
+                    ));
+                }
+                if i > 0 && st.after <= stages[i - 1].after {
+                    return Err(format!(
+                        "outcome model {:?}: stages.{t}[{i}].after = {} does not come after the stage before it ({})",
+                        self.name,
+                        st.after,
+                        stages[i - 1].after
+                    ));
+                }
+            }
+        }
         Ok(())
     }
 }
@@ -256,20 +311,70 @@ success = 1.0
     #[test]
     fn failures_split_by_the_force_share() {
         let m = model();
-        assert_eq!(m.roll(None, SkillType::Place, 0.49, 0.0), Trouble::None);
+        assert_eq!(m.roll(None, SkillType::Place, 0, 0.49, 0.0), Trouble::None);
         assert_eq!(
-            m.roll(None, SkillType::Place, 0.5, 0.24),
+            m.roll(None, SkillType::Place, 0, 0.5, 0.24),
             Trouble::ForceLimit
         );
-        assert_eq!(m.roll(None, SkillType::Place, 0.5, 0.25), Trouble::Stuck);
+        assert_eq!(m.roll(None, SkillType::Place, 0, 0.5, 0.25), Trouble::Stuck);
         assert_eq!(
-            m.roll(None, SkillType::Navigate, 0.95, 0.0),
+            m.roll(None, SkillType::Navigate, 0, 0.95, 0.0),
             Trouble::Blocked
         );
         assert_eq!(
-            m.roll(Some("tidy"), SkillType::Place, 0.99, 0.0),
+            m.roll(Some("tidy"), SkillType::Place, 0, 0.99, 0.0),
             Trouble::None
         );
+    }
+
+    #[test]
+    fn stages_scale_a_steps_log_loss_from_their_step_on() {
+        let mut m = model();
+        m.stages.insert(
+            "tidy".into(),
+            vec![
+                Stage {
+                    after: 2,
+                    hazard: 2.0,
+                },
+                Stage {
+                    after: 4,
+                    hazard: 0.0,
+                },
+            ],
+        );
+        m.validate().expect("valid");
+        // navigate succeeds with 0.9; from the third step on with 0.81;
+        // from the fifth on always.
+        let at = |done| m.success(Some("tidy"), SkillType::Navigate, done);
+        assert!((at(0) - 0.9).abs() < 1e-12 && (at(1) - 0.9).abs() < 1e-12);
+        assert!((at(2) - 0.81).abs() < 1e-12 && (at(3) - 0.81).abs() < 1e-12);
+        assert!((at(4) - 1.0).abs() < 1e-12 && (at(9) - 1.0).abs() < 1e-12);
+        assert_eq!(
+            m.roll(Some("tidy"), SkillType::Navigate, 0, 0.85, 0.0),
+            Trouble::None
+        );
+        assert_eq!(
+            m.roll(Some("tidy"), SkillType::Navigate, 2, 0.85, 0.0),
+            Trouble::Blocked
+        );
+        // Other tasks have no stages.
+        assert!((m.success(Some("other"), SkillType::Navigate, 3) - 0.9).abs() < 1e-12);
+        // A stage out of order, or a negative hazard, is named.
+        let mut bad = m.clone();
+        bad.stages.get_mut("tidy").expect("tidy")[1].after = 2;
+        let e = bad.validate().expect_err("order");
+        assert!(e.contains("stages.tidy[1].after = 2 does not come after"), "{e}");
+        let mut bad = m.clone();
+        bad.stages.get_mut("tidy").expect("tidy")[0].hazard = -1.0;
+        let e = bad.validate().expect_err("negative");
+        assert!(e.contains("stages.tidy[0].hazard = -1"), "{e}");
+        // In a model file.
+        let from_file: OutcomeModel = toml::from_str(
+            "name = \"f\"\n[[stages.tidy]]\nafter = 3\nhazard = 1.5\n",
+        )
+        .expect("parses");
+        assert_eq!(from_file.hazard(Some("tidy"), 3), 1.5);
     }
 
     #[test]

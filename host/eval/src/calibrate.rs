@@ -26,15 +26,27 @@
 //! sets the per-failure split to the terminal one; the terminal split the
 //! platform then produces is a prediction, reported beside the paper's.
 //!
-//! [`residuals`] lists every milestone's fitted and published value; the
-//! paper's GT decay is faster than geometric (later repetitions of the
-//! same skills fail more often), which a model of independent steps
-//! cannot follow, so the fit overshoots early milestones and undershoots
-//! late ones where a task has more milestones than distinguishable types.
+//! The paper's GT decay is faster than geometric: later repetitions of the
+//! same skills fail more often, which steps of fixed probabilities cannot
+//! follow (with them alone the fit overshoots early milestones and
+//! undershoots late ones). So each task also gets stages of progress, one
+//! per stretch between milestones: from the stretch's first step on, every
+//! step's log-loss is scaled by a hazard factor chosen so the stretch
+//! loses exactly what the paper's survival loses over it,
+//! `hazard_j = ln(s_{j-1} / s_j) / Σ_{steps in stretch j} x_type`
+//! (`s_0 = 1`). The types' probabilities then only share a stretch's
+//! failures out among its steps, and the open-loop survival at every
+//! milestone is the paper's mean. Steps past the last milestone keep the
+//! last stretch's hazard. The stages count the episode's steps that have
+//! succeeded, so in the closed loop a retried step is as hard as the step
+//! it retries, and recovery moves no stage on (the outcome model decides
+//! semantic steps only).
+//!
+//! [`residuals`] lists every milestone's fitted and published value.
 
 use std::collections::BTreeMap;
 
-use momastage_backend::outcomes::{OutcomeModel, SkillOutcome, SkillType};
+use momastage_backend::outcomes::{OutcomeModel, SkillOutcome, SkillType, Stage};
 use serde::Serialize;
 
 use crate::paper;
@@ -175,6 +187,38 @@ fn outcomes(x: &BTreeMap<SkillType, f64>, force_share: f64) -> BTreeMap<SkillTyp
         .collect()
 }
 
+/// The stages of `task` under `config` that make the open-loop survival
+/// at each of the paper's milestones its published mean, given the types'
+/// log-losses `x` (see the module's note on the fit).
+fn stages(config: &str, task: &str, x: &BTreeMap<SkillType, f64>) -> Vec<Stage> {
+    let types = pattern(task);
+    let mut out = Vec::new();
+    let (mut from, mut before) = (0, 1.0_f64);
+    for &k in paper::milestones(task) {
+        let Some(s) = paper::survival(config, "gt", task, k) else {
+            continue;
+        };
+        let s = (s.mean / 100.0).clamp(1e-4, 1.0);
+        let loss: f64 = types
+            .iter()
+            .take(k)
+            .skip(from)
+            .map(|t| x.get(t).copied().unwrap_or(0.0))
+            .sum();
+        let target = (before / s).ln().max(0.0);
+        // A stretch whose types never fail cannot be scaled: it keeps
+        // factor 1, and its residual shows in [`residuals`].
+        let hazard = if loss > 0.0 { target / loss } else { 1.0 };
+        out.push(Stage {
+            after: from,
+            hazard,
+        });
+        from = k;
+        before = s;
+    }
+    out
+}
+
 /// The FLE share (0–1) of failures for `task` under `config`, or the mean
 /// over the paper's tasks.
 fn force_share(config: &str, task: Option<&str>) -> f64 {
@@ -200,22 +244,26 @@ pub fn paper_model(config: &str) -> Result<OutcomeModel, String> {
         ));
     }
     let all: Vec<Row> = paper::TASKS.iter().flat_map(|t| rows(config, t)).collect();
-    let tasks = paper::TASKS
-        .iter()
-        .map(|t| {
-            (
-                (*t).to_owned(),
-                outcomes(&solve(&rows(config, t)), force_share(config, Some(t))),
-            )
-        })
-        .collect();
+    let mut tasks = BTreeMap::new();
+    let mut staged = BTreeMap::new();
+    for t in paper::TASKS {
+        let mut x = solve(&rows(config, t));
+        // A type the fit lets never fail is named with success 1, so it
+        // does not fall back to the default over all tasks.
+        for ty in pattern(t) {
+            x.entry(ty).or_insert(0.0);
+        }
+        staged.insert((*t).to_owned(), stages(config, t, &x));
+        tasks.insert((*t).to_owned(), outcomes(&x, force_share(config, Some(t))));
+    }
     Ok(OutcomeModel {
         name: format!("paper:{config}"),
         description: format!(
-            "fitted to the open-loop GT survival of the paper's Table 2 ({config}) and the FLE share of its Table 5"
+            "fitted to the open-loop GT survival of the paper's Table 2 ({config}), with stages of progress per task, and the FLE share of its Table 5"
         ),
         skills: outcomes(&solve(&all), force_share(config, None)),
         tasks,
+        stages: staged,
     })
 }
 
@@ -255,7 +303,8 @@ pub fn residuals() -> Vec<Residual> {
                 let s: f64 = types
                     .iter()
                     .take(k)
-                    .map(|t| model.outcome(Some(task), *t).success)
+                    .enumerate()
+                    .map(|(done, t)| model.success(Some(task), *t, done))
                     .product();
                 out.push(Residual {
                     configuration: config.to_owned(),
@@ -335,26 +384,31 @@ mod tests {
         };
         assert!(at("RL:Per_Obj", "set-table", 4) > at("RL:Per_Obj", "tidy-house", 4));
         assert!(at("RL:Per_Obj", "tidy-house", 4) > at("RL:Per_Obj", "prepare-groceries", 4));
-        // Most milestones land within 10 points of the paper.
-        let close = rs
-            .iter()
-            .filter(|r| (r.fitted - r.paper.mean).abs() < 10.0)
-            .count();
+        // Every milestone's open-loop survival is the paper's mean.
         let table: Vec<String> = rs
             .iter()
             .map(|r| {
                 format!(
-                    "{} {} s{} {:.1} vs {:.1}",
+                    "{} {} s{} {:.3} vs {:.3}",
                     r.configuration, r.task, r.k, r.fitted, r.paper.mean
                 )
             })
             .collect();
         assert!(
-            close * 10 >= rs.len() * 8,
-            "{close} of {}:\n{}",
-            rs.len(),
+            rs.iter()
+                .all(|r| (r.fitted - r.paper.mean).abs() < 1e-6 && r.within_spread()),
+            "{}",
             table.join("\n")
         );
+        // Later stretches are harder than the first (the paper's decay is
+        // faster than geometric) in most tasks.
+        let m = paper_model("RL:Per_Obj").expect("fits");
+        let th = &m.stages["tidy-house"];
+        assert_eq!(
+            th.iter().map(|s| s.after).collect::<Vec<_>>(),
+            [0, 4, 8, 12]
+        );
+        assert!(th[1].hazard > th[0].hazard, "{th:?}");
     }
 
     #[test]

@@ -402,6 +402,13 @@ fn print_calibration() -> Result<()> {
         line("default", &m.skills);
         for (t, o) in &m.tasks {
             line(t, o);
+            if let Some(stages) = m.stages.get(t) {
+                let parts: Vec<String> = stages
+                    .iter()
+                    .map(|s| format!("from step {} × {:.2}", s.after + 1, s.hazard))
+                    .collect();
+                println!("  {:<18} hazard {}", "", parts.join(", "));
+            }
         }
     }
     println!("\nresiduals (open-loop GT survival, %):");
