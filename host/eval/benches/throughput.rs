@@ -1,6 +1,8 @@
 //! Episodes per second on `paper-main` with the offline planner: an
 //! evenly spread sample of the protocol (one shard of `MOMASTAGE_BENCH_SHARDS`,
-//! default 100, i.e. 108 of its 10,800 episodes) through the real runner —
+//! default 20, i.e. 675 of its 13,500 episodes; a smaller sample opens a
+//! session for nearly every episode, which the whole protocol does not)
+//! through the real runner —
 //! sessions, skill components, drivers and simulated devices — on as many
 //! workers as cores (`MOMASTAGE_BENCH_WORKERS`).
 //!
@@ -29,7 +31,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // `--test` (from `cargo test --benches -- --test`): about two episodes,
     // to check the bench runs them.
     let quick = std::env::args().any(|a| a == "--test");
-    let shards = env_usize("MOMASTAGE_BENCH_SHARDS", if quick { 5400 } else { 100 });
+    let shards = env_usize("MOMASTAGE_BENCH_SHARDS", if quick { 5400 } else { 20 });
     let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     let workers = env_usize("MOMASTAGE_BENCH_WORKERS", cores);
     let protocol = Protocol::load("paper-main")?;
