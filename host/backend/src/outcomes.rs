@@ -198,7 +198,9 @@ impl OutcomeModel {
     /// `done` steps of the episode have succeeded.
     #[must_use]
     pub fn success(&self, task: Option<&str>, kind: SkillType, done: usize) -> f64 {
-        self.outcome(task, kind).success.powf(self.hazard(task, done))
+        self.outcome(task, kind)
+            .success
+            .powf(self.hazard(task, done))
     }
 
     /// Decide one step of `kind`, after `done` of the episode's steps have
@@ -364,16 +366,18 @@ success = 1.0
         let mut bad = m.clone();
         bad.stages.get_mut("tidy").expect("tidy")[1].after = 2;
         let e = bad.validate().expect_err("order");
-        assert!(e.contains("stages.tidy[1].after = 2 does not come after"), "{e}");
+        assert!(
+            e.contains("stages.tidy[1].after = 2 does not come after"),
+            "{e}"
+        );
         let mut bad = m.clone();
         bad.stages.get_mut("tidy").expect("tidy")[0].hazard = -1.0;
         let e = bad.validate().expect_err("negative");
         assert!(e.contains("stages.tidy[0].hazard = -1"), "{e}");
         // In a model file.
-        let from_file: OutcomeModel = toml::from_str(
-            "name = \"f\"\n[[stages.tidy]]\nafter = 3\nhazard = 1.5\n",
-        )
-        .expect("parses");
+        let from_file: OutcomeModel =
+            toml::from_str("name = \"f\"\n[[stages.tidy]]\nafter = 3\nhazard = 1.5\n")
+                .expect("parses");
         assert_eq!(from_file.hazard(Some("tidy"), 3), 1.5);
     }
 

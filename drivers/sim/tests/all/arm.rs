@@ -208,7 +208,11 @@ fn a_joint_over_its_limit_holds_while_the_others_move() {
     let q = arm.state().joints;
     assert!((q[1] - start[1]).abs() < 1e-9, "joint 2 held: {q:?}");
     for i in [0, 2, 4] {
-        assert!((q[i] - target[i]).abs() < 1e-3, "joint {} moved: {q:?}", i + 1);
+        assert!(
+            (q[i] - target[i]).abs() < 1e-3,
+            "joint {} moved: {q:?}",
+            i + 1
+        );
     }
     // Cleared, the joint reaches its target too.
     sim.handle().clear_faults();
