@@ -71,6 +71,8 @@ pub fn pattern(task: &str) -> Vec<SkillType> {
 
 /// One equation: counts per type and `-ln s`.
 struct Row {
+    /// The milestone: the first `steps` steps of the task.
+    steps: usize,
     counts: BTreeMap<SkillType, f64>,
     y: f64,
     /// The milestone's weight: its survival (a fraction), so an error in
@@ -90,6 +92,7 @@ fn rows(config: &str, task: &str) -> Vec<Row> {
             }
             let frac = (s.mean / 100.0).max(1e-4);
             Some(Row {
+                steps: k,
                 counts,
                 y: -frac.ln(),
                 w: frac,
@@ -187,34 +190,27 @@ fn outcomes(x: &BTreeMap<SkillType, f64>, force_share: f64) -> BTreeMap<SkillTyp
         .collect()
 }
 
-/// The stages of `task` under `config` that make the open-loop survival
-/// at each of the paper's milestones its published mean, given the types'
-/// log-losses `x` (see the module's note on the fit).
-fn stages(config: &str, task: &str, x: &BTreeMap<SkillType, f64>) -> Vec<Stage> {
-    let types = pattern(task);
-    let mut out = Vec::new();
-    let (mut from, mut before) = (0, 1.0_f64);
-    for &k in paper::milestones(task) {
-        let Some(s) = paper::survival(config, "gt", task, k) else {
-            continue;
-        };
-        let s = (s.mean / 100.0).clamp(1e-4, 1.0);
-        let loss: f64 = types
+/// The stages that make the open-loop survival at each of `rows`'
+/// milestones its published mean, given the types' log-losses `x` (see the
+/// module's note on the fit): stretch by stretch, the log-loss the paper's
+/// survival shows over the loss the types give it.
+fn stages(rows: &[Row], x: &BTreeMap<SkillType, f64>) -> Vec<Stage> {
+    let loss = |r: &Row| -> f64 {
+        r.counts
             .iter()
-            .take(k)
-            .skip(from)
-            .map(|t| x.get(t).copied().unwrap_or(0.0))
-            .sum();
-        let target = (before / s).ln().max(0.0);
+            .map(|(t, n)| n * x.get(t).copied().unwrap_or(0.0))
+            .sum()
+    };
+    let mut out = Vec::new();
+    let (mut after, mut y, mut lost) = (0, 0.0, 0.0);
+    for r in rows {
+        let target = (r.y - y).max(0.0);
+        let stretch = loss(r) - lost;
         // A stretch whose types never fail cannot be scaled: it keeps
         // factor 1, and its residual shows in [`residuals`].
-        let hazard = if loss > 0.0 { target / loss } else { 1.0 };
-        out.push(Stage {
-            after: from,
-            hazard,
-        });
-        from = k;
-        before = s;
+        let hazard = if stretch > 0.0 { target / stretch } else { 1.0 };
+        out.push(Stage { after, hazard });
+        (after, y, lost) = (r.steps, r.y, loss(r));
     }
     out
 }
@@ -247,13 +243,14 @@ pub fn paper_model(config: &str) -> Result<OutcomeModel, String> {
     let mut tasks = BTreeMap::new();
     let mut staged = BTreeMap::new();
     for t in paper::TASKS {
-        let mut x = solve(&rows(config, t));
+        let rows = rows(config, t);
+        let mut x = solve(&rows);
         // A type the fit lets never fail is named with success 1, so it
         // does not fall back to the default over all tasks.
         for ty in pattern(t) {
             x.entry(ty).or_insert(0.0);
         }
-        staged.insert((*t).to_owned(), stages(config, t, &x));
+        staged.insert((*t).to_owned(), stages(&rows, &x));
         tasks.insert((*t).to_owned(), outcomes(&x, force_share(config, Some(t))));
     }
     Ok(OutcomeModel {
@@ -350,6 +347,7 @@ mod tests {
         // Two types, two milestones: s2 = p_a p_b = 0.5, s3 = p_a^2 p_b = 0.25
         // -> p_a = 0.5, p_b = 1.
         let row = |a: f64, b: f64, s: f64| Row {
+            steps: 0,
             counts: [(SkillType::Navigate, a), (SkillType::Pick, b)]
                 .into_iter()
                 .collect(),
