@@ -58,6 +58,8 @@ const fn rule(subject: Crates, check: Check, text: &'static str) -> Rule {
 const RULES: &[Rule] = &[
     rule(Named("momastage-ssg"), Only(&[]), "ssg depends on no workspace crate"),
     rule(Named("momastage-scene"), Only(&["momastage-ssg"]), "scene depends on no workspace crate but ssg"),
+    rule(Named("momastage-config"), Only(&["momastage-robot"]), "config depends on no workspace crate but robot (the [robot] table)"),
+    rule(Named("momastage-config"), NotExternal(&["wasmtime", "cranelift-codegen"]), "config never depends on the engine, not even through a workspace crate (it is fuzzed without it)"),
     rule(Named("momastage-runtime"), Not(Under("drivers")), "runtime never depends on drivers"),
     rule(Named("momastage-runtime"), Not(Named("momastage-backend")), "runtime never depends on the robot backends"),
     rule(Named("momastage-runtime"), Not(Named("momastage-core")), "runtime never depends on core"),

@@ -1,4 +1,5 @@
-//! `cargo xtask fuzz [--time S] [target…]`: runs the fuzz targets of `fuzz/`.
+//! `cargo xtask fuzz [--time S] [--sanitizer address|none] [target…]`: runs
+//! the fuzz targets of `fuzz/`.
 //!
 //! Each target runs for `S` seconds (default 60) with libFuzzer, from its
 //! checked-in seed corpus (`fuzz/corpus/<target>/`) and regression cases
@@ -8,6 +9,14 @@
 //! `<target-dir>/fuzz/artifacts/<target>/` and fails the command. Installs
 //! what it needs when missing: the nightly toolchain (minimal profile) and
 //! cargo-fuzz.
+//!
+//! The targets build with AddressSanitizer (`--sanitizer address`, the
+//! default and what `cargo xtask test` runs). Every crate of the workspace
+//! forbids `unsafe`, so for long campaigns `--sanitizer none` trades the
+//! sanitizer's check of the dependencies' unsafe code for about ten times
+//! the executions a second; the properties, the panics, the timeouts and
+//! the coverage guidance are the same. Its build has a directory of its
+//! own, so switching does not rebuild the other.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -16,6 +25,32 @@ use crate::{Result, root, run, target_dir};
 
 /// Seconds per target unless `--time` says otherwise.
 const DEFAULT_SECONDS: u64 = 60;
+
+/// The sanitizer the targets build with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Sanitizer {
+    Address,
+    None,
+}
+
+impl Sanitizer {
+    fn name(self) -> &'static str {
+        match self {
+            Sanitizer::Address => "address",
+            Sanitizer::None => "none",
+        }
+    }
+}
+
+/// The command line.
+#[derive(Debug, PartialEq, Eq)]
+struct Options {
+    seconds: u64,
+    sanitizer: Sanitizer,
+    targets: Vec<String>,
+}
+
+const USAGE: &str = "usage: cargo xtask fuzz [--time S] [--sanitizer address|none] [target…]";
 
 /// What one target's run did.
 #[derive(Debug)]
@@ -32,7 +67,11 @@ struct Outcome {
 /// # Errors
 /// A bad argument, a failed install or build, or any target that crashed.
 pub fn run_fuzz(args: &[String]) -> Result<()> {
-    let (seconds, wanted) = parse_args(args)?;
+    let Options {
+        seconds,
+        sanitizer,
+        targets: wanted,
+    } = parse_args(args)?;
     let all = targets()?;
     let chosen: Vec<String> = if wanted.is_empty() {
         all
@@ -48,9 +87,12 @@ pub fn run_fuzz(args: &[String]) -> Result<()> {
     ensure_cargo_fuzz()?;
     let mut outcomes = Vec::new();
     for t in &chosen {
-        outcomes.push(fuzz_one(t, seconds)?);
+        outcomes.push(fuzz_one(t, seconds, sanitizer)?);
     }
-    eprintln!("xtask: fuzzing, {seconds} s per target:");
+    eprintln!(
+        "xtask: fuzzing, {seconds} s per target, sanitizer {}:",
+        sanitizer.name()
+    );
     for o in &outcomes {
         eprintln!(
             "  {:<16} {:>12} executions {:>10} exec/s{}",
@@ -72,32 +114,43 @@ pub fn run_fuzz(args: &[String]) -> Result<()> {
     }
 }
 
-fn parse_args(args: &[String]) -> Result<(u64, Vec<String>)> {
-    let mut seconds = DEFAULT_SECONDS;
-    let mut targets = Vec::new();
+fn parse_args(args: &[String]) -> Result<Options> {
+    let mut o = Options {
+        seconds: DEFAULT_SECONDS,
+        sanitizer: Sanitizer::Address,
+        targets: Vec::new(),
+    };
+    let seconds = |v: &str| {
+        v.parse::<u64>()
+            .ok()
+            .filter(|&s| s > 0)
+            .ok_or_else(|| format!("--time {v}: not a number of seconds (at least 1)"))
+    };
+    let sanitizer = |v: &str| match v {
+        "address" => Ok(Sanitizer::Address),
+        "none" => Ok(Sanitizer::None),
+        _ => Err(format!("--sanitizer {v}: give address or none")),
+    };
     let mut it = args.iter();
     while let Some(a) = it.next() {
-        if a == "--time" {
-            let v = it.next().ok_or("--time needs a number of seconds")?;
-            seconds = v
-                .parse()
-                .map_err(|_| format!("--time {v}: not a number of seconds"))?;
-        } else if let Some(v) = a.strip_prefix("--time=") {
-            seconds = v
-                .parse()
-                .map_err(|_| format!("--time={v}: not a number of seconds"))?;
-        } else if a.starts_with('-') {
-            return Err(format!(
-                "unknown option {a}; usage: cargo xtask fuzz [--time S] [target…]"
-            ));
-        } else {
-            targets.push(a.clone());
+        let (flag, inline) = match a.split_once('=') {
+            Some((f, v)) if f.starts_with("--") => (f, Some(v.to_owned())),
+            _ => (a.as_str(), None),
+        };
+        let mut value = |name: &str| {
+            inline
+                .clone()
+                .or_else(|| it.next().cloned())
+                .ok_or_else(|| format!("{name} needs a value; {USAGE}"))
+        };
+        match flag {
+            "--time" => o.seconds = seconds(&value("--time")?)?,
+            "--sanitizer" => o.sanitizer = sanitizer(&value("--sanitizer")?)?,
+            f if f.starts_with('-') => return Err(format!("unknown option {a}; {USAGE}")),
+            _ => o.targets.push(a.clone()),
         }
     }
-    if seconds == 0 {
-        return Err("--time must be at least 1 second".into());
-    }
-    Ok((seconds, targets))
+    Ok(o)
 }
 
 fn fuzz_dir() -> PathBuf {
@@ -157,8 +210,12 @@ fn nightly_cargo() -> Command {
 }
 
 /// Build and run one target for `seconds`, its output kept in a log.
-fn fuzz_one(target: &str, seconds: u64) -> Result<Outcome> {
+fn fuzz_one(target: &str, seconds: u64, sanitizer: Sanitizer) -> Result<Outcome> {
     let work = target_dir().join("fuzz");
+    let build = match sanitizer {
+        Sanitizer::Address => work.clone(),
+        Sanitizer::None => work.join("unsanitized"),
+    };
     let corpus = work.join("corpus").join(target);
     let artifacts = work.join("artifacts").join(target);
     for d in [&corpus, &artifacts] {
@@ -166,10 +223,16 @@ fn fuzz_one(target: &str, seconds: u64) -> Result<Outcome> {
     }
     let log = work.join(format!("{target}.log"));
     let mut cmd = nightly_cargo();
-    cmd.args(["fuzz", "run", "--target-dir"])
-        .arg(&work)
-        .arg(target)
-        .arg(&corpus);
+    cmd.args([
+        "fuzz",
+        "run",
+        "--sanitizer",
+        sanitizer.name(),
+        "--target-dir",
+    ])
+    .arg(&build)
+    .arg(target)
+    .arg(&corpus);
     for seeds in ["corpus", "regressions"] {
         let dir = fuzz_dir().join(seeds).join(target);
         if dir.is_dir() {
@@ -238,14 +301,33 @@ mod tests {
 
     #[test]
     fn arguments() {
-        assert_eq!(parse_args(&[]), Ok((60, vec![])));
+        let o = |seconds, sanitizer, targets: &[&str]| {
+            Ok(Options {
+                seconds,
+                sanitizer,
+                targets: args(targets),
+            })
+        };
+        assert_eq!(parse_args(&[]), o(60, Sanitizer::Address, &[]));
         assert_eq!(
             parse_args(&args(&["--time", "20", "scene"])),
-            Ok((20, args(&["scene"])))
+            o(20, Sanitizer::Address, &["scene"])
         );
-        assert_eq!(parse_args(&args(&["--time=5"])), Ok((5, vec![])));
+        assert_eq!(
+            parse_args(&args(&["--time=5"])),
+            o(5, Sanitizer::Address, &[])
+        );
+        assert_eq!(
+            parse_args(&args(&["--sanitizer", "none", "describe", "scene"])),
+            o(60, Sanitizer::None, &["describe", "scene"])
+        );
+        assert_eq!(
+            parse_args(&args(&["scene", "--sanitizer=address"])),
+            o(60, Sanitizer::Address, &["scene"])
+        );
         assert!(parse_args(&args(&["--time"])).is_err());
         assert!(parse_args(&args(&["--time", "0"])).is_err());
+        assert!(parse_args(&args(&["--sanitizer", "thread"])).is_err());
         assert!(parse_args(&args(&["--jobs", "2"])).is_err());
     }
 

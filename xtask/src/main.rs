@@ -9,7 +9,7 @@
 //! | `new-skill <name>` | scaffolds a Rust skill crate in `plugins/skills/<name>` with a test through `momastage-harness` |
 //! | `demo` | builds only what it runs (the bundled skills and adapters, the host; not the test fixtures nor the Python and JavaScript examples), then the main job on the embedded default: load the bundled plugins, then run a medium kitchen task on the simulated Cobot Magic with the offline planner and outcome noise on |
 //! | `vendor-wit` | copies the WASI WIT packages the contract depends on into `wit/deps/` from the pinned wasmtime-wasi-http crate |
-//! | `fuzz [--time S] [target…]` | installs the nightly toolchain and cargo-fuzz when missing, runs each fuzz target of `fuzz/` (or the ones named) for `S` seconds (default 60) from its seed corpus, prints executions and exec/s per target, fails on any crash |
+//! | `fuzz [--time S] [--sanitizer address\|none] [target…]` | installs the nightly toolchain and cargo-fuzz when missing, runs each fuzz target of `fuzz/` (or the ones named) for `S` seconds (default 60) from its seed corpus, with AddressSanitizer unless `none` (long campaigns: about ten times the rate), prints executions and exec/s per target, fails on any crash |
 //! | `deps` | checks the dependency rules between workspace packages (normal and build dependencies; dev-dependencies are exempt) and that no native crate has a cycle between its top-level modules; prints each broken rule and cycle, fails if there is one |
 
 use std::path::{Path, PathBuf};

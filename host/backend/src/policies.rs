@@ -2,7 +2,7 @@
 //! server on the robot's network, reached over plain HTTP, or a scripted
 //! policy for simulation.
 //!
-//! Policies are named in the host configuration (see `momastage_host::config`):
+//! Policies are named in the host configuration (see `momastage_config::policies`):
 //!
 //! ```toml
 //! [policies.act-pick]              # a policy server (ACT, a VLA, …)
@@ -65,82 +65,18 @@ macro_rules! bail {
         return Err(format!($($t)*))
     };
 }
-use serde::Deserialize;
 
 use momastage_runtime::caps::{ActionChunk, CapabilityError, ImageEncoding, Observation};
 
-/// Default wait for a policy server's reply.
-pub const DEFAULT_TIMEOUT_MS: u64 = 5_000;
-/// Default period of a scripted chunk.
-pub const DEFAULT_PERIOD_MS: u32 = 50;
-/// Default number of interpolation steps of a scripted policy.
-pub const DEFAULT_STEPS: u32 = 10;
+pub use momastage_config::policies::{
+    DEFAULT_PERIOD_MS, DEFAULT_STEPS, DEFAULT_TIMEOUT_MS, HttpPolicyConfig, PoliciesConfig,
+    PolicyConfig, ScriptedPolicyConfig,
+};
+
 /// Most steps a scripted interpolation may have.
 pub const MAX_STEPS: u32 = 10_000;
 /// Largest reply body read from a policy server, bytes.
 pub const MAX_REPLY_BYTES: u64 = 4 << 20;
-
-/// The `[policies]` tables of the host configuration, by policy name.
-pub type PoliciesConfig = BTreeMap<String, PolicyConfig>;
-
-/// One `[policies.<name>]` table.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(tag = "kind", rename_all = "kebab-case")]
-pub enum PolicyConfig {
-    /// A policy server.
-    Http(HttpPolicyConfig),
-    /// A scripted, deterministic policy (simulation).
-    Scripted(ScriptedPolicyConfig),
-}
-
-/// `kind = "http"`.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
-pub struct HttpPolicyConfig {
-    /// `http://host:port/path` the observation is POSTed to.
-    pub endpoint: String,
-    /// How long to wait for the whole reply, milliseconds.
-    #[serde(default = "default_timeout_ms")]
-    pub timeout_ms: u64,
-    /// Values per action; any width (the same for every row) when absent.
-    #[serde(default)]
-    pub action_width: Option<usize>,
-}
-
-/// `kind = "scripted"`: either `actions` (a fixed chunk) or `target` (an
-/// interpolation from the observation's proprio toward it).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
-pub struct ScriptedPolicyConfig {
-    /// The chunk returned on every call.
-    #[serde(default)]
-    pub actions: Option<Vec<Vec<f64>>>,
-    /// The values the interpolation ends at; the first `target.len()`
-    /// proprio values are where it starts.
-    #[serde(default)]
-    pub target: Option<Vec<f64>>,
-    /// Actions of an interpolation (the last is the target).
-    #[serde(default = "default_steps")]
-    pub steps: u32,
-    /// Time between actions, milliseconds.
-    #[serde(default = "default_period_ms")]
-    pub period_ms: u32,
-    /// Checked against the rows or the target when given.
-    #[serde(default)]
-    pub action_width: Option<usize>,
-}
-
-fn default_timeout_ms() -> u64 {
-    DEFAULT_TIMEOUT_MS
-}
-
-fn default_period_ms() -> u32 {
-    DEFAULT_PERIOD_MS
-}
-
-fn default_steps() -> u32 {
-    DEFAULT_STEPS
-}
 
 #[derive(Debug, Clone)]
 enum Backend {
@@ -405,7 +341,7 @@ fn observation_json(name: &str, obs: &Observation) -> serde_json::Value {
     })
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, serde::Deserialize)]
 struct Reply {
     #[serde(alias = "period_ms", rename = "period-ms")]
     period_ms: u32,

@@ -1,203 +1,62 @@
-//! The host configuration file (TOML).
+//! The host configuration file (TOML), as the host uses it.
 //!
-//! Every field has a default, so the embedded default needs no file. The
-//! file is `--config <path>`, else `$MOMASTAGE_CONFIG`, else
-//! `momastage.toml` in the working directory when it exists.
+//! The file's model, every table and key, and every check that needs no
+//! engine are `momastage_config` (see its documentation); this module turns
+//! a [`HostConfig`] into the grants, the engine and a session.
 //!
 //! ```toml
-//! [adapters.local]                  # see `adapter` for every key
+//! [adapters.local]                  # see `momastage_config::adapter`
 //! plugin = "openai-compatible"
 //! endpoint = "http://127.0.0.1:8080/v1"
 //! model = "qwen2.5-vl-7b-instruct"
 //! ```
 //!
 //! Then `momastage-host run --adapter local …` plans with that server.
-//!
-//! Learned policies a skill runs through the `policy` capability
-//! (`policy.run(name, obs)`) are `[policies.<name>]` tables; `kind`
-//! chooses the back end (see `policies` for every key and the HTTP
-//! exchange; `Policies::from_config` checks the tables):
-//!
-//! ```toml
-//! [policies.act-pick]               # a policy server on the robot's network
-//! kind = "http"
-//! endpoint = "http://192.168.1.20:8000/act"
-//! timeout-ms = 2000                 # default 5000
-//! action-width = 14                 # optional check of every action
-//!
-//! [policies.reach]                  # simulation: scripted, deterministic
-//! kind = "scripted"
-//! target = [0.0, 0.9, -0.9, 0.0, 0.7, 0.0]   # interpolate from the proprio ...
-//! steps = 10                        # ... in this many actions (default 10)
-//! period-ms = 50                    # default 50
-//! # or: actions = [[…], …]          # a fixed chunk
-//! Plugins are granted capabilities by name (see [`momastage_runtime::grants`]); the
-//! bundled plugins have built-in grants, everything else gets nothing
-//! until granted here:
-//!
-//! ```toml
-//! [grants.my-skill]                 # the name in the plugin's manifest
-//! allow = ["arm", "gripper", "log"]
-//!
-//! [sandbox]                         # every key optional
-//! bundled-grants = true             # false: no built-in grants at all
-//! fuel = 2_000_000_000              # fuel per call (default: off)
-//! memory-mib = 256                  # linear memory per plugin store
-//! describe-timeout-ms = 5000
-//! max-skill-budget-s = 120          # cap on every skill call's time budget
-//! pooling = true                    # instantiate from a pool
-//! cache-mib = 2048                  # compile cache budget (LRU)
-//! ```
 
-use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
-use serde::Deserialize;
+use anyhow::Result;
 
-use momastage_backend::policies::PoliciesConfig;
 use momastage_core::session::{Session, SessionBuilder};
-use momastage_runtime::adapter::{AdapterConfig, AdaptersConfig};
 use momastage_runtime::engine::{CompileCache, PoolSize, Runtime, RuntimeOptions};
-use momastage_runtime::grants::{Grants, GrantsConfig};
+use momastage_runtime::grants::Grants;
 use momastage_runtime::sandbox::Limits;
 
-/// The `[sandbox]` table.
-#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
-pub struct SandboxConfig {
-    /// Keep the built-in grants of the bundled plugins.
-    #[serde(default = "yes")]
-    pub bundled_grants: bool,
-    /// Fuel per call; none: fuel off.
-    pub fuel: Option<u64>,
-    /// Linear memory per plugin store, MiB.
-    pub memory_mib: Option<u64>,
-    /// How long `describe` may take.
-    pub describe_timeout_ms: Option<u64>,
-    /// The longest time budget a skill call runs under, seconds: a node
-    /// declaring more loads with a warning and runs under this.
-    pub max_skill_budget_s: Option<u64>,
-    /// Instantiate from a pool (default) or on demand.
-    pub pooling: Option<bool>,
-    /// The compile cache's budget, MiB: least recently used entries go
-    /// beyond it.
-    pub cache_mib: Option<u64>,
-}
+pub use momastage_config::HostConfig;
 
-/// The largest `sandbox.max-skill-budget-s`: a day. A node's declared
-/// budget is a `u32` of milliseconds (under 50 days) anyway.
-const MAX_SKILL_BUDGET_S: u64 = 24 * 3600;
-
-fn yes() -> bool {
-    true
-}
-
-impl Default for SandboxConfig {
-    fn default() -> Self {
-        SandboxConfig {
-            bundled_grants: true,
-            fuel: None,
-            memory_mib: None,
-            describe_timeout_ms: None,
-            max_skill_budget_s: None,
-            pooling: None,
-            cache_mib: None,
-        }
-    }
-}
-
-/// The whole host configuration.
-#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
-pub struct HostConfig {
-    /// Model back ends by the name the planner uses.
-    #[serde(default)]
-    pub adapters: AdaptersConfig,
-    /// The real robot. Without this table `run` drives the simulated
-    /// Cobot Magic; with it, the hardware on the named SocketCAN
-    /// interfaces, e.g.
-    ///
-    /// ```toml
-    /// [[robot.arms]]
-    /// name = "left"
-    /// transport = { socketcan = "can_left" }
-    /// [[robot.arms]]
-    /// name = "right"
-    /// transport = { socketcan = "can_right" }
-    /// [robot.base]
-    /// transport = { socketcan = "can_base" }
-    /// ```
-    #[serde(default)]
-    pub robot: Option<momastage_robot::RobotConfig>,
-    /// Learned-policy back ends by the name skills run them by.
-    #[serde(default)]
-    pub policies: PoliciesConfig,
-    /// Capability grants by plugin name, on top of the built-in ones.
-    #[serde(default)]
-    pub grants: GrantsConfig,
-    /// The sandbox's limits.
-    #[serde(default)]
-    pub sandbox: SandboxConfig,
-    /// The HTTP server of `serve`.
-    #[serde(default)]
-    pub serve: ServeSection,
-}
-
-/// `[serve]`: what `momastage-host serve` takes from the configuration.
-#[derive(Clone, Default, PartialEq, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
-pub struct ServeSection {
-    /// The bearer token every request must carry (`MOMASTAGE_SERVE_TOKEN`
-    /// overrides it); required to bind beyond loopback.
-    pub token: Option<String>,
-}
-
-impl std::fmt::Debug for ServeSection {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ServeSection")
-            .field("token", &self.token.as_ref().map(|_| ".."))
-            .finish()
-    }
-}
-
-impl HostConfig {
-    /// Parse configuration text; `origin` names it in errors.
-    ///
-    /// # Errors
-    /// A TOML error naming the file, the line and the field.
-    pub fn parse(text: &str, origin: &str) -> Result<HostConfig> {
-        toml::from_str(text).with_context(|| format!("configuration {origin}"))
-    }
-
-    /// Load `path`, or the default file when `path` is `None` (none at all
-    /// gives the defaults).
-    ///
-    /// # Errors
-    /// An unreadable or invalid file.
-    pub fn load(path: Option<&Path>) -> Result<HostConfig> {
-        let path: Option<PathBuf> = path
-            .map(Path::to_path_buf)
-            .or_else(|| std::env::var_os("MOMASTAGE_CONFIG").map(PathBuf::from))
-            .or_else(|| {
-                let p = PathBuf::from("momastage.toml");
-                p.exists().then_some(p)
-            });
-        match path {
-            None => Ok(HostConfig::default()),
-            Some(p) => {
-                let text = std::fs::read_to_string(&p)
-                    .with_context(|| format!("reading configuration {}", p.display()))?;
-                HostConfig::parse(&text, &p.display().to_string())
-            }
-        }
-    }
-
+/// What the host makes of a [`HostConfig`]: the grants, the engine, a
+/// session.
+pub trait HostConfigExt {
     /// What plugins are granted: the built-in grants of the bundled
     /// plugins (unless `[sandbox] bundled-grants = false`) with every
     /// `[grants.<name>]` table replacing the entry of its name.
-    #[must_use]
-    pub fn grants(&self) -> Grants {
+    fn grants(&self) -> Grants;
+
+    /// The runtime options for this configuration, compiling through
+    /// `cache_dir`.
+    ///
+    /// # Errors
+    /// A limit out of range (see [`momastage_config::SandboxConfig::limits`]).
+    fn runtime_options(&self, cache_dir: Option<PathBuf>) -> Result<RuntimeOptions>;
+
+    /// The engine with this configuration's settings, compiling through
+    /// the default compile cache unless `cache` is false.
+    ///
+    /// # Errors
+    /// Invalid sandbox settings, or an engine that does not start.
+    fn runtime(&self, cache: bool) -> Result<Runtime>;
+
+    /// A session builder with this configuration's engine settings,
+    /// grants and the adapter `adapter` (a table of `[adapters]`, or an
+    /// adapter plugin by name).
+    ///
+    /// # Errors
+    /// Invalid sandbox settings.
+    fn session(&self, adapter: &str) -> Result<SessionBuilder>;
+}
+
+impl HostConfigExt for HostConfig {
+    fn grants(&self) -> Grants {
         let base = if self.sandbox.bundled_grants {
             Grants::bundled()
         } else {
@@ -206,85 +65,35 @@ impl HostConfig {
         base.with_tables(&self.grants)
     }
 
-    /// The runtime for this configuration, compiling through `cache_dir`.
-    ///
-    /// # Errors
-    /// A limit out of range (a memory cap of zero or beyond 4 GiB, a zero
-    /// timeout, fuel or budget cap, a budget cap beyond a day).
-    pub fn runtime_options(&self, cache_dir: Option<PathBuf>) -> Result<RuntimeOptions> {
-        let s = &self.sandbox;
+    fn runtime_options(&self, cache_dir: Option<PathBuf>) -> Result<RuntimeOptions> {
+        let s = self.sandbox.limits()?;
         let mut limits = Limits::default();
-        if let Some(mib) = s.memory_mib {
-            if mib == 0 || mib > 4096 {
-                bail!("sandbox.memory-mib = {mib}: must be between 1 and 4096");
-            }
-            limits.memory = usize::try_from(mib << 20).context("sandbox.memory-mib")?;
+        if let Some(bytes) = s.memory {
+            limits.memory = bytes;
         }
-        if let Some(ms) = s.describe_timeout_ms {
-            if ms == 0 {
-                bail!("sandbox.describe-timeout-ms must be above 0");
-            }
-            limits.describe_deadline = Duration::from_millis(ms);
+        if let Some(d) = s.describe_deadline {
+            limits.describe_deadline = d;
         }
-        if let Some(secs) = s.max_skill_budget_s {
-            if secs == 0 || secs > MAX_SKILL_BUDGET_S {
-                bail!(
-                    "sandbox.max-skill-budget-s = {secs}: must be between 1 and {MAX_SKILL_BUDGET_S} (a day)"
-                );
-            }
-            limits.max_skill_budget = Duration::from_secs(secs);
+        if let Some(d) = s.max_skill_budget {
+            limits.max_skill_budget = d;
         }
-        if let Some(f) = s.fuel {
-            if f == 0 {
-                bail!("sandbox.fuel must be above 0 (leave it out to turn fuel off)");
-            }
-            limits.fuel = Some(f);
-        }
-        let cache_budget = match s.cache_mib {
-            Some(0) => {
-                bail!("sandbox.cache-mib must be above 0 (run without a cache dir to turn it off)")
-            }
-            Some(mib) => mib
-                .checked_mul(1 << 20)
-                .context("sandbox.cache-mib is too large")?,
-            None => CompileCache::DEFAULT_BUDGET,
-        };
+        limits.fuel = s.fuel;
         Ok(RuntimeOptions {
             cache_dir,
-            cache_budget,
+            cache_budget: s.cache_budget.unwrap_or(CompileCache::DEFAULT_BUDGET),
             limits,
-            pool: (s.pooling != Some(false)).then(PoolSize::default),
+            pool: s.pooling.then(PoolSize::default),
             ..RuntimeOptions::default()
         })
     }
 
-    /// The configuration of adapter `name` (the defaults when it has no
-    /// table) and the plugin that serves it.
-    #[must_use]
-    pub fn adapter(&self, name: &str) -> (AdapterConfig, String) {
-        let cfg = self.adapters.get(name).cloned().unwrap_or_default();
-        let plugin = cfg.plugin_name(name).to_owned();
-        (cfg, plugin)
-    }
-
-    /// The engine with this configuration's settings, compiling through
-    /// the default compile cache unless `cache` is false.
-    ///
-    /// # Errors
-    /// Invalid sandbox settings, or an engine that does not start.
-    pub fn runtime(&self, cache: bool) -> Result<Runtime> {
+    fn runtime(&self, cache: bool) -> Result<Runtime> {
         Ok(Runtime::with_options(
             self.runtime_options(cache.then(CompileCache::default_dir))?,
         )?)
     }
 
-    /// A session builder with this configuration's engine settings,
-    /// grants and the adapter `adapter` (a table of `[adapters]`, or an
-    /// adapter plugin by name).
-    ///
-    /// # Errors
-    /// Invalid sandbox settings.
-    pub fn session(&self, adapter: &str) -> Result<SessionBuilder> {
+    fn session(&self, adapter: &str) -> Result<SessionBuilder> {
         let (cfg, plugin) = self.adapter(adapter);
         Ok(Session::builder()
             .runtime(self.runtime_options(Some(CompileCache::default_dir()))?)
@@ -295,6 +104,8 @@ impl HostConfig {
 
 #[cfg(test)]
 mod tests {
+    use std::time::Duration;
+
     use super::*;
 
     #[test]

@@ -41,7 +41,7 @@ pub fn load_plugins(runtime: &Runtime, dir: &Path, scene: &Scene) -> Result<Load
 }
 
 /// [`load_plugins`] granting `grants` (the host configuration's, from
-/// `momastage_host::config::HostConfig::grants`).
+/// `HostConfigExt::grants` in the host binary).
 ///
 /// # Errors
 /// Any load failure, naming each file.

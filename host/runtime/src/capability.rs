@@ -2,89 +2,29 @@
 //! one. These sit below the error type of the crate (a refusal is one of
 //! its errors) and below the granter that uses them ([`crate::grants`]).
 
-use std::collections::BTreeSet;
 use std::fmt;
-
-use serde::{Deserialize, Serialize};
 
 use crate::bindings;
 use crate::world::PluginKind;
 
-/// An interface a plugin may be granted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Capability {
-    Arm,
-    Gripper,
-    Base,
-    Perception,
-    Policy,
-    Clock,
-    Log,
-    /// `wasi:http/outgoing-handler` and `wasi:http/types` (adapters).
-    Http,
-}
+pub use momastage_config::capability::{Capability, CapabilitySet};
 
-impl Capability {
-    /// Every capability, in order.
-    pub const ALL: [Capability; 8] = [
-        Capability::Arm,
-        Capability::Gripper,
-        Capability::Base,
-        Capability::Perception,
-        Capability::Policy,
-        Capability::Clock,
-        Capability::Log,
-        Capability::Http,
-    ];
-
-    /// The short name used in manifests and grants.
-    #[must_use]
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Capability::Arm => "arm",
-            Capability::Gripper => "gripper",
-            Capability::Base => "base",
-            Capability::Perception => "perception",
-            Capability::Policy => "policy",
-            Capability::Clock => "clock",
-            Capability::Log => "log",
-            Capability::Http => "http",
-        }
-    }
-
-    /// The capability with short name `name`.
-    #[must_use]
-    pub fn from_name(name: &str) -> Option<Capability> {
-        Capability::ALL.into_iter().find(|c| c.as_str() == name)
-    }
-
-    /// The capabilities a component of `kind` may have.
-    #[must_use]
-    pub fn of_world(kind: PluginKind) -> &'static [Capability] {
-        match kind {
-            PluginKind::Skill => &[
-                Capability::Arm,
-                Capability::Gripper,
-                Capability::Base,
-                Capability::Perception,
-                Capability::Policy,
-                Capability::Clock,
-                Capability::Log,
-            ],
-            PluginKind::Adapter => &[Capability::Http, Capability::Log, Capability::Clock],
-        }
+/// The capabilities a component of `kind` may have.
+#[must_use]
+pub fn of_world(kind: PluginKind) -> &'static [Capability] {
+    match kind {
+        PluginKind::Skill => &[
+            Capability::Arm,
+            Capability::Gripper,
+            Capability::Base,
+            Capability::Perception,
+            Capability::Policy,
+            Capability::Clock,
+            Capability::Log,
+        ],
+        PluginKind::Adapter => &[Capability::Http, Capability::Log, Capability::Clock],
     }
 }
-
-impl fmt::Display for Capability {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// A set of capabilities, in order.
-pub type CapabilitySet = BTreeSet<Capability>;
 
 pub(crate) fn list(set: &CapabilitySet) -> String {
     if set.is_empty() {

@@ -116,17 +116,7 @@ impl Manifest {
     }
 }
 
-/// One `[grants.<plugin>]` table of the host configuration.
-#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
-pub struct GrantTable {
-    /// The interfaces the plugin may have.
-    #[serde(default)]
-    pub allow: CapabilitySet,
-}
-
-/// The `[grants]` tables: grants by plugin name.
-pub type GrantsConfig = BTreeMap<String, GrantTable>;
+pub use momastage_config::capability::{GrantTable, GrantsConfig};
 
 /// The built-in grants of the bundled plugins.
 const BUNDLED: &str = include_str!("bundled-grants.toml");
@@ -267,7 +257,7 @@ pub fn classify_import(kind: PluginKind, name: &str) -> Result<ImportClass, Why>
         return Ok(ImportClass::Types);
     }
     match Capability::from_name(iface) {
-        Some(c) if c != Capability::Http && Capability::of_world(kind).contains(&c) => {
+        Some(c) if c != Capability::Http && crate::capability::of_world(kind).contains(&c) => {
             Ok(ImportClass::Capability(c))
         }
         _ => Err(Why::OutsideWorld(kind)),
@@ -296,7 +286,7 @@ pub fn grant(
     };
     if let Some(c) = declared
         .iter()
-        .find(|c| !Capability::of_world(kind).contains(c))
+        .find(|c| !crate::capability::of_world(kind).contains(c))
     {
         return Err(refuse(c.as_str(), Why::DeclaredOutsideWorld(kind)));
     }
@@ -573,7 +563,7 @@ mod tests {
                 PluginKind::Adapter
             };
             for c in &t.allow {
-                assert!(Capability::of_world(kind).contains(c), "{name}: {c}");
+                assert!(crate::capability::of_world(kind).contains(c), "{name}: {c}");
             }
         }
     }

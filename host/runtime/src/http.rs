@@ -38,9 +38,9 @@ use std::task::Poll;
 use std::time::Duration;
 
 use bytes::Bytes;
-use http::header::{HeaderName, HeaderValue};
+use http::header::HeaderName;
 use http_body_util::{BodyExt, Full};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use wasmtime_wasi_http::{
     DEFAULT_FORBIDDEN_HEADERS, Error as HttpError, ForbiddenHeaderFilter, RequestOptions, WasiBody,
     WasiHttpHooks,
@@ -70,37 +70,7 @@ pub fn is_forbidden_header(name: &HeaderName) -> bool {
     DEFAULT_FORBIDDEN_HEADERS.contains(name) || CREDENTIAL_HEADERS.contains(name)
 }
 
-/// How a credential is presented to the endpoint.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum AuthScheme {
-    /// `authorization: Bearer <key>` (OpenAI and compatible servers).
-    Bearer,
-    /// `x-goog-api-key: <key>` (Gemini).
-    #[serde(rename = "x-goog-api-key")]
-    GoogApiKey,
-}
-
-impl AuthScheme {
-    /// The header it sets.
-    #[must_use]
-    pub fn header(self) -> HeaderName {
-        match self {
-            AuthScheme::Bearer => http::header::AUTHORIZATION,
-            AuthScheme::GoogApiKey => HeaderName::from_static("x-goog-api-key"),
-        }
-    }
-
-    fn value(self, secret: &str) -> Option<HeaderValue> {
-        let text = match self {
-            AuthScheme::Bearer => format!("Bearer {secret}"),
-            AuthScheme::GoogApiKey => secret.to_owned(),
-        };
-        let mut v = HeaderValue::from_str(&text).ok()?;
-        v.set_sensitive(true);
-        Some(v)
-    }
-}
+pub use momastage_config::AuthScheme;
 
 /// A secret bound to one endpoint. Its `Debug` form hides the secret.
 #[derive(Clone, PartialEq, Eq)]

@@ -60,13 +60,13 @@
 //! without a cause its parent already said:
 //!
 //! ```
-//! use momastage_runtime::{adapter::AdapterConfig, error_chain};
+//! use momastage_runtime::{adapter::{AdapterConfig, http_policy}, error_chain};
 //! let config = AdapterConfig {
 //!     endpoint: Some("http://127.0.0.1:8080/v1".into()),
 //!     api_key_env: Some("LOCAL_LLM_KEY".into()),
 //!     ..AdapterConfig::default()
 //! };
-//! let err = config.policy("local", "openai-compatible", &|_| None).unwrap_err();
+//! let err = http_policy(&config, "local", "openai-compatible", &|_| None).unwrap_err();
 //! let line = "the environment variable LOCAL_LLM_KEY (adapters.local.api-key-env) is not set";
 //! assert_eq!(format!("{err:#}"), line);
 //! assert_eq!(error_chain(&err), line);

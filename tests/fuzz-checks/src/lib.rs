@@ -18,6 +18,7 @@
 //! | `scene` | [`check_scene`] | every accessor documented "never fails for a validated scene" succeeds on a scene that parsed |
 //! | `adapter_reply` | [`check_adapter_reply`] | a plan, verdict or subgoal list read from a reply, written back as the strict JSON form, reads back the same; error replies keep a bounded prefix of the reply |
 //! | `describe` | [`check_describe`] | described nodes validate with no finding exactly when the graph builds; nodes survive their JSON form |
+//! | `config` | [`check_config`] | a configuration that parses prints as TOML that parses and prints the same; its sandbox limits and adapter endpoints check without panicking and within their ranges |
 //!
 //! ```
 //! // A Piper joint-feedback frame, identifier 0x2A5, length 8.
@@ -26,12 +27,14 @@
 
 mod adapter_reply;
 mod can;
+mod config;
 mod describe;
 mod plan;
 mod scene;
 
 pub use adapter_reply::check_adapter_reply;
 pub use can::{check_candump_line, check_piper_frame, check_tracer_frame};
+pub use config::check_config;
 pub use describe::check_describe;
 pub use plan::check_plan_text;
 pub use scene::check_scene;
@@ -49,4 +52,5 @@ pub const TARGETS: &[(&str, Check)] = &[
     ("scene", check_scene),
     ("adapter_reply", check_adapter_reply),
     ("describe", check_describe),
+    ("config", check_config),
 ];

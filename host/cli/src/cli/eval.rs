@@ -13,7 +13,7 @@ use momastage_core::ratelimit::RateLimit;
 use momastage_eval::runner::{self, Progress, RunnerOptions, Stop};
 use momastage_eval::{Protocol, Results, Shard, calibrate, protocol, report};
 
-use crate::config::HostConfig;
+use crate::config::{HostConfig, HostConfigExt as _};
 
 #[derive(Debug, Args)]
 #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]

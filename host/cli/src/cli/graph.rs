@@ -8,7 +8,7 @@ use anyhow::Result;
 use clap::{Args, ValueEnum};
 use momastage_scene::{DEFAULT_SCENE, Scene};
 
-use crate::config::HostConfig;
+use crate::config::{HostConfig, HostConfigExt as _};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum GraphFormat {

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use crate::config::HostConfig;
+use crate::config::{HostConfig, HostConfigExt as _};
 use crate::report;
 use momastage_runtime::engine::Runtime;
 use momastage_runtime::plugin::Loader;

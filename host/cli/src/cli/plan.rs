@@ -9,7 +9,7 @@ use momastage_core::session::PlanOutcome;
 use momastage_scene::Scene;
 
 use super::task::{TaskArgs, plan_heading, print_attempts, print_plan, task_of};
-use crate::config::HostConfig;
+use crate::config::{HostConfig, HostConfigExt as _};
 
 /// `plan`: propose, verify, repair; print the plan, the trace and the cost.
 pub fn run(a: &TaskArgs) -> Result<ExitCode> {

@@ -22,7 +22,7 @@ use momastage_runtime::caps::Robot;
 use momastage_scene::Scene;
 
 use super::task::{TaskArgs, plan_heading, print_attempts, print_plan, task_of};
-use crate::config::HostConfig;
+use crate::config::{HostConfig, HostConfigExt as _};
 
 #[derive(Debug, Args)]
 pub struct RunArgs {

@@ -15,7 +15,7 @@ use momastage_runtime::skills::{SkillRunner, StepOutcome};
 use momastage_scene::{DEFAULT_SCENE, Scene};
 use momastage_ssg as ssg;
 
-use crate::config::HostConfig;
+use crate::config::{HostConfig, HostConfigExt as _};
 
 #[derive(Debug, Args)]
 pub struct RunSkillArgs {

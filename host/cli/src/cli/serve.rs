@@ -16,7 +16,7 @@ use momastage_serve::{
     EvalReport, EvalSource, RobotRequest, ServeConfig, Server, SessionRequest, SessionSource,
 };
 
-use crate::config::HostConfig;
+use crate::config::{HostConfig, HostConfigExt as _};
 
 /// The environment variable that holds the bearer token.
 pub const TOKEN_VAR: &str = "MOMASTAGE_SERVE_TOKEN";

@@ -9,7 +9,7 @@ use anyhow::{Context, Result, anyhow};
 use clap::{Args, ValueEnum};
 use momastage_scene::{DEFAULT_SCENE, Scene};
 
-use crate::config::HostConfig;
+use crate::config::{HostConfig, HostConfigExt as _};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum VerifyFormat {

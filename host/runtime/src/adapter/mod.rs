@@ -29,7 +29,7 @@
 //! The key is read from the environment when the adapter starts and is
 //! only ever held by the host's [`HttpPolicy`], which adds it to requests
 //! bound for the endpoint; the component is configured with everything
-//! above except the key (see [`AdapterConfig::settings`]).
+//! above except the key (see [`AdapterConfig::settings`] and [`http_policy`]).
 //!
 //! # Use
 //!
@@ -50,11 +50,10 @@
 //! }
 //! ```
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use wasmtime::{Engine, Store};
 
 use crate::caps::{Detached, LogLine, PluginState};
@@ -62,8 +61,7 @@ use crate::compat::adapter::{VlmAdapter, VlmAdapterPre};
 use crate::engine::Runtime;
 use crate::error::{At as _, Error, Result};
 use crate::http::{
-    AuthScheme, Credential, DEFAULT_CONNECT_TIMEOUT, DEFAULT_MAX_RESPONSE_BYTES, HttpEvent,
-    HttpPolicy,
+    Credential, DEFAULT_CONNECT_TIMEOUT, DEFAULT_MAX_RESPONSE_BYTES, HttpEvent, HttpPolicy,
 };
 use crate::limits::{CallFailure, CallSpec, FailureKind, Limits};
 use crate::plugin::{LoadReport, LoadedPlugin, PluginKind};
@@ -78,177 +76,59 @@ use contract::{
     Verdict,
 };
 
-/// The default `timeout-ms` of one call.
-pub const DEFAULT_TIMEOUT: Duration = Duration::from_secs(120);
+pub use momastage_config::adapter::{
+    AdapterConfig, AdaptersConfig, DEFAULT_TIMEOUT, GEMINI_ENDPOINT,
+};
+
 /// Extra time the guest gets past the HTTP timeout before the host
 /// interrupts it, so a slow reply ends as `timeout`, not as a trap.
 pub const DEADLINE_GRACE: Duration = Duration::from_secs(2);
-/// Google's Gemini endpoint, the `gemini` plugin's default.
-pub const GEMINI_ENDPOINT: &str = "https://generativelanguage.googleapis.com/v1beta";
-
-/// One `[adapters.<name>]` table of the host configuration.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case", deny_unknown_fields)]
-pub struct AdapterConfig {
-    /// The component: its adapter name or file stem. Default: the table's
-    /// name.
-    pub plugin: Option<String>,
-    /// Base URL of the model API.
-    pub endpoint: Option<String>,
-    pub model: Option<String>,
-    /// The environment variable that holds the API key.
-    pub api_key_env: Option<String>,
-    /// How the key is sent. Default: `x-goog-api-key` for the `gemini`
-    /// plugin, `bearer` otherwise.
-    pub auth: Option<AuthScheme>,
-    /// Hosts (or `host:port`) the adapter may reach. Default: the
-    /// endpoint's; none without an endpoint.
-    pub allow: Option<Vec<String>>,
-    pub temperature: Option<f64>,
-    pub max_tokens: Option<u32>,
-    pub seed: Option<i64>,
-    /// The time one call may take, HTTP included.
-    pub timeout_ms: Option<u64>,
-    pub connect_timeout_ms: Option<u64>,
-    pub max_response_bytes: Option<u64>,
-    /// Ask the back end for the JSON schema (default true).
-    pub structured_output: Option<bool>,
-    /// Further settings passed to `configure` as they are.
-    #[serde(default)]
-    pub settings: BTreeMap<String, String>,
-    /// Requests a minute the host lets through to this adapter, over every
-    /// run calling it (an evaluation's episodes in flight). Kept by the
-    /// host, not passed to the component.
-    pub requests_per_minute: Option<u32>,
-    /// Model tokens (prompt and completion, as the back end reports them)
-    /// a minute, likewise.
-    pub tokens_per_minute: Option<u32>,
-}
-
-/// The `[adapters]` table: configured adapters by name.
-pub type AdaptersConfig = BTreeMap<String, AdapterConfig>;
-
-impl AdapterConfig {
-    /// The component this table configures, for table `name`.
-    #[must_use]
-    pub fn plugin_name<'a>(&'a self, name: &'a str) -> &'a str {
-        self.plugin.as_deref().unwrap_or(name)
-    }
-
-    fn endpoint_for(&self, plugin: &str) -> Option<String> {
-        self.endpoint
-            .clone()
-            .or_else(|| (plugin == "gemini").then(|| GEMINI_ENDPOINT.to_owned()))
-    }
-
-    /// The call timeout.
-    #[must_use]
-    pub fn timeout(&self) -> Duration {
-        self.timeout_ms
-            .map_or(DEFAULT_TIMEOUT, Duration::from_millis)
-    }
-
-    /// The settings `configure` receives for `plugin`: every key above but
-    /// `plugin`, `api-key-env`, `auth` and `allow`, then `settings`. The
-    /// key itself is never among them.
-    #[must_use]
-    pub fn settings(&self, plugin: &str) -> Vec<(String, String)> {
-        let mut out = Vec::new();
-        let mut put = |k: &str, v: Option<String>| {
-            if let Some(v) = v {
-                out.push((k.to_owned(), v));
-            }
-        };
-        put("endpoint", self.endpoint_for(plugin));
-        put("model", self.model.clone());
-        put("temperature", self.temperature.map(|v| v.to_string()));
-        put("max-tokens", self.max_tokens.map(|v| v.to_string()));
-        put("seed", self.seed.map(|v| v.to_string()));
-        put("timeout-ms", Some(self.timeout().as_millis().to_string()));
-        put(
-            "max-response-bytes",
-            self.max_response_bytes.map(|v| v.to_string()),
+/// The HTTP policy of adapter table `name`, served by `plugin`, taking the
+/// key from `env`.
+///
+/// # Errors
+/// [`Error::Config`] for an endpoint that is not a URL or
+/// `api-key-env` without an endpoint, [`Error::KeyNotSet`] for a
+/// variable that is not set, and a key that cannot be sent
+/// ([`Error::At`] the `api-key-env` setting).
+pub fn http_policy(
+    config: &AdapterConfig,
+    name: &str,
+    plugin: &str,
+    env: &dyn Fn(&str) -> Option<String>,
+) -> Result<HttpPolicy> {
+    let endpoint = config.endpoint_uri(name, plugin).map_err(Error::Config)?;
+    let mut policy = HttpPolicy::allowing(config.allow_list(endpoint.as_ref()))
+        .with_total_timeout(config.timeout())
+        .with_connect_timeout(
+            config
+                .connect_timeout_ms
+                .map_or(DEFAULT_CONNECT_TIMEOUT, Duration::from_millis),
+        )
+        .with_max_response_bytes(
+            config
+                .max_response_bytes
+                .unwrap_or(DEFAULT_MAX_RESPONSE_BYTES),
         );
-        put(
-            "structured-output",
-            self.structured_output.map(|v| v.to_string()),
+    if let Some(var) = &config.api_key_env {
+        let Some(uri) = &endpoint else {
+            return Err(Error::Config(format!(
+                "adapters.{name}.api-key-env is set but there is no endpoint to send the key to"
+            )));
+        };
+        let secret = env(var)
+            .filter(|s| !s.is_empty())
+            .ok_or_else(|| Error::KeyNotSet {
+                var: var.clone(),
+                adapter: name.to_owned(),
+            })?;
+        policy = policy.with_credential(
+            Credential::for_endpoint(uri, config.scheme(plugin), secret)
+                .map_err(Error::Config)
+                .at(|| format!("adapters.{name}.api-key-env"))?,
         );
-        for (k, v) in &self.settings {
-            out.push((k.clone(), v.clone()));
-        }
-        out
     }
-
-    /// The HTTP policy for `plugin` under table `name`, taking the key from
-    /// `env`.
-    ///
-    /// # Errors
-    /// [`Error::Config`] for an endpoint that is not a URL or
-    /// `api-key-env` without an endpoint, [`Error::KeyNotSet`] for a
-    /// variable that is not set, and a key that cannot be sent
-    /// ([`Error::At`] the `api-key-env` setting).
-    pub fn policy(
-        &self,
-        name: &str,
-        plugin: &str,
-        env: &dyn Fn(&str) -> Option<String>,
-    ) -> Result<HttpPolicy> {
-        let endpoint = match self.endpoint_for(plugin) {
-            Some(e) => Some(
-                e.parse::<http::Uri>()
-                    .ok()
-                    .filter(|u| u.host().is_some())
-                    .ok_or_else(|| {
-                        Error::Config(format!(
-                            "adapters.{name}.endpoint {e:?} is not an http(s) URL"
-                        ))
-                    })?,
-            ),
-            None => None,
-        };
-        let allow = match (&self.allow, &endpoint) {
-            (Some(a), _) => a.clone(),
-            (None, Some(u)) => vec![match u.port_u16() {
-                Some(p) => format!("{}:{p}", u.host().unwrap_or_default()),
-                None => u.host().unwrap_or_default().to_owned(),
-            }],
-            (None, None) => Vec::new(),
-        };
-        let mut policy = HttpPolicy::allowing(allow)
-            .with_total_timeout(self.timeout())
-            .with_connect_timeout(
-                self.connect_timeout_ms
-                    .map_or(DEFAULT_CONNECT_TIMEOUT, Duration::from_millis),
-            )
-            .with_max_response_bytes(
-                self.max_response_bytes
-                    .unwrap_or(DEFAULT_MAX_RESPONSE_BYTES),
-            );
-        if let Some(var) = &self.api_key_env {
-            let Some(uri) = &endpoint else {
-                return Err(Error::Config(format!(
-                    "adapters.{name}.api-key-env is set but there is no endpoint to send the key to"
-                )));
-            };
-            let secret = env(var)
-                .filter(|s| !s.is_empty())
-                .ok_or_else(|| Error::KeyNotSet {
-                    var: var.clone(),
-                    adapter: name.to_owned(),
-                })?;
-            let scheme = self.auth.unwrap_or(if plugin == "gemini" {
-                AuthScheme::GoogApiKey
-            } else {
-                AuthScheme::Bearer
-            });
-            policy = policy.with_credential(
-                Credential::for_endpoint(uri, scheme, secret)
-                    .map_err(Error::Config)
-                    .at(|| format!("adapters.{name}.api-key-env"))?,
-            );
-        }
-        Ok(policy)
-    }
+    Ok(policy)
 }
 
 /// The loaded adapter component called `plugin`: by adapter name, else by
@@ -373,9 +253,8 @@ impl Adapter {
             });
         }
         let plugin_name = plugin.info.name.clone();
-        let policy = config
-            .policy(name, &plugin_name, env)
-            .at(|| format!("adapter {name}"))?;
+        let policy =
+            http_policy(config, name, &plugin_name, env).at(|| format!("adapter {name}"))?;
         Adapter::on(
             plugin,
             Setup {
@@ -757,16 +636,13 @@ mod tests {
             api_key_env: Some("KEY".into()),
             ..AdapterConfig::default()
         };
-        let p = c
-            .policy("local", "openai-compatible", &|v| {
-                (v == "KEY").then(|| "sk".to_owned())
-            })
-            .unwrap();
+        let p = http_policy(&c, "local", "openai-compatible", &|v| {
+            (v == "KEY").then(|| "sk".to_owned())
+        })
+        .unwrap();
         assert_eq!(p.allow, vec!["127.0.0.1:8080".to_owned()]);
         assert_eq!(p.credentials.len(), 1);
-        let missing = c
-            .policy("local", "openai-compatible", &|_| None)
-            .unwrap_err();
+        let missing = http_policy(&c, "local", "openai-compatible", &|_| None).unwrap_err();
         assert_eq!(
             missing.to_string(),
             "the environment variable KEY (adapters.local.api-key-env) is not set"
@@ -775,14 +651,13 @@ mod tests {
             api_key_env: Some("KEY".into()),
             ..AdapterConfig::default()
         };
-        let p = g.policy("g", "gemini", &|_| Some("k".into())).unwrap();
+        let p = http_policy(&g, "g", "gemini", &|_| Some("k".into())).unwrap();
         assert_eq!(
             p.allow,
             vec!["generativelanguage.googleapis.com".to_owned()]
         );
         assert!(
-            AdapterConfig::default()
-                .policy("o", "offline", &|_| None)
+            http_policy(&AdapterConfig::default(), "o", "offline", &|_| None)
                 .unwrap()
                 .allow
                 .is_empty()
