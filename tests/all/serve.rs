@@ -850,11 +850,20 @@ fn the_openapi_document_lists_exactly_the_routes_served() {
     let addr = s.handle.addr();
     let served = get(addr, "/openapi.json");
     let doc = served.json();
-    validate_openapi(&served.body, &doc);
+    every_reference_resolves(&doc);
     assert_eq!(
         doc,
         serde_json::to_value(momastage_serve::openapi()).expect("doc")
     );
+    // `serve --openapi` prints the same document; `tests/openapi` parses
+    // that output into an independent OpenAPI model.
+    let printed = std::process::Command::new(momastage_tests::host_binary())
+        .args(["serve", "--openapi"])
+        .output()
+        .expect("the host runs");
+    assert!(printed.status.success(), "{printed:?}");
+    let printed: Value = serde_json::from_slice(&printed.stdout).expect("JSON");
+    assert_eq!(printed, doc, "serve --openapi prints the served document");
     let run = post(addr, "/runs", &json!({ "task": "easy-plate-to-cupboard" })).json();
     let id = run["id"].as_u64().expect("id");
     wait_run(addr, id, |r| r["ended"] == true);
@@ -921,17 +930,12 @@ fn the_openapi_document_lists_exactly_the_routes_served() {
     }
 }
 
-/// The document validates: it parses into an independent OpenAPI 3.1 model
-/// (`oas3`) at a version it supports; every `$ref` points at something in
-/// the document; every operation has an id, unique; every `{param}` of a
-/// path is declared by each of its operations as a required path parameter.
-fn validate_openapi(text: &str, doc: &Value) {
-    let spec = oas3::from_json(text).unwrap_or_else(|e| panic!("not an OpenAPI document: {e}"));
-    let version = spec
-        .validate_version()
-        .unwrap_or_else(|e| panic!("OpenAPI version: {e}"));
-    assert_eq!((version.major, version.minor), (3, 1), "{version}");
-
+/// Every `$ref` of the document points at something in it. (Its parse into
+/// an independent OpenAPI 3.1 model, with unique operation ids and declared
+/// path parameters, is `tests/openapi`, which is built on its own so that
+/// the model's dependencies never change the features the host's are
+/// built with.)
+fn every_reference_resolves(doc: &Value) {
     fn refs<'a>(v: &'a Value, out: &mut Vec<&'a str>) {
         match v {
             Value::Object(m) => {
@@ -953,37 +957,6 @@ fn validate_openapi(text: &str, doc: &Value) {
             .unwrap_or_else(|| panic!("{r}: not a reference inside the document"));
         assert!(doc.pointer(pointer).is_some(), "{r} points at nothing");
     }
-
-    let mut ids = BTreeSet::new();
-    let mut operations = 0;
-    for (path, method, op) in spec.operations() {
-        operations += 1;
-        let id = op
-            .operation_id
-            .clone()
-            .unwrap_or_else(|| panic!("{method} {path} has no operationId"));
-        assert!(ids.insert(id.clone()), "operationId {id} is used twice");
-        let declared: Vec<_> = op
-            .parameters
-            .iter()
-            .map(|p| {
-                p.resolve(&spec)
-                    .unwrap_or_else(|e| panic!("{method} {path}: a parameter: {e:?}"))
-            })
-            .collect();
-        for name in path
-            .split('/')
-            .filter_map(|seg| seg.strip_prefix('{')?.strip_suffix('}'))
-        {
-            assert!(
-                declared.iter().any(|p| p.name == name
-                    && matches!(p.location, oas3::spec::ParameterIn::Path)
-                    && p.required == Some(true)),
-                "{method} {path}: the path parameter {name} is not declared"
-            );
-        }
-    }
-    assert!(operations > 0, "no operations");
 }
 
 /// The dashboard's page and assets.

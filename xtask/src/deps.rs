@@ -472,6 +472,12 @@ mod tests {
                 "drivers/sim",
                 &[("momastage-can", None, true)],
             ),
+            (
+                "momastage-config",
+                "host/config",
+                &[("momastage-robot", None, true), ("serde", None, false)],
+            ),
+            ("momastage-robot", "drivers/robot", &[]),
         ]);
         let ws = parse_metadata(&json).unwrap();
         let out = check(&ws, RULES);
@@ -535,13 +541,14 @@ mod tests {
             out.missing.into_iter().collect::<Vec<_>>(),
             [
                 "momastage-backend",
+                "momastage-config",
                 "momastage-core",
                 "momastage-runtime",
                 "momastage-scene",
                 "momastage-serve"
             ]
         );
-        assert_eq!((out.checked, out.skipped), (3, 10));
+        assert_eq!((out.checked, out.skipped), (3, 12));
     }
 
     #[test]

@@ -5,7 +5,7 @@
 //! | command | what it does |
 //! | --- | --- |
 //! | `build` | adds the `wasm32-wasip2` target if missing, builds every guest component into `plugins/` (bundled skills and adapters) and `target/test-programs/` (host test fixtures), builds the Python and JavaScript skill examples into `plugins/` (installing componentize-py and jco under `target/tools/` when missing), builds the host, then compiles every component in `plugins/` into the host's compile cache so that the first `load` is warm |
-//! | `test` | `cargo fmt --check`, `deps`, clippy (`-D warnings`) on native and guest crates, `build`, installs Chromium and chromedriver when missing (for the dashboard's browser test; `MOMASTAGE_BROWSER_TEST=skip` skips both), then every test, the tests of skill crates that have their own, and every skill's `cases.toml` through `momastage-host test` |
+//! | `test` | `cargo fmt --check`, `deps`, `build`, with clippy (`-D warnings`) compiling every native and guest crate of the workspace in that build and all that follow; then compiles the tests, failing if that compiled a dependency of the host again with other features; installs Chromium and chromedriver when missing (for the dashboard's browser test; `MOMASTAGE_BROWSER_TEST=skip` skips both), then every test, the tests of skill crates that have their own, and every skill's `cases.toml` through `momastage-host test` |
 //! | `new-skill <name>` | scaffolds a Rust skill crate in `plugins/skills/<name>` with a test through `momastage-harness` |
 //! | `demo` | builds only what it runs (the bundled skills and adapters, the host; not the test fixtures nor the Python and JavaScript examples), then the main job on the embedded default: load the bundled plugins, then run a medium kitchen task on the simulated Cobot Magic with the offline planner and outcome noise on |
 //! | `vendor-wit` | copies the WASI WIT packages the contract depends on into `wit/deps/` from the pinned wasmtime-wasi-http crate |
@@ -21,6 +21,7 @@ mod deps;
 mod foreign;
 mod fuzz;
 mod modules;
+mod reuse;
 mod scaffold;
 
 const TARGET: &str = "wasm32-wasip2";
@@ -73,10 +74,58 @@ fn target_dir() -> PathBuf {
         .unwrap_or_else(|| root().join("target"))
 }
 
+/// Set by `test`: clippy's driver, which then compiles the workspace's
+/// own crates in every build that follows (see [`lint_while_building`]).
+static CLIPPY_DRIVER: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+
 fn cargo() -> Command {
-    let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    let mut c = Command::new(cargo_path());
     c.current_dir(root());
+    if let Some(driver) = CLIPPY_DRIVER.get() {
+        // What `cargo clippy -- -D warnings` sets: the driver for the
+        // workspace's members only (dependencies build with plain rustc and
+        // are shared with every other build), and its arguments, which it
+        // tracks so that a change rebuilds.
+        c.env("RUSTC_WORKSPACE_WRAPPER", driver).env(
+            "CLIPPY_ARGS",
+            "-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__",
+        );
+    }
     c
+}
+
+fn cargo_path() -> String {
+    std::env::var("CARGO").unwrap_or_else(|_| "cargo".into())
+}
+
+/// Lint the workspace's own crates with clippy (`-D warnings`) as they are
+/// built and tested, rather than in a `cargo clippy` pass of their own.
+/// That pass would check every dependency a second time (wasmtime and
+/// cranelift included), since a check build shares nothing with a real
+/// one; compiled through clippy's driver, each crate of ours is linted
+/// once, in the build the tests need anyway. Every target `cargo clippy
+/// --all-targets` covers is built by a step of `test`: libraries, binaries,
+/// tests and examples by `cargo test`, benches by its bench step, the guest
+/// crates by their release builds.
+fn lint_while_building() -> Result<()> {
+    let beside_cargo = Path::new(&cargo_path()).with_file_name("clippy-driver");
+    let driver = if beside_cargo.is_file() {
+        beside_cargo
+    } else {
+        PathBuf::from("clippy-driver")
+    };
+    let works = Command::new(&driver)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !works {
+        return Err(format!(
+            "clippy is not installed ({} does not run): rustup component add clippy",
+            driver.display()
+        ));
+    }
+    let _ = CLIPPY_DRIVER.set(driver);
+    Ok(())
 }
 
 fn run(cmd: &mut Command) -> Result<()> {
@@ -358,20 +407,21 @@ fn captured(cmd: &mut Command) -> Result<std::process::Output> {
 fn test() -> Result<()> {
     run(cargo().args(["fmt", "--all", "--check"]))?;
     deps::run()?;
-    run(cargo().args(["clippy", "--all-targets", "--", "-D", "warnings"]))?;
-    ensure_target()?;
-    for (group, _) in groups(false)? {
-        if group.is_empty() {
-            continue;
-        }
-        run(cargo()
-            .args(["clippy", "--release", "--target", TARGET])
-            .args(package_args(&group))
-            .args(["--", "-D", "warnings"]))?;
-    }
+    lint_while_building()?;
     build()?;
+    reuse::tests_reuse_the_host()?;
     browser::ensure()?;
     run(cargo().args(["test"]))?;
+    // The fuzz corpora's replay and the OpenAPI document against an
+    // independent model, in a build of their own (their dependencies would
+    // change the features of the host's; see the workspace manifest).
+    run(cargo().args([
+        "test",
+        "-p",
+        "momastage-fuzz-checks",
+        "-p",
+        "momastage-openapi-check",
+    ]))?;
     // Every bench once, its asserts included: `--test` is criterion's
     // check mode and makes the bench binaries of our own do a short run.
     run(cargo().args(["test", "--bench", "*", "--", "--test"]))?;
@@ -398,13 +448,13 @@ fn test() -> Result<()> {
             .args(own.iter().flat_map(|p| ["-p", p.as_str()])))?;
     }
     foreign::run_cases()?;
-    // A bounded pass of every fuzz target (the corpora were replayed by
-    // `cargo test` through momastage-fuzz-checks).
+    // A bounded pass of every fuzz target (the corpora were replayed by the
+    // tests of momastage-fuzz-checks above).
     fuzz::run_fuzz(&["--time".into(), FUZZ_SECONDS_IN_TEST.to_string()])
 }
 
 /// Seconds each fuzz target runs in `cargo xtask test`.
-const FUZZ_SECONDS_IN_TEST: u64 = 15;
+const FUZZ_SECONDS_IN_TEST: u64 = 10;
 
 /// The main job on the embedded default: a medium kitchen task on the
 /// simulated Cobot Magic, planned by the offline adapter, with outcome

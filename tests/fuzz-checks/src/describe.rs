@@ -37,7 +37,7 @@ const POOL: &[&str] = &[
     "-x",
 ];
 
-#[derive(Debug, Arbitrary)]
+#[derive(Debug)]
 enum Name {
     Pool(u8),
     Raw(String),
@@ -52,7 +52,7 @@ impl Name {
     }
 }
 
-#[derive(Debug, Arbitrary)]
+#[derive(Debug)]
 enum WitTerm {
     Named(Name),
     Param(Name),
@@ -67,14 +67,14 @@ impl WitTerm {
     }
 }
 
-#[derive(Debug, Arbitrary)]
+#[derive(Debug)]
 enum WitRegion {
     Any,
     Equals(WitTerm),
     OneOf(Vec<WitTerm>),
 }
 
-#[derive(Debug, Arbitrary)]
+#[derive(Debug)]
 enum WitGripper {
     Any,
     Free,
@@ -82,21 +82,21 @@ enum WitGripper {
     HoldingAny,
 }
 
-#[derive(Debug, Arbitrary)]
+#[derive(Debug)]
 enum WitFlagRef {
     Named(Name),
     ReceptacleOf(WitTerm),
     ReceptacleHere,
 }
 
-#[derive(Debug, Arbitrary)]
+#[derive(Debug)]
 enum WitChange {
     Add(WitTerm),
     Sub(WitTerm),
     Clear,
 }
 
-#[derive(Debug, Arbitrary)]
+#[derive(Debug)]
 struct WitNode {
     id: Name,
     semantic: bool,
@@ -113,7 +113,7 @@ struct WitNode {
     successors: Option<Vec<Name>>,
 }
 
-#[derive(Debug, Arbitrary)]
+#[derive(Debug)]
 struct WitVocabulary {
     regions: Vec<Name>,
     objects: Vec<Name>,
@@ -121,10 +121,131 @@ struct WitVocabulary {
     flags: Vec<Name>,
 }
 
-#[derive(Debug, Arbitrary)]
+#[derive(Debug)]
 struct Described {
     nodes: Vec<WitNode>,
     vocabulary: Option<WitVocabulary>,
+}
+
+// `Arbitrary` by hand, reading the bytes exactly as `arbitrary`'s derive
+// macro would (a `u32` scaled to the variant count picks a variant, fields
+// in order, the last one of the outermost struct taking the rest): the
+// corpus and the regression cases keep their meaning. The derive needs the
+// `derive` feature of `arbitrary`, and cranelift depends on `arbitrary`
+// too, so that feature would make the workspace's test build compile
+// cranelift and wasmtime again instead of sharing the host's.
+
+type Got<T> = arbitrary::Result<T>;
+
+/// The variant of `count` that the derive macro would pick.
+fn variant(u: &mut Unstructured<'_>, count: u64) -> Got<u64> {
+    Ok((u64::from(u32::arbitrary(u)?) * count) >> 32)
+}
+
+impl<'a> Arbitrary<'a> for Name {
+    fn arbitrary(u: &mut Unstructured<'a>) -> Got<Self> {
+        Ok(match variant(u, 2)? {
+            0 => Name::Pool(u.arbitrary()?),
+            _ => Name::Raw(u.arbitrary()?),
+        })
+    }
+}
+
+impl<'a> Arbitrary<'a> for WitTerm {
+    fn arbitrary(u: &mut Unstructured<'a>) -> Got<Self> {
+        Ok(match variant(u, 2)? {
+            0 => WitTerm::Named(u.arbitrary()?),
+            _ => WitTerm::Param(u.arbitrary()?),
+        })
+    }
+}
+
+impl<'a> Arbitrary<'a> for WitRegion {
+    fn arbitrary(u: &mut Unstructured<'a>) -> Got<Self> {
+        Ok(match variant(u, 3)? {
+            0 => WitRegion::Any,
+            1 => WitRegion::Equals(u.arbitrary()?),
+            _ => WitRegion::OneOf(u.arbitrary()?),
+        })
+    }
+}
+
+impl<'a> Arbitrary<'a> for WitGripper {
+    fn arbitrary(u: &mut Unstructured<'a>) -> Got<Self> {
+        Ok(match variant(u, 4)? {
+            0 => WitGripper::Any,
+            1 => WitGripper::Free,
+            2 => WitGripper::Holding(u.arbitrary()?),
+            _ => WitGripper::HoldingAny,
+        })
+    }
+}
+
+impl<'a> Arbitrary<'a> for WitFlagRef {
+    fn arbitrary(u: &mut Unstructured<'a>) -> Got<Self> {
+        Ok(match variant(u, 3)? {
+            0 => WitFlagRef::Named(u.arbitrary()?),
+            1 => WitFlagRef::ReceptacleOf(u.arbitrary()?),
+            _ => WitFlagRef::ReceptacleHere,
+        })
+    }
+}
+
+impl<'a> Arbitrary<'a> for WitChange {
+    fn arbitrary(u: &mut Unstructured<'a>) -> Got<Self> {
+        Ok(match variant(u, 3)? {
+            0 => WitChange::Add(u.arbitrary()?),
+            1 => WitChange::Sub(u.arbitrary()?),
+            _ => WitChange::Clear,
+        })
+    }
+}
+
+impl<'a> Arbitrary<'a> for WitNode {
+    fn arbitrary(u: &mut Unstructured<'a>) -> Got<Self> {
+        Ok(WitNode {
+            id: u.arbitrary()?,
+            semantic: u.arbitrary()?,
+            description: u.arbitrary()?,
+            parameters: u.arbitrary()?,
+            region: u.arbitrary()?,
+            grippers: u.arbitrary()?,
+            flags: u.arbitrary()?,
+            objects_here: u.arbitrary()?,
+            region_move: u.arbitrary()?,
+            changes: u.arbitrary()?,
+            flag_changes: u.arbitrary()?,
+            time_budget_ms: u.arbitrary()?,
+            successors: u.arbitrary()?,
+        })
+    }
+}
+
+impl<'a> Arbitrary<'a> for WitVocabulary {
+    fn arbitrary(u: &mut Unstructured<'a>) -> Got<Self> {
+        Ok(WitVocabulary {
+            regions: u.arbitrary()?,
+            objects: u.arbitrary()?,
+            grippers: u.arbitrary()?,
+            flags: u.arbitrary()?,
+        })
+    }
+}
+
+impl<'a> Arbitrary<'a> for Described {
+    fn arbitrary(u: &mut Unstructured<'a>) -> Got<Self> {
+        Ok(Described {
+            nodes: u.arbitrary()?,
+            vocabulary: u.arbitrary()?,
+        })
+    }
+
+    fn arbitrary_take_rest(mut u: Unstructured<'a>) -> Got<Self> {
+        Ok(Described {
+            nodes: u.arbitrary()?,
+            vocabulary: Arbitrary::arbitrary_take_rest(u)?,
+        })
+    }
 }
 
 /// The precondition, or `None` when a name is refused.

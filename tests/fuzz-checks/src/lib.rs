@@ -6,8 +6,9 @@
 //! (`fuzz/`, built with a nightly toolchain by `cargo xtask fuzz`) calls these
 //! functions from its targets; this crate's `tests/replay.rs` runs every file
 //! of the checked-in corpus (`fuzz/corpus/<target>/`) and every regression
-//! case (`fuzz/regressions/<target>/`) through them on stable, as part of the
-//! workspace's ordinary `cargo test`. One copy of each property serves both.
+//! case (`fuzz/regressions/<target>/`) through them on stable, in `cargo xtask
+//! test` (`cargo test -p momastage-fuzz-checks`: the crate is not a default
+//! member, see the workspace manifest). One copy of each property serves both.
 //!
 //! | target | check | property beyond "does not panic" |
 //! | --- | --- | --- |

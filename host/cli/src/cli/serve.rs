@@ -47,6 +47,10 @@ pub struct ServeArgs {
     /// The largest request body taken, in bytes.
     #[arg(long, default_value_t = momastage_serve::DEFAULT_BODY_LIMIT)]
     pub body_limit: usize,
+    /// Print the API's OpenAPI document (what `/openapi.json` serves) and
+    /// exit, without binding: for generating a client.
+    #[arg(long)]
+    pub openapi: bool,
 }
 
 /// Sessions as the configuration describes them.
@@ -114,6 +118,13 @@ impl EvalSource for Evaluation {
 
 /// `serve`: bind, then serve until the process ends.
 pub fn run(a: &ServeArgs) -> Result<ExitCode> {
+    if a.openapi {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&momastage_serve::openapi())?
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
     let config = HostConfig::load(a.config.as_deref())?;
     let token = std::env::var(TOKEN_VAR)
         .ok()
