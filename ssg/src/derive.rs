@@ -219,18 +219,34 @@ fn witness(
         Op::Move(t) => Some(term(*t, args_a)),
         _ => None,
     });
-    // Per gripper: free, each mentioned object, or a fresh one.
-    let cands: Vec<Vec<u32>> = m
-        .grippers
-        .iter()
-        .zip(gripper_fresh)
-        .map(|(_, &fresh)| {
-            let mut v = vec![NONE];
-            v.extend(objects.iter().copied());
-            v.push(fresh);
-            v
-        })
-        .collect();
+    // Per gripper: free, each mentioned object, or a fresh one; less what
+    // `a`'s checks on that gripper alone rule out. Those checks read only
+    // the gripper's own content, so a content they refuse fails them in
+    // every combination: dropping it first changes no answer, and spares
+    // the probes of every combination it would have been part of.
+    let mut cands: Vec<Vec<u32>> = Vec::with_capacity(m.grippers.len());
+    for (&g, &fresh) in m.grippers.iter().zip(gripper_fresh) {
+        let mut v = vec![NONE];
+        v.extend(objects.iter().copied());
+        v.push(fresh);
+        v.retain(|&o| {
+            let alone = SmallState {
+                region: NONE,
+                grippers: vec![(g, o)],
+                ..SmallState::default()
+            };
+            checks_a.iter().all(|&op| match op {
+                Op::Free(h) | Op::HoldingAny(h) | Op::Present(h) | Op::Holding(h, _) if h == g => {
+                    c.holds(op, args_a, &alone)
+                }
+                _ => true,
+            })
+        });
+        if v.is_empty() {
+            return false;
+        }
+        cands.push(v);
+    }
     for &l in &regions {
         let mut probe = SmallState {
             region: l,

@@ -682,3 +682,34 @@ fn fast_replay_at_the_gripper_and_flag_limits() {
         );
     }
 }
+
+/// Many grippers and objects give more gripper contents than the derivation
+/// probes for one pair (it then keeps an edge without proof). When the first
+/// node's precondition fixes every gripper, only the contents it allows are
+/// probed, so the edge is decided: `clear` needs every hand free and
+/// changes nothing, `use-cup` needs the cup in hand `g0`, so no edge.
+#[test]
+fn gripper_contents_the_first_node_rules_out_are_not_probed() {
+    use momastage_ssg::GripperCondition;
+    let hands: Vec<String> = (0..8).map(|i| format!("g{i}")).collect();
+    let mut clear = Precondition::default();
+    for h in &hands {
+        clear = clear.gripper(gid(h), GripperCondition::Free);
+    }
+    for o in ["o1", "o2", "o3", "o4", "o5", "o6"] {
+        clear = clear.here(Term::Named(o.into()));
+    }
+    let nodes = vec![
+        SkillNode::new(sid("clear"), SkillKind::Semantic, "every hand free")
+            .with_precondition(clear),
+        SkillNode::new(sid("use-cup"), SkillKind::Semantic, "the cup in g0").with_precondition(
+            Precondition::default().gripper(
+                gid("g0"),
+                GripperCondition::Holding(Term::Named("cup".into())),
+            ),
+        ),
+    ];
+    let g = SkillGraph::new(nodes).expect("builds");
+    assert!(!g.has_edge("clear", "use-cup"));
+    assert!(g.has_edge("clear", "clear"));
+}
