@@ -13,15 +13,13 @@ pub use momastage_config::capability::{Capability, CapabilitySet};
 #[must_use]
 pub fn of_world(kind: PluginKind) -> &'static [Capability] {
     match kind {
-        PluginKind::Skill => &[
-            Capability::Arm,
-            Capability::Gripper,
-            Capability::Base,
-            Capability::Perception,
-            Capability::Policy,
-            Capability::Clock,
-            Capability::Log,
-        ],
+        // Every capability but HTTP, the last: a skill reaches the world
+        // through the robot's interfaces only. (Should HTTP ever not be
+        // last, skills get nothing, and a unit test says why.)
+        PluginKind::Skill => match Capability::ALL.split_last() {
+            Some((Capability::Http, rest)) => rest,
+            _ => &[],
+        },
         PluginKind::Adapter => &[Capability::Http, Capability::Log, Capability::Clock],
     }
 }
@@ -97,3 +95,18 @@ impl fmt::Display for Refusal {
 }
 
 impl std::error::Error for Refusal {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_skill_may_have_every_capability_but_http() {
+        let skill: Vec<_> = of_world(PluginKind::Skill).to_vec();
+        let all_but_http: Vec<_> = Capability::ALL
+            .into_iter()
+            .filter(|c| *c != Capability::Http)
+            .collect();
+        assert_eq!(skill, all_but_http);
+    }
+}
