@@ -412,21 +412,15 @@ fn test() -> Result<()> {
     reuse::tests_reuse_the_host()?;
     browser::ensure()?;
     run(cargo().args(["test"]))?;
-    // The fuzz corpora's replay and the OpenAPI document against an
-    // independent model, in a build of their own (their dependencies would
-    // change the features of the host's; see the workspace manifest).
-    run(cargo().args([
-        "test",
-        "-p",
-        "momastage-fuzz-checks",
-        "-p",
-        "momastage-openapi-check",
-    ]))?;
     // Every bench once, its asserts included: `--test` is criterion's
     // check mode and makes the bench binaries of our own do a short run.
     run(cargo().args(["test", "--bench", "*", "--", "--test"]))?;
     // The guest crates' own tests, natively: the SDK once per world (one
-    // world per invocation), the adapters with its adapter world.
+    // world per invocation), the adapters with its adapter world. The fuzz
+    // corpora's replay (its checks read replies through the SDK's adapter
+    // world) and the OpenAPI document against an independent model share
+    // that build: outside the workspace's test build, their dependencies
+    // cannot change the features of the host's (see the workspace manifest).
     run(cargo().args(["test", "-p", "momastage-sdk", "--features", "skill"]))?;
     run(cargo().args([
         "test",
@@ -440,6 +434,10 @@ fn test() -> Result<()> {
         "momastage-adapter-openai-compatible",
         "-p",
         "momastage-adapter-gemini",
+        "-p",
+        "momastage-fuzz-checks",
+        "-p",
+        "momastage-openapi-check",
     ]))?;
     let own = scaffold::skill_crates_with_tests();
     if !own.is_empty() {
