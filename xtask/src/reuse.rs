@@ -70,12 +70,7 @@ fn units(cmd: &mut Command) -> Result<Vec<Unit>> {
             Unit {
                 package: format!("{package} ({})", strings(&m["target"]["kind"]).join(",")),
                 member,
-                features: m["features"]
-                    .as_array()
-                    .into_iter()
-                    .flatten()
-                    .filter_map(|f| f.as_str().map(str::to_owned))
-                    .collect(),
+                features: strings(&m["features"]),
                 files: strings(&m["filenames"]),
             }
         })
